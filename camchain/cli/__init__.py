@@ -1,0 +1,1 @@
+"""The command line: parses, loads, calls the library, prints and saves. Nothing else."""

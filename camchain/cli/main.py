@@ -1,0 +1,62 @@
+"""`camchain` entry point: one sub-command per tool.
+
+Every `CamchainError` (and every argparse error) becomes a one-line message and exit
+code 2; ``--debug`` keeps the traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+
+from camchain import __version__
+from camchain.errors import CamchainError
+
+# Each command module exposes register(subparsers) -> None and sets `func` on its parser.
+COMMAND_MODULES = ("run_cmd", "flex_cmd", "calib_cmd", "tether_cmd")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    import importlib
+
+    parser = argparse.ArgumentParser(
+        prog="camchain",
+        description=(
+            "Localise a tethered underwater robot from a chain of camera + LED nodes "
+            "along its tether (simulate, localise, calibrate, compare)."
+        ),
+    )
+    parser.add_argument("--version", action="version", version=f"camchain {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks and debug logs")
+    parser.add_argument("-q", "--quiet", action="store_true", help="only warnings and results")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        importlib.import_module(f"camchain.cli.{name}").register(subparsers)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.debug else (logging.WARNING if args.quiet else logging.INFO),
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except CamchainError as exc:
+        if args.debug:
+            raise
+        print(f"camchain: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("camchain: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

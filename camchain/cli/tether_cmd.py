@@ -1,0 +1,5 @@
+"""Placeholder registration; the owning work replaces this module."""
+
+
+def register(subparsers) -> None:  # type: ignore[no-untyped-def]
+    pass

@@ -1,0 +1,35 @@
+"""Physical constants, default parameters and tolerances, in one place (SI units)."""
+
+import math
+
+# --- Raspberry Pi Camera v2 (Sony IMX219), DOMAIN.md -----------------------------------
+IMX219_PIXEL_M = 1.12e-6
+IMX219_FOCAL_M = 3.04e-3
+IMX219_FULL_PX = (3280, 2464)
+# 640x480 is a 2x2-binned, cropped-to-4:3 mode; fx ≈ 530 px in air (DOMAIN.md).
+RPI_V2_FX_AIR_640 = 530.0
+WATER_REFRACTIVE_INDEX = 1.333
+DEFAULT_RESOLUTION = (640, 480)
+
+# --- Node hardware (thesis fig. 5.1; our design, see camchain/spec.py) -----------------
+NODE_BODY_RADIUS_M = 0.030  # a cylinder about 60 mm across
+NODE_BODY_LENGTH_M = 0.120
+LED_RING_RADIUS_M = 0.025  # LEDs sit on a 25 mm radius on the node's back face
+LED_PROUD_M = 0.002  # LED dome stands 2 mm proud of the back face
+CAMERA_OFFSET_UP_M = 0.020  # camera sits above the tether exit on the front face
+TETHER_RADIUS_M = 0.008  # 16 mm umbilical
+VIEWS_AHEAD = 4  # each camera looks for the LED triplets of the next four nodes
+
+# --- Default chain (issue 2) -------------------------------------------------------
+DEFAULT_TETHER_LENGTH_M = 30.0
+DEFAULT_SPACING_M = 1.0
+
+# --- Power and cost (thesis eq. 5.1) -------------------------------------------------
+POWER_PI_W = 0.85
+POWER_CAMERA_W = 1.25
+POWER_LED_W = 0.075
+NODE_COST_GBP = 40.0
+
+# --- Detection / estimation tolerances ----------------------------------------------
+CENTROID_SIGMA_PX = 0.3  # default centroid noise when it cannot be measured
+DEG = math.pi / 180.0

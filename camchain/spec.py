@@ -1,0 +1,234 @@
+"""The hardware data model: LED colours and codes, node specs, the chain spec.
+
+LED code design (why these colours)
+-----------------------------------
+A camera must tell the next four nodes apart and know which LED is which. Each node
+carries three LEDs on its back face, on a 25 mm circle at 90°, 210° and 330° about the
+node's x axis (an equilateral triangle, 43 mm sides). Each LED is a *pure* primary
+(red, green or blue). Per-channel attenuation e^(−c_ch z) dims a pure colour but does
+not change which channel it lives in, so classifying an LED by its dominant channel
+survives any water type without knowing c; mixtures (white, cyan) would drift in hue
+with range and be confused.
+
+Red fades fastest in clear and fresh water (pure-water absorption, c_R ≈ 0.3–0.5 /m
+even with no particles) and blue fades fastest in sediment- and CDOM-laden coastal water;
+green is never the weakest. So the code is mostly green, uses red in only two of the
+twelve LEDs, and never relies on two reds.
+
+The camera sees the back face from behind, so the *cyclic order* of the three colours
+in the image is fixed by the layout (no mirror images). The four codes, indexed by
+``node_id % 4``, are cyclic sequences with no rotational symmetry, and all four are
+different necklaces: any three detected colours in their image order identify the node
+among the next four and fix which detected blob is which LED.
+
+    id % 4 == 0: G G B      id % 4 == 2: G G R
+    id % 4 == 1: G B B      id % 4 == 3: G R B
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from camchain import constants
+from camchain.camera import CameraModel, rpi_v2_camera
+from camchain.errors import ConfigError
+from camchain.geometry import check_pose, make_pose
+
+
+class LedColour(enum.Enum):
+    """LED colours; the value is the relative radiant intensity seen in (R, G, B).
+
+    The small off-channel terms model the LEDs' spectral tails and the Bayer filters'
+    crosstalk.
+    """
+
+    RED = (1.0, 0.04, 0.02)
+    GREEN = (0.03, 1.0, 0.12)
+    BLUE = (0.02, 0.10, 1.0)
+
+    @property
+    def rgb(self) -> np.ndarray:
+        return np.array(self.value, dtype=float)
+
+    @property
+    def letter(self) -> str:
+        return self.name[0]
+
+    @property
+    def channel(self) -> int:
+        """Index of the dominant channel (0 = R, 1 = G, 2 = B)."""
+        return int(np.argmax(self.value))
+
+
+G, B, R = LedColour.GREEN, LedColour.BLUE, LedColour.RED
+LED_CODES: tuple[tuple[LedColour, LedColour, LedColour], ...] = (
+    (G, G, B),
+    (G, B, B),
+    (G, G, R),
+    (G, R, B),
+)
+LED_ANGLES_RAD = np.deg2rad([90.0, 210.0, 330.0])
+
+
+def code_for_node(node_id: int) -> tuple[LedColour, LedColour, LedColour]:
+    """The colour code of node ``node_id``, in LED order (increasing angle about +x)."""
+    return LED_CODES[node_id % len(LED_CODES)]
+
+
+def canonical_rotation(letters: str) -> tuple[str, int]:
+    """Smallest cyclic rotation of a colour string and the shift that produces it.
+
+    ``letters[shift:] + letters[:shift]`` is the canonical form.
+    """
+    rotations = [(letters[k:] + letters[:k], k) for k in range(len(letters))]
+    return min(rotations)
+
+
+def _check_codes() -> None:
+    seen = set()
+    for code in LED_CODES:
+        letters = "".join(c.letter for c in code)
+        rotations = {letters[k:] + letters[:k] for k in range(3)}
+        if len(rotations) != 3:
+            raise AssertionError(f"LED code {letters} has a rotational symmetry")
+        canonical = canonical_rotation(letters)[0]
+        if canonical in seen:
+            raise AssertionError(f"LED code {letters} repeats another code")
+        seen.add(canonical)
+
+
+_check_codes()
+
+
+def default_node_from_cam() -> np.ndarray:
+    """Camera on the front face, above the tether exit, looking along the node's +x.
+
+    Node frame (REP-103): x forward along the tether towards the robot, y left, z up.
+    Optical frame: z forward = node x, x right = node −y, y down = node −z.
+    """
+    rotation = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+    position = [constants.NODE_BODY_LENGTH_M / 2.0, 0.0, constants.CAMERA_OFFSET_UP_M]
+    return make_pose(rotation, position)
+
+
+def default_led_positions(
+    ring_radius_m: float = constants.LED_RING_RADIUS_M,
+    back_face_x_m: float = -constants.NODE_BODY_LENGTH_M / 2.0,
+) -> np.ndarray:
+    """(3, 3) LED positions in the node frame, on the back face, in code order."""
+    x = back_face_x_m - constants.LED_PROUD_M
+    return np.array(
+        [[x, ring_radius_m * np.cos(a), ring_radius_m * np.sin(a)] for a in LED_ANGLES_RAD]
+    )
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node's hardware: its LED triplet, its camera pose, its body.
+
+    Parameters
+    ----------
+    led_positions_in_node : (3, 3) float, metres, node frame
+    led_colours : three `LedColour`, in the same order
+    node_from_cam : (4, 4) pose of the camera optical frame in the node frame, or None
+        (the robot carries LEDs only)
+    body_radius_m, body_length_m : the enclosure cylinder, coaxial with the tether
+    led_intensity : radiant intensity scale (1.0 = the default LED)
+    """
+
+    led_positions_in_node: np.ndarray
+    led_colours: tuple[LedColour, LedColour, LedColour]
+    node_from_cam: np.ndarray | None = field(default_factory=default_node_from_cam)
+    body_radius_m: float = constants.NODE_BODY_RADIUS_M
+    body_length_m: float = constants.NODE_BODY_LENGTH_M
+    led_intensity: float = 1.0
+
+    def __post_init__(self) -> None:
+        leds = np.asarray(self.led_positions_in_node, dtype=float)
+        if leds.shape != (3, 3):
+            raise ConfigError(f"led_positions_in_node must be (3, 3), got {leds.shape}")
+        object.__setattr__(self, "led_positions_in_node", leds)
+        if len(self.led_colours) != 3 or not all(isinstance(c, LedColour) for c in self.led_colours):
+            raise ConfigError("led_colours must be three LedColour values")
+        if self.node_from_cam is not None:
+            object.__setattr__(self, "node_from_cam", check_pose(self.node_from_cam, "node_from_cam"))
+        if self.body_radius_m <= 0 or self.body_length_m <= 0:
+            raise ConfigError("node body radius and length must be positive")
+
+    @property
+    def has_camera(self) -> bool:
+        return self.node_from_cam is not None
+
+    @property
+    def code_letters(self) -> str:
+        return "".join(c.letter for c in self.led_colours)
+
+
+def default_node_spec(node_id: int, is_robot: bool = False) -> NodeSpec:
+    """The standard node (or, for the robot, its LED plate without a camera)."""
+    return NodeSpec(
+        led_positions_in_node=default_led_positions(),
+        led_colours=code_for_node(node_id),
+        node_from_cam=None if is_robot else default_node_from_cam(),
+    )
+
+
+@dataclass(frozen=True)
+class ChainSpec:
+    """A tether with camera + LED nodes clamped along it.
+
+    Node 0 is the base (known pose ``world_from_base``); nodes sit every ``spacing_m``
+    of arc length; the last node is the robot, at the tether's far end, carrying the
+    last LED triplet and no camera.
+
+    Parameters
+    ----------
+    length_m : tether length in metres
+    spacing_m : arc length between nodes in metres
+    camera : the node cameras' model (all nodes share it unless per-node models are given)
+    world_from_base : (4, 4) pose of node 0
+    nodes : optional explicit NodeSpec per node (len == node count)
+    """
+
+    length_m: float = constants.DEFAULT_TETHER_LENGTH_M
+    spacing_m: float = constants.DEFAULT_SPACING_M
+    camera: CameraModel = field(default_factory=rpi_v2_camera)
+    world_from_base: np.ndarray = field(default_factory=lambda: np.eye(4))
+    nodes: tuple[NodeSpec, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.length_m) and self.length_m > 0):
+            raise ConfigError(f"tether length must be positive, got {self.length_m}")
+        if not (np.isfinite(self.spacing_m) and self.spacing_m > 0):
+            raise ConfigError(f"node spacing must be positive, got {self.spacing_m}")
+        if self.spacing_m > self.length_m + 1e-9:
+            raise ConfigError(
+                f"node spacing {self.spacing_m:g} m is longer than the tether {self.length_m:g} m"
+            )
+        object.__setattr__(self, "world_from_base", check_pose(self.world_from_base, "world_from_base"))
+        count = len(self.arc_lengths_m)
+        if not self.nodes:
+            nodes = tuple(default_node_spec(k, is_robot=(k == count - 1)) for k in range(count))
+            object.__setattr__(self, "nodes", nodes)
+        elif len(self.nodes) != count:
+            raise ConfigError(f"{len(self.nodes)} node specs given for {count} nodes")
+
+    @property
+    def arc_lengths_m(self) -> np.ndarray:
+        """(N,) arc length of every node from the base; the last is the robot at length_m."""
+        inner = int(np.ceil(self.length_m / self.spacing_m - 1e-9))
+        return np.append(np.arange(inner) * self.spacing_m, self.length_m)
+
+    @property
+    def node_count(self) -> int:
+        return len(self.arc_lengths_m)
+
+    @property
+    def robot_id(self) -> int:
+        return self.node_count - 1
+
+    def camera_ids(self) -> list[int]:
+        return [k for k, node in enumerate(self.nodes) if node.has_camera]
