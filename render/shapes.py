@@ -168,6 +168,10 @@ def make_shape(scenario: Scenario | str, length_m: float) -> TetherShape:
     - s-curve: a horizontal sine (amplitude 1.2 m, wavelength 16 m; peak curvature
       0.185 /m) that also descends 4 cm per metre — the default
     - helix: radius 6 m, descending 3 m per turn (curvature 0.166 /m)
+    The curve is expressed in the base node's frame (node 0's pose is the identity);
+    for the s-curve and helix this tilts the scene slightly, as if the base were
+    clamped along the tether's first tangent.
+
     - corner: straight for 40 % of the length, then wraps 90° round a 0.4 m pillar
       and carries on straight (the pillar hides what follows the corner)
     """
@@ -210,4 +214,13 @@ def make_shape(scenario: Scenario | str, length_m: float) -> TetherShape:
     else:  # pragma: no cover - Scenario is closed
         raise ConfigError(f"scenario {scenario.value!r} has no kinematic shape")
     points, arc = _resample(dense, length_m)
+    # Express the curve in the base's own frame, so node 0's pose is the identity and
+    # ChainSpec.world_from_base alone places the chain in the world.
+    base = TetherShape(scenario.value, points, arc).node_poses(np.array([0.0]))[0]
+    to_base = base[:3, :3].T
+    points = (points - base[:3, 3]) @ to_base.T
+    pillars = tuple(
+        Pillar(tuple((to_base @ np.array([*p.centre_xy_m, 0.0]))[:2]), p.radius_m, p.z_min_m, p.z_max_m)
+        for p in pillars
+    )
     return TetherShape(scenario.value, points, arc, pillars, _vessel_around(points))

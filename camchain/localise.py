@@ -1,0 +1,227 @@
+"""The localiser: frames in, a solved chain out (detect → triplets → PnP → gtsam).
+
+Nothing here knows whether the frames were rendered or recorded.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from camchain import constants
+from camchain.detect import DetectorConfig, FrameDetections, detect_leds
+from camchain.frames import Frame
+from camchain.geometry import invert_pose, transform_points
+from camchain.pnp import PnpSolution, solve_triplet
+from camchain.solve import ChainEstimate, Link, solve_chain
+from camchain.spec import ChainSpec
+from camchain.triplets import Triplet, TripletConfig, find_triplets
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class LocaliserConfig:
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
+    triplets: TripletConfig = field(default_factory=TripletConfig)
+    robust: bool = True
+    reach_slack: float = 0.10  # allowed range: k·spacing·(1 + slack) + 0.2 m
+
+
+@dataclass
+class LinkReport:
+    """One candidate link: camera of node ``from_id`` looking for node ``to_id``."""
+
+    from_id: int
+    to_id: int
+    leds_detected: int = 0
+    used: bool = False
+    reason: str = ""
+    solution: PnpSolution | None = None
+
+
+@dataclass
+class Localisation:
+    """Everything the localiser produced for one set of frames."""
+
+    estimate: ChainEstimate
+    links: list[LinkReport]
+    detections: dict[int, FrameDetections]
+    triplets: dict[int, list[Triplet]]
+    failed_frames: dict[int, str]
+    timings_s: dict[str, float]
+
+
+def candidate_pairs(chain: ChainSpec, camera_id: int) -> list[int]:
+    """Node ids camera ``camera_id`` looks for: the next VIEWS_AHEAD that exist."""
+    return [j for j in range(camera_id + 1, camera_id + constants.VIEWS_AHEAD + 1) if j < chain.node_count]
+
+
+def localise(
+    frames: list[Frame],
+    chain: ChainSpec,
+    config: LocaliserConfig | None = None,
+    *,
+    progress: bool = False,
+) -> Localisation:
+    """Localise every node of ``chain`` that the frames connect to the base.
+
+    A frame that fails (bad image, detection error) is recorded in ``failed_frames``
+    and its links reported as unused; the sequence goes on.
+    """
+    cfg = config or LocaliserConfig()
+    timings = {"detect": 0.0, "pnp": 0.0, "solve": 0.0}
+    by_node = {f.node_id: f for f in frames}
+    reports: dict[tuple[int, int], LinkReport] = {}
+    detections: dict[int, FrameDetections] = {}
+    triplets: dict[int, list[Triplet]] = {}
+    failed: dict[int, str] = {}
+    links: list[Link] = []
+    iterator = chain.camera_ids()
+    if progress:
+        from tqdm import tqdm
+
+        iterator = tqdm(iterator, desc="localise", unit="view", leave=False)
+    for cam_id in iterator:
+        for j in candidate_pairs(chain, cam_id):
+            reports[(cam_id, j)] = LinkReport(cam_id, j)
+        frame = by_node.get(cam_id)
+        if frame is None:
+            failed[cam_id] = "no frame"
+            for j in candidate_pairs(chain, cam_id):
+                reports[(cam_id, j)].reason = "no frame from this camera"
+            continue
+        t0 = time.perf_counter()
+        try:
+            det = detect_leds(frame.image_rgb, cam_id, cfg.detector)
+            found, notes = find_triplets(det, frame.camera, chain, cam_id, cfg.triplets)
+        except Exception as exc:  # a failed frame does not kill the sequence
+            log.warning("frame of node %d failed: %s", cam_id, exc)
+            failed[cam_id] = str(exc)
+            for j in candidate_pairs(chain, cam_id):
+                reports[(cam_id, j)].reason = f"frame failed: {exc}"
+            continue
+        timings["detect"] += time.perf_counter() - t0
+        detections[cam_id] = det
+        triplets[cam_id] = found
+        t0 = time.perf_counter()
+        node_from_cam = chain.nodes[cam_id].node_from_cam
+        for trip in found:
+            report = reports[(cam_id, trip.node_id)]
+            report.leds_detected = 3
+            k = trip.node_id - cam_id
+            reach = k * chain.spacing_m * (1 + cfg.reach_slack) + 0.2
+            solution, why = solve_triplet(
+                chain.nodes[trip.node_id].led_positions_in_node,
+                trip.uv_px, trip.sigma_px, frame.camera, node_from_cam, reach,
+            )
+            if solution is None:
+                report.reason = why
+                continue
+            report.solution = solution
+            if notes.get(trip.node_id) == "ambiguous":
+                report.reason = "ambiguous (competing triplets; best shape used)"
+            links.append(Link(cam_id, trip.node_id, solution.node_i_from_node_j, solution.covariance))
+        timings["pnp"] += time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    estimate, rejected = _solve_rejecting_outliers(chain, links, cfg)
+    for key, chi2 in rejected.items():
+        reports[key].reason = f"rejected: inconsistent with the chain (χ² = {chi2:.0f})"
+    timings["solve"] += time.perf_counter() - t0
+
+    for key, report in reports.items():
+        if report.solution is not None and key not in estimate.rejected_links:
+            report.used = key in estimate.link_chi2
+            if not report.used and not report.reason:
+                report.reason = "disconnected from the base"
+            elif report.used and report.reason.startswith("ambiguous"):
+                pass
+            elif report.used:
+                report.reason = ""
+        elif not report.reason and report.from_id in detections:
+            count, reason = _diagnose(report, chain, estimate, detections[report.from_id], by_node)
+            report.leds_detected = count
+            report.reason = reason
+    return Localisation(estimate, list(reports.values()), detections, triplets, failed, timings)
+
+
+def _solve_rejecting_outliers(
+    chain: ChainSpec, links: list[Link], cfg: LocaliserConfig, max_rounds: int = 20
+) -> tuple[ChainEstimate, dict[tuple[int, int], float]]:
+    """Solve, drop the single worst link if it fails the χ² test, and solve again.
+
+    One link at a time, because one wrong link (a swapped correspondence) drags its
+    neighbours' residuals up too; removing the worst first spares the innocent ones.
+    """
+    rejected: dict[tuple[int, int], float] = {}
+    kept = list(links)
+    for _ in range(max_rounds):
+        estimate = solve_chain(chain.node_count, kept, chain.world_from_base, robust=cfg.robust)
+        if not estimate.rejected_links:
+            break
+        worst = max(estimate.rejected_links, key=lambda key: estimate.link_chi2[key])
+        rejected[worst] = estimate.link_chi2[worst]
+        kept = [ln for ln in kept if (ln.from_id, ln.to_id) != worst]
+    estimate.rejected_links = set(rejected)
+    return estimate, rejected
+
+
+def _diagnose(
+    report: LinkReport,
+    chain: ChainSpec,
+    estimate: ChainEstimate,
+    det: FrameDetections,
+    by_node: dict[int, Frame],
+) -> tuple[int, str]:
+    """Why no triplet was found, predicted from the estimate alone (no ground truth)."""
+    i, j = report.from_id, report.to_id
+    if i not in estimate.world_from_node or j not in estimate.world_from_node:
+        return 0, "not detected (no estimate to predict where it should be)"
+    camera = by_node[i].camera
+    world_from_cam = estimate.world_from_node[i] @ chain.nodes[i].node_from_cam
+    cam_from_world = invert_pose(world_from_cam)
+    leds_world = transform_points(estimate.world_from_node[j], chain.nodes[j].led_positions_in_node)
+    leds_cam = transform_points(cam_from_world, leds_world)
+    uv = camera.project(leds_cam)
+    inside = camera.in_image(uv) & (leds_cam[:, 2] > 0)
+    if not inside.any():
+        return 0, "out of view"
+    near = 0
+    blob_uv = np.array([b.uv_px for b in det.blobs]) if det.blobs else np.zeros((0, 2))
+    for p in uv[inside]:
+        if len(blob_uv) and np.min(np.linalg.norm(blob_uv - p, axis=1)) < 6.0:
+            near += 1
+    if _hidden_by_chain(world_from_cam[:3, 3], leds_world, i, j, chain, estimate):
+        return near, "occluded (behind a nearer node)"
+    if inside.sum() < 3:
+        return near, "partly out of view"
+    return near, "too faint" if near > 0 else "too faint or occluded"
+
+
+def _hidden_by_chain(
+    camera_world: np.ndarray,
+    leds_world: np.ndarray,
+    i: int,
+    j: int,
+    chain: ChainSpec,
+    estimate: ChainEstimate,
+) -> bool:
+    """True if every LED's line of sight passes through an intermediate node's body."""
+    blocked = np.zeros(len(leds_world), dtype=bool)
+    for m in range(i + 1, j):
+        pose = estimate.world_from_node.get(m)
+        if pose is None:
+            continue
+        spec = chain.nodes[m]
+        # Closest approach of each sight line to the node's centre, vs the body radius.
+        for k, led in enumerate(leds_world):
+            d = led - camera_world
+            t = np.clip(np.dot(pose[:3, 3] - camera_world, d) / np.dot(d, d), 0.0, 1.0)
+            gap = np.linalg.norm(camera_world + t * d - pose[:3, 3])
+            if gap < spec.body_radius_m:
+                blocked[k] = True
+    return bool(blocked.all())

@@ -1,0 +1,170 @@
+"""Relative pose of a node from its LED triplet: every P3P solution, a prior to pick
+one, and a 6×6 covariance.
+
+With exactly three points every P3P solution reprojects perfectly, so the choice needs
+a prior that does not use ground truth. We use two physical facts:
+
+1. The LEDs face the base, so the triplet's normal must point at the camera and all
+   three LEDs must be in front of it; the range must respect the tether length between
+   the two nodes (a chord is never longer than its arc).
+2. A tether with bending stiffness bends smoothly: between two nodes the tangent turns
+   about evenly on both sides of the chord. So node j's axis is predicted as node i's
+   axis reflected about the chord from i to j, and the solution whose axis is closest
+   to that prediction wins.
+
+OpenCV 5 refuses 3 points in ``solvePnPGeneric(..., SOLVEPNP_P3P)`` (it asserts ≥ 4),
+so we call ``cv2.solveP3P``, which returns the same set of up to four solutions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from camchain.camera import CameraModel
+from camchain.geometry import make_pose, pose_exp, transform_points
+
+MAX_FACING_ANGLE_RAD = np.deg2rad(80.0)
+# A tether bending smoothly never turns this far from the symmetric-bend prediction
+# between two nodes a few metres apart (κ ≤ 0.3 /m over 4 m is 1.2 rad in all, shared
+# between both ends); beyond it the triplet's correspondence is wrong.
+MAX_PRIOR_COST_RAD = np.deg2rad(45.0)
+
+
+@dataclass(frozen=True)
+class PnpSolution:
+    """The chosen relative pose of node j seen by node i's camera.
+
+    cam_from_node : (4, 4) pose of node j in the camera's optical frame
+    node_i_from_node_j : (4, 4) the same relative to camera node i's frame
+    covariance : (6, 6) of node_i_from_node_j, gtsam tangent order (rotation, then
+        translation), right perturbation (node_i_from_node_j · Exp(ξ))
+    candidates : number of P3P solutions; plausible: how many passed the physical prior
+    prior_cost_rad : angle between the chosen axis and the smooth-bend prediction
+    runner_up_cost_rad : the same for the next plausible solution (inf if none)
+    reprojection_px : RMS reprojection error of the chosen solution
+    """
+
+    cam_from_node: np.ndarray
+    node_i_from_node_j: np.ndarray
+    covariance: np.ndarray
+    candidates: int
+    plausible: int
+    prior_cost_rad: float
+    runner_up_cost_rad: float
+    reprojection_px: float
+
+
+def p3p_solutions(
+    leds_in_node: np.ndarray, pixels_uv: np.ndarray, camera: CameraModel
+) -> list[np.ndarray]:
+    """Every P3P solution ``cam_from_node`` (4×4) for three LEDs and their pixels."""
+    n, rvecs, tvecs = cv2.solveP3P(
+        np.ascontiguousarray(leds_in_node, dtype=np.float64),
+        np.ascontiguousarray(pixels_uv, dtype=np.float64).reshape(-1, 1, 2),
+        camera.K,
+        camera.dist,
+        flags=cv2.SOLVEPNP_P3P,
+    )
+    return [make_pose(cv2.Rodrigues(r)[0], t.ravel()) for r, t in zip(rvecs[:n], tvecs[:n])]
+
+
+def reprojection_jacobian(
+    cam_from_node: np.ndarray, leds_in_node: np.ndarray, camera: CameraModel
+) -> np.ndarray:
+    """d(pixels)/dξ, (2K, 6), for cam_from_node·Exp(ξ), ξ = (ω, v), analytic.
+
+    A point p in the node frame moves by ω×p + v under the right perturbation, i.e.
+    d(point_in_node)/dξ = [−[p]×, I]; chained through R and the projection Jacobian.
+    """
+    rotation = cam_from_node[:3, :3]
+    points_in_cam = transform_points(cam_from_node, leds_in_node)
+    d_uv_d_pc = camera.project_jacobian(points_in_cam)  # (K, 2, 3)
+    rows = []
+    for k, p in enumerate(leds_in_node):
+        skew = np.array([[0, -p[2], p[1]], [p[2], 0, -p[0]], [-p[1], p[0], 0]])
+        d_pn = np.hstack([-skew, np.eye(3)])  # (3, 6)
+        rows.append(d_uv_d_pc[k] @ rotation @ d_pn)
+    return np.vstack(rows)
+
+
+def pose_covariance(
+    cam_from_node: np.ndarray, leds_in_node: np.ndarray, camera: CameraModel, sigma_px: np.ndarray
+) -> np.ndarray:
+    """6×6 covariance (JᵀW J)⁻¹ of the pose, W = diag(1/σ²) per pixel coordinate.
+
+    Three points give six equations for six unknowns, so the inverse exists but the tilt
+    about the line of sight is weakly determined (DOMAIN.md): that shows up here as a
+    large rotation variance, which is the honest answer.
+    """
+    jac = reprojection_jacobian(cam_from_node, leds_in_node, camera)
+    weights = np.repeat(1.0 / np.asarray(sigma_px, dtype=float) ** 2, 2)
+    info = jac.T @ (weights[:, None] * jac)
+    # A tiny ridge keeps exactly-degenerate views (collinear LEDs) finite.
+    info += np.eye(6) * 1e-9 * np.trace(info)
+    cov = np.linalg.inv(info)
+    return 0.5 * (cov + cov.T)
+
+
+def smooth_bend_axis(node_i_from_node_j_translation: np.ndarray) -> np.ndarray:
+    """Predicted x axis of node j in node i's frame: x_i reflected about the chord."""
+    chord = node_i_from_node_j_translation / np.linalg.norm(node_i_from_node_j_translation)
+    x_i = np.array([1.0, 0.0, 0.0])
+    return 2.0 * np.dot(chord, x_i) * chord - x_i
+
+
+def solve_triplet(
+    leds_in_node: np.ndarray,
+    pixels_uv: np.ndarray,
+    sigma_px: np.ndarray,
+    camera: CameraModel,
+    node_from_cam: np.ndarray,
+    max_range_m: float,
+) -> tuple[PnpSolution | None, str]:
+    """Choose and return the pose of a triplet, or (None, reason)."""
+    solutions = p3p_solutions(leds_in_node, pixels_uv, camera)
+    if not solutions:
+        return None, "rejected: no P3P solution"
+    scored = []
+    for cam_from_node in solutions:
+        points_in_cam = transform_points(cam_from_node, leds_in_node)
+        if np.any(points_in_cam[:, 2] <= 0):
+            continue
+        normal_in_cam = -cam_from_node[:3, 0]  # LEDs face the node's −x (the base)
+        to_camera = -cam_from_node[:3, 3] / np.linalg.norm(cam_from_node[:3, 3])
+        if np.arccos(np.clip(normal_in_cam @ to_camera, -1, 1)) > MAX_FACING_ANGLE_RAD:
+            continue
+        node_i_from_node_j = node_from_cam @ cam_from_node
+        if np.linalg.norm(node_i_from_node_j[:3, 3]) > max_range_m:
+            continue
+        predicted = smooth_bend_axis(node_i_from_node_j[:3, 3])
+        cost = float(np.arccos(np.clip(node_i_from_node_j[:3, 0] @ predicted, -1, 1)))
+        if cost > MAX_PRIOR_COST_RAD:
+            continue
+        scored.append((cost, cam_from_node, node_i_from_node_j))
+    if not scored:
+        return None, "rejected: no P3P solution faces the camera, within reach, with a plausible bend"
+    scored.sort(key=lambda s: s[0])
+    cost, cam_from_node, node_i_from_node_j = scored[0]
+    residual = camera.project(transform_points(cam_from_node, leds_in_node)) - pixels_uv
+    covariance = pose_covariance(cam_from_node, leds_in_node, camera, sigma_px)
+    return (
+        PnpSolution(
+            cam_from_node=cam_from_node,
+            node_i_from_node_j=node_i_from_node_j,
+            covariance=covariance,
+            candidates=len(solutions),
+            plausible=len(scored),
+            prior_cost_rad=cost,
+            runner_up_cost_rad=scored[1][0] if len(scored) > 1 else float("inf"),
+            reprojection_px=float(np.sqrt(np.mean(residual**2))),
+        ),
+        "",
+    )
+
+
+def perturb(pose: np.ndarray, xi: np.ndarray) -> np.ndarray:
+    """pose · Exp(ξ) with ξ = (ω, v) (first-order retraction; for tests and sampling)."""
+    return pose @ pose_exp(xi)

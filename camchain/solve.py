@@ -1,0 +1,166 @@
+"""The chain as a gtsam factor graph: a prior on node 0, a between-factor for every
+triplet seen by every camera, a robust loss, Levenberg–Marquardt, marginals.
+
+Nodes that no link connects to node 0 are not in the graph: they are reported as
+"not seen" (no camera saw them) or "disconnected" (seen only by cameras that are
+themselves cut off from the base), and the solve goes on without them.
+"""
+
+from __future__ import annotations
+
+import heapq
+import logging
+from dataclasses import dataclass, field
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import X
+
+from camchain.errors import SolveError
+
+log = logging.getLogger(__name__)
+
+HUBER_K = 1.345  # Huber threshold in σ units (95 % efficiency for Gaussian noise)
+OUTLIER_CHI2_6DOF = 22.46  # χ²(6) at 99.9 %: a link beyond this after the solve is rejected
+BASE_SIGMA = 1e-4  # the base's pose is known (m, rad)
+
+
+@dataclass(frozen=True)
+class Link:
+    """A relative-pose measurement of node ``to_id`` by the camera of node ``from_id``.
+
+    node_i_from_node_j : (4, 4) measured pose of node j in node i's frame
+    covariance : (6, 6) gtsam tangent order (rotation, translation), right perturbation
+    """
+
+    from_id: int
+    to_id: int
+    node_i_from_node_j: np.ndarray
+    covariance: np.ndarray
+
+
+@dataclass
+class ChainEstimate:
+    """The solved chain.
+
+    world_from_node : node id -> (4, 4) estimated pose (only nodes in the graph)
+    covariance : node id -> (6, 6) marginal covariance, tangent at the node (rot, trans)
+    position_cov_world : node id -> (3, 3) position covariance in the world frame, m²
+    status : node id -> "base" | "localised" | "not seen" | "disconnected"
+    link_chi2 : (from, to) -> whitened squared error after the solve
+    rejected_links : links whose χ² exceeds OUTLIER_CHI2_6DOF
+    """
+
+    world_from_node: dict[int, np.ndarray] = field(default_factory=dict)
+    covariance: dict[int, np.ndarray] = field(default_factory=dict)
+    position_cov_world: dict[int, np.ndarray] = field(default_factory=dict)
+    status: dict[int, str] = field(default_factory=dict)
+    link_chi2: dict[tuple[int, int], float] = field(default_factory=dict)
+    rejected_links: set[tuple[int, int]] = field(default_factory=set)
+    iterations: int = 0
+    final_error: float = 0.0
+
+
+def _pose3(matrix: np.ndarray) -> gtsam.Pose3:
+    return gtsam.Pose3(gtsam.Rot3(matrix[:3, :3]), gtsam.Point3(*matrix[:3, 3]))
+
+
+def _best_paths(node_count: int, links: list[Link]) -> dict[int, tuple[int, Link | None]]:
+    """Dijkstra from node 0 over links, cost = translation variance: initial guesses
+    follow the most certain path, and the reachable set is what the graph can hold."""
+    adjacency: dict[int, list[tuple[int, Link, bool]]] = {}
+    for link in links:
+        adjacency.setdefault(link.from_id, []).append((link.to_id, link, True))
+        adjacency.setdefault(link.to_id, []).append((link.from_id, link, False))
+    best: dict[int, float] = {0: 0.0}
+    parent: dict[int, tuple[int, Link | None]] = {0: (0, None)}
+    heap = [(0.0, 0)]
+    while heap:
+        cost, node = heapq.heappop(heap)
+        if cost > best.get(node, np.inf):
+            continue
+        for other, link, forward in adjacency.get(node, []):
+            step = float(np.trace(link.covariance[3:, 3:])) + 1e-12
+            if cost + step < best.get(other, np.inf):
+                best[other] = cost + step
+                parent[other] = (node, link)
+                heapq.heappush(heap, (cost + step, other))
+    return parent
+
+
+def solve_chain(
+    node_count: int,
+    links: list[Link],
+    world_from_base: np.ndarray,
+    *,
+    robust: bool = True,
+    max_iterations: int = 100,
+) -> ChainEstimate:
+    """Estimate every node reachable from the base. Never raises for missing links."""
+    estimate = ChainEstimate()
+    parent = _best_paths(node_count, links)
+    reachable = set(parent)
+    seen_by_any = {link.to_id for link in links}
+    for k in range(node_count):
+        if k == 0:
+            estimate.status[k] = "base"
+        elif k in reachable:
+            estimate.status[k] = "localised"
+        elif k in seen_by_any:
+            estimate.status[k] = "disconnected"
+        else:
+            estimate.status[k] = "not seen"
+
+    # Initial values: compose along the most certain paths.
+    initial_world: dict[int, np.ndarray] = {0: world_from_base}
+    def world_of(node: int) -> np.ndarray:
+        if node not in initial_world:
+            up, link = parent[node]
+            base = world_of(up)
+            assert link is not None
+            step = link.node_i_from_node_j if link.to_id == node else np.linalg.inv(link.node_i_from_node_j)
+            initial_world[node] = base @ step
+        return initial_world[node]
+
+    graph = gtsam.NonlinearFactorGraph()
+    values = gtsam.Values()
+    graph.add(gtsam.PriorFactorPose3(X(0), _pose3(world_from_base), gtsam.noiseModel.Isotropic.Sigma(6, BASE_SIGMA)))
+    for node in sorted(reachable):
+        values.insert(X(node), _pose3(world_of(node)))
+    graph_links = [link for link in links if link.from_id in reachable and link.to_id in reachable]
+    for link in graph_links:
+        gaussian = gtsam.noiseModel.Gaussian.Covariance(link.covariance)
+        noise = (
+            gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(HUBER_K), gaussian)
+            if robust
+            else gaussian
+        )
+        graph.add(gtsam.BetweenFactorPose3(X(link.from_id), X(link.to_id), _pose3(link.node_i_from_node_j), noise))
+
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(max_iterations)
+    params.setRelativeErrorTol(1e-10)
+    params.setAbsoluteErrorTol(1e-12)
+    try:
+        optimizer = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
+        result = optimizer.optimize()
+        marginals = gtsam.Marginals(graph, result)
+    except RuntimeError as exc:  # gtsam reports indeterminant systems as RuntimeError
+        raise SolveError(f"the chain's factor graph could not be solved: {exc}") from None
+    estimate.iterations = optimizer.iterations()
+    estimate.final_error = float(graph.error(result))
+    for node in sorted(reachable):
+        pose = result.atPose3(X(node)).matrix()
+        cov = np.asarray(marginals.marginalCovariance(X(node)))
+        estimate.world_from_node[node] = pose
+        estimate.covariance[node] = cov
+        rotation = pose[:3, :3]
+        estimate.position_cov_world[node] = rotation @ cov[3:, 3:] @ rotation.T
+    for link in graph_links:
+        relative = np.linalg.inv(estimate.world_from_node[link.from_id]) @ estimate.world_from_node[link.to_id]
+        error = gtsam.Pose3.Logmap(_pose3(link.node_i_from_node_j).between(_pose3(relative)))
+        chi2 = float(error @ np.linalg.solve(link.covariance, error))
+        estimate.link_chi2[(link.from_id, link.to_id)] = chi2
+        if chi2 > OUTLIER_CHI2_6DOF:
+            estimate.rejected_links.add((link.from_id, link.to_id))
+    return estimate
