@@ -1,5 +1,160 @@
-"""Placeholder registration; the owning work replaces this module."""
+"""`camchain calib`: calibrate node cameras (in air and in water) and the LED geometry.
+
+Sub-commands: ``intrinsics`` (real images -> camera model files), ``board`` (a
+printable board), ``simulate`` (rendered in-water boards -> recovered vs true
+intrinsics, by turbidity), ``node`` (LED positions and camera pose in the node frame).
+The CLI only parses, calls the `calib` library, prints and saves.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+from camchain.cli.common import positive_float, prepare_out_dir, write_json_atomic
+
+log = logging.getLogger(__name__)
+
+CAMERA_FILES = {"opencv": "camera_opencv.yaml", "ros": "camera_info.yaml", "kalibr": "camchain.yaml"}
+BOARD_HELP = (
+    "chessboard:COLSxROWS[:SQUARE_M] (inner corners; a 10x7-square board is 9x6) or "
+    "charuco:COLSxROWS:SQUARE_M:MARKER_M[:DICT] (squares)"
+)
 
 
 def register(subparsers) -> None:  # type: ignore[no-untyped-def]
-    pass
+    parser = subparsers.add_parser(
+        "calib", help="calibrate cameras and node geometry",
+        description="Calibrate node cameras (intrinsics, in air or in water) and node LED geometry.",
+    )
+    sub = parser.add_subparsers(dest="calib_command", metavar="SUBCOMMAND")
+    parser.set_defaults(func=lambda args: (parser.print_help(), 2)[1])
+
+    p = sub.add_parser(
+        "intrinsics", help="calibrate a camera from board images",
+        description=(
+            "Detect the board (sub-pixel), calibrate pinhole + OpenCV distortion, report RMS, "
+            "per-image errors, dropped images, standard deviations and a split-half "
+            "cross-validation. With --out DIR writes DIR/camera_opencv.yaml (OpenCV "
+            "FileStorage), DIR/camera_info.yaml (ROS), DIR/camchain.yaml (Kalibr), "
+            "DIR/calibration.json (all figures) and DIR/calibration.png (coverage + residuals)."
+        ),
+    )
+    p.add_argument("images", nargs="+", help="board images (any format OpenCV reads)")
+    p.add_argument("--board", required=True, help=BOARD_HELP)
+    p.add_argument("--out", metavar="DIR", help="output directory for the model files, JSON and plot")
+    p.add_argument("--plot", metavar="FILE.png", help="write the coverage/residual picture here")
+    p.add_argument(
+        "--dist-model", default="k1k2p1p2k3", choices=("k1k2p1p2k3", "k1k2p1p2", "k1k2", "none"),
+        help="distortion terms to estimate (others held at 0); default %(default)s",
+    )
+    p.add_argument(
+        "--max-view-rms", type=positive_float, metavar="PX",
+        help="drop views whose RMS error exceeds PX pixels and calibrate again",
+    )
+    p.add_argument(
+        "--split", default="alternate", choices=("alternate", "first-second", "none"),
+        help="cross-validation split of the used views (default %(default)s: even/odd)",
+    )
+    p.set_defaults(func=cmd_intrinsics)
+
+    p = sub.add_parser(
+        "board", help="write a printable board (PNG + PDF)",
+        description="Write STEM.png and STEM.pdf: the board at its true physical size on a page.",
+    )
+    p.add_argument("--board", required=True, help=BOARD_HELP + "; SQUARE_M is required here")
+    p.add_argument("--output", required=True, metavar="STEM", help="output path without extension")
+    p.add_argument("--page", default="a4", help="a4, a3, letter or fit (default %(default)s)")
+    p.add_argument("--dpi", type=positive_float, default=300.0, help="raster resolution (default %(default)s)")
+    p.set_defaults(func=cmd_board)
+
+    _register_later_commands(sub)
+
+
+def _register_later_commands(sub) -> None:  # type: ignore[no-untyped-def]
+    """simulate and node (kept apart so each stays readable)."""
+
+
+def _print_intrinsics(result, crossval) -> None:  # type: ignore[no-untyped-def]
+    cam, std = result.camera, result.std
+    print(f"board {result.board}; image {cam.width}x{cam.height}; "
+          f"{len(result.views)} views, {result.corner_count} corners used; dist model {result.dist_model}")
+    print(f"RMS reprojection error: {result.rms_px:.4f} px")
+    for key in ("fx", "fy", "cx", "cy"):
+        print(f"  {key:2s} = {getattr(cam, key):10.4f} ± {std[key]:.4f} px")
+    for k, key in enumerate(("k1", "k2", "p1", "p2", "k3")):
+        print(f"  {key:2s} = {cam.dist[k]:+10.6f} ± {std[key]:.6f}")
+    print("per-image RMS (px): " + ", ".join(f"{Path(v.name).name} {v.rms_px:.3f}" for v in result.views))
+    if result.dropped:
+        print(f"dropped {len(result.dropped)} images:")
+        for d in result.dropped:
+            print(f"  {d.name}: {d.reason}")
+    else:
+        print("dropped images: none")
+    if crossval is not None:
+        s = crossval.summary()
+        print(
+            f"cross-validation ({s['split']}, {s['views'][0]}+{s['views'][1]} views): the two half-models "
+            f"project {s['disagreement_mean_px']:.3f} px apart on average, {s['disagreement_max_px']:.3f} px "
+            f"at worst, over a 16-px grid covering the image; inside the area the corners cover "
+            f"{s['covered_mean_px']:.3f} / {s['covered_max_px']:.3f} px (half fx {s['fx'][0]:.2f} / {s['fx'][1]:.2f})"
+        )
+
+
+def cmd_intrinsics(args: argparse.Namespace) -> int:
+    from calib.boards import BoardSpec
+    from calib.crossval import cross_validate
+    from calib.intrinsics import calibrate_intrinsics
+    from calib.plots import plot_calibration
+    from camchain.camera_io import save_camera_model
+
+    board = BoardSpec.parse(args.board)
+    out = prepare_out_dir(args.out) if args.out else None
+    result = calibrate_intrinsics(
+        args.images, board, dist_model=args.dist_model, max_view_rms_px=args.max_view_rms
+    )
+    crossval = None
+    if args.split != "none":
+        detections = [(v.name, v.detection) for v in result.views]
+        if len(detections) >= 6:
+            crossval = cross_validate(
+                detections, result.camera.size, board, dist_model=args.dist_model, split=args.split
+            )
+        else:
+            log.warning("only %d views: no cross-validation (needs 6)", len(detections))
+    _print_intrinsics(result, crossval)
+    summary = result.summary()
+    if crossval is not None:
+        summary["crossval"] = crossval.summary()
+    plot_path = args.plot or (str(out / "calibration.png") if out else None)
+    if plot_path:
+        plot_calibration(result, plot_path, crossval=crossval)
+        print(f"wrote {plot_path}")
+    if out:
+        for fmt, name in CAMERA_FILES.items():
+            save_camera_model(result.camera, out / name, fmt)
+        write_json_atomic(out / "calibration.json", summary)
+        print(f"wrote {', '.join(str(out / n) for n in CAMERA_FILES.values())}, {out / 'calibration.json'}")
+    return 0
+
+
+def cmd_board(args: argparse.Namespace) -> int:
+    from calib.boards import BoardSpec, write_printable_board
+    from camchain.errors import ConfigError
+
+    board = BoardSpec.parse(args.board)
+    if ":" not in args.board.split(":", 2)[-1] and board.square_m == 1.0:
+        raise ConfigError("give the square size in metres for a printable board, e.g. chessboard:9x6:0.025")
+    parent = Path(args.output).parent
+    prepare_out_dir(parent if str(parent) else ".")
+    printed = write_printable_board(board, args.output, page=args.page, dpi=args.dpi)
+    pw, ph = printed.page_size_m
+    bw, bh = printed.board_size_m
+    print(
+        f"{board}: board {bw * 1e3:.1f} x {bh * 1e3:.1f} mm (square {board.square_m * 1e3:.2f} mm) "
+        f"on a {pw * 1e3:.0f} x {ph * 1e3:.0f} mm page at {printed.dpi:g} dpi; print at 100 % scale"
+    )
+    print("wrote " + ", ".join(printed.paths))
+    return 0
+

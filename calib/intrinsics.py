@@ -1,0 +1,264 @@
+"""Intrinsic calibration: pinhole + OpenCV distortion from views of a planar board.
+
+Zhang's method ("A flexible new technique for camera calibration", PAMI 2000) as
+implemented by `cv2.calibrateCameraExtended`, which also returns the parameters'
+standard deviations (from the Gauss–Newton normal matrix scaled by the residual
+variance) and the per-view RMS errors.
+
+Flow: `detect_views` (images -> `BoardDetection` per image, with every dropped image
+and why) -> `calibrate_detections` (-> `IntrinsicsResult`). `calibrate_intrinsics` runs
+both, and optionally drops views whose RMS error is an outlier and calibrates again.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from calib.boards import MIN_CORNERS_PER_VIEW, BoardDetection, BoardSpec, detect_board
+from camchain.camera import CameraModel
+from camchain.errors import CalibrationError
+
+log = logging.getLogger(__name__)
+
+# Distortion models: name -> OpenCV flags (coefficients not in the name are held at 0).
+DIST_MODELS = {
+    "k1k2p1p2k3": 0,
+    "k1k2p1p2": cv2.CALIB_FIX_K3,
+    "k1k2": cv2.CALIB_FIX_K3 | cv2.CALIB_ZERO_TANGENT_DIST,
+    "none": cv2.CALIB_FIX_K1 | cv2.CALIB_FIX_K2 | cv2.CALIB_FIX_K3 | cv2.CALIB_ZERO_TANGENT_DIST,
+}
+STD_NAMES = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
+CALIB_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
+
+
+@dataclass(frozen=True)
+class DroppedImage:
+    """An input image the calibration did not use, and why."""
+
+    name: str
+    reason: str
+
+
+@dataclass(frozen=True)
+class ViewResult:
+    """One used view: its RMS error (px), corners, board pose and residuals.
+
+    Parameters
+    ----------
+    name : the image's name (its path, or ``image<k>``)
+    rms_px : RMS reprojection error of this view's corners in pixels
+    detection : the corners
+    cam_from_board : (4, 4) board pose in the optical frame
+    residuals_uv : (N, 2) projected − detected, pixels
+    """
+
+    name: str
+    rms_px: float
+    detection: BoardDetection
+    cam_from_board: np.ndarray
+    residuals_uv: np.ndarray
+
+
+@dataclass(frozen=True)
+class IntrinsicsResult:
+    """A calibrated camera and the figures that say how good it is.
+
+    ``std`` holds one standard deviation per parameter (``STD_NAMES``: pixels for
+    fx, fy, cx, cy; unitless for distortion).
+    """
+
+    camera: CameraModel
+    rms_px: float
+    views: tuple[ViewResult, ...]
+    dropped: tuple[DroppedImage, ...]
+    std: dict[str, float]
+    board: BoardSpec
+    dist_model: str
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def corner_count(self) -> int:
+        return sum(len(v.detection) for v in self.views)
+
+    def summary(self) -> dict:
+        """Plain-data summary (JSON-ready)."""
+        cam = self.camera
+        return {
+            "board": str(self.board),
+            "image_size": [cam.width, cam.height],
+            "dist_model": self.dist_model,
+            "rms_px": self.rms_px,
+            "fx": cam.fx, "fy": cam.fy, "cx": cam.cx, "cy": cam.cy,
+            "dist_k1k2p1p2k3": [float(d) for d in cam.dist[:5]],
+            "std": self.std,
+            "views_used": len(self.views),
+            "corners_used": self.corner_count,
+            "per_view_rms_px": {v.name: v.rms_px for v in self.views},
+            "dropped": {d.name: d.reason for d in self.dropped},
+            **self.extra,
+        }
+
+
+def _read_image(path: str) -> np.ndarray | None:
+    image = cv2.imread(os.fspath(path), cv2.IMREAD_UNCHANGED)
+    return image
+
+
+def detect_views(
+    images: Sequence[str | np.ndarray], board: BoardSpec, names: Sequence[str] | None = None
+) -> tuple[list[tuple[str, BoardDetection]], list[DroppedImage], tuple[int, int]]:
+    """Find the board in every image.
+
+    Parameters
+    ----------
+    images : paths or (H, W[, 3]) arrays
+    board : the board
+    names : names for array inputs (default ``image<k>``)
+
+    Returns
+    -------
+    (name, detection) for every usable image, the dropped images with reasons, and
+    the common image size (width, height) — the most frequent size among readable
+    images; images of another size are dropped.
+
+    Raises
+    ------
+    CalibrationError
+        When no image is usable; the message lists every file and why.
+    """
+    if len(images) == 0:
+        raise CalibrationError("no images given")
+    loaded: list[tuple[str, np.ndarray]] = []
+    dropped: list[DroppedImage] = []
+    for k, item in enumerate(images):
+        if isinstance(item, np.ndarray):
+            name = names[k] if names is not None else f"image{k}"
+            loaded.append((name, item))
+            continue
+        name = os.fspath(item)
+        image = _read_image(name)
+        if image is None:
+            dropped.append(DroppedImage(name, "unreadable (missing file or not an image)"))
+        else:
+            loaded.append((name, image))
+    sizes = [(im.shape[1], im.shape[0]) for _, im in loaded]
+    if not sizes:
+        raise CalibrationError(_no_views_message(dropped, board))
+    common = max(set(sizes), key=sizes.count)
+    detections: list[tuple[str, BoardDetection]] = []
+    for (name, image), size in zip(loaded, sizes):
+        if size != common:
+            dropped.append(DroppedImage(name, f"image size {size[0]}x{size[1]} differs from {common[0]}x{common[1]}"))
+            continue
+        detection = detect_board(image, board)
+        if detection is None:
+            dropped.append(DroppedImage(name, f"board {board} not found"))
+        elif len(detection) < MIN_CORNERS_PER_VIEW:
+            dropped.append(DroppedImage(name, f"only {len(detection)} corners found"))
+        else:
+            detections.append((name, detection))
+    for item in dropped:
+        log.info("dropped %s: %s", item.name, item.reason)
+    if len(detections) < 2:
+        raise CalibrationError(_no_views_message(dropped, board, len(detections)))
+    return detections, dropped, common
+
+
+def _no_views_message(dropped: list[DroppedImage], board: BoardSpec, usable: int = 0) -> str:
+    listing = "; ".join(f"{d.name}: {d.reason}" for d in dropped[:20])
+    more = f" (and {len(dropped) - 20} more)" if len(dropped) > 20 else ""
+    hint = ""
+    if any("not found" in d.reason for d in dropped):
+        hint = (
+            f" — check the pattern size: {board} counts inner corners for a chessboard "
+            "(a board of 10x7 squares is 9x6) and squares for ChArUco"
+        )
+    return f"need at least 2 images with the board, got {usable}; {listing}{more}{hint}"
+
+
+def calibrate_detections(
+    detections: Sequence[tuple[str, BoardDetection]],
+    image_size: tuple[int, int],
+    board: BoardSpec,
+    *,
+    dist_model: str = "k1k2p1p2k3",
+    dropped: Sequence[DroppedImage] = (),
+    name: str = "",
+) -> IntrinsicsResult:
+    """Calibrate from board detections with `cv2.calibrateCameraExtended`.
+
+    Parameters
+    ----------
+    detections : (name, detection) per view, at least 2 views
+    image_size : (width, height) pixels
+    board : the board (for the report)
+    dist_model : one of `DIST_MODELS`
+    dropped : images already dropped (carried into the result)
+    """
+    if dist_model not in DIST_MODELS:
+        raise CalibrationError(f"dist_model must be one of {sorted(DIST_MODELS)}, got {dist_model!r}")
+    if len(detections) < 2:
+        raise CalibrationError(f"need at least 2 views to calibrate, got {len(detections)}")
+    object_points = [d.points_in_board.astype(np.float32).reshape(-1, 1, 3) for _, d in detections]
+    image_points = [d.pixels_uv.astype(np.float32).reshape(-1, 1, 2) for _, d in detections]
+    try:
+        rms, K, dist, rvecs, tvecs, std_intr, _std_extr, per_view = cv2.calibrateCameraExtended(
+            object_points, image_points, tuple(image_size), None, None,
+            flags=DIST_MODELS[dist_model], criteria=CALIB_CRITERIA,
+        )
+    except cv2.error as exc:
+        raise CalibrationError(f"cv2.calibrateCameraExtended failed: {exc.err}") from None
+    dist = np.asarray(dist, dtype=float).ravel()[:5]
+    camera = CameraModel(
+        width=image_size[0], height=image_size[1],
+        fx=float(K[0, 0]), fy=float(K[1, 1]), cx=float(K[0, 2]), cy=float(K[1, 2]),
+        dist=dist, name=name or f"calibrated from {len(detections)} views of {board}",
+    )
+    std = {n: float(s) for n, s in zip(STD_NAMES, np.asarray(std_intr).ravel())}
+    views = []
+    for (view_name, det), rvec, tvec, err in zip(detections, rvecs, tvecs, np.asarray(per_view).ravel()):
+        rotation = cv2.Rodrigues(rvec)[0]
+        cam_from_board = np.eye(4)
+        cam_from_board[:3, :3] = rotation
+        cam_from_board[:3, 3] = np.asarray(tvec).ravel()
+        projected = camera.project(det.points_in_board @ rotation.T + cam_from_board[:3, 3])
+        views.append(ViewResult(view_name, float(err), det, cam_from_board, projected - det.pixels_uv))
+    return IntrinsicsResult(camera, float(rms), tuple(views), tuple(dropped), std, board, dist_model)
+
+
+def calibrate_intrinsics(
+    images: Sequence[str | np.ndarray],
+    board: BoardSpec,
+    *,
+    dist_model: str = "k1k2p1p2k3",
+    max_view_rms_px: float | None = None,
+    names: Sequence[str] | None = None,
+) -> IntrinsicsResult:
+    """Detect the board in ``images`` and calibrate.
+
+    Parameters
+    ----------
+    images : paths or arrays
+    board : the board
+    dist_model : one of `DIST_MODELS`
+    max_view_rms_px : if given, views whose RMS error exceeds it are dropped (reason
+        stated) and the camera is calibrated again without them
+    names : names of array inputs
+    """
+    detections, dropped, size = detect_views(images, board, names)
+    result = calibrate_detections(detections, size, board, dist_model=dist_model, dropped=dropped)
+    if max_view_rms_px is not None:
+        bad = {v.name: v.rms_px for v in result.views if v.rms_px > max_view_rms_px}
+        if bad:
+            kept = [(n, d) for n, d in detections if n not in bad]
+            dropped = list(dropped) + [
+                DroppedImage(n, f"view RMS {e:.3f} px > {max_view_rms_px:g} px") for n, e in bad.items()
+            ]
+            result = calibrate_detections(kept, size, board, dist_model=dist_model, dropped=dropped)
+    return result
