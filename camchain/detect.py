@@ -84,11 +84,14 @@ class FrameDetections:
     rejected: dict[str, int] = field(default_factory=dict)
 
 
-def _noise_sigma(values: np.ndarray) -> float:
-    """Robust σ of an image's background (1.4826 × median absolute deviation)."""
-    sample = values[::4, ::4].ravel()
-    med = np.median(sample)
-    return float(1.4826 * np.median(np.abs(sample - med)))
+def _noise_sigma(img: np.ndarray) -> float:
+    """Robust per-pixel noise σ: MAD of horizontal neighbour differences / √2, worst channel.
+
+    Differences cancel the smooth background; the median ignores the sparse LEDs.
+    """
+    diff = img[::2, 1::2, :] - img[::2, 0:-1:2, :]
+    mad = np.median(np.abs(diff - np.median(diff, axis=(0, 1))), axis=(0, 1))
+    return float(1.4826 * mad.max() / np.sqrt(2.0))
 
 
 def classify_colour(flux_rgb: np.ndarray, dominance: float) -> LedColour | None:
@@ -113,8 +116,11 @@ def detect_leds(image_rgb: np.ndarray, node_id: int = -1, config: DetectorConfig
     kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (cfg.tophat_px, cfg.tophat_px))
     tophat = cv2.morphologyEx(img, cv2.MORPH_TOPHAT, kernel)  # per channel
     brightest = tophat.max(axis=2)
-    noise = max(_noise_sigma(brightest), 0.5)
-    threshold = max(cfg.min_threshold_dn, cfg.threshold_sigma * noise)
+    # The top-hat of pure noise sits a few σ above zero (pixel minus a local minimum),
+    # so the threshold is taken above the top-hat's own median.
+    noise = max(_noise_sigma(img), 0.5)
+    baseline = float(np.median(brightest[::4, ::4]))
+    threshold = max(cfg.min_threshold_dn, baseline + cfg.threshold_sigma * noise)
     mask = (brightest > threshold).astype(np.uint8)
     count, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
     # Peaks: local maxima of the smoothed brightness, for splitting merged LEDs.
@@ -133,15 +139,24 @@ def detect_leds(image_rgb: np.ndarray, node_id: int = -1, config: DetectorConfig
             continue
         sl = (slice(y0, y0 + h), slice(x0, x0 + w))
         in_blob = labels[sl] == label
-        peaks_v, peaks_u = np.nonzero(local_max[sl] & in_blob)
+        if area >= 8 and _elongation(in_blob, brightest[sl]) > cfg.max_elongation:
+            rejected["shape"] += 1  # a line (the lit tether, an edge), not LEDs
+            continue
+        # Peaks = connected regions of local maxima (a plateau counts once).
+        n_peaks, peak_labels = cv2.connectedComponents((local_max[sl] & in_blob).astype(np.uint8))
+        peaks_u, peaks_v = [], []
+        for m in range(1, n_peaks):
+            pv, pu = np.nonzero(peak_labels == m)
+            peaks_u.append(pu.mean())
+            peaks_v.append(pv.mean())
+        peaks_u, peaks_v = np.array(peaks_u), np.array(peaks_v)
         if len(peaks_u) > 1:
-            # Keep peaks that stand out: each must be a real maximum, not a plateau twin.
-            values = smooth[sl][peaks_v, peaks_u]
+            values = smooth[sl][np.round(peaks_v).astype(int), np.round(peaks_u).astype(int)]
             keep = values >= 0.25 * values.max()
             peaks_u, peaks_v = peaks_u[keep], peaks_v[keep]
         parts = _split_by_peaks(in_blob, peaks_u, peaks_v)
         for part in parts:
-            blob = _measure(part, sl, tophat, brightest, saturated_any, noise, cfg)
+            blob = _measure(part, sl, tophat, brightest, saturated_any, noise, threshold, cfg)
             if blob is None:
                 rejected["peak"] += 1
                 continue
@@ -150,6 +165,16 @@ def detect_leds(image_rgb: np.ndarray, node_id: int = -1, config: DetectorConfig
                 continue
             blobs.append(blob)
     return FrameDetections(node_id, tuple(blobs), noise, threshold, rejected)
+
+
+def _elongation(mask: np.ndarray, values: np.ndarray) -> float:
+    """sqrt of the ratio of a blob's second-moment eigenvalues (1 = round)."""
+    vv, uu = np.nonzero(mask)
+    w = np.maximum(values[vv, uu].astype(float), 1e-6)
+    cu, cv = np.average(uu, weights=w), np.average(vv, weights=w)
+    cov = np.cov(np.stack([uu - cu, vv - cv]), aweights=w) + np.eye(2) * 1e-3
+    eig = np.linalg.eigvalsh(cov)
+    return float(np.sqrt(eig[1] / eig[0]))
 
 
 def _split_by_peaks(in_blob: np.ndarray, peaks_u: np.ndarray, peaks_v: np.ndarray) -> list[np.ndarray]:
@@ -167,14 +192,14 @@ def _split_by_peaks(in_blob: np.ndarray, peaks_u: np.ndarray, peaks_v: np.ndarra
     return parts
 
 
-def _measure(part, sl, tophat, brightest, saturated_any, noise, cfg):  # type: ignore[no-untyped-def]
+def _measure(part, sl, tophat, brightest, saturated_any, noise, threshold, cfg):  # type: ignore[no-untyped-def]
     """Centroid, noise, colour and shape of one blob; None if too faint, "shape" if a line."""
     vv, uu = np.nonzero(part)
     if len(uu) < cfg.min_area_px:
         return None
     weights = brightest[sl][vv, uu].astype(float) - 0.0
     peak = float(weights.max())
-    if peak < cfg.min_peak_dn:
+    if peak < max(cfg.min_peak_dn, threshold):
         return None
     weights = np.maximum(weights, 0.0)
     total = weights.sum()

@@ -17,10 +17,17 @@ from camchain.errors import CamchainError
 COMMAND_MODULES = ("run_cmd", "flex_cmd", "calib_cmd", "tether_cmd")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (no usage dump) and exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     import importlib
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="camchain",
         description=(
             "Localise a tethered underwater robot from a chain of camera + LED nodes "

@@ -1,5 +1,265 @@
-"""`camchain run`: render a simulated chain, localise it, report."""
+"""`camchain run`: render a simulated chain, localise it from its pixels, report.
+
+The only place where the simulator (render/) and the localiser (camchain/) meet.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from camchain import constants
+from camchain.cli.common import (
+    non_negative_float,
+    positive_float,
+    positive_int,
+    prepare_out_dir,
+    resolution,
+    write_atomic,
+    write_json_atomic,
+)
+from camchain.evaluate import build_result, format_table
+from camchain.localise import Localisation, localise
+
+log = logging.getLogger(__name__)
+
+SCENARIOS = ("s-curve", "straight", "arc", "helix", "corner")
+WATER_TYPES = ("I", "1C", "3C", "7C", "9C")
+
+HELP = """\
+Render a simulated tether with camera + LED nodes in turbid water, detect the LED
+triplets in every node camera's image, solve the chain with gtsam, and report each
+node's pose error and the robot's.
+
+Turbidity: --turbidity is the beam attenuation coefficient c at green, in 1/m
+(c = absorption + scattering). Red and blue scale with the water type's spectrum
+(--water, Jerlov types from DOMAIN.md; default 3C, coastal: c_R = 1.26·c, c_B = 1.51·c).
+0 is ideally clear water (no attenuation, no backscatter, no halo); 0.3 is clear
+harbour water; 1 is murky; 3 is a turbid harbour (the far LEDs vanish).
+"""
 
 
-def register(subparsers) -> None:  # type: ignore[no-untyped-def]
-    pass
+@dataclass
+class RunOutput:
+    result: dict[str, Any]
+    localisation: Localisation
+    frames: list[Any]
+    truth: Any
+    shape: Any
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
+    p = subparsers.add_parser(
+        "run", help="simulate a chain in turbid water and localise the robot",
+        description=HELP, formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--turbidity", type=non_negative_float, default=0.3, metavar="C",
+                   help="beam attenuation at green, 1/m (default 0.3; 0 = clear water)")
+    p.add_argument("--water", choices=WATER_TYPES, default="3C",
+                   help="water type whose spectrum scales red and blue (default 3C)")
+    p.add_argument("--scenario", choices=SCENARIOS, default="s-curve",
+                   help="tether shape (default s-curve)")
+    p.add_argument("--length", type=positive_float, default=constants.DEFAULT_TETHER_LENGTH_M,
+                   metavar="M", help="tether length in metres (default 30)")
+    p.add_argument("--spacing", type=positive_float, default=constants.DEFAULT_SPACING_M,
+                   metavar="M", help="arc length between nodes in metres (default 1)")
+    p.add_argument("--seed", type=int, default=1, help="random seed of the sensor noise (default 1)")
+    p.add_argument("--resolution", type=resolution, default=constants.DEFAULT_RESOLUTION,
+                   metavar="WxH", help="node camera resolution (default 640x480)")
+    p.add_argument("--camera", metavar="FILE",
+                   help="calibrated camera model (OpenCV, ROS camera_info or Kalibr YAML) "
+                        "used both to render and to localise; default: RPi camera v2 behind a flat port")
+    p.add_argument("--out", metavar="DIR",
+                   help="write DIR/result.json, the rendered images, TUM trajectories and a plot")
+    p.add_argument("--json", action="store_true", help="print result.json to stdout instead of the table")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=_main)
+
+
+def build_config(args: argparse.Namespace) -> dict[str, Any]:
+    """Every parameter of the run, as recorded in result.json."""
+    return {
+        "turbidity_per_m": args.turbidity,
+        "water_type": args.water,
+        "scenario": args.scenario,
+        "length_m": args.length,
+        "spacing_m": args.spacing,
+        "seed": args.seed,
+        "resolution": list(args.resolution),
+        "camera_file": args.camera,
+        "views_ahead": constants.VIEWS_AHEAD,
+    }
+
+
+def run_simulation(
+    *,
+    turbidity_per_m: float = 0.3,
+    water_type: str = "3C",
+    scenario: str = "s-curve",
+    length_m: float = constants.DEFAULT_TETHER_LENGTH_M,
+    spacing_m: float = constants.DEFAULT_SPACING_M,
+    seed: int = 1,
+    resolution_px: tuple[int, int] = constants.DEFAULT_RESOLUTION,
+    camera_file: str | None = None,
+    progress: bool = True,
+    config: dict[str, Any] | None = None,
+) -> RunOutput:
+    """Render → detect → PnP → solve → score, for one simulated chain."""
+    from camchain.camera import rpi_v2_camera
+    from camchain.spec import ChainSpec
+    from render.shapes import make_shape
+    from render.simulate import simulate_chain
+    from render.water import WaterModel
+
+    if camera_file:
+        from camchain.camera_io import load_camera_model
+
+        camera = load_camera_model(camera_file)
+        if camera.size != tuple(resolution_px):
+            camera = camera.scaled(*resolution_px)
+    else:
+        camera = rpi_v2_camera(tuple(resolution_px))
+    chain = ChainSpec(length_m=length_m, spacing_m=spacing_m, camera=camera)
+    water = WaterModel(turbidity_per_m=turbidity_per_m, water_type=water_type)
+    shape = make_shape(scenario, length_m)
+    rng = np.random.default_rng(seed)
+    sim = simulate_chain(chain, shape, water, rng, progress=progress)
+    loc = localise(sim.frames, chain, progress=progress)
+    timings = {"render": float(sim.timings_s.get("render", 0.0)), **loc.timings_s}
+    extra: dict[str, Any] = {}
+    flex = _flex_comparison(shape, seed)
+    if flex is not None:
+        extra["flex"] = flex
+    result = build_result(
+        config or {}, loc, sim.truth, timings,
+        truth_reasons=_truth_reasons(sim), extra=extra,
+    )
+    return RunOutput(result, loc, sim.frames, sim.truth, shape)
+
+
+def _truth_reasons(sim: Any) -> dict[tuple[int, int], str] | None:
+    """The simulator's own account of why a link could not be seen (for scoring only)."""
+    reasons = getattr(sim, "link_truth", None)
+    return dict(reasons) if reasons else None
+
+
+def _flex_comparison(shape: Any, seed: int) -> dict[str, Any] | None:
+    """The thesis's flex-sensor chain on the same tether (issue 3), when available."""
+    try:
+        from camchain.flex import compare_flex  # type: ignore[attr-defined]
+    except ImportError:
+        return None
+    rng = np.random.default_rng([seed, 4])  # a stream of its own: adding it changes nothing else
+    return compare_flex(shape.points_m, shape.arc_m, rng=rng)
+
+
+def _main(args: argparse.Namespace) -> int:
+    out_dir = prepare_out_dir(args.out) if args.out else None
+    config = build_config(args)
+    t0 = time.perf_counter()
+    output = run_simulation(
+        turbidity_per_m=args.turbidity, water_type=args.water, scenario=args.scenario,
+        length_m=args.length, spacing_m=args.spacing, seed=args.seed,
+        resolution_px=args.resolution, camera_file=args.camera,
+        progress=not args.no_progress, config=config,
+    )
+    output.result["timings_s"]["total"] = time.perf_counter() - t0
+    if out_dir is not None:
+        save_outputs(out_dir, output)
+    if args.json:
+        import json
+
+        print(json.dumps(output.result, indent=2))
+    else:
+        print(format_table(output.result))
+        if "flex" in output.result and output.result["flex"].get("error_m") is not None:
+            print(f"flex-sensor chain on the same tether: end-point error {output.result['flex']['error_m']:.3f} m")
+        if out_dir is not None:
+            print(f"wrote {out_dir / 'result.json'}")
+    return 0
+
+
+def save_outputs(out_dir: Path, output: RunOutput) -> None:
+    """result.json, one PNG per node camera, TUM trajectories (x y z qx qy qz qw), a plot."""
+    import cv2
+
+    images = out_dir / "images"
+    images.mkdir(exist_ok=True)
+    for frame in output.frames:
+        ok, png = cv2.imencode(".png", cv2.cvtColor(frame.image_rgb, cv2.COLOR_RGB2BGR))
+        if ok:
+            write_atomic(images / f"node_{frame.node_id:03d}.png", png.tobytes())
+    write_atomic(out_dir / "estimate.tum", _tum(output.result, "estimate"))
+    write_atomic(out_dir / "truth.tum", _tum(output.result, "truth"))
+    try:
+        plot_chain(output, out_dir / "chain.png")
+    except ImportError:
+        log.warning("matplotlib missing: no chain.png (pip install matplotlib)")
+    write_json_atomic(out_dir / "result.json", output.result)
+
+
+def _tum(result: dict[str, Any], key: str) -> str:
+    """TUM trajectory: one line per node, the node index as the timestamp."""
+    lines = ["# timestamp=node_id x y z qx qy qz qw"]
+    for node in result["nodes"]:
+        pose = node.get(key)
+        if not pose:
+            continue
+        w, x, y, z = pose["quat_wxyz"]
+        t = pose["t_m"]
+        lines.append(f"{node['id']} {t[0]:.6f} {t[1]:.6f} {t[2]:.6f} {x:.9f} {y:.9f} {z:.9f} {w:.9f}")
+    return "\n".join(lines) + "\n"
+
+
+def plot_chain(output: RunOutput, path: Path) -> None:
+    """Top view: the true tether, true and estimated nodes, 2-σ ellipses, unused nodes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Ellipse, Circle
+
+    result = output.result
+    fig, ax = plt.subplots(figsize=(9, 7))
+    pts = output.shape.points_m
+    ax.plot(pts[:, 0], pts[:, 1], color="#d4b000", lw=2, label="tether (truth)")
+    for pillar in getattr(output.shape, "pillars", ()):
+        ax.add_patch(Circle(pillar.centre_xy_m, pillar.radius_m, color="0.6", alpha=0.6))
+    truth = np.array([n["truth"]["t_m"] for n in result["nodes"]])
+    ax.plot(truth[:, 0], truth[:, 1], "o", mfc="none", mec="k", ms=6, label="nodes (truth)")
+    est_nodes = [n for n in result["nodes"] if n["estimate"]]
+    if est_nodes:
+        e = np.array([n["estimate"]["t_m"] for n in est_nodes])
+        ax.plot(e[:, 0], e[:, 1], "x", color="tab:blue", ms=6, label="nodes (estimate)")
+        for node in est_nodes:
+            k = node["id"]
+            cov = output.localisation.estimate.position_cov_world[k][:2, :2]
+            vals, vecs = np.linalg.eigh(cov)
+            angle = np.degrees(np.arctan2(vecs[1, 1], vecs[0, 1]))
+            ax.add_patch(Ellipse(node["estimate"]["t_m"][:2], 4 * np.sqrt(max(vals[1], 0)),
+                                 4 * np.sqrt(max(vals[0], 0)), angle=angle, fill=False,
+                                 color="tab:blue", alpha=0.5))
+    lost = [n for n in result["nodes"] if not n["estimate"]]
+    if lost:
+        lo = np.array([n["truth"]["t_m"] for n in lost])
+        ax.plot(lo[:, 0], lo[:, 1], "s", color="tab:red", ms=7, mfc="none", label="not localised")
+    r = result["robot"]
+    title = f"{result['config'].get('scenario')} · turbidity {result['config'].get('turbidity_per_m')} /m · "
+    title += f"robot error {r['error_m']:.3f} m" if r["error_m"] is not None else "robot not localised"
+    ax.set_title(title)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.axis("equal")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)

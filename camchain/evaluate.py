@@ -1,0 +1,152 @@
+"""Score a solved chain against ground truth and build the ``camchain.result/1`` record.
+
+Ground truth enters here only: after the estimate is made.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from camchain.frames import ChainTruth
+from camchain.geometry import quat_wxyz_from_matrix, rotation_angle_rad
+from camchain.localise import Localisation
+
+RESULT_SCHEMA = "camchain.result/1"
+
+
+@dataclass(frozen=True)
+class NodeScore:
+    node_id: int
+    position_error_m: float | None
+    rotation_error_deg: float | None
+    position_sigma_m: float | None  # sqrt of the trace of the world position covariance
+
+
+def score_nodes(localisation: Localisation, truth: ChainTruth) -> list[NodeScore]:
+    """Per node: position and rotation error of the estimate, and its stated σ."""
+    scores = []
+    est = localisation.estimate
+    for k in range(len(truth.world_from_node)):
+        pose = est.world_from_node.get(k)
+        if pose is None:
+            scores.append(NodeScore(k, None, None, None))
+            continue
+        true_pose = truth.world_from_node[k]
+        pos_err = float(np.linalg.norm(pose[:3, 3] - true_pose[:3, 3]))
+        rot_err = float(np.degrees(rotation_angle_rad(pose[:3, :3].T @ true_pose[:3, :3])))
+        sigma = float(np.sqrt(np.trace(est.position_cov_world[k])))
+        scores.append(NodeScore(k, pos_err, rot_err, sigma))
+    return scores
+
+
+def _pose_record(pose: np.ndarray) -> dict[str, list[float]]:
+    return {"t_m": [float(v) for v in pose[:3, 3]], "quat_wxyz": [float(v) for v in quat_wxyz_from_matrix(pose[:3, :3])]}
+
+
+def build_result(
+    config: dict[str, Any],
+    localisation: Localisation,
+    truth: ChainTruth | None,
+    timings_s: dict[str, float],
+    truth_reasons: dict[tuple[int, int], str] | None = None,
+    extra: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The result.json record (schema ``camchain.result/1``).
+
+    ``truth_reasons`` (from a simulator) replaces the localiser's own diagnosis of why a
+    link is unused, which can only be predicted from the estimate; the localiser's
+    guess is kept under ``predicted_reason``.
+    """
+    est = localisation.estimate
+    scores = score_nodes(localisation, truth) if truth is not None else None
+    robot_id = max(est.status)
+    nodes = []
+    for k in sorted(est.status):
+        pose = est.world_from_node.get(k)
+        record: dict[str, Any] = {"id": k}
+        if truth is not None:
+            record["truth"] = _pose_record(truth.world_from_node[k])
+        record["estimate"] = None
+        if pose is not None:
+            cov = est.position_cov_world[k]
+            record["estimate"] = {
+                **_pose_record(pose),
+                "position_sigma_m": [float(np.sqrt(max(cov[a, a], 0.0))) for a in range(3)],
+                "covariance_rot_trans": [[float(v) for v in row] for row in est.covariance[k]],
+            }
+        record["error_m"] = scores[k].position_error_m if scores else None
+        record["rotation_error_deg"] = scores[k].rotation_error_deg if scores else None
+        record["status"] = est.status[k]
+        record["seen_by"] = sorted(r.from_id for r in localisation.links if r.to_id == k and r.used)
+        nodes.append(record)
+    links = []
+    for r in sorted(localisation.links, key=lambda r: (r.from_id, r.to_id)):
+        entry: dict[str, Any] = {
+            "from": r.from_id,
+            "to": r.to_id,
+            "leds_detected": int(r.leds_detected),
+            "used": bool(r.used),
+            "reason": r.reason,
+        }
+        if truth_reasons is not None and not r.used and (r.from_id, r.to_id) in truth_reasons:
+            entry["predicted_reason"] = r.reason
+            entry["reason"] = truth_reasons[(r.from_id, r.to_id)]
+        if r.solution is not None:
+            entry["range_m"] = float(np.linalg.norm(r.solution.node_i_from_node_j[:3, 3]))
+            entry["pnp_solutions"] = r.solution.candidates
+            entry["pnp_plausible"] = r.solution.plausible
+        links.append(entry)
+    robot_pose = est.world_from_node.get(robot_id)
+    robot = {
+        "id": robot_id,
+        "truth_m": [float(v) for v in truth.world_from_node[robot_id][:3, 3]] if truth is not None else None,
+        "estimate_m": [float(v) for v in robot_pose[:3, 3]] if robot_pose is not None else None,
+        "error_m": scores[robot_id].position_error_m if scores else None,
+        "sigma_m": float(np.sqrt(np.trace(est.position_cov_world[robot_id]))) if robot_pose is not None else None,
+    }
+    result = {
+        "schema": RESULT_SCHEMA,
+        "config": config,
+        "robot": robot,
+        "nodes": nodes,
+        "links": links,
+        "failed_frames": {str(k): v for k, v in localisation.failed_frames.items()},
+        "timings_s": {k: float(v) for k, v in timings_s.items()},
+    }
+    if extra:
+        result.update(extra)
+    return result
+
+
+def format_table(result: dict[str, Any]) -> str:
+    """A short human-readable table: per node, who saw it, its error, its σ."""
+    lines = [f"{'node':>4}  {'status':<12} {'seen by':<16} {'error m':>8} {'σ m':>8}"]
+    for node in result["nodes"]:
+        est = node["estimate"]
+        sigma = f"{np.linalg.norm(est['position_sigma_m']):8.3f}" if est else f"{'-':>8}"
+        err = f"{node['error_m']:8.3f}" if node.get("error_m") is not None else f"{'-':>8}"
+        seen = ",".join(str(s) for s in node["seen_by"]) or "-"
+        lines.append(f"{node['id']:>4}  {node['status']:<12} {seen:<16} {err} {sigma}")
+    used = sum(1 for ln in result["links"] if ln["used"])
+    lines.append(f"links used: {used} of {len(result['links'])} candidates")
+    reasons: dict[str, int] = {}
+    for ln in result["links"]:
+        if not ln["used"]:
+            key = ln["reason"].split(":")[0].split(" (")[0] or "unused"
+            reasons[key] = reasons.get(key, 0) + 1
+    if reasons:
+        lines.append("unused links: " + ", ".join(f"{v} {k}" for k, v in sorted(reasons.items(), key=lambda kv: -kv[1])))
+    robot = result["robot"]
+    if robot["estimate_m"] is None:
+        lines.append(f"robot (node {robot['id']}): NOT LOCALISED — the chain does not reach it")
+    elif robot["error_m"] is not None:
+        lines.append(
+            f"robot (node {robot['id']}): position error {robot['error_m']:.3f} m "
+            f"(stated 1-σ {robot['sigma_m']:.3f} m)"
+        )
+    else:
+        lines.append(f"robot (node {robot['id']}): estimate {robot['estimate_m']} (σ {robot['sigma_m']:.3f} m)")
+    return "\n".join(lines)
