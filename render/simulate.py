@@ -1,0 +1,243 @@
+"""Simulate a chain: render every node camera's view through turbid water.
+
+`simulate_chain` is the simulator's one entry point for `camchain run`: ChainSpec +
+tether shape + water + seeded rng -> one `camchain.frames.Frame` per camera, with the
+ground truth (`ChainTruth`, and per camera which LEDs were in view and where) kept
+apart for scoring.
+
+Frames are linear 8-bit RGB (no gamma curve): a pixel value is proportional to the
+light that reached it, up to noise and clipping.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from camchain import constants
+from camchain.errors import ConfigError
+from camchain.frames import ChainTruth, Frame
+from camchain.geometry import invert_pose, transform_points
+from camchain.spec import ChainSpec
+from render.scene import ChainScene
+from render.shapes import TetherShape
+from render.water import WaterModel, add_leds, apply_sensor, apply_water, led_emission_factor
+
+log = logging.getLogger(__name__)
+
+#: An LED is visible when the rendered surface at its pixel is no nearer than the LED's
+#: own depth minus this (the LED stands 2 mm proud of the face it sits on).
+LED_DEPTH_TOLERANCE_M = 0.015
+#: At least this many of the 3×3 depth samples round the LED must agree it is visible.
+LED_VISIBLE_MIN_SAMPLES = 5
+
+
+@dataclass(frozen=True)
+class LedTruth:
+    """Every LED projected into one camera's image (for scoring and tests only).
+
+    Attributes (K LEDs, one row each)
+    ----------
+    node_ids : (K,) int, the node carrying the LED
+    led_index : (K,) int, 0..2, index into that node's LEDs (code order)
+    pixels_uv : (K, 2) float, true distorted pixel position
+    depth_m : (K,) float, z of the LED in the camera's optical frame
+    range_m : (K,) float, LED-to-camera distance
+    visible : (K,) bool, not occluded by the scene (only these are drawn)
+    intensity_rgb : (K, 3) float, intensity emitted towards the camera (colour × node
+        intensity × emission-angle factor), before the water
+    """
+
+    node_ids: np.ndarray
+    led_index: np.ndarray
+    pixels_uv: np.ndarray
+    depth_m: np.ndarray
+    range_m: np.ndarray
+    visible: np.ndarray
+    intensity_rgb: np.ndarray
+
+    @property
+    def occluded(self) -> np.ndarray:
+        return ~self.visible
+
+    def for_node(self, node_id: int) -> LedTruth:
+        """The rows of one node's LEDs."""
+        keep = self.node_ids == node_id
+        return LedTruth(*(getattr(self, name)[keep] for name in _LED_FIELDS))
+
+
+_LED_FIELDS = ("node_ids", "led_index", "pixels_uv", "depth_m", "range_m", "visible", "intensity_rgb")
+
+
+@dataclass
+class SimulatedChain:
+    """The simulator's output: frames for the localiser, truth kept apart.
+
+    Attributes
+    ----------
+    frames : one `Frame` per node that has a camera, in node order
+    truth : poses and arc lengths of every node
+    led_truth : camera node id -> `LedTruth` of the LEDs projected into its image
+    timings_s : {"render": total seconds, "raster": GL + warp, "water": water + LEDs +
+        sensor}
+    """
+
+    frames: list[Frame]
+    truth: ChainTruth
+    led_truth: dict[int, LedTruth]
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+
+def leds_in_view(
+    scene: ChainScene, cam_node: int, depth_m: np.ndarray, *, max_range_m: float | None = None
+) -> LedTruth:
+    """Project the LEDs of the nodes ahead of ``cam_node`` and test them against depth.
+
+    Candidates are the LEDs of nodes ``cam_node + 1 ... cam_node + VIEWS_AHEAD + 1``
+    plus any LED of a later node within ``max_range_m`` (default the scene's cull
+    radius), that lie in front of the camera and inside the image. An LED is visible
+    when at least `LED_VISIBLE_MIN_SAMPLES` of the 3×3 depth samples round its pixel are
+    no-hit or no nearer than its depth minus `LED_DEPTH_TOLERANCE_M`.
+    """
+    chain = scene.chain
+    camera = scene.camera
+    max_range = scene.cull_radius_m if max_range_m is None else float(max_range_m)
+    cam_from_world = invert_pose(scene.world_from_cam(cam_node))
+    cam_position = scene.world_from_cam(cam_node)[:3, 3]
+    rows: dict[str, list] = {name: [] for name in _LED_FIELDS}
+    ahead = constants.VIEWS_AHEAD + 1
+    for j in range(cam_node + 1, chain.node_count):
+        world_from_node = scene.world_from_node[j]
+        distance = np.linalg.norm(world_from_node[:3, 3] - cam_position)
+        if j > cam_node + ahead and distance > max_range:
+            continue
+        node = chain.nodes[j]
+        leds_world = transform_points(world_from_node, node.led_positions_in_node)
+        leds_cam = transform_points(cam_from_world, leds_world)
+        in_front = leds_cam[:, 2] > 1e-3
+        if not np.any(in_front):
+            continue
+        uv = camera.project(np.where(in_front[:, None], leds_cam, np.nan))
+        inside = in_front & camera.in_image(uv)
+        to_camera = cam_position - leds_world
+        ranges = np.linalg.norm(to_camera, axis=1)
+        normal_world = -world_from_node[:3, 0]  # the LEDs face the base: −x of their node
+        cos_angle = (to_camera @ normal_world) / ranges
+        emission = led_emission_factor(cos_angle)
+        for k in np.flatnonzero(inside & (emission > 0)):
+            rows["node_ids"].append(j)
+            rows["led_index"].append(k)
+            rows["pixels_uv"].append(uv[k])
+            rows["depth_m"].append(leds_cam[k, 2])
+            rows["range_m"].append(ranges[k])
+            rows["visible"].append(_depth_test(depth_m, uv[k], leds_cam[k, 2]))
+            rows["intensity_rgb"].append(node.led_colours[k].rgb * node.led_intensity * emission[k])
+    return LedTruth(
+        node_ids=np.array(rows["node_ids"], dtype=int),
+        led_index=np.array(rows["led_index"], dtype=int),
+        pixels_uv=np.array(rows["pixels_uv"], dtype=float).reshape(-1, 2),
+        depth_m=np.array(rows["depth_m"], dtype=float),
+        range_m=np.array(rows["range_m"], dtype=float),
+        visible=np.array(rows["visible"], dtype=bool),
+        intensity_rgb=np.array(rows["intensity_rgb"], dtype=float).reshape(-1, 3),
+    )
+
+
+def _depth_test(depth_m: np.ndarray, uv: np.ndarray, led_depth_m: float) -> bool:
+    height, width = depth_m.shape
+    u, v = int(round(uv[0])), int(round(uv[1]))
+    patch = depth_m[max(v - 1, 0):min(v + 2, height), max(u - 1, 0):min(u + 2, width)]
+    clear = (patch <= 0.0) | (patch >= led_depth_m - LED_DEPTH_TOLERANCE_M)
+    needed = min(LED_VISIBLE_MIN_SAMPLES, (patch.size + 1) // 2)  # fewer samples at the border
+    return bool(clear.sum() >= needed)
+
+
+def render_view(
+    scene: ChainScene, cam_node: int, water: WaterModel, rng: np.random.Generator
+) -> tuple[np.ndarray, LedTruth, dict[str, float]]:
+    """One camera's frame: render, water, LEDs, sensor.
+
+    Returns
+    -------
+    image_rgb : (H, W, 3) uint8, linear
+    led_truth : the LEDs projected into this image
+    timings_s : {"raster": .., "water": ..}
+    """
+    t0 = time.perf_counter()
+    colour, depth = scene.render(cam_node)
+    t1 = time.perf_counter()
+    range_m = scene.range_m(depth)
+    radiance = apply_water(colour, range_m, water, lamp_at_camera=True)
+    truth = leds_in_view(scene, cam_node, depth)
+    shown = truth.visible
+    if np.any(shown):
+        leds_in_cam = truth.pixels_uv[shown]
+        rays = scene.camera.unproject(leds_in_cam)
+        jac = scene.camera.project_jacobian(rays)[:, :, :2]  # d(uv)/d(x, y) at z = 1
+        add_leds(
+            radiance, range_m, leds_in_cam, truth.range_m[shown], truth.intensity_rgb[shown],
+            water, scene.camera.fx, pixels_per_rad=jac,
+        )
+    image = apply_sensor(radiance, rng)
+    t2 = time.perf_counter()
+    return image, truth, {"raster": t1 - t0, "water": t2 - t1}
+
+
+def simulate_chain(
+    chain: ChainSpec,
+    shape: TetherShape,
+    water: WaterModel,
+    rng: np.random.Generator,
+    *,
+    progress: bool = True,
+    camera_ids: list[int] | None = None,
+) -> SimulatedChain:
+    """Render every node camera of ``chain`` on ``shape`` through ``water``.
+
+    Parameters
+    ----------
+    chain : ChainSpec
+    shape : TetherShape, at least as long as the chain's tether
+    water : WaterModel
+    rng : numpy.random.Generator, the only randomness (sensor noise): same seed, same frames
+    progress : show a tqdm progress bar
+    camera_ids : render only these cameras (default: every node with a camera)
+
+    Returns
+    -------
+    SimulatedChain
+    """
+    if not isinstance(rng, np.random.Generator):
+        raise ConfigError("simulate_chain needs a numpy.random.Generator (np.random.default_rng(seed))")
+    if shape.length_m < chain.length_m - 1e-6:
+        raise ConfigError(
+            f"tether shape is {shape.length_m:g} m long, shorter than the chain's {chain.length_m:g} m"
+        )
+    from tqdm import tqdm
+
+    t_start = time.perf_counter()
+    world_from_node = chain.world_from_base @ shape.node_poses(chain.arc_lengths_m)
+    truth = ChainTruth(world_from_node=world_from_node, arc_lengths_m=chain.arc_lengths_m)
+    cameras = chain.camera_ids() if camera_ids is None else list(camera_ids)
+    for k in cameras:
+        if not (0 <= k < chain.node_count and chain.nodes[k].has_camera):
+            raise ConfigError(f"node {k} has no camera")
+    frames: list[Frame] = []
+    led_truth: dict[int, LedTruth] = {}
+    timings = {"raster": 0.0, "water": 0.0}
+    with ChainScene(chain, shape, world_from_node) as scene:
+        for k in tqdm(cameras, desc="render", unit="view", disable=not progress):
+            image, leds, times = render_view(scene, k, water, rng)
+            frames.append(Frame(node_id=k, image_rgb=image, camera=chain.camera))
+            led_truth[k] = leds
+            for key, value in times.items():
+                timings[key] += value
+    timings["render"] = time.perf_counter() - t_start
+    log.info(
+        "rendered %d views in %.2f s (raster %.2f s, water %.2f s)",
+        len(frames), timings["render"], timings["raster"], timings["water"],
+    )
+    return SimulatedChain(frames=frames, truth=truth, led_truth=led_truth, timings_s=timings)

@@ -1,0 +1,466 @@
+"""The turbid-water image model and the camera sensor (pure numpy).
+
+Three steps turn a rendered view into a camera frame:
+
+1. `apply_water` — the scene seen through water: per-channel direct attenuation and
+   backscatter veiling light (Akkaynak & Treibitz, "A revised underwater image formation
+   model", CVPR 2018, eq. 2, simplified to β^D = β^B = c per channel).
+2. `add_leds` — the LEDs, as point light sources (DOMAIN.md pitfalls: an emissive mesh
+   barely shows in pyrender): an attenuated direct core blurred by the optics' PSF, and a
+   forward-scatter halo whose weight is (e^(−G z) − e^(−c z)) and whose width grows with
+   range and turbidity.
+3. `apply_sensor` — fixed exposure, photon shot noise, read noise, clipping, 8 bits.
+
+Units. Radiance is in *full-scale units*: 1.0 is the level that just saturates the
+sensor (255 DN). The images are linear (a raw-like tone curve, no gamma), so the
+localiser's intensity-weighted centroids see values proportional to light.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from camchain.errors import ConfigError
+
+# --- Jerlov water types: beam attenuation c (1/m) in (R, G, B), table midpoints (DOMAIN.md)
+_JERLOV_C_RGB_PER_M = {
+    "I": (0.385, 0.0595, 0.0175),
+    "1C": (0.59, 0.44, 0.63),
+    "3C": (1.41, 1.12, 1.69),
+    "7C": (2.12, 2.58, 3.95),
+    "9C": (2.77, 3.50, 5.555),
+}
+
+# --- LED and optics constants (simulator only) -------------------------------------------
+LED_EMITTER_RADIUS_M = 0.0015  # a 3 mm LED dome: the disc the camera sees
+OPTICS_PSF_SIGMA_PX = 0.7  # lens + Bayer demosaic blur, Gaussian sigma in pixels
+LED_EMISSION_EXPONENT = 1.0  # intensity ∝ cos^m(angle off the LED normal): a wide 120° LED
+LED_CORE_PEAK_FULL_SCALE = 2.0  # exposure choice: default LED, 1 m, clear water, head-on
+REFERENCE_FX_PX = 530.0 * 1.333  # RPi v2 at 640x480 in water (camchain.constants)
+CORE_WINDOW_SIGMAS = 4.0  # splat the core out to 4 sigma
+HALO_WINDOW_SIGMAS = 3.0  # and the halo out to 3 sigma
+HALO_MAX_SIGMA_PX = 120.0  # cap on the halo width so one LED never costs a whole image
+HALO_OCCLUDER_MARGIN_M = 0.05  # a surface this much nearer than the LED blocks its halo
+#: The halo's angular profile: a Voss-like power law, PSF(θ) ∝ θ^(−1.5) (Voss 1991
+#: measured power-law slopes of this order for ocean-water PSFs), approximated by four
+#: Gaussians with widths spaced 3× apart up to σ_θ; weights are the power law's energy
+#: in each band (energy within θ ∝ θ^(2−1.5)).
+HALO_COMPONENT_SCALES = (1.0 / 27.0, 1.0 / 9.0, 1.0 / 3.0, 1.0)
+HALO_COMPONENT_WEIGHTS = tuple(
+    float(w) for w in np.diff(np.concatenate([[0.0], np.sqrt(HALO_COMPONENT_SCALES)]))
+)
+HALO_NEGLIGIBLE_PEAK = 0.02 / 255.0  # skip a halo component peaking below 0.02 DN
+
+# --- Sensor (IMX219-like, 8-bit output) ------------------------------------------------
+FULL_SCALE_DN = 255.0
+ELECTRONS_AT_FULL_SCALE = 4000.0  # gain set so 255 DN sits just under the ~4.5 ke- well
+READ_NOISE_DN = 2.0  # read + ADC + fixed-pattern noise, Gaussian sigma in DN
+
+
+class WaterType(str, enum.Enum):
+    """Jerlov optical water types (DOMAIN.md table); the value is the type's name."""
+
+    OCEAN_I = "I"
+    COASTAL_1C = "1C"
+    COASTAL_3C = "3C"
+    COASTAL_7C = "7C"
+    HARBOUR_9C = "9C"
+
+    @property
+    def beam_attenuation_rgb_per_m(self) -> np.ndarray:
+        """(3,) beam attenuation c in (R, G, B), 1/m: midpoints of the published ranges."""
+        return np.array(_JERLOV_C_RGB_PER_M[self.value], dtype=float)
+
+    @classmethod
+    def parse(cls, name: str | WaterType) -> WaterType:
+        if isinstance(name, WaterType):
+            return name
+        try:
+            return cls(str(name).upper())
+        except ValueError:
+            known = ", ".join(t.value for t in cls)
+            raise ConfigError(f"unknown water type {name!r}; choose one of: {known}") from None
+
+
+DEFAULT_WATER_TYPE = WaterType.COASTAL_3C
+
+
+@dataclass(frozen=True)
+class WaterModel:
+    """Optical properties of the water between a camera and what it sees.
+
+    ``turbidity_per_m = 0`` is ideal clear water: no attenuation, no backscatter,
+    no halo (every step of the model is then the identity).
+
+    Parameters
+    ----------
+    turbidity_per_m : float
+        Beam attenuation coefficient c at green, 1/m (finite, >= 0). Red and blue are
+        scaled by the water type's spectrum (`attenuation_rgb_per_m`).
+    water_type : WaterType or str
+        Jerlov type whose spectral shape c_R : c_G : c_B is used. Default "3C".
+    scattering_albedo : float
+        Single-scattering albedo b/c in [0, 1]; splits c = a + b. 0.8 is typical of
+        particle-dominated coastal and harbour water.
+    forward_scatter_g : float
+        Effective forward-scatter fraction g in G = a + g·b, the attenuation of the
+        direct plus small-angle-scattered light (DOMAIN.md: g ≈ 0.3).
+    veiling_rgb : (3,) float or None
+        Backscatter veiling light B∞ in full-scale units (linear), the radiance of an
+        infinitely deep column of this water lit by the node's own lamp. ``None``
+        derives it from ``veiling_level``: B∞_ch ∝ 1/c_ch (the channel that travels
+        farthest dominates the lamp-lit glow), scaled so the brightest channel is
+        ``veiling_level``.
+    veiling_level : float
+        Brightest channel of the derived B∞ (0.02 full scale ≈ 5 DN: dark water).
+    halo_angle_rad : float
+        Outer angular width of the LED forward-scatter halo after one scattering
+        length: σ_θ = halo_angle_rad · sqrt(b·z) (multiple small-angle scattering adds
+        angular variance linearly with the number of scattering events b·z). The
+        profile inside σ_θ follows a Voss-like power law (`HALO_COMPONENT_SCALES`).
+    """
+
+    turbidity_per_m: float
+    water_type: WaterType | str = DEFAULT_WATER_TYPE
+    scattering_albedo: float = 0.8
+    forward_scatter_g: float = 0.3
+    veiling_rgb: tuple[float, float, float] | None = None
+    veiling_level: float = 0.02
+    halo_angle_rad: float = 0.06
+    _veiling: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        try:
+            turbidity = float(self.turbidity_per_m)
+        except (TypeError, ValueError):
+            raise ConfigError(f"turbidity must be a number, got {self.turbidity_per_m!r}") from None
+        if not (math.isfinite(turbidity) and turbidity >= 0.0):
+            raise ConfigError(
+                f"turbidity must be a finite beam attenuation >= 0 (1/m), got {self.turbidity_per_m!r}"
+            )
+        object.__setattr__(self, "turbidity_per_m", turbidity)
+        object.__setattr__(self, "water_type", WaterType.parse(self.water_type))
+        if not 0.0 <= self.scattering_albedo <= 1.0:
+            raise ConfigError(f"scattering albedo b/c must be in [0, 1], got {self.scattering_albedo}")
+        if not 0.0 <= self.forward_scatter_g <= 1.0:
+            raise ConfigError(f"forward-scatter g must be in [0, 1], got {self.forward_scatter_g}")
+        if not (math.isfinite(self.halo_angle_rad) and self.halo_angle_rad >= 0.0):
+            raise ConfigError(f"halo angle must be finite and >= 0, got {self.halo_angle_rad}")
+        if self.veiling_rgb is None:
+            inv = 1.0 / self.water_type.beam_attenuation_rgb_per_m
+            veiling = self.veiling_level * inv / inv.max()
+        else:
+            veiling = np.asarray(self.veiling_rgb, dtype=float).reshape(-1)
+            if veiling.shape != (3,):
+                raise ConfigError(f"veiling_rgb must have 3 values, got {veiling.shape[0]}")
+        if not np.all(np.isfinite(veiling) & (veiling >= 0.0)):
+            raise ConfigError("veiling light must be finite and >= 0")
+        object.__setattr__(self, "_veiling", veiling)
+
+    @property
+    def is_clear(self) -> bool:
+        return self.turbidity_per_m == 0.0
+
+    @property
+    def attenuation_rgb_per_m(self) -> np.ndarray:
+        """(3,) beam attenuation c per channel, 1/m: turbidity × (c_R/c_G, 1, c_B/c_G)."""
+        c = self.water_type.beam_attenuation_rgb_per_m
+        return self.turbidity_per_m * c / c[1]
+
+    @property
+    def scattering_rgb_per_m(self) -> np.ndarray:
+        """(3,) scattering coefficient b = albedo · c, 1/m."""
+        return self.scattering_albedo * self.attenuation_rgb_per_m
+
+    @property
+    def forward_attenuation_rgb_per_m(self) -> np.ndarray:
+        """(3,) G = a + g·b, 1/m: attenuation of direct + forward-scattered light."""
+        c = self.attenuation_rgb_per_m
+        b = self.scattering_albedo * c
+        return (c - b) + self.forward_scatter_g * b
+
+    @property
+    def veiling_light_rgb(self) -> np.ndarray:
+        """(3,) backscatter veiling light B∞ in full-scale units (zero in clear water)."""
+        return np.zeros(3) if self.is_clear else self._veiling.copy()
+
+
+def _check_image(colour: np.ndarray, name: str) -> np.ndarray:
+    colour = np.asarray(colour)
+    if colour.ndim != 3 or colour.shape[2] != 3:
+        raise ConfigError(f"{name} must be (H, W, 3), got {colour.shape}")
+    return colour
+
+
+def apply_water(
+    colour: np.ndarray,
+    range_m: np.ndarray,
+    water: WaterModel,
+    *,
+    lamp_at_camera: bool = True,
+) -> np.ndarray:
+    """The scene seen through water (Akkaynak & Treibitz 2018, eq. 2, β^D = β^B = c).
+
+    I_ch = J_ch · e^(−c_ch · z_light) · e^(−c_ch · z) + B∞_ch · (1 − e^(−c_ch · z))
+
+    Parameters
+    ----------
+    colour : (H, W, 3) float
+        Rendered linear radiance J at the surfaces, full-scale units.
+    range_m : (H, W) float
+        Distance along each pixel's line of sight to the surface, metres; 0 (no hit)
+        is background at infinite range, i.e. pure veiling light B∞.
+    water : WaterModel
+    lamp_at_camera : bool
+        The scene is lit by a lamp next to the camera, so the light travelled the same
+        range to the surface (z_light = z) and is attenuated twice. False: J is
+        already the light leaving the surface (z_light = 0).
+
+    Returns
+    -------
+    (H, W, 3) float32 radiance at the camera, full-scale units. In clear water
+    (turbidity 0) this is ``colour`` unchanged.
+    """
+    colour = _check_image(colour, "colour")
+    range_m = np.asarray(range_m, dtype=np.float32)
+    if range_m.shape != colour.shape[:2]:
+        raise ConfigError(f"range_m must be {colour.shape[:2]}, got {range_m.shape}")
+    out = colour.astype(np.float32, copy=True)
+    if water.is_clear:
+        return out
+    c = water.attenuation_rgb_per_m.astype(np.float32)
+    veiling = water.veiling_light_rgb.astype(np.float32)
+    hit = range_m > 0.0
+    z = np.where(hit, range_m, np.float32(np.inf))[..., None]
+    transmission = np.exp(-c * z)  # (H, W, 3); 0 where there is no hit
+    direct = transmission * transmission if lamp_at_camera else transmission
+    return (out * direct + veiling * (1.0 - transmission)).astype(np.float32)
+
+
+# --- LEDs ------------------------------------------------------------------------------
+def _core_sigma2_px(fx_px: float, range_m: np.ndarray) -> np.ndarray:
+    """Variance (px²) of the LED core: optics PSF ⊛ the LED's disc (variance R²/4)."""
+    disc_px = fx_px * LED_EMITTER_RADIUS_M / np.maximum(range_m, 1e-6)
+    return OPTICS_PSF_SIGMA_PX**2 + 0.25 * disc_px**2
+
+
+#: Integrated signal (full-scale units × px²) of the default LED, head-on, at 1 m in
+#: clear water: chosen so that its core peaks at LED_CORE_PEAK_FULL_SCALE (2× full
+#: scale, a slightly saturated core) for the reference RPi v2 camera in water. With
+#: 1/z² this puts the LED four nodes away (4 m) at ≈ 30 DN peak in clear water.
+LED_EXPOSURE_FS_PX2 = float(
+    LED_CORE_PEAK_FULL_SCALE * 2.0 * np.pi * _core_sigma2_px(REFERENCE_FX_PX, np.array(1.0))
+)
+
+
+def led_emission_factor(cos_angle: np.ndarray, exponent: float = LED_EMISSION_EXPONENT) -> np.ndarray:
+    """(K,) relative LED intensity cos^m(angle off its normal); 0 behind the LED."""
+    return np.clip(np.asarray(cos_angle, dtype=float), 0.0, 1.0) ** exponent
+
+
+def led_energies(
+    range_m: np.ndarray, intensity_rgb: np.ndarray, water: WaterModel
+) -> tuple[np.ndarray, np.ndarray]:
+    """Integrated signal of each LED's direct core and forward-scatter halo.
+
+    E_core = K · I0 · e^(−c z) / z²,   E_halo = K · I0 · (e^(−G z) − e^(−c z)) / z²
+    with K = `LED_EXPOSURE_FS_PX2` and G = a + g·b (DOMAIN.md, "Water optics").
+
+    Parameters
+    ----------
+    range_m : (K,) float, metres from the LED to the camera
+    intensity_rgb : (K, 3) float, emitted intensity towards the camera (relative units,
+        1.0 = the default LED head-on), including the emission-angle factor
+    water : WaterModel
+
+    Returns
+    -------
+    core, halo : (K, 3) float, full-scale units × px²
+    """
+    z = np.asarray(range_m, dtype=float).reshape(-1, 1)
+    intensity = np.asarray(intensity_rgb, dtype=float).reshape(-1, 3)
+    spreading = LED_EXPOSURE_FS_PX2 * intensity / np.maximum(z, 1e-6) ** 2
+    c = water.attenuation_rgb_per_m
+    g_att = water.forward_attenuation_rgb_per_m
+    direct = np.exp(-c * z)
+    return spreading * direct, spreading * np.clip(np.exp(-g_att * z) - direct, 0.0, None)
+
+
+def halo_sigma_rad(range_m: np.ndarray, water: WaterModel) -> np.ndarray:
+    """(K, 3) angular sigma of the halo per channel: halo_angle · sqrt(b·z)."""
+    z = np.asarray(range_m, dtype=float).reshape(-1, 1)
+    return water.halo_angle_rad * np.sqrt(water.scattering_rgb_per_m * z)
+
+
+def _splat(
+    image: np.ndarray,
+    channel: int,
+    centre_uv: np.ndarray,
+    cov_px2: np.ndarray,
+    energy: float,
+    window_sigmas: float,
+    occluder_range_m: np.ndarray | None = None,
+    source_range_m: float = 0.0,
+) -> None:
+    """Add a normalised 2D Gaussian of total ``energy`` into one channel, in a window.
+
+    Where ``occluder_range_m`` shows a surface nearer than ``source_range_m`` the light
+    is blocked (a nearer node body hides the halo behind it).
+    """
+    height, width = image.shape[:2]
+    sigma_max = math.sqrt(float(np.linalg.eigvalsh(cov_px2)[-1]))
+    half = int(math.ceil(window_sigmas * sigma_max)) + 1
+    u0, v0 = int(round(centre_uv[0])), int(round(centre_uv[1]))
+    u_lo, u_hi = max(u0 - half, 0), min(u0 + half + 1, width)
+    v_lo, v_hi = max(v0 - half, 0), min(v0 + half + 1, height)
+    if u_lo >= u_hi or v_lo >= v_hi:
+        return
+    du = np.arange(u_lo, u_hi) - centre_uv[0]
+    dv = np.arange(v_lo, v_hi) - centre_uv[1]
+    inv = np.linalg.inv(cov_px2)
+    q = (
+        inv[0, 0] * du[None, :] ** 2
+        + 2.0 * inv[0, 1] * dv[:, None] * du[None, :]
+        + inv[1, 1] * dv[:, None] ** 2
+    )
+    weights = np.exp(-0.5 * q)
+    # Normalise analytically (not by the window's sum) so an LED cut by the image border
+    # loses the light that falls outside, as a real sensor would.
+    weights *= energy / (2.0 * math.pi * math.sqrt(float(np.linalg.det(cov_px2))))
+    if occluder_range_m is not None:
+        near = occluder_range_m[v_lo:v_hi, u_lo:u_hi]
+        weights[(near > 0.0) & (near < source_range_m - HALO_OCCLUDER_MARGIN_M)] = 0.0
+    image[v_lo:v_hi, u_lo:u_hi, channel] += weights.astype(image.dtype)
+
+
+def add_leds(
+    radiance: np.ndarray,
+    range_m: np.ndarray | None,
+    leds_uv: np.ndarray,
+    leds_range_m: np.ndarray,
+    leds_rgb_intensity: np.ndarray,
+    water: WaterModel,
+    camera_fx: float,
+    *,
+    pixels_per_rad: np.ndarray | None = None,
+) -> np.ndarray:
+    """Add visible LEDs to an image as attenuated, scattered point sources (in place).
+
+    Each LED gets (per channel) a direct core — the LED disc blurred by the optics,
+    a Gaussian of variance σ_psf² + (fx·r_led/z)²/4 — carrying K·I0·e^(−c z)/z², plus a
+    forward-scatter halo carrying K·I0·(e^(−G z) − e^(−c z))/z² spread with a power-law
+    profile (four Gaussians, `HALO_COMPONENT_SCALES`) out to angular sigma
+    halo_angle·sqrt(b z) (`halo_sigma_rad`; Voss 1991 / DOMAIN.md). Only a window of a
+    few sigma around each LED is touched, and halo components peaking below 0.02 DN
+    are skipped.
+
+    Parameters
+    ----------
+    radiance : (H, W, 3) float32, full-scale units; modified in place and returned
+    range_m : (H, W) float or None
+        Range along each pixel's line of sight to the rendered surface (0 = none), as
+        given to `apply_water`: the halo is not drawn over surfaces nearer than the LED.
+        ``None``: nothing occludes.
+    leds_uv : (K, 2) float, distorted pixel positions of LEDs already known visible
+    leds_range_m : (K,) float, LED-to-camera distance, metres
+    leds_rgb_intensity : (K, 3) float, intensity emitted towards the camera in (R, G, B),
+        relative to the default LED head-on (colour × node intensity × `led_emission_factor`)
+    water : WaterModel
+    camera_fx : float, focal length in pixels (sets the LED disc size)
+    pixels_per_rad : (K, 2, 2) float or None
+        Local Jacobian d(u, v)/d(x, y) of the distorted projection at each LED (normalised
+        coordinates x = X/Z). ``None``: an ideal pinhole, diag(fx, fx). With distortion
+        the core and halo are stretched as the lens stretches the image there.
+
+    Returns
+    -------
+    radiance, with the LEDs added.
+    """
+    radiance = _check_image(radiance, "radiance")
+    if range_m is not None:
+        range_m = np.asarray(range_m)
+        if range_m.shape != radiance.shape[:2]:
+            raise ConfigError(f"range_m must be {radiance.shape[:2]}, got {range_m.shape}")
+    uv = np.asarray(leds_uv, dtype=float).reshape(-1, 2)
+    z = np.asarray(leds_range_m, dtype=float).reshape(-1)
+    intensity = np.asarray(leds_rgb_intensity, dtype=float).reshape(-1, 3)
+    if not (len(uv) == len(z) == len(intensity)):
+        raise ConfigError(
+            f"add_leds: {len(uv)} pixels, {len(z)} ranges and {len(intensity)} intensities differ"
+        )
+    if pixels_per_rad is None:
+        jac = np.broadcast_to(np.eye(2) * camera_fx, (len(uv), 2, 2))
+    else:
+        jac = np.asarray(pixels_per_rad, dtype=float).reshape(-1, 2, 2)
+    core, halo = led_energies(z, intensity, water)
+    halo_sigma = halo_sigma_rad(z, water)
+    eye = np.eye(2)
+    for k in range(len(uv)):
+        if not np.all(np.isfinite(uv[k])) or z[k] <= 0:
+            continue
+        disc_rad2 = 0.25 * (LED_EMITTER_RADIUS_M / z[k]) ** 2
+        core_cov = disc_rad2 * (jac[k] @ jac[k].T) + OPTICS_PSF_SIGMA_PX**2 * eye
+        for ch in range(3):
+            if core[k, ch] > 0:
+                _splat(radiance, ch, uv[k], core_cov, core[k, ch], CORE_WINDOW_SIGMAS)
+            if halo[k, ch] <= 0:
+                continue
+            angular_cov = jac[k] @ jac[k].T  # px² per rad²
+            for scale, weight in zip(HALO_COMPONENT_SCALES, HALO_COMPONENT_WEIGHTS):
+                halo_cov = (scale * halo_sigma[k, ch]) ** 2 * angular_cov + core_cov
+                shrink = HALO_MAX_SIGMA_PX**2 / max(np.linalg.eigvalsh(halo_cov)[-1], 1e-12)
+                if shrink < 1.0:
+                    halo_cov = halo_cov * shrink
+                energy = weight * halo[k, ch]
+                peak = energy / (2.0 * math.pi * math.sqrt(float(np.linalg.det(halo_cov))))
+                if peak < HALO_NEGLIGIBLE_PEAK:
+                    continue  # far below one DN of quantisation: not worth a window
+                _splat(
+                    radiance, ch, uv[k], halo_cov, energy, HALO_WINDOW_SIGMAS,
+                    range_m, float(z[k]),
+                )
+    return radiance
+
+
+# --- Sensor ----------------------------------------------------------------------------
+def apply_sensor(
+    radiance: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    electrons_at_full_scale: float = ELECTRONS_AT_FULL_SCALE,
+    read_noise_dn: float = READ_NOISE_DN,
+    bits: int = 8,
+) -> np.ndarray:
+    """Expose, add noise, clip and quantise: radiance (full-scale units) -> uint8 DN.
+
+    The exposure/gain is fixed (1.0 full scale = 2^bits − 1 DN). Photon shot noise uses
+    the Gaussian approximation of Poisson statistics, variance = signal in electrons
+    (``electrons_at_full_scale`` electrons at full scale); read noise is Gaussian with
+    sigma ``read_noise_dn``. Then clip to [0, 2^bits − 1] and round.
+
+    Parameters
+    ----------
+    radiance : (H, W, 3) float, full-scale units (may exceed 1: it clips)
+    rng : numpy.random.Generator, the only source of randomness
+
+    Returns
+    -------
+    (H, W, 3) uint8 (for bits <= 8), linear in light.
+    """
+    radiance = _check_image(radiance, "radiance")
+    if not isinstance(rng, np.random.Generator):
+        raise ConfigError("apply_sensor needs a numpy.random.Generator")
+    if not 1 <= bits <= 8:
+        raise ConfigError(f"only 1–8 bit output is supported, got {bits}")
+    full_scale_dn = float(2**bits - 1)
+    signal = np.clip(radiance.astype(np.float32), 0.0, None)
+    dn_per_electron = full_scale_dn / electrons_at_full_scale
+    # Poisson: var(e-) = mean(e-); in DN: var = signal_dn · dn_per_electron.
+    signal_dn = signal * np.float32(full_scale_dn)
+    sigma_dn = np.sqrt(signal_dn * np.float32(dn_per_electron) + np.float32(read_noise_dn**2))
+    noisy = signal_dn + sigma_dn * rng.standard_normal(signal.shape, dtype=np.float32)
+    return np.clip(np.rint(noisy), 0.0, full_scale_dn).astype(np.uint8)
