@@ -89,9 +89,10 @@ def _noise_sigma(img: np.ndarray) -> float:
 
     Differences cancel the smooth background; the median ignores the sparse LEDs.
     """
-    diff = img[::2, 1::2, :] - img[::2, 0:-1:2, :]
-    mad = np.median(np.abs(diff - np.median(diff, axis=(0, 1))), axis=(0, 1))
-    return float(1.4826 * mad.max() / np.sqrt(2.0))
+    sample = img[::4, : img.shape[1] // 2 * 2].astype(np.int16)
+    diff = (sample[:, 1::2] - sample[:, 0::2]).reshape(-1, 3)
+    mad = [np.median(np.abs(d - np.median(d))) for d in diff.T]
+    return float(1.4826 * max(mad) / np.sqrt(2.0))
 
 
 def classify_colour(flux_rgb: np.ndarray, dominance: float) -> LedColour | None:
@@ -112,13 +113,14 @@ def detect_leds(image_rgb: np.ndarray, node_id: int = -1, config: DetectorConfig
     cfg = config or DetectorConfig()
     if image_rgb.ndim != 3 or image_rgb.shape[2] != 3:
         raise DetectionError(f"expected an (H, W, 3) image, got shape {image_rgb.shape}")
-    img = image_rgb.astype(np.float32)
     kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (cfg.tophat_px, cfg.tophat_px))
-    tophat = cv2.morphologyEx(img, cv2.MORPH_TOPHAT, kernel)  # per channel
-    brightest = tophat.max(axis=2)
+    tophat = cv2.morphologyEx(image_rgb, cv2.MORPH_TOPHAT, kernel)  # per channel, uint8 ≥ 0
+    r, g, b = cv2.split(tophat)
+    brightest = cv2.max(cv2.max(r, g), b).astype(np.float32)
+    tophat = tophat.astype(np.float32)
     # The top-hat of pure noise sits a few σ above zero (pixel minus a local minimum),
     # so the threshold is taken above the top-hat's own median.
-    noise = max(_noise_sigma(img), 0.5)
+    noise = max(_noise_sigma(image_rgb), 0.5)
     baseline = float(np.median(brightest[::4, ::4]))
     threshold = max(cfg.min_threshold_dn, baseline + cfg.threshold_sigma * noise)
     mask = (brightest > threshold).astype(np.uint8)
@@ -127,7 +129,7 @@ def detect_leds(image_rgb: np.ndarray, node_id: int = -1, config: DetectorConfig
     smooth = cv2.GaussianBlur(brightest, (0, 0), 1.0)
     k = 2 * cfg.peak_separation_px + 1
     local_max = (smooth >= cv2.dilate(smooth, np.ones((k, k), np.uint8))) & (smooth > threshold)
-    saturated_any = image_rgb.max(axis=2) >= SATURATION_DN
+    saturated_any = cv2.max(cv2.max(image_rgb[:, :, 0], image_rgb[:, :, 1]), image_rgb[:, :, 2]) >= SATURATION_DN
     rejected = {"area": 0, "shape": 0, "peak": 0}
     blobs: list[LedBlob] = []
     for label in range(1, count):
