@@ -33,3 +33,14 @@ NODE_COST_GBP = 40.0
 # --- Detection / estimation tolerances ----------------------------------------------
 CENTROID_SIGMA_PX = 0.3  # default centroid noise when it cannot be measured
 DEG = math.pi / 180.0
+
+# --- Flex-sensor comparator (thesis ch. 4; owned by camchain/flex*.py) --------------
+FLEX_SENSOR_LENGTH_M = 0.05537  # active length of the short flex sensor (§4.1.2)
+FLEX_SENSOR_LENGTH_LONG_M = 0.09525  # the long flex sensor (§4.1.1)
+FLEX_SEPARATION_M = 0.04463  # gap between sensors: one sensor every 10 cm (§4.3.2)
+FLEX_LEAD_IN_M = 0.072  # straight piece from the base to the first sensor on the rig (§4.3)
+FLEX_SIGMA_DEG = 3.10  # measured reading standard deviation (eq. 4.3)
+FLEX_SENSOR_COST_GBP = 8.51  # per flex sensor (§4.1.1)
+STRAIN_GAUGE_COST_GBP = 70.0  # cheapest long strain gauge (£70–£700+, §4.1.1)
+FLEX_SENSOR_POWER_W = 0.6e-3  # P_s of eq. 4.19
+FLEX_MCU_POWER_W = 5e-3  # P_m of eq. 4.19 (ATtiny26)
