@@ -38,7 +38,7 @@ EGL_FIX = (
 # --- scene constants ----------------------------------------------------------------------
 ROBOT_BOX_M = (0.25, 0.20, 0.15)  # length (node x), width (y), height (z)
 TETHER_SEGMENT_M = 1.0  # the tether tube is split into pieces this long, for culling
-TETHER_RING_STEP_M = 0.05  # tube ring spacing along the centreline
+TETHER_RING_STEP_M = 0.02  # tube ring spacing along the centreline
 TETHER_RING_SIDES = 12
 CULL_MARGIN_M = 1.0  # added to (VIEWS_AHEAD + 1) · spacing
 ZNEAR_M = 0.01  # the camera sits on its node's front face
