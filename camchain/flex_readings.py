@@ -101,17 +101,24 @@ def best_fit_plane(centreline_m: Any, arc_m: Any) -> PlaneFrame:
     return PlaneFrame(points[0].copy(), np.column_stack([x_axis, y_axis, normal]), rms)
 
 
+def _tangents(points: np.ndarray, arc: np.ndarray) -> np.ndarray:
+    """(M, k) derivative of the points by arc length (second order, also at the ends)."""
+    if len(arc) < 3:
+        return np.repeat((points[1:] - points[:1]) / (arc[1] - arc[0]), 2, axis=0)
+    return np.gradient(points, arc, axis=0, edge_order=2)
+
+
 def _base_tangent(points: np.ndarray, arc: np.ndarray) -> np.ndarray:
-    d = points[1] - points[0]
+    d = _tangents(points, arc)[0]
     return d / np.linalg.norm(d)
 
 
 def _heading_at(plane_xy: np.ndarray, arc: np.ndarray, s_m: np.ndarray) -> np.ndarray:
     """Unwrapped heading (clockwise from plane +y) of the projected tangent at arc s, rad.
 
-    Vertex tangents by central differences in arc length, interpolated linearly.
+    Vertex tangents by second-order differences in arc length, interpolated linearly.
     """
-    tangent = np.gradient(plane_xy, arc, axis=0)
+    tangent = _tangents(plane_xy, arc)
     heading = np.unwrap(np.arctan2(tangent[:, 0], tangent[:, 1]))
     return np.interp(s_m, arc, heading)
 
