@@ -12,7 +12,14 @@ import argparse
 import logging
 from pathlib import Path
 
-from camchain.cli.common import positive_float, prepare_out_dir, write_json_atomic
+from camchain.cli.common import (
+    positive_float,
+    positive_int,
+    prepare_out_dir,
+    resolution,
+    write_atomic,
+    write_json_atomic,
+)
 
 log = logging.getLogger(__name__)
 
@@ -72,8 +79,39 @@ def register(subparsers) -> None:  # type: ignore[no-untyped-def]
     _register_later_commands(sub)
 
 
+def _turbidity_list(text: str) -> list[float]:
+    try:
+        values = [float(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"turbidities must be comma-separated numbers, got {text!r}") from None
+    if not values or any(not (v >= 0 and v < 1e3) for v in values):
+        raise argparse.ArgumentTypeError(f"turbidities must be >= 0 (1/m), got {text!r}")
+    return values
+
+
 def _register_later_commands(sub) -> None:  # type: ignore[no-untyped-def]
     """simulate and node (kept apart so each stays readable)."""
+    p = sub.add_parser(
+        "simulate", help="calibrate a flat-port camera from rendered in-water boards",
+        description=(
+            "Ray-cast board images through the true in-water RPi v2 camera (flat port), "
+            "render/'s water model and sensor noise, calibrate them like real images, and "
+            "print recovered vs true focal length and distortion per turbidity (a Markdown "
+            "table). --out DIR also writes simulate.json and one example image per turbidity."
+        ),
+    )
+    p.add_argument("--turbidity", type=_turbidity_list, default=[0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0],
+                   metavar="C1,C2,...", help="beam attenuation at green, 1/m (default 0,0.5,...,3)")
+    p.add_argument("--water-type", default="3C", help="Jerlov type for the R:G:B spectrum (default %(default)s)")
+    p.add_argument("--board", default="chessboard:9x6:0.03", help=BOARD_HELP + " (default %(default)s)")
+    p.add_argument("--views", type=positive_int, default=20, help="views per turbidity (default %(default)s)")
+    p.add_argument("--optics", choices=("snell", "model"), default="snell",
+                   help="snell: physical flat port; model: the CameraModel polynomial (default %(default)s)")
+    p.add_argument("--supersample", type=positive_int, default=3, help="sub-pixels per side (default %(default)s)")
+    p.add_argument("--resolution", type=resolution, default=(640, 480), help="WxH (default 640x480)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", metavar="DIR", help="write simulate.json, table.md and example images here")
+    p.set_defaults(func=cmd_simulate)
 
 
 def _print_intrinsics(result, crossval) -> None:  # type: ignore[no-untyped-def]
@@ -158,3 +196,36 @@ def cmd_board(args: argparse.Namespace) -> int:
     print("wrote " + ", ".join(printed.paths))
     return 0
 
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from calib.boards import BoardSpec
+    from calib.simulate import TOLERANCE_FX_REL, TOLERANCE_PROJECTION_PX, simulate_calibration
+    from camchain.camera import rpi_v2_camera
+
+    out = prepare_out_dir(args.out) if args.out else None
+    result = simulate_calibration(
+        args.turbidity, truth=rpi_v2_camera(args.resolution), board=BoardSpec.parse(args.board),
+        water_type=args.water_type, views=args.views, seed=args.seed, supersample=args.supersample,
+        optics=args.optics, keep_images=out is not None,
+    )
+    table = result.table()
+    print(table)
+    print(
+        f"stated tolerance in clear water: |fx error| < {100 * TOLERANCE_FX_REL:.1f} %, "
+        f"projection error vs truth < {TOLERANCE_PROJECTION_PX:g} px mean over the image"
+    )
+    if out:
+        import cv2
+
+        write_atomic(out / "table.md", table + "\n")
+        write_json_atomic(out / "simulate.json", {
+            "optics": result.optics, "board": str(result.board),
+            "truth": {"fx": result.truth.fx, "fy": result.truth.fy, "cx": result.truth.cx,
+                      "cy": result.truth.cy, "dist": [float(d) for d in result.truth.dist]},
+            "rows": [r.summary() for r in result.rows],
+        })
+        for turbidity, image in result.example_images.items():
+            cv2.imwrite(str(out / f"view_c{turbidity:g}.png"), image[..., ::-1])
+        print(f"wrote {out / 'table.md'}, {out / 'simulate.json'} and example images")
+    return 0
