@@ -86,6 +86,16 @@ class Method(enum.IntEnum):
         raise FlexError(f"unknown separation method {value!r}; choose one of: {known}")
 
 
+def parse_choice(cls: Any, value: Any, what: str) -> Any:
+    """A str-valued Enum member from its value (case-insensitive, '_' or '-'); `FlexError` otherwise."""
+    if isinstance(value, cls):
+        return value
+    try:
+        return cls(str(value).strip().lower().replace("_", "-"))
+    except ValueError:
+        raise FlexError(f"unknown {what} {value!r}; choose one of: {', '.join(m.value for m in cls)}") from None
+
+
 class Junction(str, enum.Enum):
     """Where the next frame points after a sensor: the thesis's chord or the tangent."""
 
@@ -94,12 +104,7 @@ class Junction(str, enum.Enum):
 
     @classmethod
     def parse(cls, value: str | Junction) -> Junction:
-        if isinstance(value, Junction):
-            return value
-        try:
-            return cls(str(value).strip().lower())
-        except ValueError:
-            raise FlexError(f"unknown junction {value!r}; choose one of: chord, tangent") from None
+        return parse_choice(cls, value, "junction")  # type: ignore[no-any-return]
 
 
 class NoiseModel(str, enum.Enum):
@@ -110,12 +115,7 @@ class NoiseModel(str, enum.Enum):
 
     @classmethod
     def parse(cls, value: str | NoiseModel) -> NoiseModel:
-        if isinstance(value, NoiseModel):
-            return value
-        try:
-            return cls(str(value).strip().lower())
-        except ValueError:
-            raise FlexError(f"unknown noise model {value!r}; choose one of: gaussian, uniform") from None
+        return parse_choice(cls, value, "noise model")  # type: ignore[no-any-return]
 
 
 def _check_length(name: str, value: float, *, positive: bool) -> float:

@@ -18,6 +18,7 @@ from typing import Any
 
 from camchain import constants
 from camchain.errors import FlexError
+from camchain.flex import parse_choice
 
 
 class SensorType(str, enum.Enum):
@@ -28,12 +29,7 @@ class SensorType(str, enum.Enum):
 
     @classmethod
     def parse(cls, value: str | SensorType) -> SensorType:
-        if isinstance(value, SensorType):
-            return value
-        try:
-            return cls(str(value).strip().lower().replace("_", "-"))
-        except ValueError:
-            raise FlexError(f"unknown sensor type {value!r}; choose one of: flex, strain-gauge") from None
+        return parse_choice(cls, value, "sensor type")  # type: ignore[no-any-return]
 
     @property
     def per_axis(self) -> int:
