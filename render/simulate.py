@@ -24,7 +24,15 @@ from camchain.geometry import invert_pose, transform_points
 from camchain.spec import ChainSpec
 from render.scene import ChainScene
 from render.shapes import TetherShape
-from render.water import WaterModel, add_leds, apply_sensor, apply_water, led_emission_factor
+from render.water import (
+    READ_NOISE_DN,
+    WaterModel,
+    add_leds,
+    apply_sensor,
+    apply_water,
+    led_core_peak,
+    led_emission_factor,
+)
 
 log = logging.getLogger(__name__)
 
@@ -33,6 +41,9 @@ log = logging.getLogger(__name__)
 LED_DEPTH_TOLERANCE_M = 0.015
 #: At least this many of the 3×3 depth samples round the LED must agree it is visible.
 LED_VISIBLE_MIN_SAMPLES = 5
+#: `link_truth` calls an LED too faint when its noise-free core peak is below this many
+#: times the read noise (above whatever background it sits on).
+FAINT_PEAK_READ_NOISES = 3.0
 
 
 @dataclass(frozen=True)
@@ -49,6 +60,8 @@ class LedTruth:
     visible : (K,) bool, not occluded by the scene (only these are drawn)
     intensity_rgb : (K, 3) float, intensity emitted towards the camera (colour × node
         intensity × emission-angle factor), before the water
+    core_peak_dn : (K,) float, noise-free peak of the LED's direct core in its dominant
+        channel, DN above the background (0 when occluded); may exceed 255 (clips)
     """
 
     node_ids: np.ndarray
@@ -58,6 +71,7 @@ class LedTruth:
     range_m: np.ndarray
     visible: np.ndarray
     intensity_rgb: np.ndarray
+    core_peak_dn: np.ndarray
 
     @property
     def occluded(self) -> np.ndarray:
@@ -69,7 +83,9 @@ class LedTruth:
         return LedTruth(*(getattr(self, name)[keep] for name in _LED_FIELDS))
 
 
-_LED_FIELDS = ("node_ids", "led_index", "pixels_uv", "depth_m", "range_m", "visible", "intensity_rgb")
+_LED_FIELDS = (
+    "node_ids", "led_index", "pixels_uv", "depth_m", "range_m", "visible", "intensity_rgb", "core_peak_dn",
+)
 
 
 @dataclass
@@ -81,6 +97,12 @@ class SimulatedChain:
     frames : one `Frame` per node that has a camera, in node order
     truth : poses and arc lengths of every node
     led_truth : camera node id -> `LedTruth` of the LEDs projected into its image
+    link_truth : (camera node i, node j) -> why the simulator knows j's triplet cannot be
+        measured from i, for j = i+1 … i+VIEWS_AHEAD: "out of view" (no LED of j in the
+        image, or facing away; "out of view (k of 3 LEDs in the image)" when some are),
+        "occluded (k of 3 LEDs visible)" (hidden by the scene), "too faint" (all 3 seen
+        but one's core peak < 3× read noise). Pairs the simulator sees no reason
+        against are absent.
     timings_s : {"render": total seconds, "raster": GL + warp, "water": water + LEDs +
         sensor}
     """
@@ -89,10 +111,16 @@ class SimulatedChain:
     truth: ChainTruth
     led_truth: dict[int, LedTruth]
     timings_s: dict[str, float] = field(default_factory=dict)
+    link_truth: dict[tuple[int, int], str] = field(default_factory=dict)
 
 
 def leds_in_view(
-    scene: ChainScene, cam_node: int, depth_m: np.ndarray, *, max_range_m: float | None = None
+    scene: ChainScene,
+    cam_node: int,
+    depth_m: np.ndarray,
+    water: WaterModel | None = None,
+    *,
+    max_range_m: float | None = None,
 ) -> LedTruth:
     """Project the LEDs of the nodes ahead of ``cam_node`` and test them against depth.
 
@@ -107,7 +135,7 @@ def leds_in_view(
     max_range = scene.cull_radius_m if max_range_m is None else float(max_range_m)
     cam_from_world = invert_pose(scene.world_from_cam(cam_node))
     cam_position = scene.world_from_cam(cam_node)[:3, 3]
-    rows: dict[str, list] = {name: [] for name in _LED_FIELDS}
+    rows: dict[str, list] = {name: [] for name in _LED_FIELDS if name != "core_peak_dn"}
     ahead = constants.VIEWS_AHEAD + 1
     for j in range(cam_node + 1, chain.node_count):
         world_from_node = scene.world_from_node[j]
@@ -135,15 +163,44 @@ def leds_in_view(
             rows["range_m"].append(ranges[k])
             rows["visible"].append(_depth_test(depth_m, uv[k], leds_cam[k, 2]))
             rows["intensity_rgb"].append(node.led_colours[k].rgb * node.led_intensity * emission[k])
+    intensity_rgb = np.array(rows["intensity_rgb"], dtype=float).reshape(-1, 3)
+    range_m = np.array(rows["range_m"], dtype=float)
+    visible = np.array(rows["visible"], dtype=bool)
+    peak = led_core_peak(range_m, intensity_rgb, water or WaterModel(0.0), camera.fx)
+    dominant = np.argmax(intensity_rgb, axis=1) if len(intensity_rgb) else np.zeros(0, dtype=int)
+    core_peak_dn = 255.0 * peak[np.arange(len(peak)), dominant] * visible
     return LedTruth(
         node_ids=np.array(rows["node_ids"], dtype=int),
         led_index=np.array(rows["led_index"], dtype=int),
         pixels_uv=np.array(rows["pixels_uv"], dtype=float).reshape(-1, 2),
         depth_m=np.array(rows["depth_m"], dtype=float),
-        range_m=np.array(rows["range_m"], dtype=float),
-        visible=np.array(rows["visible"], dtype=bool),
-        intensity_rgb=np.array(rows["intensity_rgb"], dtype=float).reshape(-1, 3),
+        range_m=range_m,
+        visible=visible,
+        intensity_rgb=intensity_rgb,
+        core_peak_dn=core_peak_dn,
     )
+
+
+def link_reasons(cam_node: int, leds: LedTruth, node_count: int) -> dict[tuple[int, int], str]:
+    """Why the simulator knows node j's triplet cannot be measured from ``cam_node``.
+
+    For j = cam_node + 1 … cam_node + VIEWS_AHEAD (see `SimulatedChain.link_truth`).
+    """
+    reasons: dict[tuple[int, int], str] = {}
+    faint_dn = FAINT_PEAK_READ_NOISES * READ_NOISE_DN
+    for j in range(cam_node + 1, min(cam_node + constants.VIEWS_AHEAD, node_count - 1) + 1):
+        mine = leds.node_ids == j
+        shown = mine & leds.visible
+        in_image, unhidden = int(mine.sum()), int(shown.sum())
+        if in_image == 0:
+            reasons[(cam_node, j)] = "out of view"
+        elif unhidden < 3 and unhidden == in_image:
+            reasons[(cam_node, j)] = f"out of view ({in_image} of 3 LEDs in the image)"
+        elif unhidden < 3:
+            reasons[(cam_node, j)] = f"occluded ({unhidden} of 3 LEDs visible)"
+        elif np.min(leds.core_peak_dn[shown]) < faint_dn:
+            reasons[(cam_node, j)] = "too faint"
+    return reasons
 
 
 def _depth_test(depth_m: np.ndarray, uv: np.ndarray, led_depth_m: float) -> bool:
@@ -171,7 +228,7 @@ def render_view(
     t1 = time.perf_counter()
     range_m = scene.range_m(depth)
     radiance = apply_water(colour, range_m, water, lamp_at_camera=True)
-    truth = leds_in_view(scene, cam_node, depth)
+    truth = leds_in_view(scene, cam_node, depth, water)
     shown = truth.visible
     if np.any(shown):
         leds_in_cam = truth.pixels_uv[shown]
@@ -227,12 +284,14 @@ def simulate_chain(
             raise ConfigError(f"node {k} has no camera")
     frames: list[Frame] = []
     led_truth: dict[int, LedTruth] = {}
+    link_truth: dict[tuple[int, int], str] = {}
     timings = {"raster": 0.0, "water": 0.0}
     with ChainScene(chain, shape, world_from_node) as scene:
         for k in tqdm(cameras, desc="render", unit="view", disable=not progress):
             image, leds, times = render_view(scene, k, water, rng)
             frames.append(Frame(node_id=k, image_rgb=image, camera=chain.camera))
             led_truth[k] = leds
+            link_truth.update(link_reasons(k, leds, chain.node_count))
             for key, value in times.items():
                 timings[key] += value
     timings["render"] = time.perf_counter() - t_start
@@ -240,4 +299,6 @@ def simulate_chain(
         "rendered %d views in %.2f s (raster %.2f s, water %.2f s)",
         len(frames), timings["render"], timings["raster"], timings["water"],
     )
-    return SimulatedChain(frames=frames, truth=truth, led_truth=led_truth, timings_s=timings)
+    return SimulatedChain(
+        frames=frames, truth=truth, led_truth=led_truth, timings_s=timings, link_truth=link_truth
+    )

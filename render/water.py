@@ -290,6 +290,16 @@ def led_energies(
     return spreading * direct, spreading * np.clip(np.exp(-g_att * z) - direct, 0.0, None)
 
 
+def led_core_peak(
+    range_m: np.ndarray, intensity_rgb: np.ndarray, water: WaterModel, camera_fx: float
+) -> np.ndarray:
+    """(K, 3) noise-free peak of each LED's direct core, full-scale units (pinhole, no
+    distortion stretch): E_core / (2π σ_core²)."""
+    core, _ = led_energies(range_m, intensity_rgb, water)
+    sigma2 = _core_sigma2_px(camera_fx, np.asarray(range_m, dtype=float).reshape(-1, 1))
+    return core / (2.0 * np.pi * sigma2)
+
+
 def halo_sigma_rad(range_m: np.ndarray, water: WaterModel) -> np.ndarray:
     """(K, 3) angular sigma of the halo per channel: halo_angle · sqrt(b·z)."""
     z = np.asarray(range_m, dtype=float).reshape(-1, 1)

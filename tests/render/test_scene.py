@@ -11,7 +11,7 @@ from camchain.spec import ChainSpec, NodeSpec, default_node_spec
 from render import scene as scene_mod
 from render.scene import ChainScene, DistortionWarp
 from render.shapes import make_shape
-from render.simulate import leds_in_view, render_view, simulate_chain
+from render.simulate import leds_in_view, link_reasons, render_view, simulate_chain
 from render.water import WaterModel, apply_sensor, apply_water
 
 SIZE = (320, 240)
@@ -176,6 +176,7 @@ def test_simulate_chain_is_deterministic_and_complete():
     assert a.truth.world_from_node.shape == (chain.node_count, 4, 4)
     assert a.timings_s["render"] > 0
     assert len(a.led_truth[0].node_ids) >= 3
+    assert all(i in a.led_truth and j > i for i, j in a.link_truth)
 
 
 def test_missing_gl_is_a_render_error_naming_the_fix(monkeypatch):
@@ -189,3 +190,14 @@ def test_missing_gl_is_a_render_error_naming_the_fix(monkeypatch):
     monkeypatch.setattr(scene_mod, "_import_pyrender", lambda: NoGL)
     with pytest.raises(RenderError, match="libegl1 libegl-mesa0 libgl1-mesa-dri"):
         scene_mod.acquire_renderer(64, 48)
+
+
+def test_link_truth_says_why_a_node_cannot_be_seen(straight_scene):
+    scene = straight_scene
+    _, depth = scene.render(0)
+    reasons = link_reasons(0, leds_in_view(scene, 0, depth, WaterModel(0.0)), scene.chain.node_count)
+    assert (0, 1) not in reasons  # node 1 is in plain view
+    assert reasons[(0, 2)] == "occluded (0 of 3 LEDs visible)"  # straight: behind node 1
+    # In very turbid water node 1 is still unhidden but too faint.
+    faint = link_reasons(0, leds_in_view(scene, 0, depth, WaterModel(8.0)), scene.chain.node_count)
+    assert faint[(0, 1)] == "too faint"
