@@ -203,10 +203,23 @@ def chord_m(theta_rad: np.ndarray, length_m: float) -> np.ndarray:
     ``c = L sin(theta/2)/(theta/2)``, equal to ``sqrt(2 r^2 (1 - cos theta))`` with
     ``r = L/theta`` (eq. 4.4) but exact at ``theta = 0`` (where ``c = L``).
     """
-    half = 0.5 * np.asarray(theta_rad, dtype=np.float64)
-    ratio = np.ones_like(half)
-    np.divide(np.sin(half), half, out=ratio, where=half != 0.0)
-    return length_m * ratio
+    return _chord_from_half(0.5 * np.asarray(theta_rad, dtype=np.float64), length_m)
+
+
+def _chord_from_half(half_rad: np.ndarray, length_m: float) -> np.ndarray:
+    """``L sin(h)/h`` for ``h = theta/2``, equal to L where h = 0."""
+    half = np.asarray(half_rad, dtype=np.float64)
+    if half.ndim == 0:
+        h = float(half)
+        return np.float64(length_m * (math.sin(h) / h if h != 0.0 else 1.0))
+    ratio = np.sin(half)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio /= half
+    zero = half == 0.0
+    if zero.any():
+        ratio[zero] = 1.0
+    ratio *= length_m
+    return ratio
 
 
 def _as_angles(theta_rad: Any, n_sensors: int | None = None) -> np.ndarray:
@@ -245,16 +258,16 @@ def section_pieces(
     big_l, s = layout.sensor_length_m, layout.separation_m
     alpha = 0.5 * theta  # eq. 4.6a
     if s == 0.0:
-        turn = alpha if junction is Junction.CHORD else theta  # eq. 4.9
-        return chord_m(theta, big_l)[None], alpha[None], np.array(turn, copy=True)
+        turn = alpha if junction is Junction.CHORD else theta.copy()  # eq. 4.9
+        return _chord_from_half(alpha, big_l)[None], alpha[None], turn
     if method is Method.ARC:  # fig. 4.11: one arc of the same curvature over L + s
         theta_ext = theta * ((big_l + s) / big_l)
         half_ext = 0.5 * theta_ext
         turn = half_ext if junction is Junction.CHORD else theta_ext
-        return chord_m(theta_ext, big_l + s)[None], half_ext[None], np.array(turn, copy=True)
+        return _chord_from_half(half_ext, big_l + s)[None], half_ext[None], turn
     lengths = np.empty((_PIECES,) + theta.shape)
     angles = np.empty((_PIECES,) + theta.shape)
-    lengths[0] = chord_m(theta, big_l)
+    lengths[0] = _chord_from_half(alpha, big_l)
     angles[0] = alpha
     lengths[1] = s
     if method is Method.CHORD:  # fig. 4.12
