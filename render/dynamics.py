@@ -1,0 +1,653 @@
+"""Lumped-mass tether dynamics in 3D (the model thesis ch. 3 asked for).
+
+The tether of length L is cut into N equal segments of rest length l0 = L/N joining
+N+1 point masses. Node 0 is the base (fixed); node N is the robot end, which either
+follows a prescribed path or is pulled by a prescribed force. Per node, with the
+thesis's eq. 3.1 (M·a = F_ext − C·v − K·d) extended as its §3.3 asks:
+
+- axial springs carrying tension only, T = EA·ε + BA·ε̇ while taut (ε > 0), else 0
+  (thesis eq. 3.1) — when EI = 0. With bending stiffness a segment also carries
+  compression up to its own Euler buckling load π²·EI/l0² (beyond it, it would buckle
+  within its length, which the hinges represent): without that a pushed tether folds
+  up like an accordion of zero-length segments instead of buckling;
+- bending: energy Σ (EI/l0)·(1 − t_{i−1}·t_i) over the hinges between consecutive
+  unit segment tangents t (≈ ½·EI·κ²·l0 for small angles), optionally with a clamped
+  base direction (hinge stiffness 2·EI/l0, half a segment in the wall);
+- weight and buoyancy, (m − ρ·V)·g;
+- Morison drag and added mass with normal and tangential coefficients, MoorDyn's
+  convention (Hall & Goupee, Ocean Eng. 104, 2015): ½ρ·Cdn·d·l·|u_n|·u_n and
+  ½ρ·Cdt·π·d·l·|u_t|·u_t; added mass ρ·V·(Can·(I − qqᵀ) + Cat·qqᵀ);
+- the C·v term of eq. 3.1 itself (``Medium.linear_damping_n_s_m2``, zero by default);
+- penalty contact with floor, walls and pillars (render.dynamics_contact);
+- node bodies (camera nodes, robot) lumped where they sit.
+
+Integrators (both vectorised over nodes; no Python loop over masses):
+
+- ``"implicit"`` (default): linearly implicit Euler (Baraff & Witkin, SIGGRAPH 1998),
+  (M̃ + h·C + h²·K)·Δv = h·(f − h·K·v), x += h·(v + Δv), implicit in what is stiff at
+  the steps we want: the axial springs and their damping (exact rank-one Jacobian
+  per segment), drag (secant), added mass and contact (per-node 3×3 blocks). The
+  axial part is solved exactly by the Woodbury identity, which leaves one scalar
+  symmetric tridiagonal system in the N segment impulses (LAPACK ptsv), O(N).
+  Bending and the geometric stiffness T/ℓ stay explicit (symplectic): each step is
+  split automatically so that h·ω ≤ 0.9·2 with ω² ≤ 16·EI/(l0³·m) + max_i
+  2·(T_{i−1}/ℓ_{i−1} + T_i/ℓ_i)/m_i (Gershgorin bounds). Default step 5 ms.
+- ``"explicit"``: symplectic Euler for everything, the step kept below the stability
+  limit h ≤ 0.9·(2/ω_max)·(sqrt(1+ζ²) − ζ), ω_max² ≤ max_i (4·EA/l0 + 16·EI/l0³ +
+  k_c·l_i)/m_i and ζ from the axial damping likewise. A reference and a baseline:
+  with EA = 1e5 N and 0.1 m segments it needs ~3·10⁴ steps per simulated second.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.linalg import lapack
+
+from camchain.errors import TetherModelError
+from render.dynamics_contact import Obstacles, contact_forces, make_obstacles
+from render.dynamics_params import ModelConfig
+from render.shapes import SAMPLE_STEP_M, Pillar, TetherShape, Vessel
+
+log = logging.getLogger(__name__)
+
+DEFAULT_IMPLICIT_DT_S = 5e-3
+EXPLICIT_SAFETY = 0.9
+MAX_STRAIN = 0.5  # beyond this the run has diverged
+_ONES3 = np.ones(3)
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise dot product of (..., 3) arrays (a matrix product beats .sum(axis=-1))."""
+    return (a * b) @ _ONES3
+
+
+# --- boundary conditions ----------------------------------------------------------------
+@dataclass(frozen=True)
+class EndPath:
+    """The robot end follows ``position_m(t) -> (3,)`` (world frame, m)."""
+
+    position_m: Callable[[float], np.ndarray]
+
+
+@dataclass(frozen=True)
+class EndForce:
+    """The robot end is free and pulled by ``force_n`` (N): a constant (3,) vector or
+    a function of time returning one. ``EndForce()`` is a free end."""
+
+    force_n: Callable[[float], np.ndarray] | tuple[float, float, float] | np.ndarray = (0.0, 0.0, 0.0)
+
+    def at(self, t_s: float) -> np.ndarray:
+        f = self.force_n(t_s) if callable(self.force_n) else self.force_n
+        return np.asarray(f, dtype=float).reshape(3)
+
+
+EndCondition = EndPath | EndForce
+
+
+# --- the model --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TetherModel:
+    """Per-node constants of a discretised tether (built by `build_model`).
+
+    Arrays have one entry per model node (n = segments + 1) unless stated.
+
+    Parameters
+    ----------
+    config : physical parameters
+    length_m, segments : tether length and segment count; rest length l0 = L/N
+    node_length_m : (n,) tether length each node stands for (l0/2 at the ends)
+    mass_kg : (n,) mass in air (tether share + bodies)
+    net_weight_n : (n, 3) weight minus buoyancy, world frame
+    added_normal_kg, added_tangential_kg, added_isotropic_kg : (n,) added masses
+        (tether normal/tangential, bodies isotropic)
+    drag_normal_kg_m, drag_tangential_kg_m, drag_isotropic_kg_m : (n,) quadratic drag
+        factors: force = factor·|u|·u (N for u in m/s)
+    linear_damping_n_s_m : (n,) eq. 3.1 damping per node
+    contact_radius_m : (n,)
+    obstacles : floor, walls, pillars
+    base_direction : (3,) unit clamp direction at the base, or None (pinned)
+    """
+
+    config: ModelConfig
+    length_m: float
+    segments: int
+    node_length_m: np.ndarray
+    mass_kg: np.ndarray
+    net_weight_n: np.ndarray
+    added_normal_kg: np.ndarray
+    added_tangential_kg: np.ndarray
+    added_isotropic_kg: np.ndarray
+    drag_normal_kg_m: np.ndarray
+    drag_tangential_kg_m: np.ndarray
+    drag_isotropic_kg_m: np.ndarray
+    linear_damping_n_s_m: np.ndarray
+    contact_radius_m: np.ndarray
+    obstacles: Obstacles
+    base_direction: np.ndarray | None = None
+    pillars: tuple[Pillar, ...] = ()
+    vessel: Vessel | None = None
+
+    @property
+    def rest_length_m(self) -> float:
+        return self.length_m / self.segments
+
+    @property
+    def n_nodes(self) -> int:
+        return self.segments + 1
+
+
+def build_model(
+    length_m: float,
+    segments: int,
+    config: ModelConfig | None = None,
+    *,
+    pillars: tuple[Pillar, ...] = (),
+    vessel: Vessel | None = None,
+    base_direction: np.ndarray | None = None,
+) -> TetherModel:
+    """Discretise a tether of ``length_m`` into ``segments`` equal segments.
+
+    Parameters
+    ----------
+    length_m : unstretched length, m
+    segments : number of segments N (N+1 nodes)
+    config : physical parameters (default: the 16 mm neutrally buoyant umbilical in
+        fresh water, no node bodies)
+    pillars, vessel : obstacles for contact
+    base_direction : (3,) clamp the base so the tether leaves along this direction;
+        None pins it (free to rotate)
+    """
+    config = config or ModelConfig()
+    if not (math.isfinite(length_m) and length_m > 0):
+        raise TetherModelError(f"tether length must be positive, got {length_m}")
+    if int(segments) != segments or segments < 2:
+        raise TetherModelError(f"need at least 2 segments, got {segments}")
+    segments = int(segments)
+    tp, medium = config.tether, config.medium
+    l0 = length_m / segments
+    n = segments + 1
+    node_length = np.full(n, l0)
+    node_length[[0, -1]] = 0.5 * l0
+    rho = medium.density_kg_m3
+    volume = tp.area_m2 * node_length
+    mass = tp.mass_per_length_kg_m * node_length
+    added_iso = np.zeros(n)
+    drag_iso = np.zeros(n)
+    body_volume = np.zeros(n)
+    radius = np.full(n, tp.diameter_m / 2.0)
+    for body in config.bodies:
+        if body.arc_m > length_m + 1e-9:
+            raise TetherModelError(f"node body at {body.arc_m} m lies beyond the tether ({length_m} m)")
+        u = body.arc_m / l0
+        i0 = min(int(math.floor(u)), segments - 1)
+        w1 = u - i0
+        for i, w in ((i0, 1.0 - w1), (i0 + 1, w1)):
+            mass[i] += w * body.mass_kg
+            body_volume[i] += w * body.volume_m3
+            added_iso[i] += w * rho * body.added_mass_coefficient * body.volume_m3
+            drag_iso[i] += w * 0.5 * rho * body.drag_area_m2
+        nearest = int(round(u))
+        radius[nearest] = max(radius[nearest], body.radius_m)
+    gravity = np.asarray(medium.gravity_m_s2, dtype=float)
+    net_weight = ((mass - rho * (volume + body_volume))[:, None]) * gravity[None, :]
+    if base_direction is not None:
+        base_direction = np.asarray(base_direction, dtype=float).reshape(3)
+        norm = np.linalg.norm(base_direction)
+        if not norm > 0:
+            raise TetherModelError("base_direction must be a non-zero vector")
+        base_direction = base_direction / norm
+    return TetherModel(
+        config=config,
+        length_m=float(length_m),
+        segments=segments,
+        node_length_m=node_length,
+        mass_kg=mass,
+        net_weight_n=net_weight,
+        added_normal_kg=rho * tp.added_mass_normal * volume,
+        added_tangential_kg=rho * tp.added_mass_tangential * volume,
+        added_isotropic_kg=added_iso,
+        drag_normal_kg_m=0.5 * rho * tp.drag_normal * tp.diameter_m * node_length,
+        drag_tangential_kg_m=0.5 * rho * tp.drag_tangential * math.pi * tp.diameter_m * node_length,
+        drag_isotropic_kg_m=drag_iso,
+        linear_damping_n_s_m=medium.linear_damping_n_s_m2 * node_length,
+        contact_radius_m=radius,
+        obstacles=make_obstacles(vessel, pillars),
+        base_direction=base_direction,
+        pillars=tuple(pillars),
+        vessel=vessel,
+    )
+
+
+# --- forces -----------------------------------------------------------------------------
+@dataclass
+class _Eval:
+    """Forces and the pieces of their Jacobians at one state (internal)."""
+
+    force: np.ndarray  # (n, 3)
+    tangent_seg: np.ndarray  # (N, 3) unit segment tangents
+    seg_len: np.ndarray  # (N,)
+    tension: np.ndarray  # (N,) N, negative in compression (only with EI > 0)
+    strain: np.ndarray  # (N,)
+    strain_rate: np.ndarray  # (N,) 1/s
+    tangent_node: np.ndarray  # (n, 3)
+    speed_normal: np.ndarray  # (n,) |u_n|
+    speed_tangential: np.ndarray  # (n,)
+    speed: np.ndarray  # (n,)
+    contact: object  # ContactResult | None
+
+
+def _evaluate(model: TetherModel, x: np.ndarray, v: np.ndarray) -> _Eval:
+    tp = model.config.tether
+    l0 = model.rest_length_m
+    seg = x[1:] - x[:-1]
+    seg_len = np.sqrt(_dot(seg, seg))
+    if not np.all(seg_len > 1e-9 * l0):
+        raise TetherModelError("two tether nodes coincide (the model diverged or the initial shape is degenerate)")
+    t = seg / seg_len[:, None]
+    strain = seg_len / l0 - 1.0
+    strain_rate = _dot(v[1:] - v[:-1], t) / l0
+    tension = tp.axial_stiffness_n * strain + tp.axial_damping_n_s * strain_rate
+    p_cr = _buckling_load(model)
+    if p_cr > 0.0:
+        np.maximum(tension, -p_cr, out=tension)
+    else:  # tension only (thesis eq. 3.1's springs): no force while slack, never a push
+        tension = np.where(strain > 0.0, np.maximum(tension, 0.0), 0.0)
+    tt = tension[:, None] * t
+    force = model.net_weight_n.copy()
+    force[:-1] += tt
+    force[1:] -= tt
+    if tp.bending_stiffness_n_m2 > 0.0:
+        kb = tp.bending_stiffness_n_m2 / l0
+        # dE/dt_j for E = Σ kb (1 − t_{j−1}·t_j), then through dt_j/dx = (I − t tᵀ)/ℓ_j
+        grad_t = np.zeros_like(t)
+        grad_t[1:] -= kb * t[:-1]
+        grad_t[:-1] -= kb * t[1:]
+        if model.base_direction is not None:
+            grad_t[0] -= 2.0 * kb * model.base_direction
+        g = (grad_t - _dot(grad_t, t)[:, None] * t) / seg_len[:, None]
+        force[:-1] += g
+        force[1:] -= g
+    # node tangent for the Morison split: mean of the adjacent segment tangents
+    q = np.empty_like(x)
+    q[0], q[-1] = t[0], t[-1]
+    q[1:-1] = t[:-1] + t[1:]
+    q /= np.maximum(np.sqrt(_dot(q, q)), 1e-12)[:, None]
+    u = v - np.asarray(model.config.medium.current_m_s)
+    u_t_scalar = _dot(u, q)
+    u_t = u_t_scalar[:, None] * q
+    u_n = u - u_t
+    speed_n = np.sqrt(_dot(u_n, u_n))
+    speed_t = np.abs(u_t_scalar)
+    speed = np.sqrt(_dot(u, u))
+    force -= (
+        (model.drag_normal_kg_m * speed_n)[:, None] * u_n
+        + (model.drag_tangential_kg_m * speed_t)[:, None] * u_t
+        + (model.drag_isotropic_kg_m * speed + model.linear_damping_n_s_m)[:, None] * u
+    )
+    contact = None
+    if not model.obstacles.empty:
+        contact = contact_forces(
+            model.obstacles, model.config.contact, x, v, model.contact_radius_m, model.node_length_m
+        )
+        if contact is not None:
+            np.add.at(force, contact.nodes, contact.force_n)
+    return _Eval(force, t, seg_len, tension, strain, strain_rate, q, speed_n, speed_t, speed, contact)
+
+
+def _buckling_load(model: TetherModel) -> float:
+    """π²·EI/l0², the compression a segment carries before buckling (N)."""
+    return math.pi**2 * model.config.tether.bending_stiffness_n_m2 / model.rest_length_m**2
+
+
+def _mass_scalars(model: TetherModel) -> tuple[np.ndarray, np.ndarray]:
+    """M_i = α_i·I + β_i·q qᵀ (tether added mass split normal/tangential)."""
+    alpha = model.mass_kg + model.added_normal_kg + model.added_isotropic_kg
+    beta = model.added_tangential_kg - model.added_normal_kg
+    return alpha, beta
+
+
+# --- integrators ------------------------------------------------------------------------
+def explicit_stable_dt(model: TetherModel) -> float:
+    """Largest symplectic-Euler step the explicit scheme uses (s), see the module doc."""
+    tp = model.config.tether
+    l0 = model.rest_length_m
+    alpha, beta = _mass_scalars(model)
+    m_min = np.minimum(alpha, alpha + beta)  # axial direction may carry less added mass
+    stiff = 4.0 * tp.axial_stiffness_n / l0 + 16.0 * tp.bending_stiffness_n_m2 / l0**3
+    stiff = stiff + model.config.contact.stiffness_n_m2 * model.node_length_m * (not model.obstacles.empty)
+    omega = float(np.sqrt(np.max(stiff / m_min)))
+    damp = 4.0 * tp.axial_damping_n_s / l0 + model.config.contact.damping_n_s_m2 * model.node_length_m
+    zeta = float(np.max(damp / (2.0 * m_min * omega)))
+    return EXPLICIT_SAFETY * (2.0 / omega) * (math.sqrt(1.0 + zeta * zeta) - zeta)
+
+
+class _Stepper:
+    """Advances positions/velocities in place."""
+
+    def __init__(self, model: TetherModel, end: EndCondition, scheme: str, dt: float) -> None:
+        self.model, self.end, self.scheme, self.dt = model, end, scheme, dt
+        self.alpha, self.beta = _mass_scalars(model)
+        n = model.n_nodes
+        self.prescribed_end = isinstance(end, EndPath)
+        self.hi = n - 1 if self.prescribed_end else n  # free nodes are [1, hi)
+        self.free = np.zeros(n)
+        self.free[1 : self.hi] = 1.0
+        self.inv_alpha_beta = self.beta / (self.alpha + self.beta)
+        tp = model.config.tether
+        m_min = np.minimum(self.alpha, self.alpha + self.beta)
+        self.m_min = np.where(self.free > 0, m_min, np.inf)  # fixed nodes do not move
+        # explicit bending: Gershgorin bound 16·EI/l0³ of its Hessian (module doc)
+        self.omega2_bend = float(np.max(16.0 * tp.bending_stiffness_n_m2 / model.rest_length_m**3 / self.m_min))
+        (self.ptsv,) = lapack.get_lapack_funcs(("ptsv",), (np.zeros(1),))
+        self.substeps_taken = 0
+
+    def step(self, x: np.ndarray, v: np.ndarray, t: float) -> None:
+        """One step of ``dt``, split automatically where the explicit terms need it."""
+        h = self.dt
+        ev = _evaluate(self.model, x, v)
+        if self.scheme == "implicit":
+            # the explicit parts (bending, geometric stiffness T/ℓ) must keep h·ω ≤ 2
+            geo = np.zeros(self.model.n_nodes)
+            k_geo = np.abs(ev.tension) / ev.seg_len
+            geo[:-1] += k_geo
+            geo[1:] += k_geo
+            omega2 = self.omega2_bend + float(np.max(2.0 * geo / self.m_min))
+            parts = int(math.ceil(h * math.sqrt(omega2) / (EXPLICIT_SAFETY * 2.0)))
+            if parts > 1:
+                self.substeps_taken += parts
+                sub = h / parts
+                for k in range(parts):
+                    self._step(x, v, t + k * sub, sub, ev if k == 0 else _evaluate(self.model, x, v))
+                return
+        self._step(x, v, t, h, ev)
+
+    def _step(self, x: np.ndarray, v: np.ndarray, t: float, h: float, ev: _Eval) -> None:
+        f = ev.force
+        if not self.prescribed_end:
+            f[-1] += self.end.at(t)  # type: ignore[union-attr]
+        x_next = None
+        if self.prescribed_end:
+            x_next = np.asarray(self.end.position_m(t + h), dtype=float)  # type: ignore[union-attr]
+        if self.scheme == "explicit":
+            # a = M⁻¹f with M = αI + βqqᵀ: M⁻¹ = (I − β/(α+β)·qqᵀ)/α
+            q = ev.tangent_node
+            a = (f - (self.inv_alpha_beta * _dot(q, f))[:, None] * q) / self.alpha[:, None]
+            v[1 : self.hi] += h * a[1 : self.hi]
+        else:
+            self._implicit_dv(x, v, ev, f, h, x_next)
+        x[1 : self.hi] += h * v[1 : self.hi]
+        if x_next is not None:
+            v[-1] = (x_next - x[-1]) / h
+            x[-1] = x_next
+
+    def _implicit_dv(
+        self, x: np.ndarray, v: np.ndarray, ev: _Eval, f: np.ndarray, h: float, x_next: np.ndarray | None
+    ) -> None:
+        """Linearly implicit Euler in the axial springs, drag, added mass and contact.
+
+        (M̃ + Gᵀ S G)·Δv = h·(f − h·K·v), with M̃ block diagonal (mass, added mass, secant
+        drag, contact), G the (N, 3n) axial difference operator (row s: t_sᵀ(e_{s+1} − e_s))
+        and S = h·BA/l0 + h²·EA/l0 on the segments whose linear force, predicted at the
+        end of the step, is above the floor (0, or −π²EI/l0² with bending): a segment
+        snapping taut during the step is treated implicitly, about its linear force.
+        Woodbury: with y = M̃⁻¹ r and P = G M̃⁻¹ Gᵀ (tridiagonal),
+        (I + S^½ P S^½)·μ = S^½ G y, Δv = y − M̃⁻¹ Gᵀ S^½ μ.
+        """
+        model = self.model
+        tp = model.config.tether
+        l0 = model.rest_length_m
+        ts = ev.tangent_seg
+        t_lin = tp.axial_stiffness_n * ev.strain + tp.axial_damping_n_s * ev.strain_rate
+        t_pred = t_lin + h * tp.axial_stiffness_n * ev.strain_rate
+        active = t_pred > -_buckling_load(model)
+        k_mat = np.where(active, tp.axial_stiffness_n / l0, 0.0)
+        s_diag = h * np.where(active, tp.axial_damping_n_s / l0, 0.0) + h * h * k_mat
+        # active segments: linearise about the unclipped linear force
+        delta = np.where(active, t_lin - ev.tension, 0.0)[:, None] * ts
+        f = f.copy()
+        f[:-1] += delta
+        f[1:] -= delta
+        # block-diagonal M̃ = s_I·I + s_q·qqᵀ (+ contact blocks), inverted analytically
+        q = ev.tangent_node
+        s_i = self.alpha + h * (
+            model.drag_normal_kg_m * ev.speed_normal + model.drag_isotropic_kg_m * ev.speed + model.linear_damping_n_s_m
+        )
+        s_q = self.beta + h * (model.drag_tangential_kg_m * ev.speed_tangential - model.drag_normal_kg_m * ev.speed_normal)
+        gamma = s_q / (s_i + s_q)
+        free = self.free
+        inv_si = free / s_i  # prescribed nodes: M̃⁻¹ = 0
+        c = ev.contact
+        if c is None:
+
+            def minv(w: np.ndarray) -> np.ndarray:
+                return inv_si[:, None] * (w - (gamma * _dot(q, w))[..., None] * q)
+
+        else:
+            nodes = np.unique(c.nodes)  # type: ignore[attr-defined]
+            blk = s_q[nodes, None, None] * (q[nodes, :, None] * q[nodes, None, :])
+            blk[:, [0, 1, 2], [0, 1, 2]] += s_i[nodes, None]
+            nn = c.normals[:, :, None] * c.normals[:, None, :]  # type: ignore[attr-defined]
+            cblk = (h * h * c.stiffness_n_m + h * (c.normal_damping_n_s_m - c.friction_damping_n_s_m))[:, None, None] * nn  # type: ignore[attr-defined]
+            cblk[:, [0, 1, 2], [0, 1, 2]] += (h * c.friction_damping_n_s_m)[:, None]  # type: ignore[attr-defined]
+            np.add.at(blk, np.searchsorted(nodes, c.nodes), cblk)  # type: ignore[attr-defined]
+            blk_inv = np.linalg.inv(blk) * free[nodes, None, None]
+
+            def minv(w: np.ndarray) -> np.ndarray:
+                out = inv_si[:, None] * (w - (gamma * _dot(q, w))[..., None] * q)
+                out[..., nodes, :] = np.einsum("kij,...kj->...ki", blk_inv, w[..., nodes, :])
+                return out
+
+        # right-hand side h·(f − h·K·v): axial material stiffness and contact stiffness
+        dv_seg = v[1:] - v[:-1]
+        gk = h * h * k_mat * _dot(dv_seg, ts)
+        r = h * f
+        r[1:] -= gk[:, None] * ts
+        r[:-1] += gk[:, None] * ts
+        if c is not None:
+            kc = (h * h * c.stiffness_n_m * _dot(v[c.nodes], c.normals))[:, None] * c.normals  # type: ignore[attr-defined]
+            np.add.at(r, c.nodes, -kc)  # type: ignore[attr-defined]
+        dv_end = None
+        if x_next is not None:
+            dv_end = (x_next - x[-1]) / h - v[-1]
+            # move the known Δv of the robot end to the right-hand side (coupling −S·t tᵀ)
+            r[-2] += s_diag[-1] * (ts[-1] @ dv_end) * ts[-1]
+        # one batched M̃⁻¹ product: r, t_i at node i, t_{i−1} at node i (end rows unused)
+        stacked = np.empty((3,) + r.shape)
+        stacked[0] = r
+        stacked[1, :-1], stacked[1, -1] = ts, ts[-1]
+        stacked[2, 1:], stacked[2, 0] = ts, ts[0]
+        y, m_t_lo, m_t_hi = minv(stacked)
+        # P = G M̃⁻¹ Gᵀ: P_ss = t_s·(M̃⁻¹_{s+1} + M̃⁻¹_s)·t_s, P_{s,s+1} = −t_s·M̃⁻¹_{s+1}·t_{s+1}
+        p_diag = _dot(ts, m_t_hi[1:] + m_t_lo[:-1])
+        p_off = -_dot(ts[:-1], m_t_lo[1:-1])
+        root = np.sqrt(s_diag)
+        d = 1.0 + s_diag * p_diag
+        e = root[:-1] * root[1:] * p_off
+        gy = _dot(y[1:] - y[:-1], ts)
+        _, _, mu, info = self.ptsv(d, e, root * gy, overwrite_d=1, overwrite_e=1, overwrite_b=1)
+        if info != 0:
+            raise TetherModelError(f"implicit step failed (LAPACK ptsv info={info}); the model diverged")
+        lam = root * mu
+        gt_lam = np.zeros_like(v)
+        gt_lam[1:] += lam[:, None] * ts
+        gt_lam[:-1] -= lam[:, None] * ts
+        dv = y - minv(gt_lam)
+        v[1 : self.hi] += dv[1 : self.hi]
+
+
+@dataclass
+class SimulationResult:
+    """Recorded states of a run.
+
+    Parameters
+    ----------
+    times_s : (K,) record times
+    positions_m : (K, n, 3) node positions, world frame
+    velocities_m_s : (K, n, 3)
+    tensions_n : (K, N) segment tensions
+    dt_s : integration step used
+    steps : number of steps taken
+    wall_time_s : wall-clock time of the integration
+    scheme : "implicit" or "explicit"
+    """
+
+    times_s: np.ndarray
+    positions_m: np.ndarray
+    velocities_m_s: np.ndarray
+    tensions_n: np.ndarray
+    dt_s: float
+    steps: int
+    wall_time_s: float
+    scheme: str
+    model: TetherModel = field(repr=False)
+
+    @property
+    def realtime_factor(self) -> float:
+        """Simulated time / wall time."""
+        span = float(self.times_s[-1] - self.times_s[0])
+        return span / self.wall_time_s if self.wall_time_s > 0 else math.inf
+
+    def shape(self, k: int = -1, scenario: str = "dynamic") -> TetherShape:
+        """The k-th recorded state as a `TetherShape` (with the model's obstacles)."""
+        return to_tether_shape(self.positions_m[k], scenario=scenario, pillars=self.model.pillars, vessel=self.model.vessel)
+
+
+def simulate(
+    model: TetherModel,
+    initial_positions_m: np.ndarray,
+    end: EndCondition,
+    duration_s: float,
+    *,
+    initial_velocities_m_s: np.ndarray | None = None,
+    record_interval_s: float | None = None,
+    dt_s: float | None = None,
+    scheme: str = "implicit",
+    start_time_s: float = 0.0,
+) -> SimulationResult:
+    """Integrate the tether from an initial state for ``duration_s``.
+
+    Parameters
+    ----------
+    model : from `build_model`
+    initial_positions_m : (n, 3) node positions, world frame; node 0 is the fixed base
+    end : `EndPath` (robot end follows a path) or `EndForce` (pulled / free end)
+    duration_s : simulated time, s
+    initial_velocities_m_s : (n, 3), default at rest
+    record_interval_s : spacing of the recorded states (default: 100 records)
+    dt_s : step; implicit default 5 ms; explicit default and cap: `explicit_stable_dt`
+    scheme : "implicit" or "explicit"
+    start_time_s : time of the initial state (the path and force are functions of it)
+
+    Returns
+    -------
+    SimulationResult, the initial state included as record 0.
+    """
+    n = model.n_nodes
+    x = np.array(initial_positions_m, dtype=float)
+    if x.shape != (n, 3) or not np.all(np.isfinite(x)):
+        raise TetherModelError(f"initial positions must be a finite ({n}, 3) array, got shape {x.shape}")
+    v = np.zeros_like(x) if initial_velocities_m_s is None else np.array(initial_velocities_m_s, dtype=float)
+    if v.shape != (n, 3) or not np.all(np.isfinite(v)):
+        raise TetherModelError(f"initial velocities must be a finite ({n}, 3) array, got shape {v.shape}")
+    if not (math.isfinite(duration_s) and duration_s > 0):
+        raise TetherModelError(f"duration must be positive, got {duration_s}")
+    if scheme not in ("implicit", "explicit"):
+        raise TetherModelError(f"unknown scheme {scheme!r}; choose implicit or explicit")
+    if not isinstance(end, (EndPath, EndForce)):
+        raise TetherModelError("end must be an EndPath or an EndForce")
+    v[0] = 0.0
+    record = duration_s / 100.0 if record_interval_s is None else float(record_interval_s)
+    if not (math.isfinite(record) and record > 0):
+        raise TetherModelError(f"record interval must be positive, got {record_interval_s}")
+    if scheme == "explicit":
+        limit = explicit_stable_dt(model)
+        dt = limit if dt_s is None else min(float(dt_s), limit)
+    else:
+        dt = DEFAULT_IMPLICIT_DT_S if dt_s is None else float(dt_s)
+    if not (math.isfinite(dt) and dt > 0):
+        raise TetherModelError(f"time step must be positive, got {dt_s}")
+    # whole steps per record interval (sub-stepping); the step may shrink a little
+    dt = min(dt, record)
+    substeps = int(math.ceil(record / dt - 1e-9))
+    dt = record / substeps
+    n_records = int(math.floor(duration_s / record + 1e-9))
+    if isinstance(end, EndPath):
+        x[-1] = np.asarray(end.position_m(start_time_s), dtype=float)
+    stepper = _Stepper(model, end, scheme, dt)
+    times = [start_time_s]
+    pos, vel = [x.copy()], [v.copy()]
+    tens = [_evaluate(model, x, v).tension]
+    t = start_time_s
+    steps = 0
+    wall0 = time.perf_counter()
+    for k in range(n_records):
+        for _ in range(substeps):
+            stepper.step(x, v, t)
+            steps += 1
+            t = start_time_s + steps * dt
+        seg = np.sqrt((np.diff(x, axis=0) ** 2).sum(axis=1))
+        if not (np.all(np.isfinite(x)) and np.max(seg) < (1.0 + MAX_STRAIN) * model.rest_length_m):
+            raise TetherModelError(
+                f"tether model diverged at t={t:.3f} s (scheme {scheme}, dt {dt:.2e} s); use a smaller dt"
+            )
+        times.append(t)
+        pos.append(x.copy())
+        vel.append(v.copy())
+        tens.append(_evaluate(model, x, v).tension)
+    wall = time.perf_counter() - wall0
+    log.debug("simulated %.2f s in %d steps of %.2e s (%.2f s wall)", t - start_time_s, steps, dt, wall)
+    return SimulationResult(
+        times_s=np.asarray(times),
+        positions_m=np.asarray(pos),
+        velocities_m_s=np.asarray(vel),
+        tensions_n=np.asarray(tens),
+        dt_s=dt,
+        steps=steps,
+        wall_time_s=wall,
+        scheme=scheme,
+        model=model,
+    )
+
+
+# --- shapes -----------------------------------------------------------------------------
+def straight_positions(start_m: np.ndarray, end_m: np.ndarray, segments: int) -> np.ndarray:
+    """(segments+1, 3) nodes evenly spaced on the segment from ``start_m`` to ``end_m``."""
+    s = np.linspace(0.0, 1.0, int(segments) + 1)[:, None]
+    return (1.0 - s) * np.asarray(start_m, dtype=float) + s * np.asarray(end_m, dtype=float)
+
+
+def positions_from_shape(shape: TetherShape, segments: int) -> np.ndarray:
+    """(segments+1, 3) nodes at equal arc-length steps along a kinematic shape."""
+    return shape.positions(np.linspace(0.0, shape.length_m, int(segments) + 1))
+
+
+def to_tether_shape(
+    positions_m: np.ndarray,
+    *,
+    scenario: str = "dynamic",
+    pillars: tuple[Pillar, ...] = (),
+    vessel: Vessel | None = None,
+) -> TetherShape:
+    """Model nodes -> a dense `TetherShape` (cubic spline through the nodes by chord
+    length, resampled every `SAMPLE_STEP_M`), ready for the renderer and node poses.
+
+    Parameters
+    ----------
+    positions_m : (n, 3) node positions, world frame, base first
+    """
+    x = np.asarray(positions_m, dtype=float)
+    if x.ndim != 2 or x.shape[1] != 3 or len(x) < 2:
+        raise TetherModelError(f"positions must have shape (n >= 2, 3), got {x.shape}")
+    chord = np.concatenate([[0.0], np.cumsum(np.sqrt((np.diff(x, axis=0) ** 2).sum(axis=1)))])
+    spline = CubicSpline(chord, x, axis=0)
+    u = np.linspace(0.0, chord[-1], max(2, int(math.ceil(chord[-1] / SAMPLE_STEP_M)) + 1))
+    dense = spline(u)
+    arc = np.concatenate([[0.0], np.cumsum(np.sqrt((np.diff(dense, axis=0) ** 2).sum(axis=1)))])
+    return TetherShape(scenario, dense, arc, tuple(pillars), vessel)
