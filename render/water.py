@@ -39,7 +39,7 @@ _JERLOV_C_RGB_PER_M = {
 LED_EMITTER_RADIUS_M = 0.0015  # a 3 mm LED dome: the disc the camera sees
 OPTICS_PSF_SIGMA_PX = 0.7  # lens + Bayer demosaic blur, Gaussian sigma in pixels
 LED_EMISSION_EXPONENT = 1.0  # intensity ∝ cos^m(angle off the LED normal): a wide 120° LED
-LED_CORE_PEAK_FULL_SCALE = 2.0  # exposure choice: default LED, 1 m, clear water, head-on
+LED_CORE_PEAK_FULL_SCALE = 2.0  # exposure choice: reference LED, 1 m, clear water, head-on
 REFERENCE_FX_PX = 530.0 * 1.333  # RPi v2 at 640x480 in water (camchain.constants)
 CORE_WINDOW_SIGMAS = 4.0  # splat the core out to 4 sigma
 HALO_WINDOW_SIGMAS = 3.0  # and the halo out to 3 sigma
@@ -234,11 +234,17 @@ def apply_water(
         return out
     c = water.attenuation_rgb_per_m.astype(np.float32)
     veiling = water.veiling_light_rgb.astype(np.float32)
-    hit = range_m > 0.0
-    z = np.where(hit, range_m, np.float32(np.inf))[..., None]
-    transmission = np.exp(-c * z)  # (H, W, 3); 0 where there is no hit
-    direct = transmission * transmission if lamp_at_camera else transmission
-    return (out * direct + veiling * (1.0 - transmission)).astype(np.float32)
+    z = np.where(range_m > 0.0, range_m, np.float32(np.inf))[..., None]
+    transmission = np.multiply(z, -c)  # in place from here on: (H, W, 3) float32
+    np.exp(transmission, out=transmission)  # 0 where there is no hit
+    out *= transmission
+    if lamp_at_camera:
+        out *= transmission
+    # + B∞ (1 − t)  ==  + B∞ − B∞ t
+    out += veiling
+    transmission *= veiling
+    out -= transmission
+    return out
 
 
 # --- LEDs ------------------------------------------------------------------------------
@@ -248,10 +254,12 @@ def _core_sigma2_px(fx_px: float, range_m: np.ndarray) -> np.ndarray:
     return OPTICS_PSF_SIGMA_PX**2 + 0.25 * disc_px**2
 
 
-#: Integrated signal (full-scale units × px²) of the default LED, head-on, at 1 m in
-#: clear water: chosen so that its core peaks at LED_CORE_PEAK_FULL_SCALE (2× full
-#: scale, a slightly saturated core) for the reference RPi v2 camera in water. With
-#: 1/z² this puts the LED four nodes away (4 m) at ≈ 30 DN peak in clear water.
+#: The fixed exposure, as the integrated signal (full-scale units × px²) of the
+#: *reference* LED (intensity 1.0), head-on, at 1 m in clear water: chosen so that its
+#: core peaks at LED_CORE_PEAK_FULL_SCALE (2× full scale, a slightly saturated core)
+#: for the reference RPi v2 camera in water; with 1/z² it peaks at ≈ 30 DN 4 m away.
+#: How bright the node LEDs are relative to it is the hardware's choice
+#: (`camchain.spec.NodeSpec.led_intensity`).
 LED_EXPOSURE_FS_PX2 = float(
     LED_CORE_PEAK_FULL_SCALE * 2.0 * np.pi * _core_sigma2_px(REFERENCE_FX_PX, np.array(1.0))
 )
@@ -274,7 +282,7 @@ def led_energies(
     ----------
     range_m : (K,) float, metres from the LED to the camera
     intensity_rgb : (K, 3) float, emitted intensity towards the camera (relative units,
-        1.0 = the default LED head-on), including the emission-angle factor
+        1.0 = the reference LED head-on), including the emission-angle factor
     water : WaterModel
 
     Returns
@@ -378,7 +386,7 @@ def add_leds(
     leds_uv : (K, 2) float, distorted pixel positions of LEDs already known visible
     leds_range_m : (K,) float, LED-to-camera distance, metres
     leds_rgb_intensity : (K, 3) float, intensity emitted towards the camera in (R, G, B),
-        relative to the default LED head-on (colour × node intensity × `led_emission_factor`)
+        relative to the reference LED head-on (colour × node intensity × `led_emission_factor`)
     water : WaterModel
     camera_fx : float, focal length in pixels (sets the LED disc size)
     pixels_per_rad : (K, 2, 2) float or None
@@ -467,10 +475,15 @@ def apply_sensor(
     if not 1 <= bits <= 8:
         raise ConfigError(f"only 1–8 bit output is supported, got {bits}")
     full_scale_dn = float(2**bits - 1)
-    signal = np.clip(radiance.astype(np.float32), 0.0, None)
-    dn_per_electron = full_scale_dn / electrons_at_full_scale
+    dn_per_electron = np.float32(full_scale_dn / electrons_at_full_scale)
+    signal_dn = np.clip(radiance, 0.0, None).astype(np.float32, copy=True)
+    signal_dn *= np.float32(full_scale_dn)
     # Poisson: var(e-) = mean(e-); in DN: var = signal_dn · dn_per_electron.
-    signal_dn = signal * np.float32(full_scale_dn)
-    sigma_dn = np.sqrt(signal_dn * np.float32(dn_per_electron) + np.float32(read_noise_dn**2))
-    noisy = signal_dn + sigma_dn * rng.standard_normal(signal.shape, dtype=np.float32)
-    return np.clip(np.rint(noisy), 0.0, full_scale_dn).astype(np.uint8)
+    sigma_dn = signal_dn * dn_per_electron
+    sigma_dn += np.float32(read_noise_dn**2)
+    np.sqrt(sigma_dn, out=sigma_dn)
+    sigma_dn *= rng.standard_normal(signal_dn.shape, dtype=np.float32)
+    signal_dn += sigma_dn
+    np.rint(signal_dn, out=signal_dn)
+    np.clip(signal_dn, 0.0, full_scale_dn, out=signal_dn)
+    return signal_dn.astype(np.uint8)

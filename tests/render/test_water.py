@@ -152,7 +152,7 @@ def test_clear_water_led_centroid_is_at_its_pixel():
     np.testing.assert_allclose(_centroid(image[20:40, 30:50, 1]) + [30, 20], uv[0], atol=0.01)
     np.testing.assert_allclose(_centroid(image[35:55, 2:22, 0]) + [2, 35], uv[1], atol=0.01)
     assert image[:, :, 2].max() == 0.0  # a pure green LED draws no blue
-    # Default LED, 1 m, clear water, head-on: core peak near (but not hugely above) full scale.
+    # Reference LED, 1 m, clear water, head-on: core peak near (but not hugely above) full scale.
     assert 1.0 < image[..., 1].max() < 2.5
 
 
