@@ -41,7 +41,7 @@ TETHER_SEGMENT_M = 1.0  # the tether tube is split into pieces this long, for cu
 TETHER_RING_STEP_M = 0.02  # tube ring spacing along the centreline
 TETHER_RING_SIDES = 12
 CULL_MARGIN_M = 1.0  # added to (VIEWS_AHEAD + 1) · spacing
-ZNEAR_M = 0.01  # the camera sits on its node's front face
+ZNEAR_M = 0.003  # the camera sits on its node's front face, 12 mm above the tether
 #: Lamp at each camera (candela-like pyrender units): chosen so a mid-grey diffuse
 #: surface 1 m in front of the camera renders at ≈ 0.2 full scale (linear).
 LAMP_INTENSITY = 1.0
