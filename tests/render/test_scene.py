@@ -201,3 +201,18 @@ def test_link_truth_says_why_a_node_cannot_be_seen(straight_scene):
     # In very turbid water node 1 is still unhidden but too faint.
     faint = link_reasons(0, leds_in_view(scene, 0, depth, WaterModel(8.0)), scene.chain.node_count)
     assert faint[(0, 1)] == "too faint"
+
+
+def test_two_scenes_share_one_renderer(straight_scene):
+    # DOMAIN.md: a second OffscreenRenderer breaks EGL, so every scene borrows one.
+    other_chain = _chain(rpi_v2_camera((160, 120)), length=3.0)
+    shape = make_shape("arc", other_chain.length_m)
+    first_colour, first_depth = straight_scene.render(0)
+    with ChainScene(other_chain, shape, shape.node_poses(other_chain.arc_lengths_m)) as other:
+        assert other._renderer is straight_scene._renderer
+        small_colour, _ = other.render(0)
+        again_colour, again_depth = straight_scene.render(0)
+    assert small_colour.shape == (120, 160, 3)
+    np.testing.assert_array_equal(again_depth, first_depth)
+    np.testing.assert_array_equal(again_colour, first_colour)
+    assert scene_mod._RendererHolder.users >= 1  # the module's scene still holds it
