@@ -269,7 +269,7 @@ def simulate_chain(
     """
     if not isinstance(rng, np.random.Generator):
         raise ConfigError("simulate_chain needs a numpy.random.Generator (np.random.default_rng(seed))")
-    if shape.length_m < chain.length_m - 1e-6:
+    if shape.length_m < chain.length_m * (1.0 - 1e-3):  # the dense polyline's chords run short
         raise ConfigError(
             f"tether shape is {shape.length_m:g} m long, shorter than the chain's {chain.length_m:g} m"
         )

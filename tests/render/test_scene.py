@@ -216,3 +216,18 @@ def test_two_scenes_share_one_renderer(straight_scene):
     np.testing.assert_array_equal(again_depth, first_depth)
     np.testing.assert_array_equal(again_colour, first_colour)
     assert scene_mod._RendererHolder.users >= 1  # the module's scene still holds it
+
+
+def test_simulate_chain_rejects_bad_input():
+    from camchain.errors import ConfigError
+
+    chain = _chain(rpi_v2_camera((160, 120)), length=3.0)
+    shape = make_shape("helix", chain.length_m)  # its polyline runs a hair short: accepted
+    with pytest.raises(ConfigError, match="Generator"):
+        simulate_chain(chain, shape, WaterModel(0.3), 42, progress=False)
+    with pytest.raises(ConfigError, match="no camera"):
+        simulate_chain(chain, shape, WaterModel(0.3), np.random.default_rng(0), progress=False,
+                       camera_ids=[chain.robot_id])
+    with pytest.raises(ConfigError, match="shorter"):
+        simulate_chain(chain, make_shape("straight", 2.0), WaterModel(0.3), np.random.default_rng(0),
+                       progress=False)
