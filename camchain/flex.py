@@ -337,7 +337,7 @@ def joint_points(
     final = psi[-1] + turn[-1]
     heading = np.concatenate([[0.0], heading, [final]])
     step = np.concatenate([[layout.lead_in_m], step, [layout.lead_out_m]])
-    keep = step > 0
+    keep = step != 0  # a chord is signed: past half a turn it points backwards
     delta = np.column_stack([step * np.sin(heading), step * np.cos(heading)])[keep]
     return np.vstack([np.zeros((1, 2)), np.cumsum(delta, axis=0)])
 

@@ -135,3 +135,30 @@ def budget_png(flex: Sequence[ChainBudget], camera: ChainBudget) -> bytes:
     fig.suptitle(f"{camera.tether_length_m:g} m tether")
     fig.tight_layout()
     return _png(fig)
+
+
+def compare_png(centreline_world_m: np.ndarray, comparison: dict[str, Any]) -> bytes:
+    """The true tether (projected into the flex chain's plane) beside the flex chain's
+    noise-free and noisy shapes; ``comparison`` is a `compare_flex` result."""
+    plt = _pyplot()
+    lay = comparison["layout"]
+    layout = FlexLayout(lay["n_sensors"], lay["sensor_length_m"], lay["separation_m"], lay["lead_in_m"], lay["lead_out_m"])
+    plane = comparison["plane"]
+    axes_world = np.column_stack([plane["x_axis_world"], plane["y_axis_world"]])
+    true_xy = (np.asarray(centreline_world_m) - plane["origin_world_m"]) @ axes_world
+    kw = {"method": comparison["method"], "junction": comparison["junction"]}
+    clean = modelled_shape(np.radians(comparison["theta_true_deg"]), layout, **kw)
+    noisy = modelled_shape(np.radians(comparison["theta_measured_deg"]), layout, **kw)
+    fig, ax = plt.subplots(figsize=(6, 6))
+    ax.plot(true_xy[:, 0], true_xy[:, 1], "k-", lw=2, label="true tether (projected)")
+    ax.plot(clean[:, 0], clean[:, 1], "-", color="tab:green", label="flex chain, true readings")
+    ax.plot(noisy[:, 0], noisy[:, 1], "-", color="tab:red", label=f"flex chain, σ {comparison['noise']['sigma_deg']:g}°")
+    ax.plot(*comparison["true_end_plane_m"], "ko", ms=7)
+    ax.plot(*comparison["estimated_end_plane_m"], "r*", ms=12, label=f"estimate, error {comparison['error_plane_norm_m']:.2f} m")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x across (m)")
+    ax.set_ylabel("y along the deployment (m)")
+    ax.set_title(f"flex chain: {layout.n_sensors} sensors, method {comparison['method']}, {comparison['junction']} junction")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    return _png(fig)

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from camchain.errors import FlexError
@@ -112,6 +112,8 @@ def test_methods_differ_as_figs_4_11_to_4_14_say():
     method=st.sampled_from(list(Method)),
     junction=st.sampled_from(list(Junction)),
 )
+# method 1 past half a turn: the extended arc's chord is negative (points backwards)
+@example(theta=[2.0], sensor=0.125, separation=0.3, lead_in=0.0, lead_out=0.0, method=Method.ARC, junction=Junction.CHORD)
 def test_cumulative_sum_equals_chained_transforms(theta, sensor, separation, lead_in, lead_out, method, junction):
     # planar rotations commute, so eq. 4.10's matrix product is a sum of chords at
     # cumulative headings (module docstring); test the two against each other

@@ -125,3 +125,18 @@ def test_angle_expressions():
     assert parse_angle("-pi/2") == pytest.approx(-math.pi / 2)
     assert parse_angle("3*pi/4") == pytest.approx(0.75 * math.pi)
     assert parse_angle("1.5e-1") == pytest.approx(0.15)
+
+
+def test_compare_on_a_scenario(capsys, tmp_path):
+    plot = tmp_path / "compare.png"
+    code, out, _ = run(capsys, "compare", "--scenario", "arc", "--length", "10", "--method", "1", "--sigma-deg", "0",
+                       "--json", "--plot", str(plot))
+    assert code == 0
+    data = json.loads(out)
+    assert data["method"] == 1 and data["layout"]["n_sensors"] == 99
+    assert data["error_world_norm_m"] < 0.1  # the arc method follows an arc, without noise
+    assert plot.read_bytes()[:8] == PNG_MAGIC
+    code, out, _ = run(capsys, "compare", "--scenario", "straight", "--length", "5", "--trials", "5")
+    assert code == 0 and "5 noise draws" in out
+    code, _, err = run(capsys, "compare", "--scenario", "loop")
+    assert code == 2 and "unknown scenario" in err

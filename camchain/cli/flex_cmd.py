@@ -1,7 +1,8 @@
 """`camchain flex`: the thesis's flex-sensor chain (ch. 4) as a comparator.
 
 Sub-commands: ``forward`` (end point of given readings), ``montecarlo`` (reading noise
-propagated to the end point), ``precision`` (reading precision needed for a target
+propagated to the end point), ``compare`` (the flex chain on a simulated tether shape,
+as `camchain run` reports it), ``precision`` (reading precision needed for a target
 end-point σ, fig. 4.19), ``gamma`` (separation-angle error, eqs. 4.14–4.18) and
 ``budget`` (sensor count, cost and power, eqs. 4.1, 4.19, 5.1). Each can save a plot
 (``--plot FILE.png``) and print JSON (``--json``). Angles are radians unless the option
@@ -158,6 +159,25 @@ def register(subparsers) -> None:  # type: ignore[no-untyped-def]
     p.set_defaults(func=cmd_precision)
 
     p = sub.add_parser(
+        "compare", help="the flex chain on a simulated tether shape",
+        description="Simulate flex readings from a render/ tether shape (projected on its "
+        "best-fit plane) and score the flex chain's end point against the true end, as under "
+        "the 'flex' key of camchain run's result.json. --trials repeats the noise draw.",
+    )
+    p.add_argument("--scenario", default="s-curve", help="render/ scenario (default %(default)s)")
+    p.add_argument("--length", type=finite_float, default=constants.DEFAULT_TETHER_LENGTH_M, metavar="M",
+                   help="tether length, m (default %(default)s)")
+    _add_chain_options(p, separation=constants.FLEX_SEPARATION_M, method="3", junction="tangent",
+                       lead_in=constants.FLEX_LEAD_IN_M)
+    p.add_argument("--sigma-deg", type=finite_float, default=constants.FLEX_SIGMA_DEG, metavar="S",
+                   help="reading noise, degrees (default %(default)s)")
+    p.add_argument("--noise", default="gaussian", help="gaussian or uniform (default %(default)s)")
+    p.add_argument("--trials", type=positive_int, default=1, metavar="K", help="noise draws (default %(default)s)")
+    p.add_argument("--seed", type=int, default=0, metavar="Q", help="random seed (default %(default)s)")
+    _add_output_options(p)
+    p.set_defaults(func=cmd_compare)
+
+    p = sub.add_parser(
         "gamma", help="end-point error from unseen bends γ in the separations",
         description="One section's error against γ (eqs. 4.14-4.17, figs. 4.22-4.23) and the "
         "inward-spiral worst case's MSE (eq. 4.18, figs. 4.26-4.27).",
@@ -285,6 +305,44 @@ def cmd_precision(args: Any) -> int:
               f"y mean {check.y.mean_error_m * 1e3:.3f} mm, y std {check.y.std_m * 1e3:.3f} mm")
     _save_plot(args.plot, lambda: _plots().precision_png(
         sweep_deg, [r.x.std_m for r in sweep], target_std_m=args.target_std, required_deg=math.degrees(required)))
+    return 0
+
+
+def cmd_compare(args: Any) -> int:
+    from camchain.flex_readings import compare_flex
+    from render.shapes import make_shape
+
+    shape = make_shape(args.scenario, args.length)
+    rng = np.random.default_rng(args.seed)
+    runs = [compare_flex(shape.points_m, shape.arc_m, rng=rng, sensor_length_m=args.sensor_length,
+                         separation_m=args.separation, method=args.method, sigma_deg=args.sigma_deg,
+                         lead_in_m=args.lead_in, noise=args.noise, junction=args.junction)
+            for _ in range(args.trials)]
+    norms = np.array([r["error_world_norm_m"] for r in runs])
+    first = runs[0]
+    if args.json:
+        out = dict(first)
+        if args.trials > 1:
+            out["trials"] = {"n": args.trials, "error_world_norm_m": norms.tolist(),
+                             "mean_error_world_norm_m": float(norms.mean()),
+                             "median_error_world_norm_m": float(np.median(norms))}
+        print(json.dumps(out))
+    else:
+        lay = first["layout"]
+        print(f"{args.scenario}, {args.length:g} m: {lay['n_sensors']} sensors of {lay['sensor_length_m']:g} m every "
+              f"{lay['sampling_interval_m']:g} m (lead-in {lay['lead_in_m']:g} m, lead-out {lay['lead_out_m']:.3f} m), "
+              f"method {first['method']} ({first['method_name']}), {first['junction']} junction, "
+              f"{first['noise']['model']} {first['noise']['sigma_deg']:g}°")
+        print(f"plane: {first['plane']['rms_out_of_plane_m']:.3f} m RMS out of plane")
+        print(f"true end (plane):       ({first['true_end_plane_m'][0]:.3f}, {first['true_end_plane_m'][1]:.3f}) m")
+        print(f"noise-free flex end:    ({first['noise_free_end_plane_m'][0]:.3f}, {first['noise_free_end_plane_m'][1]:.3f}) m"
+              f"  (model error {np.linalg.norm(first['model_error_plane_m']):.3f} m)")
+        print(f"flex estimate (plane):  ({first['estimated_end_plane_m'][0]:.3f}, {first['estimated_end_plane_m'][1]:.3f}) m"
+              f"  (error {first['error_plane_norm_m']:.3f} m; 3D {first['error_world_norm_m']:.3f} m)")
+        if args.trials > 1:
+            print(f"{args.trials} noise draws: 3D end error mean {norms.mean():.3f} m, median {np.median(norms):.3f} m, "
+                  f"min {norms.min():.3f} m, max {norms.max():.3f} m")
+    _save_plot(args.plot, lambda: _plots().compare_png(shape.points_m, first))
     return 0
 
 
