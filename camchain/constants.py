@@ -14,7 +14,7 @@ DEFAULT_RESOLUTION = (640, 480)
 # --- Node hardware (thesis fig. 5.1; our design, see camchain/spec.py) -----------------
 NODE_BODY_RADIUS_M = 0.030  # a cylinder about 60 mm across
 NODE_BODY_LENGTH_M = 0.120
-LED_RING_RADIUS_M = 0.025  # LEDs sit on a 25 mm radius on the node's back face
+LED_RING_RADIUS_M = 0.028  # LEDs sit on a 28 mm radius on the node's back face
 LED_PROUD_M = 0.002  # LED dome stands 2 mm proud of the back face
 CAMERA_OFFSET_UP_M = 0.020  # camera sits above the tether exit on the front face
 TETHER_RADIUS_M = 0.008  # 16 mm umbilical
@@ -44,3 +44,11 @@ FLEX_SENSOR_COST_GBP = 8.51  # per flex sensor (§4.1.1)
 STRAIN_GAUGE_COST_GBP = 70.0  # cheapest long strain gauge (£70–£700+, §4.1.1)
 FLEX_SENSOR_POWER_W = 0.6e-3  # P_s of eq. 4.19
 FLEX_MCU_POWER_W = 5e-3  # P_m of eq. 4.19 (ATtiny26)
+
+# --- LED drive / camera exposure (camchain/spec.py) -----------------------------------
+# Radiant intensity of a node LED relative to the simulator's reference LED (whose core
+# peaks at 2x full scale at 1 m in clear water). The exposure is set for the farthest
+# node a camera must see: 4 m ahead in c = 1 /m water must still give a core of
+# ~15 DN above the noise, so the nearest node (0.9 m) clips over a ~2.5 px core, which
+# the chroma centroid tolerates (the clipped disc is symmetric).
+LED_INTENSITY = 25.0

@@ -16,9 +16,9 @@ from camchain.detect import DetectorConfig, FrameDetections, detect_leds
 from camchain.frames import Frame
 from camchain.geometry import invert_pose, transform_points
 from camchain.pnp import PnpSolution, solve_triplet
-from camchain.solve import ChainEstimate, Link, solve_chain
+from camchain.solve import ChainEstimate, Link, relative_chi2, solve_chain
 from camchain.spec import ChainSpec
-from camchain.triplets import Triplet, TripletConfig, find_triplets
+from camchain.triplets import Triplet, TripletConfig, select_triplets, triplet_candidates
 
 log = logging.getLogger(__name__)
 
@@ -29,6 +29,9 @@ class LocaliserConfig:
     triplets: TripletConfig = field(default_factory=TripletConfig)
     robust: bool = True
     reach_slack: float = 0.10  # allowed range: k·spacing·(1 + slack) + 0.2 m
+    # The tightest bend the tether takes between nodes (1/m): with it, node k ahead is no
+    # nearer than the chord (2/κ)·sin(κ·k·s/2) of an arc of that curvature.
+    max_curvature_per_m: float = 0.6
 
 
 @dataclass
@@ -97,7 +100,7 @@ def localise(
         t0 = time.perf_counter()
         try:
             det = detect_leds(frame.image_rgb, cam_id, cfg.detector)
-            found, notes = find_triplets(det, frame.camera, chain, cam_id, cfg.triplets)
+            candidates = triplet_candidates(det, frame.camera, chain, cam_id, cfg.triplets)
         except Exception as exc:  # a failed frame does not kill the sequence
             log.warning("frame of node %d failed: %s", cam_id, exc)
             failed[cam_id] = str(exc)
@@ -106,25 +109,20 @@ def localise(
             continue
         timings["detect"] += time.perf_counter() - t0
         detections[cam_id] = det
-        triplets[cam_id] = found
         t0 = time.perf_counter()
-        node_from_cam = chain.nodes[cam_id].node_from_cam
+        found, solutions, notes = _solve_candidates(candidates, chain, cam_id, frame, cfg)
+        triplets[cam_id] = found
+        for j, why in notes.items():
+            reports[(cam_id, j)].reason = why
         for trip in found:
             report = reports[(cam_id, trip.node_id)]
             report.leds_detected = 3
-            k = trip.node_id - cam_id
-            reach = k * chain.spacing_m * (1 + cfg.reach_slack) + 0.2
-            solution, why = solve_triplet(
-                chain.nodes[trip.node_id].led_positions_in_node,
-                trip.uv_px, trip.sigma_px, frame.camera, node_from_cam, reach,
+            report.solution = solutions[trip.node_id]
+            report.reason = "ambiguous (competing triplets; best used)" if trip.competitors else ""
+            links.append(
+                Link(cam_id, trip.node_id, report.solution.node_i_from_node_j, report.solution.covariance,
+                     report.solution.alternatives)
             )
-            if solution is None:
-                report.reason = why
-                continue
-            report.solution = solution
-            if notes.get(trip.node_id) == "ambiguous":
-                report.reason = "ambiguous (competing triplets; best shape used)"
-            links.append(Link(cam_id, trip.node_id, solution.node_i_from_node_j, solution.covariance))
         timings["pnp"] += time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -149,6 +147,42 @@ def localise(
     return Localisation(estimate, list(reports.values()), detections, triplets, failed, timings)
 
 
+def _solve_candidates(
+    candidates: list[Triplet], chain: ChainSpec, cam_id: int, frame: Frame, cfg: LocaliserConfig
+) -> tuple[list[Triplet], dict[int, PnpSolution], dict[int, str]]:
+    """PnP every candidate; keep the plausible; pick one per node by shape + prior cost.
+
+    Returns the chosen triplets, their solutions, and for nodes whose candidates all
+    failed the physical prior, the reason.
+    """
+    node_from_cam = chain.nodes[cam_id].node_from_cam
+    plausible: list[Triplet] = []
+    solved: dict[tuple[int, tuple[int, int, int]], PnpSolution] = {}
+    failures: dict[int, str] = {}
+    for trip in candidates:
+        k = trip.node_id - cam_id
+        reach = k * chain.spacing_m * (1 + cfg.reach_slack) + 0.2
+        kappa = cfg.max_curvature_per_m
+        arc = k * chain.spacing_m
+        nearest = (2.0 / kappa) * np.sin(min(kappa * arc / 2.0, np.pi / 2)) - 0.1
+        solution, why = solve_triplet(
+            chain.nodes[trip.node_id].led_positions_in_node,
+            trip.uv_px, trip.sigma_px, frame.camera, node_from_cam, reach, nearest,
+        )
+        if solution is None:
+            failures.setdefault(trip.node_id, why)
+            continue
+        solved[(trip.node_id, trip.blob_index)] = solution
+        plausible.append(
+            Triplet(trip.node_id, trip.blob_index, trip.uv_px, trip.sigma_px, trip.range_guess_m,
+                    trip.score + solution.prior_cost_rad)
+        )
+    chosen, _ = select_triplets(plausible)
+    solutions = {t.node_id: solved[(t.node_id, t.blob_index)] for t in chosen}
+    notes = {j: why for j, why in failures.items() if j not in solutions}
+    return chosen, solutions, notes
+
+
 def _solve_rejecting_outliers(
     chain: ChainSpec, links: list[Link], cfg: LocaliserConfig, max_rounds: int = 20
 ) -> tuple[ChainEstimate, dict[tuple[int, int], float]]:
@@ -157,10 +191,14 @@ def _solve_rejecting_outliers(
     One link at a time, because one wrong link (a swapped correspondence) drags its
     neighbours' residuals up too; removing the worst first spares the innocent ones.
     """
+    alternatives = {(ln.from_id, ln.to_id): ln.alternatives for ln in links}
     rejected: dict[tuple[int, int], float] = {}
     kept = list(links)
     for _ in range(max_rounds):
         estimate = solve_chain(chain.node_count, kept, chain.world_from_base, robust=cfg.robust)
+        switched = _switch_ambiguous(kept, alternatives, estimate)
+        if switched:
+            continue
         if not estimate.rejected_links:
             break
         worst = max(estimate.rejected_links, key=lambda key: estimate.link_chi2[key])
@@ -168,6 +206,28 @@ def _solve_rejecting_outliers(
         kept = [ln for ln in kept if (ln.from_id, ln.to_id) != worst]
     estimate.rejected_links = set(rejected)
     return estimate, rejected
+
+
+def _switch_ambiguous(
+    links: list[Link],
+    alternatives: dict[tuple[int, int], tuple[tuple[np.ndarray, np.ndarray], ...]],
+    estimate: ChainEstimate,
+) -> bool:
+    """Resolve P3P ambiguity with the chain: give each ambiguous link the solution that
+    agrees best (least χ²) with the current estimate. True if any link changed."""
+    changed = False
+    for n, link in enumerate(links):
+        alts = alternatives.get((link.from_id, link.to_id), ())
+        if len(alts) < 2 or link.from_id not in estimate.world_from_node or link.to_id not in estimate.world_from_node:
+            continue
+        predicted = invert_pose(estimate.world_from_node[link.from_id]) @ estimate.world_from_node[link.to_id]
+        costs = [relative_chi2(measured, cov, predicted) for measured, cov in alts]
+        best = int(np.argmin(costs))
+        current = relative_chi2(link.node_i_from_node_j, link.covariance, predicted)
+        if costs[best] < 0.5 * current:
+            links[n] = Link(link.from_id, link.to_id, alts[best][0], alts[best][1])
+            changed = True
+    return changed
 
 
 def _diagnose(

@@ -27,6 +27,8 @@ from camchain.camera import CameraModel
 from camchain.geometry import make_pose, pose_exp, transform_points
 
 MAX_FACING_ANGLE_RAD = np.deg2rad(80.0)
+PRIOR_SIGMA_ROT_RAD = 0.7
+PRIOR_SIGMA_TRANS_M = 2.0
 # A tether bending smoothly never turns this far from the symmetric-bend prediction
 # between two nodes a few metres apart (κ ≤ 0.3 /m over 4 m is 1.2 rad in all, shared
 # between both ends); beyond it the triplet's correspondence is wrong.
@@ -45,6 +47,9 @@ class PnpSolution:
     prior_cost_rad : angle between the chosen axis and the smooth-bend prediction
     runner_up_cost_rad : the same for the next plausible solution (inf if none)
     reprojection_px : RMS reprojection error of the chosen solution
+    alternatives : every plausible solution as (node_i_from_node_j, covariance), best
+        prior first (the chosen one is alternatives[0]); the chain solve may switch to
+        another when the rest of the chain disagrees with the prior's choice
     """
 
     cam_from_node: np.ndarray
@@ -55,6 +60,7 @@ class PnpSolution:
     prior_cost_rad: float
     runner_up_cost_rad: float
     reprojection_px: float
+    alternatives: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
 
 
 def p3p_solutions(
@@ -102,8 +108,10 @@ def pose_covariance(
     jac = reprojection_jacobian(cam_from_node, leds_in_node, camera)
     weights = np.repeat(1.0 / np.asarray(sigma_px, dtype=float) ** 2, 2)
     info = jac.T @ (weights[:, None] * jac)
-    # A tiny ridge keeps exactly-degenerate views (collinear LEDs) finite.
-    info += np.eye(6) * 1e-9 * np.trace(info)
+    # Information floor from the physical prior alone (the triplet faces the camera, so
+    # its tilt is within ±80°; the node is within a few metres): a view that is exactly
+    # degenerate (LEDs nearly collinear in the image) stays finite and well-posed.
+    info += np.diag([1.0 / PRIOR_SIGMA_ROT_RAD**2] * 3 + [1.0 / PRIOR_SIGMA_TRANS_M**2] * 3)
     cov = np.linalg.inv(info)
     return 0.5 * (cov + cov.T)
 
@@ -122,8 +130,12 @@ def solve_triplet(
     camera: CameraModel,
     node_from_cam: np.ndarray,
     max_range_m: float,
+    min_range_m: float = 0.0,
 ) -> tuple[PnpSolution | None, str]:
-    """Choose and return the pose of a triplet, or (None, reason)."""
+    """Choose and return the pose of a triplet, or (None, reason).
+
+    ``min_range_m``/``max_range_m`` bound the distance between the two node centres.
+    """
     solutions = p3p_solutions(leds_in_node, pixels_uv, camera)
     if not solutions:
         return None, "rejected: no P3P solution"
@@ -137,7 +149,7 @@ def solve_triplet(
         if np.arccos(np.clip(normal_in_cam @ to_camera, -1, 1)) > MAX_FACING_ANGLE_RAD:
             continue
         node_i_from_node_j = node_from_cam @ cam_from_node
-        if np.linalg.norm(node_i_from_node_j[:3, 3]) > max_range_m:
+        if not min_range_m <= np.linalg.norm(node_i_from_node_j[:3, 3]) <= max_range_m:
             continue
         predicted = smooth_bend_axis(node_i_from_node_j[:3, 3])
         cost = float(np.arccos(np.clip(node_i_from_node_j[:3, 0] @ predicted, -1, 1)))
@@ -150,6 +162,9 @@ def solve_triplet(
     cost, cam_from_node, node_i_from_node_j = scored[0]
     residual = camera.project(transform_points(cam_from_node, leds_in_node)) - pixels_uv
     covariance = pose_covariance(cam_from_node, leds_in_node, camera, sigma_px)
+    alternatives = [(node_i_from_node_j, covariance)] + [
+        (alt, pose_covariance(cam_alt, leds_in_node, camera, sigma_px)) for _, cam_alt, alt in scored[1:]
+    ]
     return (
         PnpSolution(
             cam_from_node=cam_from_node,
@@ -160,6 +175,7 @@ def solve_triplet(
             prior_cost_rad=cost,
             runner_up_cost_rad=scored[1][0] if len(scored) > 1 else float("inf"),
             reprojection_px=float(np.sqrt(np.mean(residual**2))),
+            alternatives=tuple(alternatives),
         ),
         "",
     )

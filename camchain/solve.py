@@ -37,6 +37,7 @@ class Link:
     to_id: int
     node_i_from_node_j: np.ndarray
     covariance: np.ndarray
+    alternatives: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
 
 
 @dataclass
@@ -86,6 +87,42 @@ def _best_paths(node_count: int, links: list[Link]) -> dict[int, tuple[int, Link
                 parent[other] = (node, link)
                 heapq.heappush(heap, (cost + step, other))
     return parent
+
+
+def relative_chi2(measured: np.ndarray, covariance: np.ndarray, predicted: np.ndarray) -> float:
+    """Whitened squared error ξᵀΣ⁻¹ξ, ξ = Log(measured⁻¹·predicted) (gtsam BetweenFactor)."""
+    error = gtsam.Pose3.Logmap(_pose3(measured).between(_pose3(predicted)))
+    return float(error @ np.linalg.solve(covariance, error))
+
+
+class _DenseMarginals:
+    """Marginal covariances from the dense information matrix of the linearised graph.
+
+    gtsam's Marginals factorises by Cholesky and gives up on badly conditioned chains
+    (a node held by one nearly degenerate view); a symmetric eigen-decomposition with
+    a relative floor on the eigenvalues always answers, and honestly large.
+    """
+
+    def __init__(self, graph: gtsam.NonlinearFactorGraph, result: gtsam.Values, nodes: list[int]) -> None:
+        ordering = gtsam.Ordering()
+        for node in nodes:
+            ordering.push_back(X(node))
+        jac, _ = graph.linearize(result).jacobian(ordering)
+        info = jac.T @ jac
+        vals, vecs = np.linalg.eigh(info)
+        vals = np.maximum(vals, vals.max() * 1e-15)
+        self._cov = (vecs / vals) @ vecs.T
+        self._index = {node: 6 * k for k, node in enumerate(nodes)}
+
+    def marginalCovariance(self, key_node: int) -> np.ndarray:  # noqa: N802 - gtsam's name
+        i = self._index[key_node]
+        return self._cov[i : i + 6, i : i + 6]
+
+
+def _optimize(graph, values, params):  # type: ignore[no-untyped-def]
+    optimizer = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
+    result = optimizer.optimize()
+    return optimizer, result, None
 
 
 def solve_chain(
@@ -142,24 +179,38 @@ def solve_chain(
     params.setRelativeErrorTol(1e-10)
     params.setAbsoluteErrorTol(1e-12)
     try:
-        optimizer = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
-        result = optimizer.optimize()
+        optimizer, result, _ = _optimize(graph, values, params)
+    except RuntimeError:
+        # Nearly indeterminate (a node held only by down-weighted links): regularise every
+        # node with a very weak prior at its initial guess (σ 100 m, 10 rad) and retry;
+        # it changes well-determined nodes by nothing measurable.
+        log.warning("indeterminate chain graph; retrying with weak regularising priors")
+        weak = gtsam.noiseModel.Diagonal.Sigmas(np.array([10.0] * 3 + [100.0] * 3))
+        for node in sorted(reachable):
+            graph.add(gtsam.PriorFactorPose3(X(node), values.atPose3(X(node)), weak))
+        try:
+            optimizer, result, _ = _optimize(graph, values, params)
+        except RuntimeError as exc:  # gtsam reports indeterminant systems as RuntimeError
+            first_line = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise SolveError(f"the chain's factor graph could not be solved: {first_line}") from None
+    try:
         marginals = gtsam.Marginals(graph, result)
-    except RuntimeError as exc:  # gtsam reports indeterminant systems as RuntimeError
-        raise SolveError(f"the chain's factor graph could not be solved: {exc}") from None
+        marginal_of = lambda node: np.asarray(marginals.marginalCovariance(X(node)))  # noqa: E731
+    except RuntimeError:
+        dense = _DenseMarginals(graph, result, sorted(reachable))
+        marginal_of = dense.marginalCovariance
     estimate.iterations = optimizer.iterations()
     estimate.final_error = float(graph.error(result))
     for node in sorted(reachable):
         pose = result.atPose3(X(node)).matrix()
-        cov = np.asarray(marginals.marginalCovariance(X(node)))
+        cov = marginal_of(node)
         estimate.world_from_node[node] = pose
         estimate.covariance[node] = cov
         rotation = pose[:3, :3]
         estimate.position_cov_world[node] = rotation @ cov[3:, 3:] @ rotation.T
     for link in graph_links:
         relative = np.linalg.inv(estimate.world_from_node[link.from_id]) @ estimate.world_from_node[link.to_id]
-        error = gtsam.Pose3.Logmap(_pose3(link.node_i_from_node_j).between(_pose3(relative)))
-        chi2 = float(error @ np.linalg.solve(link.covariance, error))
+        chi2 = relative_chi2(link.node_i_from_node_j, link.covariance, relative)
         estimate.link_chi2[(link.from_id, link.to_id)] = chi2
         if chi2 > OUTLIER_CHI2_6DOF:
             estimate.rejected_links.add((link.from_id, link.to_id))

@@ -3,8 +3,14 @@
 LED code design (why these colours)
 -----------------------------------
 A camera must tell the next four nodes apart and know which LED is which. Each node
-carries three LEDs on its back face, on a 25 mm circle at 90°, 210° and 330° about the
-node's x axis (an equilateral triangle, 43 mm sides). Each LED is a *pure* primary
+carries three LEDs on its back face, on a 28 mm circle at 20°, 90° and 160° about the
+node's x axis (0° = the node's y axis, 90° = up): an isosceles triangle 53 mm wide and
+17 mm high, all of it *above* the tether's exit. The camera of the node behind sits
+above its own tether exit, so it looks at these LEDs over the tether: the tether, which
+in that camera's image runs from the bottom edge up to the centre of the next node's
+face, never covers them, even where the tether bends between the nodes (an equilateral
+triangle round the centre lost its lower LEDs behind a bending tether in about half of
+the nearest-node views). Each LED is a *pure* primary
 (red, green or blue). Per-channel attenuation e^(−c_ch z) dims a pure colour but does
 not change which channel it lives in, so classifying an LED by its dominant channel
 survives any water type without knowing c; mixtures (white, cyan) would drift in hue
@@ -70,7 +76,7 @@ LED_CODES: tuple[tuple[LedColour, LedColour, LedColour], ...] = (
     (G, G, R),
     (G, R, B),
 )
-LED_ANGLES_RAD = np.deg2rad([90.0, 210.0, 330.0])
+LED_ANGLES_RAD = np.deg2rad([20.0, 90.0, 160.0])
 
 
 def code_for_node(node_id: int) -> tuple[LedColour, LedColour, LedColour]:
@@ -144,7 +150,7 @@ class NodeSpec:
     node_from_cam: np.ndarray | None = field(default_factory=default_node_from_cam)
     body_radius_m: float = constants.NODE_BODY_RADIUS_M
     body_length_m: float = constants.NODE_BODY_LENGTH_M
-    led_intensity: float = 1.0
+    led_intensity: float = constants.LED_INTENSITY
 
     def __post_init__(self) -> None:
         leds = np.asarray(self.led_positions_in_node, dtype=float)

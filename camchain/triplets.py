@@ -27,6 +27,7 @@ class TripletConfig:
     range_slack: float = 0.15
     range_margin_m: float = 0.25
     neighbours: int = 8
+    brightness_weight: float = 0.15
 
 
 @dataclass(frozen=True)
@@ -80,11 +81,23 @@ def find_triplets(
     camera_node_id: int,
     config: TripletConfig | None = None,
 ) -> tuple[list[Triplet], dict[int, str]]:
-    """Identify the triplets of the nodes ahead of ``camera_node_id``.
+    """Identify the triplets of the nodes ahead of ``camera_node_id`` by shape alone.
 
     Returns the accepted triplets (at most one per node, disjoint blobs) and, for each
-    candidate node that had competing candidates, a note ("ambiguous").
+    node that had competing candidates, a note ("ambiguous"). The localiser instead
+    scores candidates with their PnP prior too (`triplet_candidates` + `select_triplets`).
     """
+    return select_triplets(triplet_candidates(detections, camera, chain, camera_node_id, config))
+
+
+def triplet_candidates(
+    detections: FrameDetections,
+    camera: CameraModel,
+    chain: ChainSpec,
+    camera_node_id: int,
+    config: TripletConfig | None = None,
+) -> list[Triplet]:
+    """Every blob triple that could be a triplet of one of the next four nodes."""
     cfg = config or TripletConfig()
     ahead = [
         camera_node_id + k
@@ -94,7 +107,7 @@ def find_triplets(
     blobs = [b for b in detections.blobs]
     coloured = [i for i, b in enumerate(blobs) if b.colour is not None]
     if len(coloured) < 3 or not ahead:
-        return [], {}
+        return []
     # Undistort the centroids so the shape tests see a pinhole image.
     uv_all = np.array([blobs[i].uv_px for i in coloured])
     rays = camera.unproject(uv_all)
@@ -131,8 +144,13 @@ def find_triplets(
                 k = node_id - camera_node_id
                 if range_guess > k * chain.spacing_m * (1 + cfg.range_slack) + cfg.range_margin_m:
                     continue
-                shape_score = float(sides.max() / sides.min() - 1.0)
                 idx = tuple(coloured[i] for i in leds_in_image)
+                # The three LEDs share a range, so their brightness is alike; a faint
+                # speck beside two bright LEDs is more likely a fringe than the third.
+                peaks = np.array([blobs[i].peak_dn for i in idx])
+                shape_score = float(sides.max() / sides.min() - 1.0) + cfg.brightness_weight * float(
+                    np.abs(np.log(peaks / peaks.max())).sum()
+                )
                 candidates.append(
                     Triplet(
                         node_id=node_id,
@@ -143,7 +161,7 @@ def find_triplets(
                         score=shape_score,
                     )
                 )
-    return _select(candidates)
+    return candidates
 
 
 def _blob_inside(pts: np.ndarray, xy: np.ndarray, tri: np.ndarray) -> bool:
@@ -185,8 +203,8 @@ def _ordered(tri: np.ndarray, cross: float, sign: float, shift: int) -> list[int
     return leds
 
 
-def _select(candidates: list[Triplet]) -> tuple[list[Triplet], dict[int, str]]:
-    """Greedy: best shape first, one triplet per node, no blob used twice."""
+def select_triplets(candidates: list[Triplet]) -> tuple[list[Triplet], dict[int, str]]:
+    """Greedy: best score first, one triplet per node, no blob used twice."""
     per_node: dict[int, list[Triplet]] = {}
     for cand in candidates:
         per_node.setdefault(cand.node_id, []).append(cand)
