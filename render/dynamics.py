@@ -392,28 +392,39 @@ class _Stepper:
     ) -> None:
         """Linearly implicit Euler in the axial springs, drag, added mass and contact.
 
-        (M̃ + Gᵀ S G)·Δv = h·(f − h·K·v), with M̃ block diagonal (mass, added mass, secant
-        drag, contact), G the (N, 3n) axial difference operator (row s: t_sᵀ(e_{s+1} − e_s))
-        and S = h·BA/l0 + h²·EA/l0 on the segments whose linear force, predicted at the
-        end of the step, is above the floor (0, or −π²EI/l0² with bending): a segment
-        snapping taut during the step is treated implicitly, about its linear force.
-        Woodbury: with y = M̃⁻¹ r and P = G M̃⁻¹ Gᵀ (tridiagonal),
+        x₁ = x̃ + h·Δv about the predictor x̃ = x + h·v: (M̃ + Gᵀ S G)·Δv = h·f̃, with f̃
+        the forces at x (the axial ones at x̃), M̃ block diagonal (mass, added mass,
+        secant drag, contact), G the (N, 3n) axial difference operator at x̃ (row s:
+        t_sᵀ(e_{s+1} − e_s)) and S = h·BA/l0 + h²·EA/l0 on the segments whose linear
+        force at x̃ or at x is above the floor (0, or −π²EI/l0² with bending). Woodbury: with y = M̃⁻¹ r and P = G M̃⁻¹ Gᵀ (tridiagonal),
         (I + S^½ P S^½)·μ = S^½ G y, Δv = y − M̃⁻¹ Gᵀ S^½ μ.
         """
         model = self.model
         tp = model.config.tether
         l0 = model.rest_length_m
-        ts = ev.tangent_seg
-        t_lin = tp.axial_stiffness_n * ev.strain + tp.axial_damping_n_s * ev.strain_rate
-        t_pred = t_lin + h * tp.axial_stiffness_n * ev.strain_rate
-        active = t_pred > -_buckling_load(model)
+        # Linearise the axial springs about the explicit predictor x̃ = x + h·v (one Newton
+        # step of backward Euler from it): a segment rotating during the step keeps its
+        # length to second order, and one snapping taut is caught within the step.
+        v_pred = v.copy()
+        if x_next is not None:
+            v_pred[-1] = (x_next - x[-1]) / h
+        v_pred[0] = 0.0
+        seg = (x[1:] - x[:-1]) + h * (v_pred[1:] - v_pred[:-1])
+        ell = np.sqrt(_dot(seg, seg))
+        ts = seg / ell[:, None]
+        t_lin = tp.axial_stiffness_n * (ell / l0 - 1.0) + tp.axial_damping_n_s * _dot(v_pred[1:] - v_pred[:-1], ts) / l0
+        # implicit where taut at x̃ or now: a segment going slack does so over a step,
+        # never flip-flopping between an explicit stiff spring and none
+        p_cr = _buckling_load(model)
+        active = (t_lin > -p_cr) | (ev.tension > -p_cr) if p_cr > 0 else (t_lin > 0.0) | (ev.tension > 0.0)
         k_mat = np.where(active, tp.axial_stiffness_n / l0, 0.0)
         s_diag = h * np.where(active, tp.axial_damping_n_s / l0, 0.0) + h * h * k_mat
-        # active segments: linearise about the unclipped linear force
-        delta = np.where(active, t_lin - ev.tension, 0.0)[:, None] * ts
+        # swap the axial force at x for the one at x̃ (zero on the inactive segments)
+        old = ev.tension[:, None] * ev.tangent_seg
+        new = np.where(active, t_lin, 0.0)[:, None] * ts
         f = f.copy()
-        f[:-1] += delta
-        f[1:] -= delta
+        f[:-1] += new - old
+        f[1:] -= new - old
         # block-diagonal M̃ = s_I·I + s_q·qqᵀ (+ contact blocks), inverted analytically
         q = ev.tangent_node
         s_i = self.alpha + h * (
@@ -444,20 +455,11 @@ class _Stepper:
                 out[..., nodes, :] = np.einsum("kij,...kj->...ki", blk_inv, w[..., nodes, :])
                 return out
 
-        # right-hand side h·(f − h·K·v): axial material stiffness and contact stiffness
-        dv_seg = v[1:] - v[:-1]
-        gk = h * h * k_mat * _dot(dv_seg, ts)
+        # right-hand side h·f − h²·K_c·v (contact is linearised about x)
         r = h * f
-        r[1:] -= gk[:, None] * ts
-        r[:-1] += gk[:, None] * ts
         if c is not None:
             kc = (h * h * c.stiffness_n_m * _dot(v[c.nodes], c.normals))[:, None] * c.normals  # type: ignore[attr-defined]
             np.add.at(r, c.nodes, -kc)  # type: ignore[attr-defined]
-        dv_end = None
-        if x_next is not None:
-            dv_end = (x_next - x[-1]) / h - v[-1]
-            # move the known Δv of the robot end to the right-hand side (coupling −S·t tᵀ)
-            r[-2] += s_diag[-1] * (ts[-1] @ dv_end) * ts[-1]
         # one batched M̃⁻¹ product: r, t_i at node i, t_{i−1} at node i (end rows unused)
         stacked = np.empty((3,) + r.shape)
         stacked[0] = r
