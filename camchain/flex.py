@@ -1,5 +1,5 @@
 """The flex-sensor chain of the thesis (ch. 4): planar forward kinematics, the four ways
-of bridging the gaps between sensors, and Monte Carlo error propagation.
+of bridging the gaps between sensors (noise propagation: `camchain.flex_montecarlo`).
 
 Plane frame (thesis §4.2–4.3): the chain starts at the origin and is deployed along
 +y; x is across the deployment. A heading ``psi`` is measured *clockwise* from +y, so a
@@ -50,8 +50,7 @@ from __future__ import annotations
 import enum
 import logging
 import math
-import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -62,8 +61,6 @@ log = logging.getLogger(__name__)
 
 # A section has at most two straight pieces (the sensor's chord and the separation).
 _PIECES = 2
-# Elements per Monte Carlo chunk (iterations x sensors): ~8 MB per float64 temporary.
-DEFAULT_CHUNK_ELEMENTS = 1 << 20
 
 
 class Method(enum.IntEnum):
@@ -118,7 +115,22 @@ class NoiseModel(str, enum.Enum):
         return parse_choice(cls, value, "noise model")  # type: ignore[no-any-return]
 
 
-def _check_length(name: str, value: float, *, positive: bool) -> float:
+def draw_noise(rng: np.random.Generator, shape: tuple[int, ...], sigma_rad: float, noise: NoiseModel | str) -> np.ndarray:
+    """Reading noise of the given shape: N(0, sigma^2), or U(-sigma, sigma) (§4.3.2)."""
+    sigma_rad = check_sigma_rad(sigma_rad)
+    if NoiseModel.parse(noise) is NoiseModel.GAUSSIAN:
+        return rng.standard_normal(shape) * sigma_rad
+    return rng.uniform(-sigma_rad, sigma_rad, shape)
+
+
+def check_sigma_rad(sigma_rad: float) -> float:
+    sigma_rad = float(sigma_rad)
+    if not math.isfinite(sigma_rad) or sigma_rad < 0:
+        raise FlexError(f"noise sigma must be finite and >= 0, got {sigma_rad}")
+    return sigma_rad
+
+
+def check_length(name: str, value: float, *, positive: bool) -> float:
     value = float(value)
     if not math.isfinite(value) or value < 0 or (positive and value == 0):
         need = "> 0" if positive else ">= 0"
@@ -149,10 +161,10 @@ class FlexLayout:
         if isinstance(self.n_sensors, bool) or int(self.n_sensors) != self.n_sensors or self.n_sensors < 1:
             raise FlexError(f"the chain needs at least one sensor, got n_sensors={self.n_sensors}")
         object.__setattr__(self, "n_sensors", int(self.n_sensors))
-        object.__setattr__(self, "sensor_length_m", _check_length("sensor length", self.sensor_length_m, positive=True))
-        object.__setattr__(self, "separation_m", _check_length("separation", self.separation_m, positive=False))
-        object.__setattr__(self, "lead_in_m", _check_length("lead-in", self.lead_in_m, positive=False))
-        object.__setattr__(self, "lead_out_m", _check_length("lead-out", self.lead_out_m, positive=False))
+        object.__setattr__(self, "sensor_length_m", check_length("sensor length", self.sensor_length_m, positive=True))
+        object.__setattr__(self, "separation_m", check_length("separation", self.separation_m, positive=False))
+        object.__setattr__(self, "lead_in_m", check_length("lead-in", self.lead_in_m, positive=False))
+        object.__setattr__(self, "lead_out_m", check_length("lead-out", self.lead_out_m, positive=False))
 
     @property
     def pitch_m(self) -> float:
@@ -175,11 +187,11 @@ class FlexLayout:
     ) -> FlexLayout:
         """As many whole sections (sensor + separation) as fit after the lead-in; the
         remainder becomes a straight lead-out, so the layout is as long as the tether."""
-        total = _check_length("tether length", tether_length_m, positive=True)
-        pitch = _check_length("sensor length", sensor_length_m, positive=True) + _check_length(
+        total = check_length("tether length", tether_length_m, positive=True)
+        pitch = check_length("sensor length", sensor_length_m, positive=True) + check_length(
             "separation", separation_m, positive=False
         )
-        room = total - _check_length("lead-in", lead_in_m, positive=False)
+        room = total - check_length("lead-in", lead_in_m, positive=False)
         n = int(math.floor(room / pitch + 1e-9))
         if n < 1:
             raise FlexError(f"no sensor of {pitch:.4g} m pitch fits in a {total:.4g} m tether after a {lead_in_m:.4g} m lead-in")
@@ -222,7 +234,7 @@ def _chord_from_half(half_rad: np.ndarray, length_m: float) -> np.ndarray:
     return ratio
 
 
-def _as_angles(theta_rad: Any, n_sensors: int | None = None) -> np.ndarray:
+def check_angles(theta_rad: Any, n_sensors: int | None = None) -> np.ndarray:
     theta = np.asarray(theta_rad, dtype=np.float64)
     if theta.ndim == 0 or theta.shape[-1] == 0:
         raise FlexError("no sensor angles given")
@@ -252,7 +264,7 @@ def section_pieces(
         clockwise from its y axis, rad
     turn_rad : (..., N) rotation from this section's start frame to the next's, rad
     """
-    theta = _as_angles(theta_rad, layout.n_sensors)
+    theta = check_angles(theta_rad, layout.n_sensors)
     method = Method.parse(method)
     junction = Junction.parse(junction)
     big_l, s = layout.sensor_length_m, layout.separation_m
@@ -327,7 +339,7 @@ def joint_points(
     (K, 2) points in the plane frame, m, in order along the tether; zero-length
     pieces are skipped, so K <= 2N + 3.
     """
-    theta = _as_angles(theta_rad, layout.n_sensors)
+    theta = check_angles(theta_rad, layout.n_sensors)
     if theta.ndim != 1:
         raise FlexError(f"joint_points takes one chain of (N,) angles, got shape {theta.shape}")
     lengths, angles, turn = section_pieces(theta, layout, method=method, junction=junction)
@@ -356,7 +368,7 @@ def modelled_shape(
     chord's end points; with the CHORD junction these arcs meet at kinks, as in the
     thesis's fig. 4.8. Returns (K, 2) points in the plane frame, m.
     """
-    theta = _as_angles(theta_rad, layout.n_sensors)
+    theta = check_angles(theta_rad, layout.n_sensors)
     method = Method.parse(method)
     big_l = layout.sensor_length_m
     lengths, angles, turn = section_pieces(theta, layout, method=method, junction=junction)
@@ -400,7 +412,7 @@ def end_point_by_transforms(
     ``theta`` (TANGENT); methods 3 and 4 add a separation frame rotated by ``phi``
     (fig. 4.14). Returns (2,) end point in the plane frame, m.
     """
-    theta = _as_angles(theta_rad, layout.n_sensors)
+    theta = check_angles(theta_rad, layout.n_sensors)
     if theta.ndim != 1:
         raise FlexError(f"end_point_by_transforms takes (N,) angles, got shape {theta.shape}")
     method, junction = Method.parse(method), Junction.parse(junction)
@@ -429,216 +441,3 @@ def end_point_by_transforms(
             g = g @ _frame(phi, s * math.sin(phi), s * math.cos(phi))
     p_end = g @ np.array([0.0, layout.lead_out_m, 1.0])  # eq. 4.11: the last point in the last frame
     return p_end[:2]
-
-
-# --- Monte Carlo error propagation (§4.3.2, eqs. 4.12-4.13) ----------------------------
-
-
-@dataclass(frozen=True)
-class AxisStats:
-    """Error statistics of one coordinate of the end point, m (error = estimate - truth).
-
-    ``std_m`` is the population standard deviation (eq. 4.3).
-    """
-
-    mean_error_m: float
-    mean_abs_error_m: float
-    std_m: float
-
-
-@dataclass(frozen=True)
-class MonteCarloResult:
-    """End-point errors of a noisy flex chain, relative to its noise-free end point.
-
-    Attributes
-    ----------
-    x, y : error statistics across (x) and along (y) the deployment
-    iterations : number of noisy chains drawn
-    seconds : wall time of the draw
-    nominal_end_m : (2,) noise-free end point, plane frame, m
-    samples_error_m : (S, 2) the first S errors (S <= keep_samples), for histograms
-    """
-
-    x: AxisStats
-    y: AxisStats
-    iterations: int
-    seconds: float
-    sigma_rad: float
-    noise: NoiseModel
-    method: Method
-    junction: Junction
-    layout: FlexLayout
-    nominal_end_m: np.ndarray
-    samples_error_m: np.ndarray = field(repr=False)
-
-    def to_json(self) -> dict[str, Any]:
-        return {
-            "x_mean_error_m": self.x.mean_error_m,
-            "x_mean_abs_error_m": self.x.mean_abs_error_m,
-            "x_std_m": self.x.std_m,
-            "y_mean_error_m": self.y.mean_error_m,
-            "y_mean_abs_error_m": self.y.mean_abs_error_m,
-            "y_std_m": self.y.std_m,
-            "iterations": self.iterations,
-            "seconds": self.seconds,
-            "sigma_deg": math.degrees(self.sigma_rad),
-            "noise": self.noise.value,
-            "method": int(self.method),
-            "junction": self.junction.value,
-            "layout": self.layout.to_json(),
-            "nominal_end_m": [float(v) for v in self.nominal_end_m],
-        }
-
-
-def draw_noise(rng: np.random.Generator, shape: tuple[int, ...], sigma_rad: float, noise: NoiseModel | str) -> np.ndarray:
-    """Reading noise of the given shape: N(0, sigma^2), or U(-sigma, sigma) (§4.3.2)."""
-    sigma_rad = _check_sigma(sigma_rad)
-    if NoiseModel.parse(noise) is NoiseModel.GAUSSIAN:
-        return rng.standard_normal(shape) * sigma_rad
-    return rng.uniform(-sigma_rad, sigma_rad, shape)
-
-
-def _check_sigma(sigma_rad: float) -> float:
-    sigma_rad = float(sigma_rad)
-    if not math.isfinite(sigma_rad) or sigma_rad < 0:
-        raise FlexError(f"noise sigma must be finite and >= 0, got {sigma_rad}")
-    return sigma_rad
-
-
-def monte_carlo(
-    theta_nominal_rad: np.ndarray,
-    layout: FlexLayout,
-    *,
-    sigma_rad: float,
-    iterations: int,
-    rng: np.random.Generator,
-    noise: NoiseModel | str = NoiseModel.GAUSSIAN,
-    method: Method | int = Method.TIP_TANGENT,
-    junction: Junction | str = Junction.CHORD,
-    chunk_iterations: int | None = None,
-    keep_samples: int = 100_000,
-) -> MonteCarloResult:
-    """Propagate reading noise to the end point by simulation (the thesis's §4.3.2 study).
-
-    Each iteration reads ``theta_nominal + noise`` and runs the chain; the error is the
-    estimated end point minus the noise-free one. Work is done in chunks of
-    ``chunk_iterations`` chains (default: about 2^20 angles per chunk), so memory stays
-    bounded for any number of iterations; statistics are merged chunk by chunk
-    (Chan et al.'s pairwise update).
-
-    Parameters
-    ----------
-    theta_nominal_rad : (N,) noise-free readings, rad
-    layout : sensor layout (N sensors)
-    sigma_rad : noise standard deviation (gaussian) or half-width (uniform), rad, >= 0
-    iterations : number of noisy chains, >= 1
-    rng : seeded generator
-    """
-    theta0 = _as_angles(theta_nominal_rad, layout.n_sensors)
-    if theta0.ndim != 1:
-        raise FlexError(f"nominal angles must be (N,), got shape {theta0.shape}")
-    sigma_rad = _check_sigma(sigma_rad)
-    noise, method, junction = NoiseModel.parse(noise), Method.parse(method), Junction.parse(junction)
-    if isinstance(iterations, bool) or int(iterations) != iterations or iterations < 1:
-        raise FlexError(f"iterations must be a positive integer, got {iterations}")
-    iterations = int(iterations)
-    n = layout.n_sensors
-    chunk = int(chunk_iterations) if chunk_iterations else max(1, DEFAULT_CHUNK_ELEMENTS // n)
-    if chunk < 1:
-        raise FlexError(f"chunk size must be >= 1, got {chunk_iterations}")
-    nominal = end_point(theta0, layout, method=method, junction=junction)
-    count = 0
-    mean = np.zeros(2)
-    m2 = np.zeros(2)
-    abs_sum = np.zeros(2)
-    kept: list[np.ndarray] = []
-    n_kept = 0
-    start = time.perf_counter()
-    done = 0
-    while done < iterations:
-        k = min(chunk, iterations - done)
-        theta = draw_noise(rng, (k, n), sigma_rad, noise)
-        theta += theta0
-        err = end_point(theta, layout, method=method, junction=junction) - nominal
-        c_mean = err.mean(axis=0)
-        c_m2 = ((err - c_mean) ** 2).sum(axis=0)
-        delta = c_mean - mean
-        total = count + k
-        mean = mean + delta * (k / total)
-        m2 = m2 + c_m2 + delta**2 * (count * k / total)
-        count = total
-        abs_sum += np.abs(err).sum(axis=0)
-        if n_kept < keep_samples:
-            take = err[: keep_samples - n_kept]
-            kept.append(take)
-            n_kept += len(take)
-        done += k
-    seconds = time.perf_counter() - start
-    std = np.sqrt(m2 / count)
-    mae = abs_sum / count
-    log.debug("monte carlo: %d x %d sensors in %.2f s", iterations, n, seconds)
-    return MonteCarloResult(
-        x=AxisStats(float(mean[0]), float(mae[0]), float(std[0])),
-        y=AxisStats(float(mean[1]), float(mae[1]), float(std[1])),
-        iterations=iterations,
-        seconds=seconds,
-        sigma_rad=sigma_rad,
-        noise=noise,
-        method=method,
-        junction=junction,
-        layout=layout,
-        nominal_end_m=nominal,
-        samples_error_m=np.concatenate(kept) if kept else np.zeros((0, 2)),
-    )
-
-
-def end_point_jacobian(
-    theta_rad: np.ndarray, layout: FlexLayout, *, method: Method | int = Method.TIP_TANGENT, junction: Junction | str = Junction.CHORD, step_rad: float = 1e-6
-) -> np.ndarray:
-    """(2, N) partial derivatives of the end point with respect to each reading, m/rad
-    (central differences, all N perturbations evaluated as one batch)."""
-    theta = _as_angles(theta_rad, layout.n_sensors)
-    n = layout.n_sensors
-    eye = np.eye(n) * step_rad
-    batch = np.concatenate([theta[None] + eye, theta[None] - eye])
-    ends = end_point(batch, layout, method=method, junction=junction)
-    return ((ends[:n] - ends[n:]) / (2.0 * step_rad)).T
-
-
-def linear_std_m(
-    theta_rad: np.ndarray,
-    layout: FlexLayout,
-    *,
-    sigma_rad: float,
-    noise: NoiseModel | str = NoiseModel.GAUSSIAN,
-    method: Method | int = Method.TIP_TANGENT,
-    junction: Junction | str = Junction.CHORD,
-) -> np.ndarray:
-    """First-order end-point standard deviation (eqs. 4.12–4.13), (2,) m in x and y.
-
-    ``sigma_G = sqrt(sum_i (df/dtheta_i sigma_theta)^2)``; for uniform noise in +-sigma
-    the reading's standard deviation is sigma/sqrt(3). Valid while the heading error
-    stays small; along the deployment of a straight chain the first-order term is zero.
-    """
-    sd = _check_sigma(sigma_rad) / (1.0 if NoiseModel.parse(noise) is NoiseModel.GAUSSIAN else math.sqrt(3.0))
-    jac = end_point_jacobian(theta_rad, layout, method=method, junction=junction)
-    return np.sqrt(np.sum((jac * sd) ** 2, axis=1))
-
-
-def required_sigma_rad(
-    target_std_m: float,
-    theta_rad: np.ndarray,
-    layout: FlexLayout,
-    *,
-    axis: int = 0,
-    noise: NoiseModel | str = NoiseModel.GAUSSIAN,
-    method: Method | int = Method.TIP_TANGENT,
-    junction: Junction | str = Junction.CHORD,
-) -> float:
-    """Reading noise at which the first-order end-point σ along ``axis`` (0 = x across,
-    1 = y along) equals ``target_std_m`` (the thesis's fig. 4.19 question), rad."""
-    target = _check_length("target standard deviation", target_std_m, positive=True)
-    gain = float(linear_std_m(theta_rad, layout, sigma_rad=1.0, noise=noise, method=method, junction=junction)[axis])
-    if gain <= 0:
-        raise FlexError("the end point does not depend on the readings along that axis to first order")
-    return target / gain

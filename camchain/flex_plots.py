@@ -13,9 +13,10 @@ from typing import Any
 import numpy as np
 
 from camchain.errors import FlexError
-from camchain.flex import FlexLayout, Junction, Method, MonteCarloResult, joint_points, modelled_shape
+from camchain.flex import FlexLayout, Junction, Method, joint_points, modelled_shape
 from camchain.flex_budget import ChainBudget
 from camchain.flex_gamma import SpiralResult
+from camchain.flex_montecarlo import MonteCarloResult
 
 
 def _pyplot() -> Any:

@@ -1,4 +1,5 @@
-"""Flex-sensor chain kinematics and Monte Carlo (camchain/flex.py, thesis §4.2–4.3)."""
+"""Flex-sensor chain kinematics and Monte Carlo (camchain/flex.py, flex_montecarlo.py;
+thesis §4.2–4.3)."""
 
 from __future__ import annotations
 
@@ -18,11 +19,9 @@ from camchain.flex import (
     end_point,
     end_point_by_transforms,
     joint_points,
-    linear_std_m,
     modelled_shape,
-    monte_carlo,
-    required_sigma_rad,
 )
+from camchain.flex_montecarlo import linear_std_m, monte_carlo, required_sigma_rad
 
 HAND_ANGLES = [0.0, math.pi / 2, math.pi / 2, -math.pi]
 

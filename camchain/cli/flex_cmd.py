@@ -243,10 +243,10 @@ def _plots() -> Any:
 
 
 def cmd_montecarlo(args: Any) -> int:
-    from camchain import flex
+    from camchain import flex, flex_montecarlo
 
     layout = _layout(args, args.sensors)
-    result = flex.monte_carlo(
+    result = flex_montecarlo.monte_carlo(
         np.zeros(args.sensors), layout, sigma_rad=_sigma_rad(args.sigma_deg), iterations=args.iterations,
         rng=np.random.default_rng(args.seed), noise=args.noise, method=args.method, junction=args.junction,
         chunk_iterations=args.chunk,
@@ -273,18 +273,18 @@ def _sigma_rad(sigma_deg: float) -> float:
 
 
 def cmd_precision(args: Any) -> int:
-    from camchain import flex
+    from camchain import flex_montecarlo as mc
 
     layout = _layout(args, args.sensors)
     theta0 = np.zeros(args.sensors)
     kw = {"noise": args.noise, "method": args.method, "junction": args.junction}
-    required = flex.required_sigma_rad(args.target_std, theta0, layout, **kw)
+    required = mc.required_sigma_rad(args.target_std, theta0, layout, **kw)
     rng = np.random.default_rng(args.seed)
-    check = flex.monte_carlo(theta0, layout, sigma_rad=required, iterations=args.iterations, rng=rng, keep_samples=0, **kw)
+    check = mc.monte_carlo(theta0, layout, sigma_rad=required, iterations=args.iterations, rng=rng, keep_samples=0, **kw)
     sweep_deg = parse_floats(args.sweep_deg, "sweep sigmas")
     if any(not (math.isfinite(v) and v > 0) for v in sweep_deg):
         raise FlexError(f"sweep sigmas must be finite and > 0 degrees, got {args.sweep_deg!r}")
-    sweep = [flex.monte_carlo(theta0, layout, sigma_rad=math.radians(v), iterations=args.iterations, rng=rng,
+    sweep = [mc.monte_carlo(theta0, layout, sigma_rad=math.radians(v), iterations=args.iterations, rng=rng,
                               keep_samples=0, **kw) for v in sweep_deg]
     if args.json:
         print(json.dumps({
