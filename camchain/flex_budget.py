@@ -49,6 +49,8 @@ class SensorType(str, enum.Enum):
 class ChainBudget:
     """Count, parts cost and power of one localisation chain along a tether.
 
+    ``cost_gbp`` is the sensors alone for a flex or strain-gauge chain (the thesis
+    prices no microcontroller) and whole nodes (£40 each) for the camera chain.
     ``power_w`` is None when the thesis gives no figure for the part.
     """
 

@@ -395,5 +395,7 @@ def cmd_budget(args: Any) -> int:
         for b in (*flex, camera):
             power = "n/a" if b.power_w is None else f"{b.power_w:.3f}"
             print(f"{b.system:<18}{b.interval_m:>13g}{b.nodes:>7d}{b.sensors:>9d}{b.cost_gbp:>12.2f}{power:>11}")
+        print("cost: the sensors alone for the flex chain (eq. 4.1), whole nodes for the camera chain; "
+              "power: eq. 4.19 and eq. 5.1")
     _save_plot(args.plot, lambda: _plots().budget_png(flex, camera))
     return 0
