@@ -253,12 +253,15 @@ def _evaluate(model: TetherModel, x: np.ndarray, v: np.ndarray) -> _Eval:
     t = seg / seg_len[:, None]
     strain = seg_len / l0 - 1.0
     strain_rate = _dot(v[1:] - v[:-1], t) / l0
-    tension = tp.axial_stiffness_n * strain + tp.axial_damping_n_s * strain_rate
+    elastic = tp.axial_stiffness_n * strain
+    damping = tp.axial_damping_n_s * strain_rate
     p_cr = _buckling_load(model)
     if p_cr > 0.0:
-        np.maximum(tension, -p_cr, out=tension)
+        tension = np.maximum(elastic + damping, -p_cr)
+    elif tp.slack_damping:  # MoorDyn: the damper acts slack or taut
+        tension = np.where(strain > 0.0, elastic, 0.0) + damping
     else:  # tension only (thesis eq. 3.1's springs): no force while slack, never a push
-        tension = np.where(strain > 0.0, np.maximum(tension, 0.0), 0.0)
+        tension = np.where(strain > 0.0, np.maximum(elastic + damping, 0.0), 0.0)
     tt = tension[:, None] * t
     force = model.net_weight_n.copy()
     force[:-1] += tt
@@ -412,16 +415,31 @@ class _Stepper:
         seg = (x[1:] - x[:-1]) + h * (v_pred[1:] - v_pred[:-1])
         ell = np.sqrt(_dot(seg, seg))
         ts = seg / ell[:, None]
-        t_lin = tp.axial_stiffness_n * (ell / l0 - 1.0) + tp.axial_damping_n_s * _dot(v_pred[1:] - v_pred[:-1], ts) / l0
+        elastic = tp.axial_stiffness_n * (ell / l0 - 1.0)
+        damping = tp.axial_damping_n_s * _dot(v_pred[1:] - v_pred[:-1], ts) / l0
         # implicit where taut at x̃ or now: a segment going slack does so over a step,
         # never flip-flopping between an explicit stiff spring and none
         p_cr = _buckling_load(model)
-        active = (t_lin > -p_cr) | (ev.tension > -p_cr) if p_cr > 0 else (t_lin > 0.0) | (ev.tension > 0.0)
+        c_seg = tp.axial_damping_n_s / l0
+        if p_cr > 0.0:
+            t_lin = elastic + damping
+            active = (t_lin > -p_cr) | (ev.tension > -p_cr)
+            t_new = np.where(active, t_lin, -p_cr)
+            c_vec = np.where(active, c_seg, 0.0)
+        elif tp.slack_damping:
+            active = (elastic > 0.0) | (ev.strain > 0.0)
+            t_new = np.where(active, elastic, 0.0) + damping
+            c_vec = np.full(len(ell), c_seg)
+        else:
+            t_lin = elastic + damping
+            active = (t_lin > 0.0) | (ev.tension > 0.0)
+            t_new = np.where(active, t_lin, 0.0)
+            c_vec = np.where(active, c_seg, 0.0)
         k_mat = np.where(active, tp.axial_stiffness_n / l0, 0.0)
-        s_diag = h * np.where(active, tp.axial_damping_n_s / l0, 0.0) + h * h * k_mat
-        # swap the axial force at x for the one at x̃ (zero on the inactive segments)
+        s_diag = h * c_vec + h * h * k_mat
+        # swap the axial force at x for the one at x̃
         old = ev.tension[:, None] * ev.tangent_seg
-        new = np.where(active, t_lin, 0.0)[:, None] * ts
+        new = t_new[:, None] * ts
         f = f.copy()
         f[:-1] += new - old
         f[1:] -= new - old

@@ -53,6 +53,8 @@ class TetherParams:
     drag_tangential : Cdt, on the surface area π·d·l
     added_mass_normal : Can, on the displaced volume
     added_mass_tangential : Cat, on the displaced volume
+    slack_damping : apply BA also while a segment is slack (MoorDyn's convention);
+        False keeps the thesis's tension-only segments exactly force-free when slack
     """
 
     diameter_m: float = _TETHER_DIAMETER_M
@@ -64,6 +66,7 @@ class TetherParams:
     drag_tangential: float = 0.008
     added_mass_normal: float = 1.0
     added_mass_tangential: float = 0.0
+    slack_damping: bool = False
 
     def __post_init__(self) -> None:
         _check_positive("diameter_m", self.diameter_m)
