@@ -94,6 +94,22 @@ def test_pinhole_render_covers_the_distorted_image():
     assert warp.ray_norm[0, 0] == pytest.approx(np.linalg.norm(corner), rel=1e-5)
 
 
+def test_warp_sends_every_pixel_to_its_ray():
+    # A pinhole "image" whose value is the normalised ray coordinate (x, y) itself: after
+    # the warp, each distorted pixel must hold the ray CameraModel.unproject gives it.
+    camera = rpi_v2_camera(SIZE)
+    warp = DistortionWarp.for_camera(camera)
+    pin = warp.pinhole
+    v, u = np.indices((pin.height, pin.width), dtype=np.float32)
+    rays = np.stack([(u - pin.cx) / pin.fx, (v - pin.cy) / pin.fy, np.ones_like(u)], axis=2)
+    warped, depth = warp.warp(rays.astype(np.float32), np.ones((pin.height, pin.width), np.float32))
+    pixels = np.array([[0.0, 0.0], [319.0, 0.0], [0.0, 239.0], [319.0, 239.0], [80.0, 200.0], [159.0, 119.0]])
+    expected = camera.unproject(pixels)
+    for (pu, pv), ray in zip(pixels.astype(int), expected):
+        np.testing.assert_allclose(warped[pv, pu, :2], ray[:2], atol=1e-4)  # remap weights are 1/32 px
+    assert np.all(depth == 1.0)  # the pinhole view covers the whole distorted image
+
+
 def test_straight_tether_hides_the_node_after_next(straight_scene):
     scene = straight_scene
     _, depth = scene.render(0)
