@@ -43,6 +43,13 @@ With ``s = 0`` there is nothing to bridge and the method is ignored: the chain i
 eqs. 4.9–4.11 (CHORD) or the tangent-continuous arc chain (TANGENT). A straight
 lead-in (the rig's 7.2 cm, §4.3) precedes the first sensor and an optional straight
 lead-out follows the last section along the final heading.
+
+Two consequences worth knowing. (a) The s = 0 chain is the limit of the s > 0 one only
+where the junctions agree: methods 3 and 4 tend to the TANGENT chain, method 2 to the
+CHORD chain, method 1 to the chain of its junction. (b) Methods 2–4 see only the turn
+over the active lengths; a bent tether also turns over every separation, which only
+method 1 extrapolates (the γ error of §4.3.3): for a 30 m arc of curvature 0.15 /m
+sampled every 10 cm, method 3's noise-free end is about 19 m off, method 1's 0.1 m.
 """
 
 from __future__ import annotations
