@@ -58,7 +58,8 @@ def _read_text(source: PathOrFile) -> tuple[str, str]:
         raise ConfigError(f"cannot read camera file {name!r}: {exc.strerror or exc}") from None
 
 
-def _write_text(target: PathOrFile, text: str) -> None:
+def write_text_atomic(target: PathOrFile, text: str, what: str = "camera file") -> None:
+    """Write ``text`` to a file object, or to a path via a temporary file and a rename."""
     if hasattr(target, "write"):
         target.write(text)  # type: ignore[union-attr]
         return
@@ -70,7 +71,7 @@ def _write_text(target: PathOrFile, text: str) -> None:
     except OSError as exc:
         if os.path.exists(tmp):
             os.unlink(tmp)
-        raise ConfigError(f"cannot write camera file {name!r}: {exc.strerror or exc}") from None
+        raise ConfigError(f"cannot write {what} {name!r}: {exc.strerror or exc}") from None
 
 
 # --- format detection -----------------------------------------------------------------
@@ -267,7 +268,7 @@ def save_camera_model(model: CameraModel, path: PathOrFile, fmt: str | None = No
     if fmt is None:
         name = getattr(path, "name", None) if hasattr(path, "write") else path
         fmt = infer_format(name) if isinstance(name, (str, os.PathLike)) else "opencv"
-    _write_text(path, camera_model_text(model, fmt))
+    write_text_atomic(path, camera_model_text(model, fmt))
     return fmt
 
 

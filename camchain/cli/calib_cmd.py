@@ -109,9 +109,36 @@ def _register_later_commands(sub) -> None:  # type: ignore[no-untyped-def]
                    help="snell: physical flat port; model: the CameraModel polynomial (default %(default)s)")
     p.add_argument("--supersample", type=positive_int, default=3, help="sub-pixels per side (default %(default)s)")
     p.add_argument("--resolution", type=resolution, default=(640, 480), help="WxH (default 640x480)")
+    p.add_argument("--dist-model", default="k1k2p1p2k3", choices=("k1k2p1p2k3", "k1k2p1p2", "k1k2"),
+                   help="distortion terms to estimate (default %(default)s)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", metavar="DIR", help="write simulate.json, table.md and example images here")
     p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser(
+        "node", help="measure a node's LED positions and camera pose (bench procedure)",
+        description=(
+            "Bench calibration of one node (procedure: see calib/node.py): a reference camera "
+            "sees the node's lit LEDs and the board, the node's camera sees the board, in K >= 3 "
+            "shots with the node turned between shots. Writes the node spec (YAML/JSON) the "
+            "localiser reads. --simulate renders a bench with a known, perturbed node instead "
+            "and prints the errors against the truth."
+        ),
+    )
+    p.add_argument("--node-camera", metavar="FILE", help="the node camera's model (OpenCV/ROS/Kalibr)")
+    p.add_argument("--reference-camera", metavar="FILE", help="the reference camera's model")
+    p.add_argument("--board", default="chessboard:9x6:0.04", help=BOARD_HELP + " (default %(default)s)")
+    p.add_argument("--node-images", nargs="+", default=[], metavar="IMG", help="node camera images, one per shot")
+    p.add_argument("--reference-images", nargs="+", default=[], metavar="IMG",
+                   help="reference camera images, same order")
+    p.add_argument("--node-id", type=int, default=0, help="node id (sets its LED colour code; default 0)")
+    p.add_argument("--reference-moved", action="store_true",
+                   help="the reference camera moved between shots (default: it stayed put)")
+    p.add_argument("--simulate", action="store_true", help="run on a rendered bench with known truth")
+    p.add_argument("--shots", type=positive_int, default=8, help="--simulate: shots (default %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="--simulate: seed")
+    p.add_argument("--out", metavar="FILE", help="write the node spec here (.yaml/.yml or .json)")
+    p.set_defaults(func=cmd_node)
 
 
 def _print_intrinsics(result, crossval) -> None:  # type: ignore[no-untyped-def]
@@ -207,7 +234,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     result = simulate_calibration(
         args.turbidity, truth=rpi_v2_camera(args.resolution), board=BoardSpec.parse(args.board),
         water_type=args.water_type, views=args.views, seed=args.seed, supersample=args.supersample,
-        optics=args.optics, keep_images=out is not None,
+        optics=args.optics, keep_images=out is not None, dist_model=args.dist_model,
     )
     table = result.table()
     print(table)
@@ -228,4 +255,82 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         for turbidity, image in result.example_images.items():
             cv2.imwrite(str(out / f"view_c{turbidity:g}.png"), image[..., ::-1])
         print(f"wrote {out / 'table.md'}, {out / 'simulate.json'} and example images")
+    return 0
+
+
+def _read_rgb(path: str):  # type: ignore[no-untyped-def]
+    import cv2
+
+    from camchain.errors import CalibrationError
+
+    image = cv2.imread(path, cv2.IMREAD_COLOR)
+    if image is None:
+        raise CalibrationError(f"cannot read image {path!r}")
+    return image[..., ::-1].copy()
+
+
+def cmd_node(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from calib.boards import BoardSpec
+    from calib.node import BenchShot, calibrate_node, compare_with_truth
+    from camchain.camera_io import load_camera_model
+    from camchain.errors import ConfigError
+    from camchain.node_io import save_node_spec
+    from camchain.spec import default_node_spec
+
+    nominal = default_node_spec(args.node_id)
+    truth = None
+    if args.simulate:
+        from calib.node_bench import synthesise_bench
+
+        bench = synthesise_bench(args.shots, args.seed, board=BoardSpec.parse(args.board))
+        shots, node_cam, ref_cam, truth = bench.shots, bench.node_camera, bench.reference_camera, bench.truth
+        nominal = default_node_spec(0)
+    else:
+        if not (args.node_camera and args.reference_camera):
+            raise ConfigError("give --node-camera and --reference-camera (or --simulate)")
+        if len(args.node_images) != len(args.reference_images) or not args.node_images:
+            raise ConfigError(
+                f"need one reference image per node image, got {len(args.node_images)} node and "
+                f"{len(args.reference_images)} reference images"
+            )
+        node_cam, ref_cam = load_camera_model(args.node_camera), load_camera_model(args.reference_camera)
+        shots = [
+            BenchShot(Path(n).name, _read_rgb(n), _read_rgb(r))
+            for n, r in zip(args.node_images, args.reference_images)
+        ]
+    result = calibrate_node(
+        shots, node_camera=node_cam, reference_camera=ref_cam, board=BoardSpec.parse(args.board),
+        nominal=nominal, reference_fixed=not args.reference_moved,
+    )
+    spec = result.spec
+    print(f"node {args.node_id} ({spec.code_letters}): {len(result.shots_used)} shots used; RMS "
+          + ", ".join(f"{k} {v:.3f} px" for k, v in result.rms_px.items()))
+    for name, reason in result.dropped.items():
+        print(f"  dropped {name}: {reason}")
+    sigma_mm = 1e3 * result.leds_in_cam_sigma_m
+    for j, (p, s) in enumerate(zip(spec.led_positions_in_node, sigma_mm)):
+        print(f"  LED {j} ({spec.led_colours[j].name.lower()}): node frame "
+              f"({1e3 * p[0]:+8.2f}, {1e3 * p[1]:+8.2f}, {1e3 * p[2]:+8.2f}) mm, σ ≤ {s.max():.2f} mm")
+    assert spec.node_from_cam is not None
+    t = 1e3 * spec.node_from_cam[:3, 3]
+    print(f"  camera in node frame: ({t[0]:+.2f}, {t[1]:+.2f}, {t[2]:+.2f}) mm")
+    summary = result.summary()
+    if truth is not None:
+        errors = compare_with_truth(result, truth, nominal)
+        summary["errors_vs_truth"] = errors
+        print(
+            f"vs truth: LED positions max {errors['leds_in_node_mm_max']:.3f} mm in the node frame, "
+            f"max {errors['leds_in_cam_mm_max']:.3f} mm (RMS {errors['leds_in_cam_mm_rms']:.3f}) in the camera "
+            f"frame; camera position {errors['camera_position_mm']:.3f} mm, rotation "
+            f"{errors['camera_rotation_deg']:.4f} deg"
+        )
+    if args.out:
+        parent = Path(args.out).parent
+        prepare_out_dir(parent if str(parent) else ".")
+        save_node_spec(spec, args.out, calibration={k: v for k, v in summary.items() if k not in (
+            "led_positions_in_node_m", "node_from_cam")} | {"procedure": "camchain calib node"})
+        print(f"wrote {args.out}")
+    del np
     return 0
