@@ -448,3 +448,14 @@ def end_point_by_transforms(
             g = g @ _frame(phi, s * math.sin(phi), s * math.cos(phi))
     p_end = g @ np.array([0.0, layout.lead_out_m, 1.0])  # eq. 4.11: the last point in the last frame
     return p_end[:2]
+
+
+def __getattr__(name: str) -> Any:
+    """`compare_flex` lives in `camchain.flex_readings` (it needs this module); it is
+    also reachable as ``camchain.flex.compare_flex``, imported on first use."""
+    if name == "compare_flex":
+        from camchain.flex_readings import compare_flex
+
+        return compare_flex
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+

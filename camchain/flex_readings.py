@@ -245,6 +245,8 @@ def compare_flex(
       back to 3D on the plane through the base, ``error_world_m`` (3) = estimate − true,
       ``error_world_norm_m`` (it includes the end's distance from the plane, which a
       planar chain cannot see)
+    - ``error_m``: the headline figure, equal to ``error_world_norm_m`` (the flex
+      chain's 3D end-point error, to sit beside the camera chain's robot error)
     - ``theta_true_deg``, ``theta_measured_deg`` (N): the readings, degrees
     """
     sigma_deg = float(sigma_deg)
@@ -292,6 +294,7 @@ def compare_flex(
         "estimated_end_world_m": _vec(estimate_world),
         "error_world_m": _vec(error_world),
         "error_world_norm_m": float(np.linalg.norm(error_world)),
+        "error_m": float(np.linalg.norm(error_world)),
         "theta_true_deg": _vec(np.degrees(readings.theta_true_rad)),
         "theta_measured_deg": _vec(np.degrees(readings.theta_measured_rad)),
     }

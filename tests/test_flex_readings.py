@@ -120,3 +120,14 @@ def test_bad_centrelines_raise_flex_error():
         compare_flex(pts[:3], s[:3] * 0.1, rng=rng)
     with pytest.raises(FlexError, match="unknown separation method"):
         compare_flex(pts, s, rng=rng, method=9)
+
+
+def test_compare_flex_is_reachable_from_camchain_flex_with_a_headline_error():
+    import camchain.flex
+
+    assert camchain.flex.compare_flex is compare_flex
+    pts, s = _arc(5.0, 8.0)
+    out = camchain.flex.compare_flex(pts, s, rng=np.random.default_rng(1))
+    assert out["error_m"] == out["error_world_norm_m"] > 0
+    with pytest.raises(AttributeError):
+        camchain.flex.no_such_name  # noqa: B018
