@@ -330,29 +330,37 @@ def _splat(
     is blocked (a nearer node body hides the halo behind it).
     """
     height, width = image.shape[:2]
-    sigma_max = math.sqrt(float(np.linalg.eigvalsh(cov_px2)[-1]))
-    half = int(math.ceil(window_sigmas * sigma_max)) + 1
+    s_uu, s_uv, s_vv = float(cov_px2[0, 0]), float(cov_px2[0, 1]), float(cov_px2[1, 1])
+    det = s_uu * s_vv - s_uv * s_uv
+    # The window spans window_sigmas marginal standard deviations along u and along v.
+    half_u = int(math.ceil(window_sigmas * math.sqrt(s_uu))) + 1
+    half_v = int(math.ceil(window_sigmas * math.sqrt(s_vv))) + 1
     u0, v0 = int(round(centre_uv[0])), int(round(centre_uv[1]))
-    u_lo, u_hi = max(u0 - half, 0), min(u0 + half + 1, width)
-    v_lo, v_hi = max(v0 - half, 0), min(v0 + half + 1, height)
+    u_lo, u_hi = max(u0 - half_u, 0), min(u0 + half_u + 1, width)
+    v_lo, v_hi = max(v0 - half_v, 0), min(v0 + half_v + 1, height)
     if u_lo >= u_hi or v_lo >= v_hi:
         return
-    du = np.arange(u_lo, u_hi) - centre_uv[0]
-    dv = np.arange(v_lo, v_hi) - centre_uv[1]
-    inv = np.linalg.inv(cov_px2)
-    q = (
-        inv[0, 0] * du[None, :] ** 2
-        + 2.0 * inv[0, 1] * dv[:, None] * du[None, :]
-        + inv[1, 1] * dv[:, None] ** 2
-    )
-    weights = np.exp(-0.5 * q)
+    du = (np.arange(u_lo, u_hi) - centre_uv[0]).astype(np.float32)
+    dv = (np.arange(v_lo, v_hi) - centre_uv[1]).astype(np.float32)
+    # −½ dᵀ Σ⁻¹ d with the 2×2 inverse written out.
+    a, b, c = -0.5 * s_vv / det, s_uv / det, -0.5 * s_uu / det
+    exponent = np.float32(a) * (du * du)[None, :] + np.float32(c) * (dv * dv)[:, None]
+    if s_uv != 0.0:
+        exponent += np.float32(b) * (dv[:, None] * du[None, :])
+    weights = np.exp(exponent, out=exponent)
     # Normalise analytically (not by the window's sum) so an LED cut by the image border
     # loses the light that falls outside, as a real sensor would.
-    weights *= energy / (2.0 * math.pi * math.sqrt(float(np.linalg.det(cov_px2))))
+    weights *= np.float32(energy / (2.0 * math.pi * math.sqrt(det)))
     if occluder_range_m is not None:
         near = occluder_range_m[v_lo:v_hi, u_lo:u_hi]
         weights[(near > 0.0) & (near < source_range_m - HALO_OCCLUDER_MARGIN_M)] = 0.0
-    image[v_lo:v_hi, u_lo:u_hi, channel] += weights.astype(image.dtype)
+    image[v_lo:v_hi, u_lo:u_hi, channel] += weights
+
+
+def _max_eigenvalue(cov: np.ndarray) -> float:
+    """Largest eigenvalue of a symmetric 2×2 matrix."""
+    mean = 0.5 * (cov[0, 0] + cov[1, 1])
+    return float(mean + math.sqrt(max(mean * mean - (cov[0, 0] * cov[1, 1] - cov[0, 1] ** 2), 0.0)))
 
 
 def add_leds(
@@ -430,11 +438,12 @@ def add_leds(
             angular_cov = jac[k] @ jac[k].T  # px² per rad²
             for scale, weight in zip(HALO_COMPONENT_SCALES, HALO_COMPONENT_WEIGHTS):
                 halo_cov = (scale * halo_sigma[k, ch]) ** 2 * angular_cov + core_cov
-                shrink = HALO_MAX_SIGMA_PX**2 / max(np.linalg.eigvalsh(halo_cov)[-1], 1e-12)
+                shrink = HALO_MAX_SIGMA_PX**2 / max(_max_eigenvalue(halo_cov), 1e-12)
                 if shrink < 1.0:
                     halo_cov = halo_cov * shrink
                 energy = weight * halo[k, ch]
-                peak = energy / (2.0 * math.pi * math.sqrt(float(np.linalg.det(halo_cov))))
+                det = halo_cov[0, 0] * halo_cov[1, 1] - halo_cov[0, 1] ** 2
+                peak = energy / (2.0 * math.pi * math.sqrt(det))
                 if peak < HALO_NEGLIGIBLE_PEAK:
                     continue  # far below one DN of quantisation: not worth a window
                 _splat(
