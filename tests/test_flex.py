@@ -232,3 +232,19 @@ def test_bad_input_raises_flex_error():
         end_point([0.1, float("nan")], layout)
     assert Method.parse("tip-tangent") is Method.TIP_TANGENT
     assert Method.parse("1") is Method.ARC
+
+
+def test_rig_readings_of_section_4_3_1_land_near_the_thesis_estimates():
+    # the 30 cm rig: 7.2 cm lead-in, three 5.537 cm sensors; the gaps are not given, so
+    # assume the remaining 6.2 cm split evenly after each sensor (an assumption)
+    gap = (0.30 - 0.072 - 3 * 0.05537) / 3
+    layout = FlexLayout(3, 0.05537, gap, 0.072)
+    at_20 = {m: end_point(np.radians([21.8, 46.5, 24.3]), layout, method=m) * 100 for m in Method}
+    at_17 = {m: end_point(np.radians([26.4, 64.4, 30.8]), layout, method=m) * 100 for m in Method}
+    # thesis: method 3 best at (15, 20) cm with (14.82, 19.57); method 1 best at (15, 17) with (15.36, 18.32)
+    np.testing.assert_allclose(at_20[Method.TIP_TANGENT], [14.82, 19.57], atol=0.6)
+    np.testing.assert_allclose(at_17[Method.ARC], [15.36, 18.32], atol=0.6)
+    err_20 = {m: np.linalg.norm(v - [15, 20]) for m, v in at_20.items()}
+    err_17 = {m: np.linalg.norm(v - [15, 17]) for m, v in at_17.items()}
+    assert min(err_20, key=err_20.get) is Method.TIP_TANGENT
+    assert min(err_17, key=err_17.get) is Method.ARC
