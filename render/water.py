@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from camchain import constants
 from camchain.errors import ConfigError
 
 # --- Jerlov water types: beam attenuation c (1/m) in (R, G, B), table midpoints (DOMAIN.md)
@@ -40,15 +41,15 @@ LED_EMITTER_RADIUS_M = 0.0015  # a 3 mm LED dome: the disc the camera sees
 OPTICS_PSF_SIGMA_PX = 0.7  # lens + Bayer demosaic blur, Gaussian sigma in pixels
 LED_EMISSION_EXPONENT = 1.0  # intensity ∝ cos^m(angle off the LED normal): a wide 120° LED
 LED_CORE_PEAK_FULL_SCALE = 2.0  # exposure choice: reference LED, 1 m, clear water, head-on
-REFERENCE_FX_PX = 530.0 * 1.333  # RPi v2 at 640x480 in water (camchain.constants)
+REFERENCE_FX_PX = constants.RPI_V2_FX_AIR_640 * constants.WATER_REFRACTIVE_INDEX  # RPi v2, water
 CORE_WINDOW_SIGMAS = 4.0  # splat the core out to 4 sigma
 HALO_WINDOW_SIGMAS = 3.0  # and the halo out to 3 sigma
 HALO_MAX_SIGMA_PX = 120.0  # cap on the halo width so one LED never costs a whole image
 HALO_OCCLUDER_MARGIN_M = 0.05  # a surface this much nearer than the LED blocks its halo
-#: The halo's angular profile: a Voss-like power law, PSF(θ) ∝ θ^(−1.5) (Voss 1991
-#: measured power-law slopes of this order for ocean-water PSFs), approximated by four
-#: Gaussians with widths spaced 3× apart up to σ_θ; weights are the power law's energy
-#: in each band (energy within θ ∝ θ^(2−1.5)).
+#: The halo's angular profile: a power law as Voss (1991) found for ocean-water PSFs,
+#: PSF(θ) ∝ θ^(−1.5) (the slope 1.5 is our choice, not a fitted value), approximated by
+#: four Gaussians with widths spaced 3× apart up to σ_θ; the weights are the power
+#: law's energy in each band (energy within θ ∝ θ^(2−1.5)).
 HALO_COMPONENT_SCALES = (1.0 / 27.0, 1.0 / 9.0, 1.0 / 3.0, 1.0)
 HALO_COMPONENT_WEIGHTS = tuple(
     float(w) for w in np.diff(np.concatenate([[0.0], np.sqrt(HALO_COMPONENT_SCALES)]))
