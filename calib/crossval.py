@@ -60,12 +60,31 @@ def pixel_grid(width: int, height: int, step_px: float = 16.0) -> np.ndarray:
     return np.column_stack([u.ravel(), v.ravel()])
 
 
-def model_disagreement(model_a: CameraModel, model_b: CameraModel, step_px: float = 16.0) -> Disagreement:
-    """Distance between where A and B image the same ray, over A's whole image."""
+def model_disagreement(
+    model_a: CameraModel, model_b: CameraModel, step_px: float = 16.0, *, compensate_rotation: bool = False
+) -> Disagreement:
+    """Distance between where A and B image the same ray, over A's whole image.
+
+    With ``compensate_rotation`` the rays are first turned by the small rotation that
+    best aligns the two models (least squares over the grid): a common rotation of
+    every ray (e.g. a shifted principal point) is absorbed by any extrinsic
+    calibration made with the same model, so this is the part no pose can hide
+    (Hagemann et al. 2022 compensate a homography likewise).
+    """
     if model_a.size != model_b.size:
         raise CalibrationError(f"models have different image sizes {model_a.size} and {model_b.size}")
     grid = pixel_grid(model_a.width, model_a.height, step_px)
     rays = model_a.unproject(grid)
+    if compensate_rotation:
+        from scipy.optimize import least_squares
+        from scipy.spatial.transform import Rotation
+
+        def residual(rotvec: np.ndarray) -> np.ndarray:
+            turned = rays @ Rotation.from_rotvec(rotvec).as_matrix().T
+            return (model_b.project(turned) - grid).ravel()
+
+        rotvec = least_squares(residual, np.zeros(3), x_scale=1e-3).x
+        rays = rays @ Rotation.from_rotvec(rotvec).as_matrix().T
     distance = np.linalg.norm(model_b.project(rays) - grid, axis=1)
     return Disagreement(grid, distance)
 
@@ -79,6 +98,7 @@ class CrossValidation:
     disagreement: Disagreement
     split: str
     covered_px: np.ndarray  # distances inside the convex hull of all corners
+    rotation_compensated: Disagreement | None = None
 
     def summary(self) -> dict:
         covered = self.covered_px if len(self.covered_px) else np.array([np.nan])
@@ -92,6 +112,10 @@ class CrossValidation:
             "disagreement_max_px": self.disagreement.max_px,
             "covered_mean_px": float(np.mean(covered)),
             "covered_max_px": float(np.max(covered)),
+            **({} if self.rotation_compensated is None else {
+                "rotation_compensated_mean_px": self.rotation_compensated.mean_px,
+                "rotation_compensated_max_px": self.rotation_compensated.max_px,
+            }),
         }
 
 
@@ -124,4 +148,5 @@ def cross_validate(
     disagreement = model_disagreement(half_a.camera, half_b.camera, step_px)
     corners = np.concatenate([d.pixels_uv for _, d in detections]).astype(np.float32)
     covered = disagreement.inside(cv2.convexHull(corners).reshape(-1, 2))
-    return CrossValidation(half_a, half_b, disagreement, split, covered)
+    compensated = model_disagreement(half_a.camera, half_b.camera, step_px, compensate_rotation=True)
+    return CrossValidation(half_a, half_b, disagreement, split, covered, compensated)

@@ -89,7 +89,13 @@ def ray_grid(camera: CameraModel, supersample: int = 3, optics: str = "model") -
     vs = (np.arange(camera.height)[:, None] + offsets[None, :]).ravel()
     u, v = np.meshgrid(us, vs)
     pixels = np.column_stack([u.ravel(), v.ravel()])
-    rays = camera.unproject(pixels) if optics == "model" else snell_rays(camera, pixels, _n())
+    if optics == "snell":
+        rays = snell_rays(camera, pixels, _n())
+    elif not np.any(camera.dist):  # an ideal pinhole: no iterative undistortion needed
+        rays = np.column_stack([(pixels[:, 0] - camera.cx) / camera.fx, (pixels[:, 1] - camera.cy) / camera.fy,
+                                np.ones(len(pixels))])
+    else:
+        rays = camera.unproject(pixels)
     return RayGrid(camera, rays.reshape(len(vs), len(us), 3), s, optics)
 
 

@@ -163,7 +163,9 @@ def _print_intrinsics(result, crossval) -> None:  # type: ignore[no-untyped-def]
             f"cross-validation ({s['split']}, {s['views'][0]}+{s['views'][1]} views): the two half-models "
             f"project {s['disagreement_mean_px']:.3f} px apart on average, {s['disagreement_max_px']:.3f} px "
             f"at worst, over a 16-px grid covering the image; inside the area the corners cover "
-            f"{s['covered_mean_px']:.3f} / {s['covered_max_px']:.3f} px (half fx {s['fx'][0]:.2f} / {s['fx'][1]:.2f})"
+            f"{s['covered_mean_px']:.3f} / {s['covered_max_px']:.3f} px; after the best common rotation "
+            f"{s['rotation_compensated_mean_px']:.3f} / {s['rotation_compensated_max_px']:.3f} px "
+            f"(half fx {s['fx'][0]:.2f} / {s['fx'][1]:.2f})"
         )
 
 

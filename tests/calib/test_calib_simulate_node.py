@@ -116,3 +116,34 @@ def test_node_spec_bad_files(tmp_path):
     skewed = text.getvalue().replace("node_from_cam:\n- [0.0", "node_from_cam:\n- [2.0", 1)
     with pytest.raises(ConfigError, match="rotation"):
         parse_node_spec(skewed)
+
+
+def test_cli_node_on_rendered_bench_images(tmp_path, capsys, bench_result):
+    """Real-mode CLI (image files + camera files) on the synthetic bench's shots."""
+    import cv2
+
+    from camchain.camera_io import save_camera_model
+    from camchain.cli.main import main
+    from camchain.node_io import load_node_spec
+
+    bench, _ = bench_result
+    save_camera_model(bench.node_camera, tmp_path / "node_cam.yaml")
+    save_camera_model(bench.reference_camera, tmp_path / "ref_camera_info.yaml")
+    node_images, ref_images = [], []
+    for shot in bench.shots:
+        node_images.append(str(tmp_path / f"{shot.name}_node.png"))
+        ref_images.append(str(tmp_path / f"{shot.name}_ref.png"))
+        cv2.imwrite(node_images[-1], shot.node_image[..., ::-1])
+        cv2.imwrite(ref_images[-1], shot.reference_image[..., ::-1])
+    out = tmp_path / "node0.yaml"
+    code = main(["-q", "calib", "node", "--node-camera", str(tmp_path / "node_cam.yaml"),
+                 "--reference-camera", str(tmp_path / "ref_camera_info.yaml"),
+                 "--node-images", *node_images, "--reference-images", *ref_images, "--out", str(out)])
+    assert code == 0
+    assert "camera in node frame" in capsys.readouterr().out
+    spec = load_node_spec(out)
+    truth_cam = np.linalg.inv(bench.truth.node_from_cam)
+    truth_leds = bench.truth.led_positions_in_node @ truth_cam[:3, :3].T + truth_cam[:3, 3]
+    measured_cam = np.linalg.inv(spec.node_from_cam)
+    measured = spec.led_positions_in_node @ measured_cam[:3, :3].T + measured_cam[:3, 3]
+    assert np.abs(measured - truth_leds).max() < 0.5e-3
