@@ -101,15 +101,28 @@ def contact_forces(
     radii_m : (n,) contact radius of each node
     node_length_m : (n,) tether length each node stands for (scales the penalty)
     """
+    # cheap rejection on the bounding box of the nodes (most steps touch nothing)
+    lo = positions_m.min(axis=0)
+    hi = positions_m.max(axis=0)
+    r_max = float(radii_m.max())
+    normals = obstacles.plane_normals
+    lowest = np.minimum(normals * lo, normals * hi).sum(axis=1)  # min of n·x over the box
+    planes_near = len(obstacles.plane_offsets_m) and bool(np.any(obstacles.plane_offsets_m + r_max > lowest))
+    pillars_near = len(obstacles.pillar_radii_m) and bool(
+        np.any(
+            np.all(obstacles.pillar_centres_xy_m + (obstacles.pillar_radii_m + r_max)[:, None] > lo[:2], axis=1)
+            & np.all(obstacles.pillar_centres_xy_m - (obstacles.pillar_radii_m + r_max)[:, None] < hi[:2], axis=1)
+        )
+    )
     nodes_list, normals_list, pen_list = [], [], []
-    if len(obstacles.plane_offsets_m):
+    if planes_near:
         pen = obstacles.plane_offsets_m + radii_m[:, None] - positions_m @ obstacles.plane_normals.T
         node_idx, plane_idx = np.nonzero(pen > 0.0)
         if len(node_idx):
             nodes_list.append(node_idx)
             normals_list.append(obstacles.plane_normals[plane_idx])
             pen_list.append(pen[node_idx, plane_idx])
-    if len(obstacles.pillar_radii_m):
+    if pillars_near:
         d_xy = positions_m[:, None, :2] - obstacles.pillar_centres_xy_m[None]
         rho = np.sqrt((d_xy**2).sum(axis=2))
         pen = obstacles.pillar_radii_m + radii_m[:, None] - rho
