@@ -15,7 +15,6 @@ import glob
 import time
 from pathlib import Path
 
-import numpy as np
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 
@@ -71,7 +70,6 @@ def node(quick: bool) -> None:
     worst = {k: max(r[k] for r in rows) for k in rows[0]}
     print(f"\nworst over seeds: LED {worst['leds_in_cam_mm_max']:.3f} mm (camera frame), "
           f"camera {worst['camera_position_mm']:.3f} mm / {worst['camera_rotation_deg']:.4f} deg")
-    del np
 
 
 def main() -> None:

@@ -123,14 +123,14 @@ def detect_views(
 
     Returns
     -------
-    (name, detection) for every usable image, the dropped images with reasons, and
-    the common image size (width, height) — the most frequent size among readable
-    images; images of another size are dropped.
+    (name, detection) for every usable image, the dropped images (unreadable, board
+    not found) with reasons, and the image size (width, height).
 
     Raises
     ------
     CalibrationError
-        When no image is usable; the message lists every file and why.
+        When fewer than two images are usable (the message lists every file and why),
+        or when the readable images differ in size (it lists the odd ones).
     """
     if len(images) == 0:
         raise CalibrationError("no images given")
@@ -151,11 +151,15 @@ def detect_views(
     if not sizes:
         raise CalibrationError(_no_views_message(dropped, board))
     common = max(set(sizes), key=sizes.count)
+    odd = [(name, size) for (name, _), size in zip(loaded, sizes) if size != common]
+    if odd:
+        listing = ", ".join(f"{name} ({w}x{h})" for name, (w, h) in odd[:20])
+        raise CalibrationError(
+            f"images differ in size: {sizes.count(common)} are {common[0]}x{common[1]} but {listing}"
+            f"{' ...' if len(odd) > 20 else ''}; calibrate one camera and one sensor mode at a time"
+        )
     detections: list[tuple[str, BoardDetection]] = []
-    for (name, image), size in zip(loaded, sizes):
-        if size != common:
-            dropped.append(DroppedImage(name, f"image size {size[0]}x{size[1]} differs from {common[0]}x{common[1]}"))
-            continue
+    for name, image in loaded:
         detection = detect_board(image, board)
         if detection is None:
             dropped.append(DroppedImage(name, f"board {board} not found"))

@@ -272,8 +272,6 @@ def _read_rgb(path: str):  # type: ignore[no-untyped-def]
 
 
 def cmd_node(args: argparse.Namespace) -> int:
-    import numpy as np
-
     from calib.boards import BoardSpec
     from calib.node import BenchShot, calibrate_node, compare_with_truth
     from camchain.camera_io import load_camera_model
@@ -334,5 +332,4 @@ def cmd_node(args: argparse.Namespace) -> int:
         save_node_spec(spec, args.out, calibration={k: v for k, v in summary.items() if k not in (
             "led_positions_in_node_m", "node_from_cam")} | {"procedure": "camchain calib node"})
         print(f"wrote {args.out}")
-    del np
     return 0

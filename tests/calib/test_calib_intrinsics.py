@@ -79,12 +79,13 @@ def test_bad_input_lists_files(tmp_path):
     small = tmp_path / "small.png"
     cv2.imwrite(str(small), cv2.imread(IMAGES[0])[:400, :500])
     missing = tmp_path / "missing.jpg"
-    views, dropped, size = detect_views([*IMAGES[:3], str(blank), str(small), str(missing)], BOARD)
+    views, dropped, size = detect_views([*IMAGES[:3], str(blank), str(missing)], BOARD)
     assert len(views) == 3 and size == (640, 512)
     reasons = {Path(d.name).name: d.reason for d in dropped}
     assert "not found" in reasons["blank.png"]
-    assert "differs" in reasons["small.png"]
     assert "unreadable" in reasons["missing.jpg"]
+    with pytest.raises(CalibrationError, match=r"differ in size: 3 are 640x512 but .*small.png \(500x400\)"):
+        detect_views([*IMAGES[:3], str(small)], BOARD)
     # wrong pattern size: nothing found, and the message names every file and the pattern
     with pytest.raises(CalibrationError, match="left01.jpg.*9x5|9x5.*left01.jpg"):
         detect_views(IMAGES[:2], BoardSpec.parse("chessboard:9x5"))
