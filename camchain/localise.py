@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from camchain import constants
+from camchain.bundle import LedObservation, refine_with_leds
 from camchain.detect import DetectorConfig, FrameDetections, detect_leds
 from camchain.frames import Frame
 from camchain.geometry import invert_pose, transform_points
@@ -28,6 +29,11 @@ class LocaliserConfig:
     detector: DetectorConfig = field(default_factory=DetectorConfig)
     triplets: TripletConfig = field(default_factory=TripletConfig)
     robust: bool = True
+    joint_leds: bool = True  # refine with one reprojection factor per LED (camchain.bundle)
+    # σ of the tether's smooth-bend prior between consecutive nodes (rad per span; None
+    # = off): the s-curve's curvature changes by ≈ 0.07 /m per metre, so ±2° per span;
+    # 3° leaves room for real tethers (camchain.tether_prior).
+    bend_sigma_rad: float | None = float(np.deg2rad(3.0))
     reach_slack: float = 0.10  # allowed range: k·spacing·(1 + slack) + 0.2 m
     # The tightest bend the tether takes between nodes (1/m): with it, node k ahead is no
     # nearer than the chord (2/κ)·sin(κ·k·s/2) of an arc of that curvature.
@@ -129,6 +135,21 @@ def localise(
     estimate, rejected = _solve_rejecting_outliers(chain, links, cfg)
     for key, chi2 in rejected.items():
         reports[key].reason = f"rejected: inconsistent with the chain (χ² = {chi2:.0f})"
+    if cfg.joint_leds and estimate.world_from_node:
+        observations = [
+            LedObservation(cam_id, trip.node_id, k, trip.uv_px[k], float(trip.sigma_px[k]))
+            for cam_id, found in triplets.items()
+            for trip in found  # every chosen triplet: pixels carry no P3P ambiguity
+            for k in range(3)
+        ]
+        estimate, led_rejected = refine_with_leds(
+            chain, estimate, observations, chain.camera, robust=cfg.robust, bend_sigma_rad=cfg.bend_sigma_rad
+        )
+        for key in rejected:
+            if key not in led_rejected and key in estimate.link_chi2:
+                reports[key].reason = ""  # readmitted: its pixels agree with the refined chain
+        for key, chi2 in led_rejected.items():
+            reports[key].reason = f"rejected: its LEDs disagree with the chain (χ² = {chi2:.0f})"
     timings["solve"] += time.perf_counter() - t0
 
     for key, report in reports.items():
@@ -195,7 +216,9 @@ def _solve_rejecting_outliers(
     rejected: dict[tuple[int, int], float] = {}
     kept = list(links)
     for _ in range(max_rounds):
-        estimate = solve_chain(chain.node_count, kept, chain.world_from_base, robust=cfg.robust)
+        estimate = solve_chain(
+            chain.node_count, kept, chain.world_from_base, robust=cfg.robust, bend_sigma_rad=cfg.bend_sigma_rad
+        )
         switched = _switch_ambiguous(kept, alternatives, estimate)
         if switched:
             continue

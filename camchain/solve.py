@@ -62,7 +62,7 @@ class ChainEstimate:
     final_error: float = 0.0
 
 
-def _pose3(matrix: np.ndarray) -> gtsam.Pose3:
+def pose3(matrix: np.ndarray) -> gtsam.Pose3:
     return gtsam.Pose3(gtsam.Rot3(matrix[:3, :3]), gtsam.Point3(*matrix[:3, 3]))
 
 
@@ -91,11 +91,11 @@ def _best_paths(node_count: int, links: list[Link]) -> dict[int, tuple[int, Link
 
 def relative_chi2(measured: np.ndarray, covariance: np.ndarray, predicted: np.ndarray) -> float:
     """Whitened squared error ξᵀΣ⁻¹ξ, ξ = Log(measured⁻¹·predicted) (gtsam BetweenFactor)."""
-    error = gtsam.Pose3.Logmap(_pose3(measured).between(_pose3(predicted)))
+    error = gtsam.Pose3.Logmap(pose3(measured).between(pose3(predicted)))
     return float(error @ np.linalg.solve(covariance, error))
 
 
-class _DenseMarginals:
+class DenseMarginals:
     """Marginal covariances from the dense information matrix of the linearised graph.
 
     gtsam's Marginals factorises by Cholesky and gives up on badly conditioned chains
@@ -103,20 +103,28 @@ class _DenseMarginals:
     a relative floor on the eigenvalues always answers, and honestly large.
     """
 
-    def __init__(self, graph: gtsam.NonlinearFactorGraph, result: gtsam.Values, nodes: list[int]) -> None:
+    def __init__(self, graph: gtsam.NonlinearFactorGraph, result: gtsam.Values, keys: list[int]) -> None:
         ordering = gtsam.Ordering()
-        for node in nodes:
-            ordering.push_back(X(node))
+        self._index: dict[int, tuple[int, int]] = {}
+        start = 0
+        for key in keys:
+            ordering.push_back(key)
+            dim = 6 if _is_pose(key) else 3
+            self._index[key] = (start, dim)
+            start += dim
         jac, _ = graph.linearize(result).jacobian(ordering)
         info = jac.T @ jac
         vals, vecs = np.linalg.eigh(info)
         vals = np.maximum(vals, vals.max() * 1e-15)
         self._cov = (vecs / vals) @ vecs.T
-        self._index = {node: 6 * k for k, node in enumerate(nodes)}
 
-    def marginalCovariance(self, key_node: int) -> np.ndarray:  # noqa: N802 - gtsam's name
-        i = self._index[key_node]
-        return self._cov[i : i + 6, i : i + 6]
+    def marginal(self, key: int) -> np.ndarray:
+        i, dim = self._index[key]
+        return self._cov[i : i + dim, i : i + dim]
+
+
+def _is_pose(key: int) -> bool:
+    return gtsam.Symbol(key).chr() == ord("x")
 
 
 def _optimize(graph, values, params):  # type: ignore[no-untyped-def]
@@ -132,8 +140,13 @@ def solve_chain(
     *,
     robust: bool = True,
     max_iterations: int = 100,
+    bend_sigma_rad: float | None = None,
 ) -> ChainEstimate:
-    """Estimate every node reachable from the base. Never raises for missing links."""
+    """Estimate every node reachable from the base. Never raises for missing links.
+
+    ``bend_sigma_rad`` adds the tether's smooth-bend prior between consecutive nodes
+    (`camchain.tether_prior`), σ per span; None leaves it out.
+    """
     estimate = ChainEstimate()
     parent = _best_paths(node_count, links)
     reachable = set(parent)
@@ -161,9 +174,9 @@ def solve_chain(
 
     graph = gtsam.NonlinearFactorGraph()
     values = gtsam.Values()
-    graph.add(gtsam.PriorFactorPose3(X(0), _pose3(world_from_base), gtsam.noiseModel.Isotropic.Sigma(6, BASE_SIGMA)))
+    graph.add(gtsam.PriorFactorPose3(X(0), pose3(world_from_base), gtsam.noiseModel.Isotropic.Sigma(6, BASE_SIGMA)))
     for node in sorted(reachable):
-        values.insert(X(node), _pose3(world_of(node)))
+        values.insert(X(node), pose3(world_of(node)))
     graph_links = [link for link in links if link.from_id in reachable and link.to_id in reachable]
     for link in graph_links:
         gaussian = gtsam.noiseModel.Gaussian.Covariance(link.covariance)
@@ -172,8 +185,14 @@ def solve_chain(
             if robust
             else gaussian
         )
-        graph.add(gtsam.BetweenFactorPose3(X(link.from_id), X(link.to_id), _pose3(link.node_i_from_node_j), noise))
+        graph.add(gtsam.BetweenFactorPose3(X(link.from_id), X(link.to_id), pose3(link.node_i_from_node_j), noise))
 
+    if bend_sigma_rad is not None:
+        from camchain.tether_prior import smooth_bend_factor
+
+        ordered = sorted(reachable)
+        for a, b in zip(ordered[:-1], ordered[1:]):
+            graph.add(smooth_bend_factor(X(a), X(b), bend_sigma_rad * (b - a)))
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(max_iterations)
     params.setRelativeErrorTol(1e-10)
@@ -197,8 +216,8 @@ def solve_chain(
         marginals = gtsam.Marginals(graph, result)
         marginal_of = lambda node: np.asarray(marginals.marginalCovariance(X(node)))  # noqa: E731
     except RuntimeError:
-        dense = _DenseMarginals(graph, result, sorted(reachable))
-        marginal_of = dense.marginalCovariance
+        dense = DenseMarginals(graph, result, [X(n) for n in sorted(reachable)])
+        marginal_of = lambda node: dense.marginal(X(node))  # noqa: E731
     estimate.iterations = optimizer.iterations()
     estimate.final_error = float(graph.error(result))
     for node in sorted(reachable):
