@@ -101,14 +101,14 @@ def fit_noise_model(image_rgb: np.ndarray, bins: int = 12) -> tuple[float, float
     median absolute difference gives σ robustly (sparse LEDs and edges are outliers).
     Returns (σ_read in DN, g in DN).
     """
-    img = image_rgb[::2, : image_rgb.shape[1] // 2 * 2].astype(np.float32)
+    img = image_rgb[::4, : image_rgb.shape[1] // 2 * 2].astype(np.float32)
     level = 0.5 * (img[:, 1::2] + img[:, 0::2]).reshape(-1)
     diff = (img[:, 1::2] - img[:, 0::2]).reshape(-1)
     edges = np.quantile(level, np.linspace(0.0, 1.0, bins + 1))
     xs, ys, ws = [], [], []
     for lo, hi in zip(edges[:-1], edges[1:]):
         sel = (level >= lo) & (level <= hi)
-        if sel.sum() < 200:
+        if sel.sum() < 100:
             continue
         d = diff[sel]
         sigma = 1.4826 * np.median(np.abs(d - np.median(d))) / np.sqrt(2.0)

@@ -15,33 +15,49 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
-NUMERIC_STEP = 1e-6
+_I3 = np.eye(3)
+_ZERO3 = np.zeros(3)
 
 
-def _residual(pose_i: gtsam.Pose3, pose_j: gtsam.Pose3) -> np.ndarray:
-    x_i = pose_i.rotation().matrix()[:, 0]
-    x_j = pose_j.rotation().matrix()[:, 0]
-    chord = pose_j.translation() - pose_i.translation()
-    chord = chord / max(np.linalg.norm(chord), 1e-9)
-    return x_j - (2.0 * np.dot(chord, x_i) * chord - x_i)
+def bend_residual(
+    rotation_i: np.ndarray, t_i: np.ndarray, rotation_j: np.ndarray, t_j: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """r = x_j − (2(c·x_i)c − x_i) and its Jacobians w.r.t. both poses (gtsam tangent
+    order ω, v; right perturbation R·Exp(ω), t + R·v):
+
+        dx/dω = −R[e1]×,  dd/dv_i = −R_i,  dd/dv_j = R_j,  dc/dd = (I − ccᵀ)/|d|,
+        dr/dx_i = I − 2ccᵀ,  dr/dc = −2((c·x_i)I + c x_iᵀ).
+    """
+    x_i, x_j = rotation_i[:, 0], rotation_j[:, 0]
+    d = t_j - t_i
+    length = max(float(np.sqrt(d @ d)), 1e-9)
+    c = d / length
+    cx = float(c @ x_i)
+    r = x_j + x_i - 2.0 * cx * c
+    cc = c[:, None] * c[None, :]
+    dr_dc = -2.0 * (cx * _I3 + c[:, None] * x_i[None, :])
+    dr_dd = dr_dc @ ((_I3 - cc) / length)
+    jac_i = np.empty((3, 6))
+    jac_j = np.empty((3, 6))
+    # −R[e1]× has columns (0, R[:,2], −R[:,1]).
+    skew_i = np.column_stack([_ZERO3, -rotation_i[:, 2], rotation_i[:, 1]])
+    skew_j = np.column_stack([_ZERO3, -rotation_j[:, 2], rotation_j[:, 1]])
+    jac_i[:, :3] = (_I3 - 2.0 * cc) @ skew_i
+    jac_i[:, 3:] = -dr_dd @ rotation_i
+    jac_j[:, :3] = skew_j
+    jac_j[:, 3:] = dr_dd @ rotation_j
+    return r, jac_i, jac_j
 
 
 def _error(this: gtsam.CustomFactor, values: gtsam.Values, jacobians) -> np.ndarray:  # type: ignore[no-untyped-def]
     key_i, key_j = this.keys()
     pose_i, pose_j = values.atPose3(key_i), values.atPose3(key_j)
-    r = _residual(pose_i, pose_j)
+    r, jac_i, jac_j = bend_residual(
+        pose_i.rotation().matrix(), pose_i.translation(), pose_j.rotation().matrix(), pose_j.translation()
+    )
     if jacobians is not None:
-        # Central differences in each pose's tangent space (gtsam right retraction).
-        for slot, (base, other, first) in enumerate(((pose_i, pose_j, True), (pose_j, pose_i, False))):
-            jac = np.zeros((3, 6))
-            for k in range(6):
-                d = np.zeros(6)
-                d[k] = NUMERIC_STEP
-                plus, minus = base.retract(d), base.retract(-d)
-                rp = _residual(plus, other) if first else _residual(other, plus)
-                rm = _residual(minus, other) if first else _residual(other, minus)
-                jac[:, k] = (rp - rm) / (2 * NUMERIC_STEP)
-            jacobians[slot] = jac
+        jacobians[0] = jac_i
+        jacobians[1] = jac_j
     return r
 
 
