@@ -225,7 +225,11 @@ def run_dynamic(
         dt_s=dt_s,
     )
     positions = result.positions_m[:frames]
-    shapes = [to_tether_shape(p, scenario=SCENARIO_NAME, pillars=(pillar,), vessel=vessel) for p in positions]
+    material = model.rest_length_m * np.arange(model.n_nodes)
+    shapes = [
+        to_tether_shape(p, scenario=SCENARIO_NAME, pillars=(pillar,), vessel=vessel, material_arc_m=material)
+        for p in positions
+    ]
     last = positions[:, -2] - positions[:, -1]
     pull = result.tensions_n[:frames, -1:] * last / np.linalg.norm(last, axis=1, keepdims=True)
     log.info(

@@ -536,7 +536,13 @@ class SimulationResult:
 
     def shape(self, k: int = -1, scenario: str = "dynamic") -> TetherShape:
         """The k-th recorded state as a `TetherShape` (with the model's obstacles)."""
-        return to_tether_shape(self.positions_m[k], scenario=scenario, pillars=self.model.pillars, vessel=self.model.vessel)
+        return to_tether_shape(
+            self.positions_m[k],
+            scenario=scenario,
+            pillars=self.model.pillars,
+            vessel=self.model.vessel,
+            material_arc_m=self.model.rest_length_m * np.arange(self.model.n_nodes),
+        )
 
 
 def simulate(
@@ -654,20 +660,32 @@ def to_tether_shape(
     scenario: str = "dynamic",
     pillars: tuple[Pillar, ...] = (),
     vessel: Vessel | None = None,
+    material_arc_m: np.ndarray | None = None,
 ) -> TetherShape:
     """Model nodes -> a dense `TetherShape` (cubic spline through the nodes by chord
     length, resampled every `SAMPLE_STEP_M`), ready for the renderer and node poses.
 
+    Its ``arc_m`` is the tether's material arc length (the model nodes' rest arc
+    lengths, interpolated), so a camera node clamped at s metres is drawn at s: the
+    spline through a bent polyline is a little longer than the tether (0.3 % with
+    0.2 m segments), and the stretch is ~T/EA.
+
     Parameters
     ----------
     positions_m : (n, 3) node positions, world frame, base first
+    material_arc_m : (n,) rest arc length of each node (default: the polyline's
+        cumulative chord length)
     """
     x = np.asarray(positions_m, dtype=float)
     if x.ndim != 2 or x.shape[1] != 3 or len(x) < 2:
         raise TetherModelError(f"positions must have shape (n >= 2, 3), got {x.shape}")
     chord = np.concatenate([[0.0], np.cumsum(np.sqrt((np.diff(x, axis=0) ** 2).sum(axis=1)))])
+    if material_arc_m is None:
+        material = chord
+    else:
+        material = np.asarray(material_arc_m, dtype=float)
+        if material.shape != chord.shape or np.any(np.diff(material) <= 0):
+            raise TetherModelError("material_arc_m must be increasing, one per node")
     spline = CubicSpline(chord, x, axis=0)
     u = np.linspace(0.0, chord[-1], max(2, int(math.ceil(chord[-1] / SAMPLE_STEP_M)) + 1))
-    dense = spline(u)
-    arc = np.concatenate([[0.0], np.cumsum(np.sqrt((np.diff(dense, axis=0) ** 2).sum(axis=1)))])
-    return TetherShape(scenario, dense, arc, tuple(pillars), vessel)
+    return TetherShape(scenario, spline(u), np.interp(u, chord, material), tuple(pillars), vessel)
