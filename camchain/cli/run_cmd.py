@@ -41,7 +41,14 @@ Turbidity: --turbidity is the beam attenuation coefficient c at green, in 1/m
 (c = absorption + scattering). Red and blue scale with the water type's spectrum
 (--water, Jerlov types from DOMAIN.md; default 3C, coastal: c_R = 1.26·c, c_B = 1.51·c).
 0 is ideally clear water (no attenuation, no backscatter, no halo); 0.3 is clear
-harbour water; 1 is murky; 3 is a turbid harbour (the far LEDs vanish).
+coastal water; 1 is murky; 3 is a turbid harbour (only the nearest LEDs remain).
+
+Output: a table per node (who saw it, position error against the simulator's truth,
+stated 1-σ), why unused links were unused, the robot's error, and the thesis's
+flex-sensor chain on the same tether for comparison. With --out DIR: result.json
+(schema camchain.result/1), images/node_NNN.png (the linear 8-bit frames the
+localiser saw; they look dark), estimate.tum / truth.tum (TUM: id x y z qx qy qz qw)
+and chain.png (top view with 2-σ ellipses).
 """
 
 
@@ -151,12 +158,15 @@ def _truth_reasons(sim: Any) -> dict[tuple[int, int], str] | None:
 
 def _flex_comparison(shape: Any, seed: int) -> dict[str, Any] | None:
     """The thesis's flex-sensor chain on the same tether (issue 3), when available."""
-    try:
-        from camchain.flex import compare_flex  # type: ignore[attr-defined]
-    except ImportError:
-        return None
+    from camchain.errors import FlexError
+    from camchain.flex_readings import compare_flex
+
     rng = np.random.default_rng([seed, 4])  # a stream of its own: adding it changes nothing else
-    return compare_flex(shape.points_m, shape.arc_m, rng=rng)
+    try:
+        return compare_flex(shape.points_m, shape.arc_m, rng=rng)
+    except FlexError as exc:  # e.g. a tether too short for one sensor
+        log.warning("no flex comparison: %s", exc)
+        return {"error_m": None, "reason": str(exc)}
 
 
 def _main(args: argparse.Namespace) -> int:
