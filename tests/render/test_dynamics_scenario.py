@@ -87,5 +87,5 @@ def test_cli_tether_simulate_pull_and_errors(tmp_path, capsys):
     assert "-1.02" in capsys.readouterr().out
     assert main(["-q", "tether", "simulate", "--plot", str(tmp_path / "missing" / "x.png"), "--duration", "0.1"]) == 2
     assert "cannot write" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        main(["tether", "simulate", "--case", "nope"])
+    assert main(["tether", "simulate", "--case", "nope"]) == 2
+    assert "invalid choice" in capsys.readouterr().err
