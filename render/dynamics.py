@@ -23,12 +23,16 @@ thesis's eq. 3.1 (M·a = F_ext − C·v − K·d) extended as its §3.3 asks:
 
 Integrators (both vectorised over nodes; no Python loop over masses):
 
-- ``"implicit"`` (default): linearly implicit Euler (Baraff & Witkin, SIGGRAPH 1998),
-  (M̃ + h·C + h²·K)·Δv = h·(f − h·K·v), x += h·(v + Δv), implicit in what is stiff at
-  the steps we want: the axial springs and their damping (exact rank-one Jacobian
-  per segment), drag (secant), added mass and contact (per-node 3×3 blocks). The
-  axial part is solved exactly by the Woodbury identity, which leaves one scalar
-  symmetric tridiagonal system in the N segment impulses (LAPACK ptsv), O(N).
+- ``"implicit"`` (default): linearly implicit Euler (Baraff & Witkin, SIGGRAPH 1998)
+  taken about the explicit predictor x̃ = x + h·v (one Newton step of backward Euler
+  from it): (M̃ + h·C + h²·K)·Δv = h·f̃, v += Δv, x = x̃ + h·Δv. It is implicit in
+  what is stiff at the steps we want: the axial springs and their damping (exact
+  rank-one Jacobian per segment, evaluated at x̃, so a segment rotating or snapping
+  taut during the step keeps its length), drag (secant), added mass and contact
+  (per-node 3×3 blocks). The axial part is solved exactly by the Woodbury identity,
+  which leaves one scalar symmetric tridiagonal system in the N segment impulses
+  (LAPACK ptsv), O(N); a segment is in it while taut at x or at x̃, so going slack
+  takes one step (no flip-flop between a stiff explicit spring and none).
   Bending and the geometric stiffness T/ℓ stay explicit (symplectic): each step is
   split automatically so that h·ω ≤ 0.9·2 with ω² ≤ 16·EI/(l0³·m) + max_i
   2·(T_{i−1}/ℓ_{i−1} + T_i/ℓ_i)/m_i (Gershgorin bounds). Default step 5 ms.
