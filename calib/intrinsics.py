@@ -111,7 +111,8 @@ def _read_image(path: str) -> np.ndarray | None:
 
 
 def detect_views(
-    images: Sequence[str | np.ndarray], board: BoardSpec, names: Sequence[str] | None = None
+    images: Sequence[str | np.ndarray], board: BoardSpec, names: Sequence[str] | None = None,
+    *, min_views: int = 2,
 ) -> tuple[list[tuple[str, BoardDetection]], list[DroppedImage], tuple[int, int]]:
     """Find the board in every image.
 
@@ -120,6 +121,7 @@ def detect_views(
     images : paths or (H, W[, 3]) arrays
     board : the board
     names : names for array inputs (default ``image<k>``)
+    min_views : fewer usable views than this is an error
 
     Returns
     -------
@@ -129,7 +131,7 @@ def detect_views(
     Raises
     ------
     CalibrationError
-        When fewer than two images are usable (the message lists every file and why),
+        When fewer than ``min_views`` images are usable (the message lists every file and why),
         or when the readable images differ in size (it lists the odd ones).
     """
     if len(images) == 0:
@@ -149,6 +151,8 @@ def detect_views(
             loaded.append((name, image))
     sizes = [(im.shape[1], im.shape[0]) for _, im in loaded]
     if not sizes:
+        if min_views <= 0:
+            return [], dropped, (0, 0)
         raise CalibrationError(_no_views_message(dropped, board))
     common = max(set(sizes), key=sizes.count)
     odd = [(name, size) for (name, _), size in zip(loaded, sizes) if size != common]
@@ -168,8 +172,8 @@ def detect_views(
         else:
             detections.append((name, detection))
     for item in dropped:
-        log.info("dropped %s: %s", item.name, item.reason)
-    if len(detections) < 2:
+        log.debug("dropped %s: %s", item.name, item.reason)
+    if len(detections) < min_views:
         raise CalibrationError(_no_views_message(dropped, board, len(detections)))
     return detections, dropped, common
 

@@ -23,10 +23,9 @@ import numpy as np
 
 from calib.boards import BoardSpec
 from calib.crossval import pixel_grid
-from calib.intrinsics import IntrinsicsResult, calibrate_intrinsics
+from calib.intrinsics import IntrinsicsResult, calibrate_detections, detect_views
 from calib.synth import BoardTexture, RayGrid, random_board_poses, ray_grid, render_board_radiance
 from camchain.camera import CameraModel, rpi_v2_camera
-from camchain.errors import CalibrationError
 
 log = logging.getLogger(__name__)
 
@@ -177,14 +176,13 @@ def simulate_calibration(
             examples[turbidity] = images[0]
         contrast = _contrast_dn(images)
         names = [f"c{turbidity:g}-view{k:02d}" for k in range(len(images))]
-        try:
-            result: IntrinsicsResult = calibrate_intrinsics(images, board, dist_model=dist_model, names=names)
-        except CalibrationError as exc:
-            log.info("turbidity %g: %s", turbidity, exc)
-            found = 0 if "got 0" in str(exc) else 1
-            rows.append(SimulationRow(turbidity, str(water.water_type.value), views, found,
+        detections, _, size = detect_views(images, board, names, min_views=0)
+        if len(detections) < 2:
+            log.info("turbidity %g: board found in %d of %d views", turbidity, len(detections), views)
+            rows.append(SimulationRow(turbidity, str(water.water_type.value), views, len(detections),
                                       board_contrast_dn=contrast, note="board not found"))
             continue
+        result: IntrinsicsResult = calibrate_detections(detections, size, board, dist_model=dist_model)
         cam = result.camera
         error = projection_error(grid, cam)
         rows.append(SimulationRow(

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 
-import pytest
 
 from camchain.cli.main import main
 
@@ -22,9 +21,11 @@ def test_cli_simulate_writes_table_and_json(tmp_path, capsys):
 
 
 def test_cli_simulate_rejects_bad_turbidity(capsys):
-    with pytest.raises(SystemExit) as exit_info:  # argparse's own error exit
-        main(["calib", "simulate", "--turbidity", "1,-2"])
-    assert exit_info.value.code == 2
+    try:
+        code = main(["calib", "simulate", "--turbidity", "1,-2"])
+    except SystemExit as exc:  # argparse's own error exit, if main lets it through
+        code = exc.code
+    assert code == 2
     assert "turbidities must be >= 0" in capsys.readouterr().err
 
 
