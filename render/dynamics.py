@@ -375,6 +375,8 @@ def simulate(
     substeps = int(math.ceil(record / dt - 1e-9))
     dt = record / substeps
     n_records = int(math.floor(duration_s / record + 1e-9))
+    if n_records < 1:
+        raise TetherModelError(f"record interval {record} s is longer than the run ({duration_s} s)")
     if isinstance(end, EndPath):
         x[-1] = np.asarray(end.position_m(start_time_s), dtype=float)
     stepper = _Stepper(model, end, scheme, dt)
