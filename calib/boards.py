@@ -220,6 +220,8 @@ def detect_board(image: np.ndarray, board: BoardSpec) -> BoardDetection | None:
             return None
         ids = np.asarray(ids).reshape(-1).astype(int)
         pixels = np.asarray(corners, dtype=np.float32).reshape(-1, 2)
+        # A small window: a larger one reaches the markers' edges next to each corner
+        # (measured on rendered boards: a 0.4-square window tripled the RMS).
         pixels = cv2.cornerSubPix(grey, pixels.reshape(-1, 1, 2), (3, 3), (-1, -1), SUBPIX_CRITERIA)
         pixels = pixels.reshape(-1, 2).astype(float)
     return BoardDetection(ids, pixels, board.object_points()[ids], size)
