@@ -12,7 +12,10 @@ Bench procedure (needs one printed board and one calibrated reference camera)
 ------------------------------------------------------------------------------
 1. Calibrate the reference camera R and the node's camera C (`camchain calib
    intrinsics`; in air for a bench measurement — the LED geometry does not depend on
-   the water, and C's in-water intrinsics come from a pool calibration).
+   the water, and C's in-water intrinsics come from a pool calibration. A thin flat
+   port at the entrance pupil keeps the camera's centre of projection, so the
+   ``node_from_cam`` measured in air holds in water to within the port's thickness
+   effect, which the single-viewpoint model ignores anyway).
 2. Fix the printed board B (chessboard or ChArUco, `camchain calib board`) upright.
    Stand the node in front of it, *beside* it rather than straight in front, its
    camera C turned to see the whole board; its LEDs (on the back face) then face away

@@ -75,27 +75,29 @@ class SimulationResult:
     def table(self) -> str:
         """A Markdown table of the sweep."""
         head = (
-            "| turbidity c_G (1/m) | views found | RMS (px) | fx (px) | fx err | k1 | k2 | "
-            "proj. err mean / max (px) | board contrast (DN) |\n|---|---|---|---|---|---|---|---|---|"
+            "| turbidity c_G (1/m) | views found | RMS (px) | fx (px) | fx err | cx, cy err (px) | k1 | k2 | k3 | "
+            "proj. err mean / max (px) | board contrast (DN) |\n|---|---|---|---|---|---|---|---|---|---|---|"
         )
         lines = [head]
         for r in self.rows:
             if r.camera is None:
                 lines.append(
-                    f"| {r.turbidity_per_m:g} | {r.views_used}/{r.views_rendered} | – | – | – | – | – | "
+                    f"| {r.turbidity_per_m:g} | {r.views_used}/{r.views_rendered} | – | – | – | – | – | – | – | "
                     f"{r.note} | {r.board_contrast_dn:.1f} |"
                 )
                 continue
             lines.append(
                 f"| {r.turbidity_per_m:g} | {r.views_used}/{r.views_rendered} | {r.rms_px:.3f} | "
-                f"{r.camera.fx:.2f} | {100 * r.fx_error_rel:+.3f} % | {r.camera.dist[0]:+.4f} | "
-                f"{r.camera.dist[1]:+.4f} | {r.projection_mean_px:.3f} / {r.projection_max_px:.3f} | "
+                f"{r.camera.fx:.2f} | {100 * r.fx_error_rel:+.3f} % | {r.cx_error_px:+.2f}, {r.cy_error_px:+.2f} | "
+                f"{r.camera.dist[0]:+.4f} | {r.camera.dist[1]:+.4f} | {r.camera.dist[4]:+.4f} | "
+                f"{r.projection_mean_px:.3f} / {r.projection_max_px:.3f} | "
                 f"{r.board_contrast_dn:.1f} |"
             )
         truth = self.truth
         lines.append(
             f"\ntruth ({self.optics} optics): fx {truth.fx:.2f}, fy {truth.fy:.2f}, cx {truth.cx:.2f}, "
-            f"cy {truth.cy:.2f}, k1 {truth.dist[0]:+.4f}, k2 {truth.dist[1]:+.4f}"
+            f"cy {truth.cy:.2f}, k1 {truth.dist[0]:+.4f}, k2 {truth.dist[1]:+.4f}, k3 {truth.dist[4]:+.4f}; "
+            "proj. err = |recovered.project(true ray) − pixel| over a 16-px grid of the whole image"
         )
         return "\n".join(lines)
 
