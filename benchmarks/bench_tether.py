@@ -7,7 +7,8 @@ contact), its robot end driving the dynamic scenario's path at 0.2 m/s (about 57
 Printed, in the same run so that the shared machine's load affects all alike:
 - the default integrator (axially implicit, 5 ms): simulated / wall time, best and
   median of ``--repeat`` runs, and its cost per step;
-- the same at 2 ms;
+- the same at 2 ms and 10 ms, and how far the 5 ms and 10 ms runs' nodes are from
+  the 2 ms run's (the step is chosen for accuracy, not stability);
 - the baseline: the explicit symplectic Euler on the same model at its stability
   limit, timed over ``--explicit-steps`` steps, as simulated / wall time.
 
@@ -47,13 +48,15 @@ def main() -> None:
     print(f"case: {LENGTH_M:g} m tether, {SEGMENTS} segments, underwater, robot at {SPEED_M_S} m/s")
 
     rows = []
-    for dt in (5e-3, 2e-3):
+    finals = {}
+    for dt in (5e-3, 2e-3, 1e-2):
         ratios, per_step = [], []
         for _ in range(args.repeat if dt == 5e-3 else 1):
             run = run_dynamic(LENGTH_M, 11, segments=SEGMENTS, speed_m_s=SPEED_M_S, dt_s=dt)
             sim = run.simulation
             ratios.append(sim.realtime_factor)
             per_step.append(sim.wall_time_s / sim.steps * 1e6)
+        finals[dt] = sim.positions_m
         simulated = float(sim.times_s[-1] - sim.times_s[0])
         rows.append((f"implicit, dt {dt * 1e3:.0f} ms", simulated, max(ratios), statistics.median(ratios), min(per_step)))
 
@@ -78,6 +81,9 @@ def main() -> None:
     for name, simulated, best, median, cost in rows:
         med = f"{median:8.1f}" if median is not None else f"{'-':>8s}"
         print(f"{name:34s} {simulated:11.2f} {best:13.1f}x {med} {cost:8.0f}")
+    for dt in (5e-3, 1e-2):  # accuracy against the 2 ms run, over the 11 frames
+        gap = np.linalg.norm(finals[dt] - finals[2e-3], axis=2).max()
+        print(f"max node distance, dt {dt * 1e3:.0f} ms vs 2 ms, over all frames: {gap * 1e3:.1f} mm")
     best = rows[0][2]
     print(f"target >= 10x real time: {'met' if best >= 10 else 'NOT met'} ({best:.1f}x best, {rows[0][3]:.1f}x median)")
 
