@@ -5,7 +5,7 @@ span the chord from node i to node j bisects their tangents, so node j's axis is
 i's axis reflected about the chord, x_j = 2(c·x_i)c − x_i. A real tether's curvature
 changes slowly along it (Δκ per span), so the reflection holds to about Δκ·s/2 rad;
 the factor penalises the difference with a robust loss so that a genuine kink
-(a wrap round a pillar) is fought only linearly (Huber). It constrains the two bending angles of the pair,
+(a wrap round a pillar) is fought only linearly beyond 5σ (Huber). It constrains the two bending angles of the pair,
 not the roll about the tether, and it never uses ground truth: it is the same physical
 fact that resolves the P3P ambiguity in `camchain.pnp`.
 """
@@ -61,7 +61,7 @@ def _error(this: gtsam.CustomFactor, values: gtsam.Values, jacobians) -> np.ndar
     return r
 
 
-def smooth_bend_factor(key_i: int, key_j: int, sigma_rad: float, robust_k: float = 2.0) -> gtsam.CustomFactor:
+def smooth_bend_factor(key_i: int, key_j: int, sigma_rad: float, robust_k: float = 5.0) -> gtsam.CustomFactor:
     """Factor pulling node j's axis towards node i's axis reflected about their chord."""
     base = gtsam.noiseModel.Isotropic.Sigma(3, sigma_rad)
     noise = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(robust_k), base)

@@ -21,6 +21,9 @@ from camchain.detect import FrameDetections
 from camchain.spec import ChainSpec
 
 
+INSIDE_BLOB_RELATIVE_PEAK = 0.33
+
+
 @dataclass(frozen=True)
 class TripletConfig:
     max_side_ratio: float = 2.6
@@ -112,6 +115,7 @@ def triplet_candidates(
     uv_all = np.array([blobs[i].uv_px for i in coloured])
     rays = camera.unproject(uv_all)
     xy = rays[:, :2] * camera.fx  # pinhole pixels, scale of fx
+    peaks_all = np.array([blobs[i].peak_dn for i in coloured])
     wanted: dict[str, list[tuple[int, int]]] = {}
     for node_id in ahead:
         letters = chain.nodes[node_id].code_letters
@@ -135,7 +139,7 @@ def triplet_candidates(
             sides = np.linalg.norm(pts - np.roll(pts, -1, axis=0), axis=1)
             if sides.min() <= 1e-6 or sides.max() / sides.min() > cfg.max_side_ratio:
                 continue
-            if _blob_inside(pts, xy, tri):
+            if _blob_inside(pts, xy, tri, peaks_all):
                 continue
             cross = _cross(pts[1] - pts[0], pts[2] - pts[0])
             for node_id, shift in _match_codes(tri, cross, coloured, blobs, wanted, sign_cache):
@@ -164,9 +168,15 @@ def triplet_candidates(
     return candidates
 
 
-def _blob_inside(pts: np.ndarray, xy: np.ndarray, tri: np.ndarray) -> bool:
-    """True when another blob lies inside the triangle ``pts``."""
+def _blob_inside(pts: np.ndarray, xy: np.ndarray, tri: np.ndarray, peaks: np.ndarray) -> bool:
+    """True when another blob, not much fainter than the triangle's, lies inside it.
+
+    Inside a node's LED triangle there is only its own body: a comparable blob there
+    means the three are not one node's LEDs. A faint speck (a halo fringe, under a
+    third of the faintest corner) does not count.
+    """
     others = np.delete(np.arange(len(xy)), tri)
+    others = others[peaks[others] >= INSIDE_BLOB_RELATIVE_PEAK * peaks[tri].min()]
     if len(others) == 0:
         return False
     p = xy[others]
