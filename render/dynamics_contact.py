@@ -37,6 +37,7 @@ class Obstacles:
     pillar_centres_xy_m: np.ndarray
     pillar_radii_m: np.ndarray
     pillar_z_range_m: np.ndarray
+    max_radius_m: float | None = None  # largest node contact radius, if known
 
     @property
     def empty(self) -> bool:
@@ -101,39 +102,40 @@ def contact_forces(
     radii_m : (n,) contact radius of each node
     node_length_m : (n,) tether length each node stands for (scales the penalty)
     """
-    # cheap rejection on the bounding box of the nodes (most steps touch nothing)
-    lo = positions_m.min(axis=0)
-    hi = positions_m.max(axis=0)
-    r_max = float(radii_m.max())
-    normals = obstacles.plane_normals
-    lowest = np.minimum(normals * lo, normals * hi).sum(axis=1)  # min of n·x over the box
-    planes_near = len(obstacles.plane_offsets_m) and bool(np.any(obstacles.plane_offsets_m + r_max > lowest))
-    pillars_near = len(obstacles.pillar_radii_m) and bool(
-        np.any(
-            np.all(obstacles.pillar_centres_xy_m + (obstacles.pillar_radii_m + r_max)[:, None] > lo[:2], axis=1)
-            & np.all(obstacles.pillar_centres_xy_m - (obstacles.pillar_radii_m + r_max)[:, None] < hi[:2], axis=1)
-        )
-    )
+    # Most steps touch nothing: each test below is a handful of whole-array operations
+    # (cheaper than a bounding box, whose axis-0 reductions are slow on (n, 3) arrays).
+    r_max = obstacles.max_radius_m if obstacles.max_radius_m is not None else float(radii_m.max())
     nodes_list, normals_list, pen_list = [], [], []
-    if planes_near:
+    if len(obstacles.plane_offsets_m):
         pen = obstacles.plane_offsets_m + radii_m[:, None] - positions_m @ obstacles.plane_normals.T
-        node_idx, plane_idx = np.nonzero(pen > 0.0)
-        if len(node_idx):
+        hit = pen > 0.0
+        if hit.any():
+            node_idx, plane_idx = np.nonzero(hit)
             nodes_list.append(node_idx)
             normals_list.append(obstacles.plane_normals[plane_idx])
             pen_list.append(pen[node_idx, plane_idx])
-    if pillars_near:
-        d_xy = positions_m[:, None, :2] - obstacles.pillar_centres_xy_m[None]
-        rho = np.sqrt((d_xy**2).sum(axis=2))
-        pen = obstacles.pillar_radii_m + radii_m[:, None] - rho
-        z = positions_m[:, 2:3]
-        inside = (pen > 0.0) & (z >= obstacles.pillar_z_range_m[:, 0]) & (z <= obstacles.pillar_z_range_m[:, 1])
-        node_idx, pillar_idx = np.nonzero(inside)
-        if len(node_idx):
-            radial = d_xy[node_idx, pillar_idx] / np.maximum(rho[node_idx, pillar_idx], 1e-12)[:, None]
-            nodes_list.append(node_idx)
-            normals_list.append(np.column_stack([radial, np.zeros(len(node_idx))]))
-            pen_list.append(pen[node_idx, pillar_idx])
+    # pillars: few, so one vectorised pass over the nodes per pillar
+    px, py = positions_m[:, 0], positions_m[:, 1]
+    for k in range(len(obstacles.pillar_radii_m)):
+        cx, cy = obstacles.pillar_centres_xy_m[k]
+        reach = obstacles.pillar_radii_m[k] + r_max
+        dx, dy = px - cx, py - cy
+        rho2 = dx * dx + dy * dy
+        z_lo, z_hi = obstacles.pillar_z_range_m[k]
+        (node_idx,) = np.nonzero(rho2 < reach * reach)
+        if not len(node_idx):
+            continue
+        rho = np.sqrt(rho2[node_idx])
+        pen = obstacles.pillar_radii_m[k] + radii_m[node_idx] - rho
+        z = positions_m[node_idx, 2]
+        keep = (pen > 0.0) & (z >= z_lo) & (z <= z_hi)
+        if not keep.any():
+            continue
+        node_idx, rho, pen = node_idx[keep], rho[keep], pen[keep]
+        safe = np.maximum(rho, 1e-12)
+        nodes_list.append(node_idx)
+        normals_list.append(np.column_stack([dx[node_idx] / safe, dy[node_idx] / safe, np.zeros(len(node_idx))]))
+        pen_list.append(pen)
     if not nodes_list:
         return None
     nodes = np.concatenate(nodes_list)

@@ -4,6 +4,7 @@ the vectorised force evaluation (thesis eq. 3.1 extended)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -173,7 +174,7 @@ def build_model(
         drag_isotropic_kg_m=drag_iso,
         linear_damping_n_s_m=medium.linear_damping_n_s_m2 * node_length,
         contact_radius_m=radius,
-        obstacles=make_obstacles(vessel, pillars),
+        obstacles=dataclasses.replace(make_obstacles(vessel, pillars), max_radius_m=float(radius.max())),
         base_direction=base_direction,
         pillars=tuple(pillars),
         vessel=vessel,
