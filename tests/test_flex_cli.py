@@ -115,10 +115,9 @@ def test_bad_input_is_a_one_line_error_and_exit_2(capsys, argv, message):
 
 
 def test_argparse_errors_exit_2(capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(["flex", "montecarlo", "--iterations", "0"])
-    assert exc.value.code == 2
-    capsys.readouterr()
+    assert main(["flex", "montecarlo", "--iterations", "0"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--iterations" in err
 
 
 def test_angle_expressions():
