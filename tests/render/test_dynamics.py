@@ -104,6 +104,52 @@ def test_cantilever_deflects_as_euler_bernoulli():
     assert np.abs(result.velocities_m_s[-1]).max() < 1e-5
 
 
+def test_heavy_cable_with_bending_matches_the_elastica():
+    """A 3 m heavy line (0.5 kg/m in water, EI = 2 N m²) pinned 2 m apart settles on
+    the static inextensible elastica (solved here as a BVP with scipy): measured max
+    node error 0.74 mm with 30 segments, where bending lifts the sag by 21 mm from the
+    catenary's."""
+    from scipy.integrate import solve_bvp
+
+    length, span, ei, n = 3.0, 2.0, 2.0, 30
+    tp = TetherParams(mass_per_length_kg_m=0.5, bending_stiffness_n_m2=ei)
+    w = (tp.mass_per_length_kg_m - 1000.0 * tp.area_m2) * STANDARD_GRAVITY_M_S2  # wet weight, N/m
+
+    def elastica(s, y):  # θ' = m/EI, m' = −(cos θ·n_z − sin θ·n_x), n' = (0, w), r' = (cos θ, sin θ)
+        th, m, nx, nz, x, z = y
+        return np.vstack([m / ei, -(np.cos(th) * nz - np.sin(th) * nx), 0 * s, w + 0 * s, np.cos(th), np.sin(th)])
+
+    def pinned(ya, yb):  # no moment at either end
+        return np.array([ya[1], ya[4], ya[5], yb[1], yb[4] - span, yb[5]])
+
+    a = brentq(lambda a: 2 * a * math.sinh(span / (2 * a)) - length, 0.05, 100.0)
+    s = np.linspace(0.0, length, 200)
+    sig = s - length / 2
+    guess = np.vstack(  # the catenary
+        [
+            np.arctan2(sig, a),
+            0 * s,
+            -w * a + 0 * s,
+            -w * length / 2 + w * s,
+            span / 2 + a * np.arcsinh(sig / a),
+            np.sqrt(a * a + sig**2) - a * math.cosh(span / (2 * a)),
+        ]
+    )
+    reference = solve_bvp(elastica, pinned, s, guess, tol=1e-8)
+    assert reference.status == 0
+    model = build_model(length, n, ModelConfig(tether=tp, medium=Medium.water(linear_damping_n_s_m2=3.0)))
+    nodes_s = np.linspace(0.0, length, n + 1)
+    half = length / 2
+    depth = math.sqrt(half**2 - (span / 2) ** 2)
+    v_shape = np.column_stack([nodes_s * span / length, 0 * nodes_s, -depth * (1 - np.abs(nodes_s - half) / half)])
+    result = simulate(model, v_shape, EndPath(lambda t: np.array([span, 0.0, 0.0])), 20.0, record_interval_s=5.0)
+    ref = reference.sol(nodes_s)
+    expected = np.column_stack([ref[4], 0 * nodes_s, ref[5]])
+    catenary_sag = guess[5].min()
+    assert ref[5].min() - catenary_sag > 0.015  # bending matters here
+    assert np.linalg.norm(result.positions_m[-1] - expected, axis=1).max() < 2e-3
+
+
 def test_implicit_agrees_with_explicit_reference():
     """The default (axially implicit, 2 ms) and the explicit symplectic Euler at its
     stability limit give the same motion of a 2 m underwater tether dragged sideways."""
