@@ -7,6 +7,12 @@ at 10 m depth. Compared: the static shape (MoorDyn's initial-condition solve aga
 our model settled dynamically), then node positions while the free point moves on a
 0.6 m × 0.4 m sinusoid of period 3 s for 6 s (MoorDyn RK2 at 0.2 ms; ours 2 ms).
 Measured: static 0.03 mm, dynamic at most 2.9 mm (motions of up to 0.68 m).
+
+No bending here: with EI > 0, MoorDyn 2.7.2's static shape of a 3 m line pinned 2 m
+apart (EI = 2 and 10 N m²) sagged 15 and 28 mm less than both this model and an
+independent elastica BVP (which agree to 0.7 mm, tests/render/test_dynamics.py), a
+difference not investigated further; bending is validated against Euler–Bernoulli and
+the elastica instead.
 """
 
 from __future__ import annotations
