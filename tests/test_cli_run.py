@@ -70,3 +70,20 @@ def test_same_seed_same_result():
     b = run_simulation(length_m=3.0, seed=5, progress=False).result
     a.pop("timings_s"), b.pop("timings_s")
     assert a == b
+
+
+def test_calibrated_node_spec_is_used(tmp_path):
+    import numpy as np
+
+    from camchain.node_io import save_node_spec
+    from camchain.spec import NodeSpec, default_node_spec
+
+    design = default_node_spec(2)
+    measured = NodeSpec(design.led_positions_in_node + np.array([0.0, 0.001, -0.0005]), design.led_colours,
+                        design.node_from_cam)
+    path = tmp_path / "node2.yaml"
+    save_node_spec(measured, path)
+    out = run_simulation(length_m=4.0, seed=2, progress=False, node_spec_files={2: str(path)})
+    assert out.result["robot"]["error_m"] < 0.1
+    with pytest.raises(Exception, match="not in this chain"):
+        run_simulation(length_m=4.0, progress=False, node_spec_files={9: str(path)})

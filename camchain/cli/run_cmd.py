@@ -82,6 +82,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
     p.add_argument("--camera", metavar="FILE",
                    help="calibrated camera model (OpenCV, ROS camera_info or Kalibr YAML) "
                         "used both to render and to localise; default: RPi camera v2 behind a flat port")
+    p.add_argument("--node-spec", action="append", default=[], metavar="ID=FILE",
+                   help="a calibrated node spec (camchain calib node) for node ID; repeatable. "
+                        "The simulator builds that node to it and the localiser uses it")
     p.add_argument("--out", metavar="DIR",
                    help="write DIR/result.json, the rendered images, TUM trajectories and a plot")
     p.add_argument("--json", action="store_true", help="print result.json to stdout instead of the table")
@@ -100,6 +103,7 @@ def build_config(args: argparse.Namespace) -> dict[str, Any]:
         "seed": args.seed,
         "resolution": list(args.resolution),
         "camera_file": args.camera,
+        "node_specs": list(args.node_spec),
         "views_ahead": constants.VIEWS_AHEAD,
     }
 
@@ -114,6 +118,7 @@ def run_simulation(
     seed: int = 1,
     resolution_px: tuple[int, int] = constants.DEFAULT_RESOLUTION,
     camera_file: str | None = None,
+    node_spec_files: dict[int, str] | None = None,
     progress: bool = True,
     config: dict[str, Any] | None = None,
 ) -> RunOutput:
@@ -133,6 +138,8 @@ def run_simulation(
     else:
         camera = rpi_v2_camera(tuple(resolution_px))
     chain = ChainSpec(length_m=length_m, spacing_m=spacing_m, camera=camera)
+    if node_spec_files:
+        chain = _with_node_specs(chain, node_spec_files)
     water = WaterModel(turbidity_per_m=turbidity_per_m, water_type=water_type)
     shape = make_shape(scenario, length_m)
     rng = np.random.default_rng(seed)
@@ -148,6 +155,36 @@ def run_simulation(
         truth_reasons=_truth_reasons(sim), extra=extra,
     )
     return RunOutput(result, loc, sim.frames, sim.truth, shape)
+
+
+def _with_node_specs(chain: Any, files: dict[int, str]) -> Any:
+    """The chain with calibrated node specs replacing the design ones."""
+    from camchain.errors import ConfigError
+    from camchain.node_io import load_node_spec
+    from camchain.spec import ChainSpec
+
+    nodes = list(chain.nodes)
+    for node_id, path in files.items():
+        if not 0 <= node_id < len(nodes):
+            raise ConfigError(f"--node-spec: node {node_id} is not in this chain (0..{len(nodes) - 1})")
+        spec = load_node_spec(path)
+        if node_id == len(nodes) - 1 and spec.has_camera:
+            log.info("node %d is the robot: its camera in %s is ignored", node_id, path)
+        nodes[node_id] = spec
+    return ChainSpec(chain.length_m, chain.spacing_m, chain.camera, chain.world_from_base, tuple(nodes))
+
+
+def parse_node_specs(items: list[str]) -> dict[int, str]:
+    """["3=node3.yaml", ...] -> {3: "node3.yaml"}; ConfigError on a malformed item."""
+    from camchain.errors import ConfigError
+
+    out: dict[int, str] = {}
+    for item in items:
+        node, sep, path = item.partition("=")
+        if not sep or not node.strip().isdigit() or not path:
+            raise ConfigError(f"--node-spec must look like ID=FILE, got {item!r}")
+        out[int(node)] = path
+    return out
 
 
 def _truth_reasons(sim: Any) -> dict[tuple[int, int], str] | None:
@@ -177,6 +214,7 @@ def _main(args: argparse.Namespace) -> int:
         turbidity_per_m=args.turbidity, water_type=args.water, scenario=args.scenario,
         length_m=args.length, spacing_m=args.spacing, seed=args.seed,
         resolution_px=args.resolution, camera_file=args.camera,
+        node_spec_files=parse_node_specs(args.node_spec),
         progress=not args.no_progress, config=config,
     )
     output.result["timings_s"]["total"] = time.perf_counter() - t0
