@@ -31,9 +31,12 @@ class LocaliserConfig:
     robust: bool = True
     joint_leds: bool = True  # refine with one reprojection factor per LED (camchain.bundle)
     # σ of the tether's smooth-bend prior between consecutive nodes (rad per span; None
-    # = off): the s-curve's curvature changes by ≈ 0.07 /m per metre, so ±2° per span;
-    # 3° leaves room for real tethers (camchain.tether_prior).
-    bend_sigma_rad: float | None = float(np.deg2rad(3.0))
+    # = off; camchain.tether_prior). The departure from an even bend over a span s is
+    # about |dκ/ds|·s²/2: 0.5° on the s-curve, 0 on arcs and helices, ~3° where the
+    # curvature changes by 0.1 /m per metre. 1° measured best on the s-curve (robot error
+    # at c = 0.3 /m: 0.04 m vs 0.15 m at 3°; at c = 1 /m: 0.36 m vs 7 m); beyond 5σ the
+    # loss is linear (Huber), so a real kink is not forced straight.
+    bend_sigma_rad: float | None = float(np.deg2rad(1.0))
     reach_slack: float = 0.10  # allowed range: k·spacing·(1 + slack) + 0.2 m
     # The tightest bend the tether takes between nodes (1/m): with it, node k ahead is no
     # nearer than the chord (2/κ)·sin(κ·k·s/2) of an arc of that curvature.

@@ -25,7 +25,7 @@ from camchain.cli.common import (
     write_json_atomic,
 )
 from camchain.evaluate import build_result, format_table
-from camchain.localise import Localisation, localise
+from camchain.localise import Localisation, LocaliserConfig, localise
 
 log = logging.getLogger(__name__)
 
@@ -82,6 +82,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
     p.add_argument("--camera", metavar="FILE",
                    help="calibrated camera model (OpenCV, ROS camera_info or Kalibr YAML) "
                         "used both to render and to localise; default: RPi camera v2 behind a flat port")
+    p.add_argument("--bend-sigma-deg", type=non_negative_float, default=1.0, metavar="DEG",
+                   help="σ of the tether's smooth-bend prior per node span, degrees "
+                        "(default 1; 0 turns the prior off)")
     p.add_argument("--node-spec", action="append", default=[], metavar="ID=FILE",
                    help="a calibrated node spec (camchain calib node) for node ID; repeatable. "
                         "The simulator builds that node to it and the localiser uses it")
@@ -105,6 +108,7 @@ def build_config(args: argparse.Namespace) -> dict[str, Any]:
         "camera_file": args.camera,
         "node_specs": list(args.node_spec),
         "views_ahead": constants.VIEWS_AHEAD,
+        "bend_sigma_deg": args.bend_sigma_deg,
     }
 
 
@@ -119,6 +123,7 @@ def run_simulation(
     resolution_px: tuple[int, int] = constants.DEFAULT_RESOLUTION,
     camera_file: str | None = None,
     node_spec_files: dict[int, str] | None = None,
+    bend_sigma_deg: float = 1.0,
     progress: bool = True,
     config: dict[str, Any] | None = None,
 ) -> RunOutput:
@@ -144,7 +149,8 @@ def run_simulation(
     shape = make_shape(scenario, length_m)
     rng = np.random.default_rng(seed)
     sim = simulate_chain(chain, shape, water, rng, progress=progress)
-    loc = localise(sim.frames, chain, progress=progress)
+    localiser = LocaliserConfig(bend_sigma_rad=float(np.deg2rad(bend_sigma_deg)) if bend_sigma_deg > 0 else None)
+    loc = localise(sim.frames, chain, localiser, progress=progress)
     timings = {"render": float(sim.timings_s.get("render", 0.0)), **loc.timings_s}
     extra: dict[str, Any] = {}
     flex = _flex_comparison(shape, seed)
@@ -214,7 +220,7 @@ def _main(args: argparse.Namespace) -> int:
         turbidity_per_m=args.turbidity, water_type=args.water, scenario=args.scenario,
         length_m=args.length, spacing_m=args.spacing, seed=args.seed,
         resolution_px=args.resolution, camera_file=args.camera,
-        node_spec_files=parse_node_specs(args.node_spec),
+        node_spec_files=parse_node_specs(args.node_spec), bend_sigma_deg=args.bend_sigma_deg,
         progress=not args.no_progress, config=config,
     )
     output.result["timings_s"]["total"] = time.perf_counter() - t0
