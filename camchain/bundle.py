@@ -22,7 +22,7 @@ from gtsam.symbol_shorthand import L, X
 from camchain.camera import CameraModel
 from camchain.errors import SolveError
 from camchain.geometry import transform_points
-from camchain.solve import BASE_SIGMA, HUBER_K, ChainEstimate, DenseMarginals, pose3
+from camchain.solve import BASE_SIGMA, HUBER_K, ChainEstimate, marginals_of, pose3, worst_per_neighbourhood
 from camchain.spec import ChainSpec
 from camchain.tether_prior import smooth_bend_factor
 
@@ -71,18 +71,19 @@ def refine_with_leds(
     obs = [o for o in observations if o.cam_id in in_graph and o.node_id in in_graph]
     rejected: dict[tuple[int, int], float] = {}
     for _ in range(max_rounds):
-        refined, link_chi2 = _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad)
+        refined, link_chi2 = _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, marginals=False)
         bad = {key: c for key, c in link_chi2.items() if c > LINK_OUTLIER_CHI2}
         if not bad:
             break
-        worst = max(bad, key=bad.get)
-        rejected[worst] = bad[worst]
-        obs = [o for o in obs if (o.cam_id, o.node_id) != worst]
+        for key in worst_per_neighbourhood(bad):
+            rejected[key] = bad[key]
+        obs = [o for o in obs if (o.cam_id, o.node_id) not in rejected]
+    refined, _ = _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, marginals=True)
     refined.rejected_links = set(rejected)
     return refined, rejected
 
 
-def _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad):  # type: ignore[no-untyped-def]
+def _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, marginals):  # type: ignore[no-untyped-def]
     cal = _calibration(camera)
     graph = gtsam.NonlinearFactorGraph()
     values = gtsam.Values()
@@ -118,8 +119,8 @@ def _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad):  # type
         )
         factor_link.append((graph.size() - 1, (o.cam_id, o.node_id), base))
     params = gtsam.LevenbergMarquardtParams()
-    params.setMaxIterations(100)
-    params.setRelativeErrorTol(1e-10)
+    params.setMaxIterations(400)
+    params.setRelativeErrorTol(1e-7)
     params.setAbsoluteErrorTol(1e-12)
     try:
         optimizer = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
@@ -128,17 +129,12 @@ def _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad):  # type
         first_line = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise SolveError(f"the joint LED refinement failed: {first_line}") from None
     keys = [X(n) for n in nodes] + [L(3 * n + k) for n, k in sorted(seen)]
-    try:
-        marginals = gtsam.Marginals(graph, result)
-        marginal_of = lambda node: np.asarray(marginals.marginalCovariance(X(node)))  # noqa: E731
-    except RuntimeError:
-        dense = DenseMarginals(graph, result, keys)
-        marginal_of = lambda node: dense.marginal(X(node))  # noqa: E731
+    marginal_of = marginals_of(graph, result, keys) if marginals else None
     refined = ChainEstimate(status=dict(estimate.status), iterations=optimizer.iterations())
     refined.final_error = float(graph.error(result))
     for node in nodes:
         pose = result.atPose3(X(node)).matrix()
-        cov = marginal_of(node)
+        cov = marginal_of(X(node)) if marginal_of else np.full((6, 6), np.nan)
         refined.world_from_node[node] = pose
         refined.covariance[node] = cov
         refined.position_cov_world[node] = pose[:3, :3] @ cov[3:, 3:] @ pose[:3, :3].T

@@ -13,11 +13,20 @@ import numpy as np
 
 from camchain import constants
 from camchain.bundle import LedObservation, refine_with_leds
+from camchain.consensus import consensus_start
 from camchain.detect import DetectorConfig, FrameDetections, detect_leds
 from camchain.frames import Frame
 from camchain.geometry import invert_pose, transform_points
 from camchain.pnp import PnpSolution, solve_triplet
-from camchain.solve import ChainEstimate, Link, relative_chi2, solve_chain
+from camchain.solve import (
+    OUTLIER_CHI2_6DOF,
+    ChainEstimate,
+    Link,
+    floored_covariance,
+    relative_chi2,
+    solve_chain,
+    worst_per_neighbourhood,
+)
 from camchain.spec import ChainSpec
 from camchain.triplets import Triplet, TripletConfig, select_triplets, triplet_candidates
 
@@ -136,8 +145,8 @@ def localise(
 
     t0 = time.perf_counter()
     estimate, rejected = _solve_rejecting_outliers(chain, links, cfg)
-    for key, chi2 in rejected.items():
-        reports[key].reason = f"rejected: inconsistent with the chain (χ² = {chi2:.0f})"
+    for key, why in rejected.items():
+        reports[key].reason = why if isinstance(why, str) else f"rejected: inconsistent with the chain (χ² = {why:.0f})"
     if cfg.joint_leds and estimate.world_from_node:
         observations = [
             LedObservation(cam_id, trip.node_id, k, trip.uv_px[k], float(trip.sigma_px[k]))
@@ -210,26 +219,58 @@ def _solve_candidates(
 def _solve_rejecting_outliers(
     chain: ChainSpec, links: list[Link], cfg: LocaliserConfig, max_rounds: int = 20
 ) -> tuple[ChainEstimate, dict[tuple[int, int], float]]:
-    """Solve, drop the single worst link if it fails the χ² test, and solve again.
+    """Consensus start, then solve, drop the worst link of each neighbourhood that
+    fails the χ² test, and solve again; finally readmit what the estimate no longer
+    contradicts.
 
-    One link at a time, because one wrong link (a swapped correspondence) drags its
-    neighbours' residuals up too; removing the worst first spares the innocent ones.
+    Only the worst per neighbourhood, because one wrong link (a swapped correspondence)
+    drags its neighbours' residuals up too; removing the worst first spares the others.
     """
     alternatives = {(ln.from_id, ln.to_id): ln.alternatives for ln in links}
-    rejected: dict[tuple[int, int], float] = {}
-    kept = list(links)
-    for _ in range(max_rounds):
-        estimate = solve_chain(
-            chain.node_count, kept, chain.world_from_base, robust=cfg.robust, bend_sigma_rad=cfg.bend_sigma_rad
+    start = consensus_start(chain.node_count, links, chain.world_from_base)
+    rejected: dict[tuple[int, int], float | str] = dict(start.rejected)
+    kept = list(start.links)
+
+    def solve(with_marginals: bool) -> ChainEstimate:
+        return solve_chain(
+            chain.node_count, kept, chain.world_from_base, robust=cfg.robust,
+            bend_sigma_rad=cfg.bend_sigma_rad, marginals=with_marginals,
+            initial_world_from_node=start.world_from_node,
         )
+
+    for _ in range(max_rounds):
+        estimate = solve(False)
         switched = _switch_ambiguous(kept, alternatives, estimate)
         if switched:
             continue
-        if not estimate.rejected_links:
+        # Never drop the last link into a node: with nothing left to contradict it, a
+        # link's χ² says more about the rest of the estimate than about the link.
+        incoming: dict[int, int] = {}
+        for ln in kept:
+            incoming[ln.to_id] = incoming.get(ln.to_id, 0) + 1
+        chi2 = {key: estimate.link_chi2[key] for key in estimate.rejected_links if incoming.get(key[1], 0) > 1}
+        if not chi2:
             break
-        worst = max(estimate.rejected_links, key=lambda key: estimate.link_chi2[key])
-        rejected[worst] = estimate.link_chi2[worst]
-        kept = [ln for ln in kept if (ln.from_id, ln.to_id) != worst]
+        for key in worst_per_neighbourhood(chi2):
+            if incoming[key[1]] > 1:
+                rejected[key] = chi2[key]
+                incoming[key[1]] -= 1
+        kept = [ln for ln in kept if (ln.from_id, ln.to_id) not in rejected]
+    # Readmit what the final estimate no longer contradicts (it may have been dropped
+    # while a worse link was still pulling its neighbourhood out of shape).
+    if rejected:
+        final = solve(False)
+        by_key = {(ln.from_id, ln.to_id): ln for ln in links}
+        back = []
+        for key in list(rejected):
+            ln = by_key[key]
+            if ln.from_id in final.world_from_node and ln.to_id in final.world_from_node:
+                predicted = invert_pose(final.world_from_node[ln.from_id]) @ final.world_from_node[ln.to_id]
+                if relative_chi2(ln.node_i_from_node_j, floored_covariance(ln), predicted) < OUTLIER_CHI2_6DOF:
+                    back.append(ln)
+                    del rejected[key]
+        kept.extend(back)
+    estimate = solve(True)
     estimate.rejected_links = set(rejected)
     return estimate, rejected
 
@@ -247,9 +288,9 @@ def _switch_ambiguous(
         if len(alts) < 2 or link.from_id not in estimate.world_from_node or link.to_id not in estimate.world_from_node:
             continue
         predicted = invert_pose(estimate.world_from_node[link.from_id]) @ estimate.world_from_node[link.to_id]
-        costs = [relative_chi2(measured, cov, predicted) for measured, cov in alts]
+        costs = [relative_chi2(measured, floored_covariance(Link(0, 0, measured, cov)), predicted) for measured, cov in alts]
         best = int(np.argmin(costs))
-        current = relative_chi2(link.node_i_from_node_j, link.covariance, predicted)
+        current = relative_chi2(link.node_i_from_node_j, floored_covariance(link), predicted)
         if costs[best] < 0.5 * current:
             links[n] = Link(link.from_id, link.to_id, alts[best][0], alts[best][1])
             changed = True

@@ -21,6 +21,13 @@ from camchain.errors import SolveError
 log = logging.getLogger(__name__)
 
 HUBER_K = 1.345  # Huber threshold in σ units (95 % efficiency for Gaussian noise)
+CAUCHY_K = 2.3849  # Cauchy scale in σ units (95 % efficiency): redescending, so one wrong
+# link cannot pull a weakly held stretch of the chain round (Huber's pull never fades)
+# Floors on a link's stated uncertainty for this first, coarse solve: the P3P covariance
+# is a linearisation at a near-frontal view, optimistic about tilt and far ranges; the
+# joint per-LED refinement (camchain.bundle) then weighs the pixels themselves.
+LINK_MIN_SIGMA_ROT_RAD = np.deg2rad(2.0)
+LINK_MIN_SIGMA_RANGE_FRACTION = 0.01
 OUTLIER_CHI2_6DOF = 22.46  # χ²(6) at 99.9 %: a link beyond this after the solve is rejected
 BASE_SIGMA = 1e-4  # the base's pose is known (m, rad)
 
@@ -89,6 +96,35 @@ def _best_paths(node_count: int, links: list[Link]) -> dict[int, tuple[int, Link
     return parent
 
 
+def marginals_of(graph: gtsam.NonlinearFactorGraph, result: gtsam.Values, keys: list[int]):  # type: ignore[no-untyped-def]
+    """key -> marginal covariance: gtsam's Cholesky marginals, or the dense fallback."""
+    try:
+        marginals = gtsam.Marginals(graph, result)
+        return lambda key: np.asarray(marginals.marginalCovariance(key))
+    except RuntimeError:
+        return DenseMarginals(graph, result, keys).marginal
+
+
+def worst_per_neighbourhood(chi2_by_link: dict[tuple[int, int], float]) -> list[tuple[int, int]]:
+    """Outlier links to drop in one round: worst first, skipping any link that shares a
+    node with one already dropped this round (a bad link inflates its neighbours' χ²,
+    so they are judged again after the next solve)."""
+    dropped: list[tuple[int, int]] = []
+    touched: set[int] = set()
+    for link in sorted(chi2_by_link, key=chi2_by_link.get, reverse=True):
+        if touched.isdisjoint(link):
+            dropped.append(link)
+            touched.update(link)
+    return dropped
+
+
+def floored_covariance(link: Link) -> np.ndarray:
+    """The link's covariance with the coarse-solve floors added (independent terms)."""
+    rng = float(np.linalg.norm(link.node_i_from_node_j[:3, 3]))
+    floor = np.diag([LINK_MIN_SIGMA_ROT_RAD**2] * 3 + [(LINK_MIN_SIGMA_RANGE_FRACTION * rng) ** 2] * 3)
+    return link.covariance + floor
+
+
 def relative_chi2(measured: np.ndarray, covariance: np.ndarray, predicted: np.ndarray) -> float:
     """Whitened squared error ξᵀΣ⁻¹ξ, ξ = Log(measured⁻¹·predicted) (gtsam BetweenFactor)."""
     error = gtsam.Pose3.Logmap(pose3(measured).between(pose3(predicted)))
@@ -141,6 +177,8 @@ def solve_chain(
     robust: bool = True,
     max_iterations: int = 100,
     bend_sigma_rad: float | None = None,
+    marginals: bool = True,
+    initial_world_from_node: dict[int, np.ndarray] | None = None,
 ) -> ChainEstimate:
     """Estimate every node reachable from the base. Never raises for missing links.
 
@@ -161,8 +199,12 @@ def solve_chain(
         else:
             estimate.status[k] = "not seen"
 
-    # Initial values: compose along the most certain paths.
+    # Initial values: as given (camchain.consensus), else composed along the most
+    # certain paths.
     initial_world: dict[int, np.ndarray] = {0: world_from_base}
+    for node, pose in (initial_world_from_node or {}).items():
+        if node in reachable:
+            initial_world[node] = pose
     def world_of(node: int) -> np.ndarray:
         if node not in initial_world:
             up, link = parent[node]
@@ -179,9 +221,9 @@ def solve_chain(
         values.insert(X(node), pose3(world_of(node)))
     graph_links = [link for link in links if link.from_id in reachable and link.to_id in reachable]
     for link in graph_links:
-        gaussian = gtsam.noiseModel.Gaussian.Covariance(link.covariance)
+        gaussian = gtsam.noiseModel.Gaussian.Covariance(floored_covariance(link))
         noise = (
-            gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(HUBER_K), gaussian)
+            gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Cauchy.Create(CAUCHY_K), gaussian)
             if robust
             else gaussian
         )
@@ -212,24 +254,19 @@ def solve_chain(
         except RuntimeError as exc:  # gtsam reports indeterminant systems as RuntimeError
             first_line = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise SolveError(f"the chain's factor graph could not be solved: {first_line}") from None
-    try:
-        marginals = gtsam.Marginals(graph, result)
-        marginal_of = lambda node: np.asarray(marginals.marginalCovariance(X(node)))  # noqa: E731
-    except RuntimeError:
-        dense = DenseMarginals(graph, result, [X(n) for n in sorted(reachable)])
-        marginal_of = lambda node: dense.marginal(X(node))  # noqa: E731
+    marginal_of = marginals_of(graph, result, [X(n) for n in sorted(reachable)]) if marginals else None
     estimate.iterations = optimizer.iterations()
     estimate.final_error = float(graph.error(result))
     for node in sorted(reachable):
         pose = result.atPose3(X(node)).matrix()
-        cov = marginal_of(node)
+        cov = marginal_of(X(node)) if marginal_of else np.full((6, 6), np.nan)
         estimate.world_from_node[node] = pose
         estimate.covariance[node] = cov
         rotation = pose[:3, :3]
         estimate.position_cov_world[node] = rotation @ cov[3:, 3:] @ rotation.T
     for link in graph_links:
         relative = np.linalg.inv(estimate.world_from_node[link.from_id]) @ estimate.world_from_node[link.to_id]
-        chi2 = relative_chi2(link.node_i_from_node_j, link.covariance, relative)
+        chi2 = relative_chi2(link.node_i_from_node_j, floored_covariance(link), relative)
         estimate.link_chi2[(link.from_id, link.to_id)] = chi2
         if chi2 > OUTLIER_CHI2_6DOF:
             estimate.rejected_links.add((link.from_id, link.to_id))
