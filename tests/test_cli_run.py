@@ -87,3 +87,13 @@ def test_calibrated_node_spec_is_used(tmp_path):
     assert out.result["robot"]["error_m"] < 0.1
     with pytest.raises(Exception, match="not in this chain"):
         run_simulation(length_m=4.0, progress=False, node_spec_files={9: str(path)})
+
+
+def test_dynamic_scenario_localises_each_frame(tmp_path):
+    out = tmp_path / "dyn"
+    assert main(["run", "--scenario", "dynamic", "--frames", "2", "--length", "12", "--out", str(out), "--no-progress"]) == 0
+    result = json.loads((out / "result.json").read_text())
+    assert [f["index"] for f in result["frames"]] == [0, 1]
+    assert all("error_m" in f["robot"] for f in result["frames"])
+    assert result["frames"][0]["robot"]["error_m"] is not None and result["frames"][0]["robot"]["error_m"] < 0.3
+    assert len(list((out / "images" / "frame_001").glob("node_*.png"))) == 12

@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import logging
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +29,7 @@ from camchain.localise import Localisation, LocaliserConfig, localise
 
 log = logging.getLogger(__name__)
 
-SCENARIOS = ("s-curve", "straight", "arc", "helix", "corner")
+SCENARIOS = ("s-curve", "straight", "arc", "helix", "corner", "dynamic")
 WATER_TYPES = ("I", "1C", "3C", "7C", "9C")
 
 HELP = """\
@@ -54,11 +54,14 @@ and chain.png (top view with 2-σ ellipses).
 
 @dataclass
 class RunOutput:
+    """The last frame's localisation (and, for --frames > 1, every frame's images)."""
+
     result: dict[str, Any]
     localisation: Localisation
     frames: list[Any]
     truth: Any
     shape: Any
+    frame_images: list[list[Any]] | None = None
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
@@ -76,6 +79,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
                    metavar="M", help="tether length in metres (default 30)")
     p.add_argument("--spacing", type=positive_float, default=constants.DEFAULT_SPACING_M,
                    metavar="M", help="arc length between nodes in metres (default 1)")
+    p.add_argument("--frames", type=positive_int, default=None, metavar="N",
+                   help="localise N frames, each on its own (default 1; 6 for --scenario dynamic, "
+                        "where the robot drives through the vessel at 0.2 m/s and the tether "
+                        "follows the lumped-mass model)")
     p.add_argument("--seed", type=int, default=1, help="random seed of the sensor noise (default 1)")
     p.add_argument("--resolution", type=resolution, default=constants.DEFAULT_RESOLUTION,
                    metavar="WxH", help="node camera resolution (default 640x480)")
@@ -104,6 +111,7 @@ def build_config(args: argparse.Namespace) -> dict[str, Any]:
         "length_m": args.length,
         "spacing_m": args.spacing,
         "seed": args.seed,
+        "frames": args.frames or (6 if args.scenario == "dynamic" else 1),
         "resolution": list(args.resolution),
         "camera_file": args.camera,
         "node_specs": list(args.node_spec),
@@ -124,10 +132,15 @@ def run_simulation(
     camera_file: str | None = None,
     node_spec_files: dict[int, str] | None = None,
     bend_sigma_deg: float = 1.0,
+    frames: int = 1,
     progress: bool = True,
     config: dict[str, Any] | None = None,
 ) -> RunOutput:
-    """Render → detect → PnP → solve → score, for one simulated chain."""
+    """Render → detect → PnP → solve → score, for one simulated chain per frame.
+
+    The top-level record is the last frame's; with frames > 1 ``result["frames"]``
+    holds every frame's robot error, status and timings.
+    """
     from camchain.camera import rpi_v2_camera
     from camchain.spec import ChainSpec
     from render.shapes import make_shape
@@ -146,21 +159,46 @@ def run_simulation(
     if node_spec_files:
         chain = _with_node_specs(chain, node_spec_files)
     water = WaterModel(turbidity_per_m=turbidity_per_m, water_type=water_type)
-    shape = make_shape(scenario, length_m)
+    if scenario == "dynamic":
+        from render.dynamic_scenario import dynamic_shapes
+
+        shapes = dynamic_shapes(length_m, frames, rng=np.random.default_rng([seed, 5]), spacing_m=spacing_m)
+    else:
+        shapes = [make_shape(scenario, length_m)] * frames
     rng = np.random.default_rng(seed)
-    sim = simulate_chain(chain, shape, water, rng, progress=progress)
     localiser = LocaliserConfig(bend_sigma_rad=float(np.deg2rad(bend_sigma_deg)) if bend_sigma_deg > 0 else None)
-    loc = localise(sim.frames, chain, localiser, progress=progress)
-    timings = {"render": float(sim.timings_s.get("render", 0.0)), **loc.timings_s}
-    extra: dict[str, Any] = {}
-    flex = _flex_comparison(shape, seed)
-    if flex is not None:
-        extra["flex"] = flex
-    result = build_result(
-        config or {}, loc, sim.truth, timings,
-        truth_reasons=_truth_reasons(sim), extra=extra,
-    )
-    return RunOutput(result, loc, sim.frames, sim.truth, shape)
+    per_frame: list[dict[str, Any]] = []
+    images: list[list[Any]] = []
+    output: RunOutput | None = None
+    for index, shape in enumerate(shapes):
+        sim = simulate_chain(chain, shape, water, rng, progress=progress)
+        # The base's pose is known at deployment (surveyed): in simulation, node 0's.
+        known_base = replace(chain, world_from_base=sim.truth.world_from_node[0])
+        loc = localise(sim.frames, known_base, localiser, progress=progress)
+        timings = {"render": float(sim.timings_s.get("render", 0.0)), **loc.timings_s}
+        extra: dict[str, Any] = {}
+        flex = _flex_comparison(shape, seed)
+        if flex is not None:
+            extra["flex"] = flex
+        result = build_result(config or {}, loc, sim.truth, timings, truth_reasons=_truth_reasons(sim), extra=extra)
+        per_frame.append({
+            "index": index,
+            "robot": result["robot"],
+            "nodes_localised": sum(1 for n in result["nodes"] if n["estimate"] is not None),
+            "links_used": sum(1 for ln in result["links"] if ln["used"]),
+            "flex_error_m": (result.get("flex") or {}).get("error_m"),
+            "timings_s": result["timings_s"],
+        })
+        images.append(sim.frames)
+        output = RunOutput(result, loc, sim.frames, sim.truth, shape)
+        if len(shapes) > 1:
+            err = result["robot"]["error_m"]
+            log.info("frame %d/%d: robot error %s", index + 1, len(shapes), "lost" if err is None else f"{err:.3f} m")
+    assert output is not None
+    if len(shapes) > 1:
+        output.result["frames"] = per_frame
+        output.frame_images = images
+    return output
 
 
 def _with_node_specs(chain: Any, files: dict[int, str]) -> Any:
@@ -221,6 +259,7 @@ def _main(args: argparse.Namespace) -> int:
         length_m=args.length, spacing_m=args.spacing, seed=args.seed,
         resolution_px=args.resolution, camera_file=args.camera,
         node_spec_files=parse_node_specs(args.node_spec), bend_sigma_deg=args.bend_sigma_deg,
+        frames=config["frames"],
         progress=not args.no_progress, config=config,
     )
     output.result["timings_s"]["total"] = time.perf_counter() - t0
@@ -232,6 +271,10 @@ def _main(args: argparse.Namespace) -> int:
         print(json.dumps(output.result, indent=2))
     else:
         print(format_table(output.result))
+        for frame in output.result.get("frames", []):
+            err = frame["robot"]["error_m"]
+            print(f"frame {frame['index']}: robot error {'not localised' if err is None else f'{err:.3f} m'}, "
+                  f"{frame['nodes_localised']} nodes localised, {frame['links_used']} links used")
         if "flex" in output.result and output.result["flex"].get("error_m") is not None:
             print(f"flex-sensor chain on the same tether: end-point error {output.result['flex']['error_m']:.3f} m")
         if out_dir is not None:
@@ -245,10 +288,15 @@ def save_outputs(out_dir: Path, output: RunOutput) -> None:
 
     images = out_dir / "images"
     images.mkdir(exist_ok=True)
-    for frame in output.frames:
-        ok, png = cv2.imencode(".png", cv2.cvtColor(frame.image_rgb, cv2.COLOR_RGB2BGR))
-        if ok:
-            write_atomic(images / f"node_{frame.node_id:03d}.png", png.tobytes())
+    sets = [(images, output.frames)] if not output.frame_images else [
+        (images / f"frame_{k:03d}", frames) for k, frames in enumerate(output.frame_images)
+    ]
+    for folder, frames in sets:
+        folder.mkdir(exist_ok=True)
+        for frame in frames:
+            ok, png = cv2.imencode(".png", cv2.cvtColor(frame.image_rgb, cv2.COLOR_RGB2BGR))
+            if ok:
+                write_atomic(folder / f"node_{frame.node_id:03d}.png", png.tobytes())
     write_atomic(out_dir / "estimate.tum", _tum(output.result, "estimate"))
     write_atomic(out_dir / "truth.tum", _tum(output.result, "truth"))
     try:
