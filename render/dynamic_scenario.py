@@ -24,7 +24,7 @@ from camchain import constants
 from camchain.errors import TetherModelError
 from render.dynamics import EndPath, SimulationResult, build_model, simulate, to_tether_shape
 from render.dynamics_params import ModelConfig, camera_node_bodies
-from render.shapes import Pillar, TetherShape, Vessel
+from render.shapes import Pillar, TetherShape, vessel_around
 
 log = logging.getLogger(__name__)
 
@@ -100,16 +100,6 @@ class DynamicRun:
     robot_pull_n: np.ndarray
     path: RobotPath
     simulation: SimulationResult
-
-
-def _vessel_around(points_m: np.ndarray) -> Vessel:
-    lo, hi = points_m.min(axis=0), points_m.max(axis=0)
-    return Vessel(
-        x_range_m=(float(lo[0] - VESSEL_MARGIN_M), float(hi[0] + VESSEL_MARGIN_M)),
-        y_range_m=(float(lo[1] - VESSEL_MARGIN_M), float(hi[1] + VESSEL_MARGIN_M)),
-        floor_z_m=float(lo[2] - 1.5),
-        ceiling_z_m=float(hi[2] + 1.5),
-    )
 
 
 def _fillet(corners_m: np.ndarray, radius_m: float) -> np.ndarray:
@@ -212,7 +202,7 @@ def run_dynamic(
     centre = 0.5 * (w1 + w2) + (PILLAR_RADIUS_M + max(0.05 * length_m, 0.6)) * normal
     pillar_xy = (float(centre[0]), float(centre[1]))
     pillar = Pillar(centre_xy_m=pillar_xy, radius_m=PILLAR_RADIUS_M, z_min_m=float(x0[:, 2].min() - 1.5), z_max_m=3.0)
-    vessel = _vessel_around(np.vstack([x0, path.waypoints_m, [[pillar_xy[0], pillar_xy[1], 0.0]]]))
+    vessel = vessel_around(np.vstack([x0, path.waypoints_m, [[pillar_xy[0], pillar_xy[1], 0.0]]]), VESSEL_MARGIN_M)
     model = build_model(length_m, segments, config, pillars=(pillar,), vessel=vessel)
     duration = path.duration_s
     interval = duration / max(frames - 1, 1)

@@ -150,7 +150,8 @@ def _resample(points: np.ndarray, length_m: float) -> tuple[np.ndarray, np.ndarr
     return pts, np.concatenate([[0.0], np.cumsum(seg)])
 
 
-def _vessel_around(points: np.ndarray, margin_m: float = 2.5) -> Vessel:
+def vessel_around(points: np.ndarray, margin_m: float = 2.5) -> Vessel:
+    """The axis-aligned vessel box round a tether, ``margin_m`` clear of it sideways."""
     lo, hi = points.min(axis=0), points.max(axis=0)
     return Vessel(
         x_range_m=(float(lo[0] - margin_m), float(hi[0] + margin_m)),
@@ -223,4 +224,4 @@ def make_shape(scenario: Scenario | str, length_m: float) -> TetherShape:
         Pillar(tuple((to_base @ np.array([*p.centre_xy_m, 0.0]))[:2]), p.radius_m, p.z_min_m, p.z_max_m)
         for p in pillars
     )
-    return TetherShape(scenario.value, points, arc, pillars, _vessel_around(points))
+    return TetherShape(scenario.value, points, arc, pillars, vessel_around(points))
