@@ -22,7 +22,7 @@ from gtsam.symbol_shorthand import L, X
 from camchain.camera import CameraModel
 from camchain.errors import SolveError
 from camchain.geometry import transform_points
-from camchain.solve import BASE_SIGMA, HUBER_K, ChainEstimate, marginals_of, pose3, worst_per_neighbourhood
+from camchain.solve import BASE_SIGMA, HUBER_K, ChainEstimate, Link, marginals_of, pose3, worst_per_neighbourhood
 from camchain.spec import ChainSpec
 from camchain.tether_prior import smooth_bend_factor
 
@@ -59,31 +59,35 @@ def refine_with_leds(
     robust: bool = True,
     max_rounds: int = 10,
     bend_sigma_rad: float | None = None,
+    pose_links: list[Link] | None = None,
 ) -> tuple[ChainEstimate, dict[tuple[int, int], float]]:
     """Refine ``estimate`` with every LED observation; returns it and the links rejected.
 
     Only nodes already in ``estimate`` take part; observations of other nodes are ignored.
     ``bend_sigma_rad`` adds the tether's smooth-bend prior between consecutive nodes
-    (`camchain.tether_prior`); None leaves it out.
+    (`camchain.tether_prior`); None leaves it out. ``pose_links`` are relative-pose
+    measurements that have no pixels (the yellow-sheath fallback), kept as between-factors.
     """
     nodes = sorted(estimate.world_from_node)
     in_graph = set(nodes)
     obs = [o for o in observations if o.cam_id in in_graph and o.node_id in in_graph]
     rejected: dict[tuple[int, int], float] = {}
     for _ in range(max_rounds):
-        refined, link_chi2 = _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, marginals=False)
+        refined, link_chi2 = _solve(
+            chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links or [], marginals=False
+        )
         bad = {key: c for key, c in link_chi2.items() if c > LINK_OUTLIER_CHI2}
         if not bad:
             break
         for key in worst_per_neighbourhood(bad):
             rejected[key] = bad[key]
         obs = [o for o in obs if (o.cam_id, o.node_id) not in rejected]
-    refined, _ = _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, marginals=True)
+    refined, _ = _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links or [], marginals=True)
     refined.rejected_links = set(rejected)
     return refined, rejected
 
 
-def _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, marginals):  # type: ignore[no-untyped-def]
+def _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links, marginals):  # type: ignore[no-untyped-def]
     cal = _calibration(camera)
     graph = gtsam.NonlinearFactorGraph()
     values = gtsam.Values()
@@ -102,9 +106,17 @@ def _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, marginal
         # Bearing σ = position σ / range, range σ = position σ.
         rigid = gtsam.noiseModel.Diagonal.Sigmas(np.array([LED_POSITION_SIGMA_M / rng] * 2 + [LED_POSITION_SIGMA_M]))
         graph.add(gtsam.BearingRangeFactor3D(X(node_id), L(3 * node_id + k), gtsam.Unit3(gtsam.Point3(*p)), rng, rigid))
+    for link in pose_links:
+        if link.from_id in estimate.world_from_node and link.to_id in estimate.world_from_node:
+            graph.add(gtsam.BetweenFactorPose3(X(link.from_id), X(link.to_id), pose3(link.node_i_from_node_j),
+                                               gtsam.noiseModel.Gaussian.Covariance(link.covariance)))
     if bend_sigma_rad is not None:
+        # No even-bend prior across a sheath span: it is there because the tether turned
+        # sharply (a wrap then a straight run is not an even bend).
+        sheath_spans = {(ln.from_id, ln.to_id) for ln in pose_links}
         for a, b in zip(nodes[:-1], nodes[1:]):
-            graph.add(smooth_bend_factor(X(a), X(b), bend_sigma_rad * (b - a)))
+            if (a, b) not in sheath_spans:
+                graph.add(smooth_bend_factor(X(a), X(b), bend_sigma_rad * (b - a)))
     mounts = {}
     factor_link = []
     for o in obs:

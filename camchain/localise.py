@@ -18,6 +18,7 @@ from camchain.detect import DetectorConfig, FrameDetections, detect_leds
 from camchain.frames import Frame
 from camchain.geometry import invert_pose, transform_points
 from camchain.pnp import PnpSolution, solve_triplet
+from camchain.sheath import fit_sheath
 from camchain.solve import (
     OUTLIER_CHI2_6DOF,
     ChainEstimate,
@@ -39,6 +40,7 @@ class LocaliserConfig:
     triplets: TripletConfig = field(default_factory=TripletConfig)
     robust: bool = True
     joint_leds: bool = True  # refine with one reprojection factor per LED (camchain.bundle)
+    sheath_fallback: bool = True  # place the next node from the yellow sheath at corners
     # σ of the tether's smooth-bend prior between consecutive nodes (rad per span; None
     # = off; camchain.tether_prior). The departure from an even bend over a span s is
     # about |dκ/ds|·s²/2: 0.5° on the s-curve, 0 on arcs and helices, ~3° where the
@@ -147,6 +149,19 @@ def localise(
     estimate, rejected = _solve_rejecting_outliers(chain, links, cfg)
     for key, why in rejected.items():
         reports[key].reason = why if isinstance(why, str) else f"rejected: inconsistent with the chain (χ² = {why:.0f})"
+    sheath_links: list[Link] = []
+    if cfg.sheath_fallback:
+        t_sheath = time.perf_counter()
+        while True:
+            link = _sheath_link(chain, estimate, by_node, reports, {ln.from_id for ln in sheath_links})
+            if link is None:
+                break
+            sheath_links.append(link)
+            estimate, more = _solve_rejecting_outliers(
+                chain, links + sheath_links, cfg, no_bend_prior={(ln.from_id, ln.to_id) for ln in sheath_links}
+            )
+            rejected.update(more)
+        timings["sheath"] = time.perf_counter() - t_sheath
     if cfg.joint_leds and estimate.world_from_node:
         observations = [
             LedObservation(cam_id, trip.node_id, k, trip.uv_px[k], float(trip.sigma_px[k]))
@@ -155,7 +170,8 @@ def localise(
             for k in range(3)
         ]
         estimate, led_rejected = refine_with_leds(
-            chain, estimate, observations, chain.camera, robust=cfg.robust, bend_sigma_rad=cfg.bend_sigma_rad
+            chain, estimate, observations, chain.camera, robust=cfg.robust, bend_sigma_rad=cfg.bend_sigma_rad,
+            pose_links=sheath_links,
         )
         for key in rejected:
             if key not in led_rejected and key in estimate.link_chi2:
@@ -164,6 +180,10 @@ def localise(
             reports[key].reason = f"rejected: its LEDs disagree with the chain (χ² = {chi2:.0f})"
     timings["solve"] += time.perf_counter() - t0
 
+    led_seen = {key[1] for key, r in reports.items() if r.solution is not None and key in estimate.link_chi2}
+    for link in sheath_links:
+        if link.to_id in estimate.world_from_node and link.to_id not in led_seen:
+            estimate.status[link.to_id] = "localised (sheath)"
     for key, report in reports.items():
         if report.solution is not None and key not in estimate.rejected_links:
             report.used = key in estimate.link_chi2
@@ -178,6 +198,38 @@ def localise(
             report.leds_detected = count
             report.reason = reason
     return Localisation(estimate, list(reports.values()), detections, triplets, failed, timings)
+
+
+def _sheath_link(
+    chain: ChainSpec,
+    estimate: ChainEstimate,
+    by_node: dict[int, Frame],
+    reports: dict[tuple[int, int], LinkReport],
+    tried: set[int],
+) -> Link | None:
+    """The first camera whose chain ends (it is placed, nothing ahead is) fits the sheath."""
+    for cam_id in sorted(estimate.world_from_node):
+        nxt = cam_id + 1
+        if cam_id in tried or nxt >= chain.node_count or cam_id not in by_node:
+            continue
+        ahead = [j for j in candidate_pairs(chain, cam_id)]
+        if any(j in estimate.world_from_node for j in ahead):
+            continue
+        frame = by_node[cam_id]
+        span = float(chain.arc_lengths_m[nxt] - chain.arc_lengths_m[cam_id])
+        fit = fit_sheath(frame.image_rgb, frame.camera, chain.nodes[cam_id].node_from_cam, span)
+        tried.add(cam_id)
+        if fit is None:
+            continue
+        report = reports[(cam_id, nxt)]
+        report.used = True
+        report.reason = (
+            f"sheath: no LEDs ahead; node placed from the yellow tether's shape "
+            f"(arc κ = {fit.curvature_per_m:.2f} /m, fit {fit.score:.2f}), approximate"
+        )
+        log.info("camera %d sees no node ahead: node %d placed from the sheath", cam_id, nxt)
+        return Link(cam_id, nxt, fit.node_i_from_node_j, fit.covariance)
+    return None
 
 
 def _solve_candidates(
@@ -217,7 +269,11 @@ def _solve_candidates(
 
 
 def _solve_rejecting_outliers(
-    chain: ChainSpec, links: list[Link], cfg: LocaliserConfig, max_rounds: int = 20
+    chain: ChainSpec,
+    links: list[Link],
+    cfg: LocaliserConfig,
+    max_rounds: int = 20,
+    no_bend_prior: set[tuple[int, int]] | None = None,
 ) -> tuple[ChainEstimate, dict[tuple[int, int], float]]:
     """Consensus start, then solve, drop the worst link of each neighbourhood that
     fails the χ² test, and solve again; finally readmit what the estimate no longer
@@ -235,7 +291,7 @@ def _solve_rejecting_outliers(
         return solve_chain(
             chain.node_count, kept, chain.world_from_base, robust=cfg.robust,
             bend_sigma_rad=cfg.bend_sigma_rad, marginals=with_marginals,
-            initial_world_from_node=start.world_from_node,
+            initial_world_from_node=start.world_from_node, no_bend_prior=no_bend_prior,
         )
 
     for _ in range(max_rounds):

@@ -179,6 +179,7 @@ def solve_chain(
     bend_sigma_rad: float | None = None,
     marginals: bool = True,
     initial_world_from_node: dict[int, np.ndarray] | None = None,
+    no_bend_prior: set[tuple[int, int]] | None = None,
 ) -> ChainEstimate:
     """Estimate every node reachable from the base. Never raises for missing links.
 
@@ -234,7 +235,8 @@ def solve_chain(
 
         ordered = sorted(reachable)
         for a, b in zip(ordered[:-1], ordered[1:]):
-            graph.add(smooth_bend_factor(X(a), X(b), bend_sigma_rad * (b - a)))
+            if (a, b) not in (no_bend_prior or set()):
+                graph.add(smooth_bend_factor(X(a), X(b), bend_sigma_rad * (b - a)))
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(max_iterations)
     params.setRelativeErrorTol(1e-10)
