@@ -161,7 +161,7 @@ def localise(
                 chain, links + sheath_links, cfg, no_bend_prior={(ln.from_id, ln.to_id) for ln in sheath_links}
             )
             rejected.update(more)
-        timings["sheath"] = time.perf_counter() - t_sheath
+        timings["sheath"] = time.perf_counter() - t_sheath  # also counted in "solve"
     if cfg.joint_leds and estimate.world_from_node:
         observations = [
             LedObservation(cam_id, trip.node_id, k, trip.uv_px[k], float(trip.sigma_px[k]))
