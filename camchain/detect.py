@@ -273,12 +273,3 @@ def _measure(part, sl, chroma, raw_tophat, saturated, sigma_map, colour, cfg):  
     flux = raw_tophat[sl][vv, uu].sum(axis=0).astype(float)
     sat = bool(saturated[sl][vv, uu].any())
     return LedBlob(np.array([cu, cv]), sigma, colour, flux, float(weights.max()), int(len(uu)), sat)
-
-
-def classify_colour(flux_rgb: np.ndarray, dominance: float = 1.25) -> LedColour | None:
-    """The LED colour whose channel dominates ``flux_rgb`` by ``dominance``, else None."""
-    flux = np.maximum(np.asarray(flux_rgb, dtype=float), 0.0)
-    order = np.argsort(flux)[::-1]
-    if flux[order[0]] <= 0 or flux[order[0]] < dominance * flux[order[1]]:
-        return None
-    return COLOURS[int(order[0])]

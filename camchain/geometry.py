@@ -73,14 +73,3 @@ def rotation_angle_rad(rotation: np.ndarray) -> float:
     """Angle of a (3, 3) rotation in radians, in [0, pi]."""
     cos_angle = (np.trace(rotation) - 1.0) / 2.0
     return float(np.arccos(np.clip(cos_angle, -1.0, 1.0)))
-
-
-def pose_exp(xi_rot_trans: np.ndarray) -> np.ndarray:
-    """SE(3) retraction used for covariances, gtsam ordering: xi = (omega, v).
-
-    Rotation first, then translation (gtsam Pose3 tangent). We use the first-order
-    retraction T(xi) = [Exp(omega), v], which agrees with gtsam's Pose3.Expmap to first
-    order, and is all a covariance needs.
-    """
-    xi = np.asarray(xi_rot_trans, dtype=float).reshape(6)
-    return make_pose(rotation_from_rotvec(xi[:3]), xi[3:])

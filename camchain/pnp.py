@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 
 from camchain.camera import CameraModel
-from camchain.geometry import make_pose, pose_exp, transform_points
+from camchain.geometry import make_pose, transform_points
 
 MAX_FACING_ANGLE_RAD = np.deg2rad(80.0)
 PRIOR_SIGMA_ROT_RAD = 0.7
@@ -179,8 +179,3 @@ def solve_triplet(
         ),
         "",
     )
-
-
-def perturb(pose: np.ndarray, xi: np.ndarray) -> np.ndarray:
-    """pose · Exp(ξ) with ξ = (ω, v) (first-order retraction; for tests and sampling)."""
-    return pose @ pose_exp(xi)

@@ -77,22 +77,6 @@ def _led_side_m(chain: ChainSpec, node_id: int) -> float:
     return float(np.mean([np.linalg.norm(leds[a] - leds[b]) for a, b in ((0, 1), (1, 2), (2, 0))]))
 
 
-def find_triplets(
-    detections: FrameDetections,
-    camera: CameraModel,
-    chain: ChainSpec,
-    camera_node_id: int,
-    config: TripletConfig | None = None,
-) -> tuple[list[Triplet], dict[int, str]]:
-    """Identify the triplets of the nodes ahead of ``camera_node_id`` by shape alone.
-
-    Returns the accepted triplets (at most one per node, disjoint blobs) and, for each
-    node that had competing candidates, a note ("ambiguous"). The localiser instead
-    scores candidates with their PnP prior too (`triplet_candidates` + `select_triplets`).
-    """
-    return select_triplets(triplet_candidates(detections, camera, chain, camera_node_id, config))
-
-
 def triplet_candidates(
     detections: FrameDetections,
     camera: CameraModel,

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from camchain.camera import rpi_v2_camera
-from camchain.detect import classify_colour, detect_leds
+from camchain.detect import detect_leds
 from camchain.spec import LedColour
 from helpers import draw_spots
 
@@ -54,9 +54,3 @@ def test_empty_image_has_no_blobs_and_lines_are_rejected():
     assert detect_leds(img).blobs == ()
     img[200:203, 100:400, 1] = 200  # a thin bright line: the lit tether, not an LED
     assert detect_leds(img).blobs == ()
-
-
-def test_colour_needs_a_dominant_channel():
-    assert classify_colour(np.array([10.0, 100.0, 20.0]), 1.25) is LedColour.GREEN
-    assert classify_colour(np.array([90.0, 100.0, 20.0]), 1.25) is None
-    assert classify_colour(np.zeros(3), 1.25) is None
