@@ -87,6 +87,14 @@ def refine_with_leds(
     return refined, rejected
 
 
+def _optimizer(params_type, optimizer_type, graph, values):  # type: ignore[no-untyped-def]
+    params = params_type()
+    params.setMaxIterations(400)
+    params.setRelativeErrorTol(1e-7)
+    params.setAbsoluteErrorTol(1e-12)
+    return optimizer_type(graph, values, params)
+
+
 def _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links, marginals):  # type: ignore[no-untyped-def]
     cal = _calibration(camera)
     graph = gtsam.NonlinearFactorGraph()
@@ -136,18 +144,10 @@ def _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_lin
     # back to Levenberg–Marquardt.
     try:
         try:
-            params = gtsam.DoglegParams()
-            params.setMaxIterations(400)
-            params.setRelativeErrorTol(1e-7)
-            params.setAbsoluteErrorTol(1e-12)
-            optimizer = gtsam.DoglegOptimizer(graph, values, params)
+            optimizer = _optimizer(gtsam.DoglegParams, gtsam.DoglegOptimizer, graph, values)
             result = optimizer.optimize()
         except RuntimeError:
-            params = gtsam.LevenbergMarquardtParams()
-            params.setMaxIterations(400)
-            params.setRelativeErrorTol(1e-7)
-            params.setAbsoluteErrorTol(1e-12)
-            optimizer = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
+            optimizer = _optimizer(gtsam.LevenbergMarquardtParams, gtsam.LevenbergMarquardtOptimizer, graph, values)
             result = optimizer.optimize()
     except RuntimeError as exc:
         first_line = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
