@@ -84,8 +84,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
                         "where the robot drives through the vessel at 0.2 m/s and the tether "
                         "follows the lumped-mass model)")
     p.add_argument("--seed", type=int, default=1, help="random seed of the sensor noise (default 1)")
-    p.add_argument("--resolution", type=resolution, default=constants.DEFAULT_RESOLUTION,
-                   metavar="WxH", help="node camera resolution (default 640x480)")
+    p.add_argument("--resolution", type=resolution, default=None,
+                   metavar="WxH", help="node camera resolution (default 640x480, or the --camera file's own)")
     p.add_argument("--camera", metavar="FILE",
                    help="calibrated camera model (OpenCV, ROS camera_info or Kalibr YAML) "
                         "used both to render and to localise; default: RPi camera v2 behind a flat port")
@@ -112,7 +112,7 @@ def build_config(args: argparse.Namespace) -> dict[str, Any]:
         "spacing_m": args.spacing,
         "seed": args.seed,
         "frames": args.frames or (6 if args.scenario == "dynamic" else 1),
-        "resolution": list(args.resolution),
+        "resolution": list(args.resolution) if args.resolution else None,
         "camera_file": args.camera,
         "node_specs": list(args.node_spec),
         "views_ahead": constants.VIEWS_AHEAD,
@@ -128,7 +128,7 @@ def run_simulation(
     length_m: float = constants.DEFAULT_TETHER_LENGTH_M,
     spacing_m: float = constants.DEFAULT_SPACING_M,
     seed: int = 1,
-    resolution_px: tuple[int, int] = constants.DEFAULT_RESOLUTION,
+    resolution_px: tuple[int, int] | None = None,
     camera_file: str | None = None,
     node_spec_files: dict[int, str] | None = None,
     bend_sigma_deg: float = 1.0,
@@ -151,14 +151,20 @@ def run_simulation(
         from camchain.camera_io import load_camera_model
 
         camera = load_camera_model(camera_file)
-        if camera.size != tuple(resolution_px):
+        if resolution_px and camera.size != tuple(resolution_px):
             camera = camera.scaled(*resolution_px)
     else:
-        camera = rpi_v2_camera(tuple(resolution_px))
+        camera = rpi_v2_camera(tuple(resolution_px or constants.DEFAULT_RESOLUTION))
     chain = ChainSpec(length_m=length_m, spacing_m=spacing_m, camera=camera)
     if node_spec_files:
         chain = _with_node_specs(chain, node_spec_files)
     water = WaterModel(turbidity_per_m=turbidity_per_m, water_type=water_type)
+    config = dict(config or {})
+    config["camera_model"] = {
+        "name": camera.name, "width": camera.width, "height": camera.height,
+        "fx": camera.fx, "fy": camera.fy, "cx": camera.cx, "cy": camera.cy,
+        "dist_k1_k2_p1_p2_k3": [float(v) for v in camera.dist[:5]],
+    }
     if scenario == "dynamic":
         from render.dynamic_scenario import dynamic_shapes
 
@@ -180,7 +186,7 @@ def run_simulation(
         flex = _flex_comparison(shape, seed)
         if flex is not None:
             extra["flex"] = flex
-        result = build_result(config or {}, loc, sim.truth, timings, truth_reasons=_truth_reasons(sim), extra=extra)
+        result = build_result(config, loc, sim.truth, timings, truth_reasons=_truth_reasons(sim), extra=extra)
         per_frame.append({
             "index": index,
             "robot": result["robot"],
