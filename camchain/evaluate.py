@@ -148,5 +148,6 @@ def format_table(result: dict[str, Any]) -> str:
             f"(stated 1-σ {robot['sigma_m']:.3f} m)"
         )
     else:
-        lines.append(f"robot (node {robot['id']}): estimate {robot['estimate_m']} (σ {robot['sigma_m']:.3f} m)")
+        xyz = ", ".join(f"{v:.3f}" for v in robot["estimate_m"])
+        lines.append(f"robot (node {robot['id']}): estimate ({xyz}) m, stated 1-σ {robot['sigma_m']:.3f} m")
     return "\n".join(lines)

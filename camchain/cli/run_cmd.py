@@ -62,6 +62,7 @@ class RunOutput:
     truth: Any
     shape: Any
     frame_images: list[list[Any]] | None = None
+    chain: Any = None  # the ChainSpec the localiser was given (with the known base pose)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
@@ -196,7 +197,7 @@ def run_simulation(
             "timings_s": result["timings_s"],
         })
         images.append(sim.frames)
-        output = RunOutput(result, loc, sim.frames, sim.truth, shape)
+        output = RunOutput(result, loc, sim.frames, sim.truth, shape, chain=known_base)
         if len(shapes) > 1:
             err = result["robot"]["error_m"]
             log.info("frame %d/%d: robot error %s", index + 1, len(shapes), "lost" if err is None else f"{err:.3f} m")
@@ -303,6 +304,13 @@ def save_outputs(out_dir: Path, output: RunOutput) -> None:
             ok, png = cv2.imencode(".png", cv2.cvtColor(frame.image_rgb, cv2.COLOR_RGB2BGR))
             if ok:
                 write_atomic(folder / f"node_{frame.node_id:03d}.png", png.tobytes())
+    from camchain.camera_io import save_camera_model
+    from camchain.dataset import dataset_record
+
+    # The output folder is also a dataset (camchain.dataset/1) for `camchain localise`.
+    save_camera_model(output.frames[0].camera, out_dir / "camera.yaml", fmt="ros")
+    last = f"images/frame_{len(output.frame_images) - 1:03d}" if output.frame_images else "images"
+    write_json_atomic(out_dir / "dataset.json", dataset_record(output.chain, images=last))
     write_atomic(out_dir / "estimate.tum", _tum(output.result, "estimate"))
     write_atomic(out_dir / "truth.tum", _tum(output.result, "truth"))
     try:

@@ -1,0 +1,52 @@
+"""`camchain localise DIR`: localise an offline dataset (recorded or rendered frames)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+from camchain.cli.common import non_negative_float, prepare_out_dir, write_json_atomic
+from camchain.dataset import load_dataset
+from camchain.evaluate import build_result, format_table
+from camchain.localise import LocaliserConfig, localise
+
+HELP = """\
+Localise the chain from a dataset folder: DIR/dataset.json (chain length, spacing, the
+camera model file, optional base pose and node specs) and DIR/images/node_NNN.png.
+`camchain run --out DIR` writes this layout, so a simulated run can be re-localised.
+There is no ground truth here: the table shows the estimate and its stated σ.
+"""
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
+    p = subparsers.add_parser("localise", help="localise an offline image dataset", description=HELP,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("dataset", metavar="DIR", help="dataset folder (with dataset.json)")
+    p.add_argument("--bend-sigma-deg", type=non_negative_float, default=1.0, metavar="DEG",
+                   help="σ of the tether's smooth-bend prior per span, degrees (default 1; 0 = off)")
+    p.add_argument("--out", metavar="DIR", help="write DIR/result.json")
+    p.add_argument("--json", action="store_true", help="print result.json to stdout instead of the table")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=_main)
+
+
+def _main(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    out_dir = prepare_out_dir(args.out) if args.out else None
+    t0 = time.perf_counter()
+    data = load_dataset(args.dataset)
+    bend = float(np.deg2rad(args.bend_sigma_deg)) if args.bend_sigma_deg > 0 else None
+    loc = localise(data.frames, data.chain, LocaliserConfig(bend_sigma_rad=bend), progress=not args.no_progress)
+    config = {"dataset": str(args.dataset), "bend_sigma_deg": args.bend_sigma_deg, "skipped_images": data.problems}
+    result = build_result(config, loc, None, {**loc.timings_s, "total": time.perf_counter() - t0})
+    if out_dir is not None:
+        write_json_atomic(out_dir / "result.json", result)
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print(format_table(result))
+        if out_dir is not None:
+            print(f"wrote {out_dir / 'result.json'}")
+    return 0
