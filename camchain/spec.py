@@ -109,6 +109,9 @@ def _check_codes() -> None:
 _check_codes()
 
 
+MIN_SPACING_M = 0.25  # a node (0.12 m) plus clear water for the next one to be seen
+
+
 def default_node_from_cam() -> np.ndarray:
     """Camera on the front face, above the tether exit, looking along the node's +x.
 
@@ -210,6 +213,12 @@ class ChainSpec:
             raise ConfigError(f"tether length must be positive, got {self.length_m}")
         if not (np.isfinite(self.spacing_m) and self.spacing_m > 0):
             raise ConfigError(f"node spacing must be positive, got {self.spacing_m}")
+        if self.spacing_m < MIN_SPACING_M:
+            raise ConfigError(
+                f"node spacing {self.spacing_m:g} m is too short: nodes are "
+                f"{constants.NODE_BODY_LENGTH_M * 100:g} cm long and need clear water between them "
+                f"(use at least {MIN_SPACING_M:g} m)"
+            )
         if self.spacing_m > self.length_m + 1e-9:
             raise ConfigError(
                 f"node spacing {self.spacing_m:g} m is longer than the tether {self.length_m:g} m"

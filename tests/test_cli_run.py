@@ -97,3 +97,8 @@ def test_dynamic_scenario_localises_each_frame(tmp_path):
     assert all("error_m" in f["robot"] for f in result["frames"])
     assert result["frames"][0]["robot"]["error_m"] is not None and result["frames"][0]["robot"]["error_m"] < 0.3
     assert len(list((out / "images" / "frame_001").glob("node_*.png"))) == 12
+
+
+def test_spacing_shorter_than_a_node_is_refused(capsys):
+    assert main(["run", "--spacing", "0.1", "--length", "2", "--no-progress"]) == 2
+    assert "too short" in capsys.readouterr().err
