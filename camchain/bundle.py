@@ -76,7 +76,11 @@ def refine_with_leds(
         refined, link_chi2 = _solve(
             chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links or [], marginals=False
         )
-        bad = {key: c for key, c in link_chi2.items() if c > LINK_OUTLIER_CHI2}
+        # As in the coarse solve, never drop the last link into a node.
+        into: dict[int, set[int]] = {}
+        for o in obs:
+            into.setdefault(o.node_id, set()).add(o.cam_id)
+        bad = {key: c for key, c in link_chi2.items() if c > LINK_OUTLIER_CHI2 and len(into.get(key[1], ())) > 1}
         if not bad:
             break
         for key in worst_per_neighbourhood(bad):
