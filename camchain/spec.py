@@ -5,7 +5,7 @@ LED code design (why these colours)
 A camera must tell the next four nodes apart and know which LED is which. Each node
 carries three LEDs on its back face, on a 28 mm circle at 20°, 90° and 160° about the
 node's x axis (0° = the node's y axis, 90° = up): an isosceles triangle 53 mm wide and
-17 mm high, all of it *above* the tether's exit. The camera of the node behind sits
+18 mm high, all of it *above* the tether's exit. The camera of the node behind sits
 above its own tether exit, so it looks at these LEDs over the tether: the tether, which
 in that camera's image runs from the bottom edge up to the centre of the next node's
 face, never covers them, even where the tether bends between the nodes (an equilateral

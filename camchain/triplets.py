@@ -1,7 +1,8 @@
 """Group detected LED blobs into triplets: which node, and which blob is which LED.
 
 A triplet candidate is three coloured blobs whose triangle has the right shape (the
-LEDs form an equilateral triangle that tilt foreshortens by at most ``max_side_ratio``),
+LEDs form an isosceles triangle, sides 53/32/32 mm, whose longest-to-shortest side ratio
+tilt stretches to at most ``max_side_ratio``),
 no other blob inside it, a size that puts it at a range the tether allows
 (range ≤ k·spacing·(1 + slack) for the k-th node ahead: a chord is never longer than
 its arc), and colours, read in image cyclic order, that spell the code of one of the
@@ -175,7 +176,7 @@ def _blob_inside(pts: np.ndarray, xy: np.ndarray, tri: np.ndarray, peaks: np.nda
 def _match_codes(tri, cross, coloured, blobs, wanted, sign_cache):  # type: ignore[no-untyped-def]
     """(node_id, shift) pairs whose code the triangle's colours spell in image order."""
     matches = []
-    for node_id, sign in {n: s for n, s in sign_cache.items()}.items():
+    for node_id, sign in sign_cache.items():
         ordered = tri if np.sign(cross) == sign else tri[[0, 2, 1]]
         letters = "".join(blobs[coloured[i]].colour.letter for i in ordered)
         for wanted_node, shift in wanted.get(letters, []):
