@@ -18,8 +18,8 @@ import time
 import cv2
 import numpy as np
 
-from camchain.detect import detect_leds
-from camchain.localise import LocaliserConfig, localise
+from camchain.vision.detect import detect_leds
+from camchain.pipeline import LocaliserConfig, localise
 from camchain.spec import ChainSpec
 from render.shapes import make_shape
 from render.simulate import simulate_chain

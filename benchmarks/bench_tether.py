@@ -30,8 +30,8 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from render.dynamic_scenario import run_dynamic  # noqa: E402
-from render.dynamics import EndPath, _Stepper, explicit_stable_dt  # noqa: E402
+from render.dynamics.scenario import run_dynamic  # noqa: E402
+from render.dynamics.integrate import EndPath, _Stepper, explicit_stable_dt  # noqa: E402
 
 LENGTH_M, SEGMENTS, SPEED_M_S = 30.0, 300, 0.2
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from camchain.evaluate import score_nodes
-from camchain.localise import localise
+from camchain.pipeline import localise
 from camchain.spec import ChainSpec
 from render.shapes import make_shape
 from render.simulate import simulate_chain

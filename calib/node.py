@@ -35,7 +35,7 @@ board_from_cam_k · p_j). Turning the node between shots turns these rays in C's
 so the LEDs are triangulated (linear least squares on the rays, then a bundle
 adjustment of the LEDs and every board pose on all board corners of both cameras and
 all LED centroids; the covariance comes from its Jacobian). LEDs are found with
-`camchain.detect.detect_leds` and identified by their colours in image cyclic order
+`camchain.vision.detect.detect_leds` and identified by their colours in image cyclic order
 (R sees the back face from behind, like the chain's cameras; see `camchain.spec`).
 """
 
@@ -174,7 +174,7 @@ def measure_shots(
     shots: Sequence[BenchShot], board: BoardSpec, code: Sequence[LedColour]
 ) -> tuple[list[ShotMeasurement], dict[str, str]]:
     """Board corners in both images and the three LED centroids in the reference image."""
-    from camchain.detect import detect_leds
+    from camchain.vision.detect import detect_leds
 
     measured, dropped = [], {}
     for shot in shots:

@@ -1,10 +1,56 @@
 """camchain: localise a tethered underwater robot from a chain of camera + LED nodes.
 
-The core (this package) never imports the simulator (`render`) or the calibration tool
-(`calib`); only the CLI wires the three together.
+The stable public API (scripts and notebooks import these names from ``camchain``
+only; they keep working across releases):
+
+Data model
+    `CameraModel`, `rpi_v2_camera` — pinhole + OpenCV distortion camera (project,
+    unproject, Jacobian); `NodeSpec`, `ChainSpec`, `LedColour`, `default_node_spec` —
+    the nodes and the chain; `Frame` — one node camera's image; `ChainTruth` — a
+    simulator's ground truth (scoring only).
+Localise
+    `localise(frames, chain, config)` → `Localisation` (its ``estimate`` is a
+    `ChainEstimate`: poses and covariances); `LocaliserConfig`.
+Files
+    `load_dataset` / `Dataset` (offline datasets, schema camchain.dataset/1),
+    `load_camera_model` / `save_camera_model` (OpenCV, ROS, Kalibr YAML),
+    `load_node_spec` / `save_node_spec`.
+Score
+    `score_nodes`, `build_result` (the camchain.result/1 record), `format_table`.
+Errors
+    `CamchainError` and its subclasses (`ConfigError`, `DetectionError`, ...).
+
+The subpackages are the pipeline's stages: `camchain.vision` (per-camera detection,
+triplets, P3P, sheath), `camchain.graph` (the gtsam back end), `camchain.io` (file
+formats), `camchain.flex` (the thesis's flex-sensor comparator), `camchain.cli`.
+The core never imports the simulator (`render`) or the calibration tool (`calib`).
 """
 
-from camchain.errors import CamchainError
+from camchain.camera import CameraModel, rpi_v2_camera
+from camchain.errors import (
+    CalibrationError,
+    CamchainError,
+    ConfigError,
+    DetectionError,
+    FlexError,
+    RenderError,
+    SolveError,
+    TetherModelError,
+)
+from camchain.evaluate import build_result, format_table, score_nodes
+from camchain.frames import ChainTruth, Frame
+from camchain.graph.solve import ChainEstimate
+from camchain.io.camera_yaml import load_camera_model, save_camera_model
+from camchain.io.dataset import Dataset, load_dataset
+from camchain.io.node_yaml import load_node_spec, save_node_spec
+from camchain.pipeline import Localisation, LocaliserConfig, localise
+from camchain.spec import ChainSpec, LedColour, NodeSpec, default_node_spec
 
 __version__ = "0.1.0"
-__all__ = ["CamchainError", "__version__"]
+__all__ = [
+    "CalibrationError", "CamchainError", "CameraModel", "ChainEstimate", "ChainSpec", "ChainTruth",
+    "ConfigError", "Dataset", "DetectionError", "FlexError", "Frame", "LedColour", "Localisation",
+    "LocaliserConfig", "NodeSpec", "RenderError", "SolveError", "TetherModelError", "__version__",
+    "build_result", "default_node_spec", "format_table", "load_camera_model", "load_dataset",
+    "load_node_spec", "localise", "rpi_v2_camera", "save_camera_model", "save_node_spec", "score_nodes",
+]

@@ -12,7 +12,7 @@ import numpy as np
 
 from camchain.frames import ChainTruth
 from camchain.geometry import quat_wxyz_from_matrix, rotation_angle_rad
-from camchain.localise import Localisation
+from camchain.pipeline import Localisation
 
 RESULT_SCHEMA = "camchain.result/1"
 

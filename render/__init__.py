@@ -1,9 +1,29 @@
-"""render: the camchain simulator (tether shapes, pyrender scene, turbid-water model).
+"""render: the camchain simulator — the world the localiser only believes in.
 
-Imports camchain's data model; camchain's core never imports render.
+The stable public API (scripts and notebooks import these names from ``render``):
+
+- `make_shape(scenario, length_m)` → `TetherShape` (kinematic scenarios; `Scenario`);
+- `WaterModel` (turbidity, Jerlov water type) — the turbid-water image model;
+- `simulate_chain(chain, shape, water, rng)` → `SimulatedChain` (frames for the
+  localiser, ground truth kept apart);
+- `run_closed_loop(...)` → `RunOutput`: what ``camchain run`` does (render → localise
+  → score), for evaluation sweeps without argparse;
+- `render.dynamics`: the lumped-mass tether model and its cases.
+
+Imports camchain's data model and localiser; camchain's core never imports render.
 """
 
 import os
 
 # Headless rendering: pyrender must see the platform before PyOpenGL is first imported.
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
+from render.closed_loop import RunOutput, run_closed_loop  # noqa: E402
+from render.shapes import Pillar, Scenario, TetherShape, Vessel, make_shape  # noqa: E402
+from render.simulate import SimulatedChain, render_view, simulate_chain  # noqa: E402
+from render.water import WaterModel, WaterType  # noqa: E402
+
+__all__ = [
+    "Pillar", "RunOutput", "Scenario", "SimulatedChain", "TetherShape", "Vessel", "WaterModel", "WaterType",
+    "make_shape", "render_view", "run_closed_loop", "simulate_chain",
+]

@@ -174,7 +174,7 @@ def cmd_intrinsics(args: argparse.Namespace) -> int:
     from calib.crossval import cross_validate
     from calib.intrinsics import calibrate_intrinsics
     from calib.plots import plot_calibration
-    from camchain.camera_io import save_camera_model
+    from camchain.io.camera_yaml import save_camera_model
 
     board = BoardSpec.parse(args.board)
     out = prepare_out_dir(args.out) if args.out else None
@@ -274,9 +274,9 @@ def _read_rgb(path: str):  # type: ignore[no-untyped-def]
 def cmd_node(args: argparse.Namespace) -> int:
     from calib.boards import BoardSpec
     from calib.node import BenchShot, calibrate_node, compare_with_truth
-    from camchain.camera_io import load_camera_model
+    from camchain.io.camera_yaml import load_camera_model
     from camchain.errors import ConfigError
-    from camchain.node_io import save_node_spec
+    from camchain.io.node_yaml import save_node_spec
     from camchain.spec import default_node_spec
 
     nominal = default_node_spec(args.node_id)

@@ -1,16 +1,22 @@
-"""Helpers shared by the CLI commands: argument types, atomic writes, JSON output."""
+"""Helpers shared by the CLI commands: argument types and the output folder.
+
+Atomic writes live in camchain.io.files (re-exported here for the commands)."""
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import tempfile
 from pathlib import Path
-from typing import Any
 
 from camchain.errors import ConfigError
+from camchain.io.files import write_atomic, write_json_atomic
+
+__all__ = [
+    "finite_float", "non_negative_float", "positive_float", "positive_int", "resolution",
+    "prepare_out_dir", "write_atomic", "write_json_atomic",
+]
 
 
 def finite_float(text: str) -> float:
@@ -69,22 +75,3 @@ def prepare_out_dir(path: str | os.PathLike[str]) -> Path:
     except OSError as exc:
         raise ConfigError(f"cannot write to output directory {str(out)!r}: {exc.strerror or exc}") from None
     return out
-
-
-def write_atomic(path: str | os.PathLike[str], data: bytes | str) -> None:
-    """Write a file via a temporary file in the same directory and a rename."""
-    path = Path(path)
-    payload = data.encode() if isinstance(data, str) else data
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(payload)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def write_json_atomic(path: str | os.PathLike[str], obj: Any) -> None:
-    write_atomic(path, json.dumps(obj, indent=2, allow_nan=False) + "\n")

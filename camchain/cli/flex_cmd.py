@@ -6,7 +6,7 @@ as `camchain run` reports it), ``precision`` (reading precision needed for a tar
 end-point σ, fig. 4.19), ``gamma`` (separation-angle error, eqs. 4.14–4.18) and
 ``budget`` (sensor count, cost and power, eqs. 4.1, 4.19, 5.1). Each can save a plot
 (``--plot FILE.png``) and print JSON (``--json``). Angles are radians unless the option
-says degrees; lengths are metres. The CLI only parses, calls `camchain.flex*`, prints
+says degrees; lengths are metres. The CLI only parses, calls `camchain.flex.model*`, prints
 and saves.
 """
 
@@ -210,13 +210,13 @@ def register(subparsers) -> None:  # type: ignore[no-untyped-def]
 
 
 def _layout(args: Any, n_sensors: int, lead_out: float = 0.0) -> Any:
-    from camchain.flex import FlexLayout
+    from camchain.flex.model import FlexLayout
 
     return FlexLayout(n_sensors, args.sensor_length, args.separation, args.lead_in, lead_out)
 
 
 def cmd_forward(args: Any) -> int:
-    from camchain import flex
+    from camchain.flex import model as flex
 
     theta = parse_angles(args.angles, degrees=args.degrees)
     layout = _layout(args, len(theta), args.lead_out)
@@ -237,13 +237,14 @@ def cmd_forward(args: Any) -> int:
 
 
 def _plots() -> Any:
-    from camchain import flex_plots
+    from camchain.flex import plots as flex_plots
 
     return flex_plots
 
 
 def cmd_montecarlo(args: Any) -> int:
-    from camchain import flex, flex_montecarlo
+    from camchain.flex import model as flex
+    from camchain.flex import montecarlo as flex_montecarlo
 
     layout = _layout(args, args.sensors)
     result = flex_montecarlo.monte_carlo(
@@ -273,7 +274,7 @@ def _sigma_rad(sigma_deg: float) -> float:
 
 
 def cmd_precision(args: Any) -> int:
-    from camchain import flex_montecarlo as mc
+    from camchain.flex import montecarlo as mc
 
     layout = _layout(args, args.sensors)
     theta0 = np.zeros(args.sensors)
@@ -309,7 +310,7 @@ def cmd_precision(args: Any) -> int:
 
 
 def cmd_compare(args: Any) -> int:
-    from camchain.flex_readings import compare_flex
+    from camchain.flex.readings import compare_flex
     from render.shapes import make_shape
 
     shape = make_shape(args.scenario, args.length)
@@ -347,7 +348,7 @@ def cmd_compare(args: Any) -> int:
 
 
 def cmd_gamma(args: Any) -> int:
-    from camchain import flex_gamma
+    from camchain.flex import gamma as flex_gamma
 
     for name, v in (("--gamma-max-deg", args.gamma_max_deg), ("--single-max-deg", args.single_max_deg)):
         if v < 0:
@@ -381,7 +382,7 @@ def cmd_gamma(args: Any) -> int:
 
 
 def cmd_budget(args: Any) -> int:
-    from camchain import flex_budget
+    from camchain.flex import budget as flex_budget
 
     intervals = parse_floats(args.intervals, "intervals")
     flex = [flex_budget.flex_budget(tether_length_m=args.tether_length, interval_m=i, sensor_type=args.sensor_type,

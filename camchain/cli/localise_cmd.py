@@ -7,9 +7,9 @@ import json
 import time
 
 from camchain.cli.common import non_negative_float, prepare_out_dir, write_json_atomic
-from camchain.dataset import load_dataset
+from camchain.io.dataset import load_dataset
 from camchain.evaluate import build_result, format_table
-from camchain.localise import LocaliserConfig, localise
+from camchain.pipeline import LocaliserConfig, localise
 
 HELP = """\
 Localise the chain from a dataset folder: DIR/dataset.json (chain length, spacing, the

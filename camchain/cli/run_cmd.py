@@ -1,18 +1,14 @@
 """`camchain run`: render a simulated chain, localise it from its pixels, report.
 
-The only place where the simulator (render/) and the localiser (camchain/) meet.
+Parse, call `render.closed_loop.run_closed_loop` (where the simulator and the localiser
+meet), print, save.
 """
 
 from __future__ import annotations
 
 import argparse
-import logging
 import time
-from dataclasses import dataclass, replace
-from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from camchain import constants
 from camchain.cli.common import (
@@ -21,16 +17,10 @@ from camchain.cli.common import (
     positive_int,
     prepare_out_dir,
     resolution,
-    write_atomic,
-    write_json_atomic,
 )
-from camchain.evaluate import build_result, format_table
-from camchain.localise import Localisation, LocaliserConfig, localise
-
-log = logging.getLogger(__name__)
-
-SCENARIOS = ("s-curve", "straight", "arc", "helix", "corner", "dynamic")
-WATER_TYPES = ("I", "1C", "3C", "7C", "9C")
+from camchain.evaluate import format_table
+from camchain.io.results import save_run
+from render.closed_loop import SCENARIOS, WATER_TYPES, run_closed_loop
 
 HELP = """\
 Render a simulated tether with camera + LED nodes in turbid water, detect the LED
@@ -50,19 +40,6 @@ flex-sensor chain on the same tether for comparison. With --out DIR: result.json
 localiser saw; they look dark), estimate.tum / truth.tum (TUM: id x y z qx qy qz qw)
 and chain.png (top view with 2-σ ellipses).
 """
-
-
-@dataclass
-class RunOutput:
-    """The last frame's localisation (and, for --frames > 1, every frame's images)."""
-
-    result: dict[str, Any]
-    localisation: Localisation
-    frames: list[Any]
-    truth: Any
-    shape: Any
-    frame_images: list[list[Any]] | None = None
-    chain: Any = None  # the ChainSpec the localiser was given (with the known base pose)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
@@ -121,110 +98,6 @@ def build_config(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
-def run_simulation(
-    *,
-    turbidity_per_m: float = 0.3,
-    water_type: str = "3C",
-    scenario: str = "s-curve",
-    length_m: float = constants.DEFAULT_TETHER_LENGTH_M,
-    spacing_m: float = constants.DEFAULT_SPACING_M,
-    seed: int = 1,
-    resolution_px: tuple[int, int] | None = None,
-    camera_file: str | None = None,
-    node_spec_files: dict[int, str] | None = None,
-    bend_sigma_deg: float = 1.0,
-    frames: int = 1,
-    progress: bool = True,
-    config: dict[str, Any] | None = None,
-) -> RunOutput:
-    """Render → detect → PnP → solve → score, for one simulated chain per frame.
-
-    The top-level record is the last frame's; with frames > 1 ``result["frames"]``
-    holds every frame's robot error, status and timings.
-    """
-    from camchain.camera import rpi_v2_camera
-    from camchain.spec import ChainSpec
-    from render.shapes import make_shape
-    from render.simulate import simulate_chain
-    from render.water import WaterModel
-
-    if camera_file:
-        from camchain.camera_io import load_camera_model
-
-        camera = load_camera_model(camera_file)
-        if resolution_px and camera.size != tuple(resolution_px):
-            camera = camera.scaled(*resolution_px)
-    else:
-        camera = rpi_v2_camera(tuple(resolution_px or constants.DEFAULT_RESOLUTION))
-    chain = ChainSpec(length_m=length_m, spacing_m=spacing_m, camera=camera)
-    if node_spec_files:
-        chain = _with_node_specs(chain, node_spec_files)
-    water = WaterModel(turbidity_per_m=turbidity_per_m, water_type=water_type)
-    config = dict(config or {})
-    config["camera_model"] = {
-        "name": camera.name, "width": camera.width, "height": camera.height,
-        "fx": camera.fx, "fy": camera.fy, "cx": camera.cx, "cy": camera.cy,
-        "dist_k1_k2_p1_p2_k3": [float(v) for v in camera.dist[:5]],
-    }
-    if scenario == "dynamic":
-        from render.dynamic_scenario import dynamic_shapes
-
-        shapes = dynamic_shapes(length_m, frames, rng=np.random.default_rng([seed, 5]), spacing_m=spacing_m)
-    else:
-        shapes = [make_shape(scenario, length_m)] * frames
-    rng = np.random.default_rng(seed)
-    localiser = LocaliserConfig(bend_sigma_rad=float(np.deg2rad(bend_sigma_deg)) if bend_sigma_deg > 0 else None)
-    per_frame: list[dict[str, Any]] = []
-    images: list[list[Any]] = []
-    output: RunOutput | None = None
-    for index, shape in enumerate(shapes):
-        sim = simulate_chain(chain, shape, water, rng, progress=progress)
-        # The base's pose is known at deployment (surveyed): in simulation, node 0's.
-        known_base = replace(chain, world_from_base=sim.truth.world_from_node[0])
-        loc = localise(sim.frames, known_base, localiser, progress=progress)
-        timings = {"render": float(sim.timings_s.get("render", 0.0)), **loc.timings_s}
-        extra: dict[str, Any] = {}
-        flex = _flex_comparison(shape, seed)
-        if flex is not None:
-            extra["flex"] = flex
-        result = build_result(config, loc, sim.truth, timings, truth_reasons=_truth_reasons(sim), extra=extra)
-        per_frame.append({
-            "index": index,
-            "robot": result["robot"],
-            "nodes_localised": sum(1 for n in result["nodes"] if n["estimate"] is not None),
-            "links_used": sum(1 for ln in result["links"] if ln["used"]),
-            "flex_error_m": (result.get("flex") or {}).get("error_m"),
-            "timings_s": result["timings_s"],
-        })
-        images.append(sim.frames)
-        output = RunOutput(result, loc, sim.frames, sim.truth, shape, chain=known_base)
-        if len(shapes) > 1:
-            err = result["robot"]["error_m"]
-            log.info("frame %d/%d: robot error %s", index + 1, len(shapes), "lost" if err is None else f"{err:.3f} m")
-    assert output is not None
-    if len(shapes) > 1:
-        output.result["frames"] = per_frame
-        output.frame_images = images
-    return output
-
-
-def _with_node_specs(chain: Any, files: dict[int, str]) -> Any:
-    """The chain with calibrated node specs replacing the design ones."""
-    from camchain.errors import ConfigError
-    from camchain.node_io import load_node_spec
-    from camchain.spec import ChainSpec
-
-    nodes = list(chain.nodes)
-    for node_id, path in files.items():
-        if not 0 <= node_id < len(nodes):
-            raise ConfigError(f"--node-spec: node {node_id} is not in this chain (0..{len(nodes) - 1})")
-        spec = load_node_spec(path)
-        if node_id == len(nodes) - 1 and spec.has_camera:
-            log.info("node %d is the robot: its camera in %s is ignored", node_id, path)
-        nodes[node_id] = spec
-    return ChainSpec(chain.length_m, chain.spacing_m, chain.camera, chain.world_from_base, tuple(nodes))
-
-
 def parse_node_specs(items: list[str]) -> dict[int, str]:
     """["3=node3.yaml", ...] -> {3: "node3.yaml"}; ConfigError on a malformed item."""
     from camchain.errors import ConfigError
@@ -238,30 +111,11 @@ def parse_node_specs(items: list[str]) -> dict[int, str]:
     return out
 
 
-def _truth_reasons(sim: Any) -> dict[tuple[int, int], str] | None:
-    """The simulator's own account of why a link could not be seen (for scoring only)."""
-    reasons = getattr(sim, "link_truth", None)
-    return dict(reasons) if reasons else None
-
-
-def _flex_comparison(shape: Any, seed: int) -> dict[str, Any] | None:
-    """The thesis's flex-sensor chain on the same tether (issue 3), when available."""
-    from camchain.errors import FlexError
-    from camchain.flex_readings import compare_flex
-
-    rng = np.random.default_rng([seed, 4])  # a stream of its own: adding it changes nothing else
-    try:
-        return compare_flex(shape.points_m, shape.arc_m, rng=rng)
-    except FlexError as exc:  # e.g. a tether too short for one sensor
-        log.warning("no flex comparison: %s", exc)
-        return {"error_m": None, "reason": str(exc)}
-
-
 def _main(args: argparse.Namespace) -> int:
     out_dir = prepare_out_dir(args.out) if args.out else None
     config = build_config(args)
     t0 = time.perf_counter()
-    output = run_simulation(
+    output = run_closed_loop(
         turbidity_per_m=args.turbidity, water_type=args.water, scenario=args.scenario,
         length_m=args.length, spacing_m=args.spacing, seed=args.seed,
         resolution_px=args.resolution, camera_file=args.camera,
@@ -271,7 +125,12 @@ def _main(args: argparse.Namespace) -> int:
     )
     output.result["timings_s"]["total"] = time.perf_counter() - t0
     if out_dir is not None:
-        save_outputs(out_dir, output)
+        save_run(
+            out_dir, result=output.result, frames=output.frames, chain=output.chain,
+            frame_sequence=output.frame_images, tether_points_m=output.shape.points_m,
+            pillars=getattr(output.shape, "pillars", ()),
+            position_cov_world=output.localisation.estimate.position_cov_world,
+        )
     if args.json:
         import json
 
@@ -287,95 +146,3 @@ def _main(args: argparse.Namespace) -> int:
         if out_dir is not None:
             print(f"wrote {out_dir / 'result.json'}")
     return 0
-
-
-def save_outputs(out_dir: Path, output: RunOutput) -> None:
-    """result.json, one PNG per node camera, TUM trajectories (x y z qx qy qz qw), a plot."""
-    import cv2
-
-    images = out_dir / "images"
-    images.mkdir(exist_ok=True)
-    sets = [(images, output.frames)] if not output.frame_images else [
-        (images / f"frame_{k:03d}", frames) for k, frames in enumerate(output.frame_images)
-    ]
-    for folder, frames in sets:
-        folder.mkdir(exist_ok=True)
-        for frame in frames:
-            ok, png = cv2.imencode(".png", cv2.cvtColor(frame.image_rgb, cv2.COLOR_RGB2BGR))
-            if ok:
-                write_atomic(folder / f"node_{frame.node_id:03d}.png", png.tobytes())
-    from camchain.camera_io import save_camera_model
-    from camchain.dataset import dataset_record
-
-    # The output folder is also a dataset (camchain.dataset/1) for `camchain localise`.
-    save_camera_model(output.frames[0].camera, out_dir / "camera.yaml", fmt="ros")
-    last = f"images/frame_{len(output.frame_images) - 1:03d}" if output.frame_images else "images"
-    write_json_atomic(out_dir / "dataset.json", dataset_record(output.chain, images=last))
-    write_atomic(out_dir / "estimate.tum", _tum(output.result, "estimate"))
-    write_atomic(out_dir / "truth.tum", _tum(output.result, "truth"))
-    try:
-        plot_chain(output, out_dir / "chain.png")
-    except ImportError:
-        log.warning("matplotlib missing: no chain.png (pip install matplotlib)")
-    write_json_atomic(out_dir / "result.json", output.result)
-
-
-def _tum(result: dict[str, Any], key: str) -> str:
-    """TUM trajectory: one line per node, the node index as the timestamp."""
-    lines = ["# timestamp=node_id x y z qx qy qz qw"]
-    for node in result["nodes"]:
-        pose = node.get(key)
-        if not pose:
-            continue
-        w, x, y, z = pose["quat_wxyz"]
-        t = pose["t_m"]
-        lines.append(f"{node['id']} {t[0]:.6f} {t[1]:.6f} {t[2]:.6f} {x:.9f} {y:.9f} {z:.9f} {w:.9f}")
-    return "\n".join(lines) + "\n"
-
-
-def plot_chain(output: RunOutput, path: Path) -> None:
-    """Top view: the true tether, true and estimated nodes, 2-σ ellipses, unused nodes."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.patches import Ellipse, Circle
-
-    result = output.result
-    fig, ax = plt.subplots(figsize=(9, 7))
-    pts = output.shape.points_m
-    ax.plot(pts[:, 0], pts[:, 1], color="#d4b000", lw=2, label="tether (truth)")
-    for pillar in getattr(output.shape, "pillars", ()):
-        ax.add_patch(Circle(pillar.centre_xy_m, pillar.radius_m, color="0.6", alpha=0.6))
-    truth = np.array([n["truth"]["t_m"] for n in result["nodes"]])
-    ax.plot(truth[:, 0], truth[:, 1], "o", mfc="none", mec="k", ms=6, label="nodes (truth)")
-    est_nodes = [n for n in result["nodes"] if n["estimate"]]
-    if est_nodes:
-        e = np.array([n["estimate"]["t_m"] for n in est_nodes])
-        ax.plot(e[:, 0], e[:, 1], "x", color="tab:blue", ms=6, label="nodes (estimate)")
-        for node in est_nodes:
-            k = node["id"]
-            cov = output.localisation.estimate.position_cov_world[k][:2, :2]
-            vals, vecs = np.linalg.eigh(cov)
-            angle = np.degrees(np.arctan2(vecs[1, 1], vecs[0, 1]))
-            ax.add_patch(Ellipse(node["estimate"]["t_m"][:2], 4 * np.sqrt(max(vals[1], 0)),
-                                 4 * np.sqrt(max(vals[0], 0)), angle=angle, fill=False,
-                                 color="tab:blue", alpha=0.5))
-    lost = [n for n in result["nodes"] if not n["estimate"]]
-    if lost:
-        lo = np.array([n["truth"]["t_m"] for n in lost])
-        ax.plot(lo[:, 0], lo[:, 1], "s", color="tab:red", ms=7, mfc="none", label="not localised")
-    r = result["robot"]
-    title = f"{result['config'].get('scenario')} · turbidity {result['config'].get('turbidity_per_m')} /m · "
-    title += f"robot error {r['error_m']:.3f} m" if r["error_m"] is not None else "robot not localised"
-    ax.set_title(title)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.axis("equal")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)

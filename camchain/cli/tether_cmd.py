@@ -46,7 +46,7 @@ def register(subparsers) -> None:  # type: ignore[no-untyped-def]
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from render.dynamics_cases import run_case
+    from render.dynamics.cases import run_case
 
     rng = np.random.default_rng(args.seed) if args.seed is not None else None
     run = run_case(
@@ -69,7 +69,7 @@ def _simulate(args: argparse.Namespace) -> int:
     print(f"  end at ({end[0]:.4f}, {end[1]:.4f}, {end[2]:.4f}) m, {np.linalg.norm(end - res.positions_m[-1, 0]):.4f} m from the base")
     print(f"  segment tension at the end: {res.tensions_n[-1, -1]:.3f} N (max over the run {res.tensions_n.max():.3f} N)")
     if args.plot:
-        from render.dynamics_plot import plot_case_png
+        from render.dynamics.plot import plot_case_png
 
         _write(args.plot, lambda: write_atomic(args.plot, plot_case_png(run)))
     if args.json:

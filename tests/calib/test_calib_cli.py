@@ -33,7 +33,7 @@ def test_cli_node_bad_input(tmp_path, capsys):
     assert main(["calib", "node"]) == 2
     assert "--node-camera" in capsys.readouterr().err
     from camchain.camera import rpi_v2_camera
-    from camchain.camera_io import save_camera_model
+    from camchain.io.camera_yaml import save_camera_model
 
     cam = tmp_path / "cam.yaml"
     save_camera_model(rpi_v2_camera(in_water=False), cam)

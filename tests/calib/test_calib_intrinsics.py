@@ -121,7 +121,7 @@ def test_cli_intrinsics_writes_three_formats(tmp_path, capsys):
     assert code == 0
     text = capsys.readouterr().out
     assert "RMS reprojection error" in text and "cross-validation" in text
-    from camchain.camera_io import load_camera_model
+    from camchain.io.camera_yaml import load_camera_model
 
     models = [load_camera_model(out / n) for n in ("camera_opencv.yaml", "camera_info.yaml", "camchain.yaml")]
     assert all(m.is_equal(models[0], atol=1e-9) for m in models)

@@ -12,7 +12,7 @@ from calib.simulate import TOLERANCE_FX_REL, TOLERANCE_PROJECTION_PX, simulate_c
 from camchain.camera import rpi_v2_camera
 from camchain.errors import CalibrationError, ConfigError
 from camchain.geometry import make_pose, rotation_from_rotvec, transform_points
-from camchain.node_io import load_node_spec, parse_node_spec, roundtrip, save_node_spec
+from camchain.io.node_yaml import load_node_spec, parse_node_spec, roundtrip, save_node_spec
 from camchain.spec import B, G, default_node_spec
 
 
@@ -122,9 +122,9 @@ def test_cli_node_on_rendered_bench_images(tmp_path, capsys, bench_result):
     """Real-mode CLI (image files + camera files) on the synthetic bench's shots."""
     import cv2
 
-    from camchain.camera_io import save_camera_model
+    from camchain.io.camera_yaml import save_camera_model
     from camchain.cli.main import main
-    from camchain.node_io import load_node_spec
+    from camchain.io.node_yaml import load_node_spec
 
     bench, _ = bench_result
     save_camera_model(bench.node_camera, tmp_path / "node_cam.yaml")

@@ -1,0 +1,175 @@
+"""Joint refinement with one reprojection factor per detected LED (DOMAIN.md: use every
+LED seen by every camera in one estimate, not only per-triplet PnP results).
+
+A relative pose from one triplet leaves its tilt almost unobservable; summarising it as
+a Gaussian between-factor linearised at a near-frontal view throws away what the other
+cameras' views of the same LEDs pin down. Here every LED is a 3D point variable tied
+rigidly (to its calibrated position, σ = LED_POSITION_SIGMA_M) to its node's pose by a
+bearing-range factor, and every detection is a `GenericProjectionFactorCal3DS2` from
+the observing node's pose through its camera mount (body_P_sensor = node_from_cam). The
+between-factor solve (`camchain.graph.solve`) provides the initial values and the link set.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import L, X
+
+from camchain.camera import CameraModel
+from camchain.errors import SolveError
+from camchain.geometry import transform_points
+from camchain.graph.solve import BASE_SIGMA, HUBER_K, ChainEstimate, Link, marginals_of, pose3, worst_per_neighbourhood
+from camchain.spec import ChainSpec
+from camchain.graph.tether_prior import smooth_bend_factor
+
+log = logging.getLogger(__name__)
+
+LED_POSITION_SIGMA_M = 2e-4  # calibrated LED position (calib node: within 0.5 mm)
+LINK_OUTLIER_CHI2 = 27.9  # χ²(6) at 99.99 %: a link's three LEDs beyond this are rejected
+
+
+@dataclass(frozen=True)
+class LedObservation:
+    """One LED detection: camera of node ``cam_id`` saw LED ``led_index`` of ``node_id``."""
+
+    cam_id: int
+    node_id: int
+    led_index: int
+    uv_px: np.ndarray
+    sigma_px: float
+
+
+def _calibration(camera: CameraModel) -> gtsam.Cal3DS2:
+    k1, k2, p1, p2, k3 = camera.dist[:5]
+    if abs(k3) > 1e-12:
+        log.warning("Cal3DS2 has no k3: ignoring k3 = %g in the joint refinement", k3)
+    return gtsam.Cal3DS2(camera.fx, camera.fy, 0.0, camera.cx, camera.cy, k1, k2, p1, p2)
+
+
+def refine_with_leds(
+    chain: ChainSpec,
+    estimate: ChainEstimate,
+    observations: list[LedObservation],
+    camera: CameraModel,
+    *,
+    robust: bool = True,
+    max_rounds: int = 10,
+    bend_sigma_rad: float | None = None,
+    pose_links: list[Link] | None = None,
+) -> tuple[ChainEstimate, dict[tuple[int, int], float]]:
+    """Refine ``estimate`` with every LED observation; returns it and the links rejected.
+
+    Only nodes already in ``estimate`` take part; observations of other nodes are ignored.
+    ``bend_sigma_rad`` adds the tether's smooth-bend prior between consecutive nodes
+    (`camchain.graph.tether_prior`); None leaves it out. ``pose_links`` are relative-pose
+    measurements that have no pixels (the yellow-sheath fallback), kept as between-factors.
+    """
+    nodes = sorted(estimate.world_from_node)
+    in_graph = set(nodes)
+    obs = [o for o in observations if o.cam_id in in_graph and o.node_id in in_graph]
+    rejected: dict[tuple[int, int], float] = {}
+    for _ in range(max_rounds):
+        refined, link_chi2 = _solve(
+            chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links or [], marginals=False
+        )
+        # As in the coarse solve, never drop the last link into a node.
+        into: dict[int, set[int]] = {}
+        for o in obs:
+            into.setdefault(o.node_id, set()).add(o.cam_id)
+        bad = {key: c for key, c in link_chi2.items() if c > LINK_OUTLIER_CHI2 and len(into.get(key[1], ())) > 1}
+        if not bad:
+            break
+        for key in worst_per_neighbourhood(bad):
+            rejected[key] = bad[key]
+        obs = [o for o in obs if (o.cam_id, o.node_id) not in rejected]
+    refined, _ = _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links or [], marginals=True)
+    refined.rejected_links = set(rejected)
+    return refined, rejected
+
+
+def _optimizer(params_type, optimizer_type, graph, values):  # type: ignore[no-untyped-def]
+    params = params_type()
+    params.setMaxIterations(400)
+    params.setRelativeErrorTol(1e-7)
+    params.setAbsoluteErrorTol(1e-12)
+    return optimizer_type(graph, values, params)
+
+
+def _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links, marginals):  # type: ignore[no-untyped-def]
+    cal = _calibration(camera)
+    graph = gtsam.NonlinearFactorGraph()
+    values = gtsam.Values()
+    graph.add(gtsam.PriorFactorPose3(X(0), pose3(chain.world_from_base), gtsam.noiseModel.Isotropic.Sigma(6, BASE_SIGMA)))
+    for node in nodes:
+        values.insert(X(node), pose3(estimate.world_from_node[node]))
+    rigid = gtsam.noiseModel.Isotropic.Sigma(3, 1.0)  # replaced per LED below
+    seen: set[tuple[int, int]] = set()
+    for o in obs:
+        seen.add((o.node_id, o.led_index))
+    for node_id, k in sorted(seen):
+        p = chain.nodes[node_id].led_positions_in_node[k]
+        rng = float(np.linalg.norm(p))
+        led_world = transform_points(estimate.world_from_node[node_id], p[None])[0]
+        values.insertPoint3(L(3 * node_id + k), led_world)
+        # Bearing σ = position σ / range, range σ = position σ.
+        rigid = gtsam.noiseModel.Diagonal.Sigmas(np.array([LED_POSITION_SIGMA_M / rng] * 2 + [LED_POSITION_SIGMA_M]))
+        graph.add(gtsam.BearingRangeFactor3D(X(node_id), L(3 * node_id + k), gtsam.Unit3(gtsam.Point3(*p)), rng, rigid))
+    for link in pose_links:
+        if link.from_id in estimate.world_from_node and link.to_id in estimate.world_from_node:
+            graph.add(gtsam.BetweenFactorPose3(X(link.from_id), X(link.to_id), pose3(link.node_i_from_node_j),
+                                               gtsam.noiseModel.Gaussian.Covariance(link.covariance)))
+    if bend_sigma_rad is not None:
+        # No even-bend prior across a sheath span: it is there because the tether turned
+        # sharply (a wrap then a straight run is not an even bend).
+        sheath_spans = {(ln.from_id, ln.to_id) for ln in pose_links}
+        for a, b in zip(nodes[:-1], nodes[1:]):
+            if (a, b) not in sheath_spans:
+                graph.add(smooth_bend_factor(X(a), X(b), bend_sigma_rad * (b - a)))
+    mounts = {}
+    factor_link = []
+    for o in obs:
+        mount = mounts.setdefault(o.cam_id, pose3(chain.nodes[o.cam_id].node_from_cam))
+        base = gtsam.noiseModel.Isotropic.Sigma(2, float(o.sigma_px))
+        noise = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(HUBER_K), base) if robust else base
+        graph.add(
+            gtsam.GenericProjectionFactorCal3DS2(
+                np.asarray(o.uv_px, dtype=float), noise, X(o.cam_id), L(3 * o.node_id + o.led_index), cal,
+                False, False, mount,
+            )
+        )
+        factor_link.append((graph.size() - 1, (o.cam_id, o.node_id), base))
+    # Powell's dogleg (trust region): on long chains it needs ~6x fewer iterations than
+    # Levenberg–Marquardt here (121 nodes: 50 vs 309, same answer to 5 cm). It has no
+    # damping, so a nearly indeterminate graph (a node held by one faint view) falls
+    # back to Levenberg–Marquardt.
+    try:
+        try:
+            optimizer = _optimizer(gtsam.DoglegParams, gtsam.DoglegOptimizer, graph, values)
+            result = optimizer.optimize()
+        except RuntimeError:
+            optimizer = _optimizer(gtsam.LevenbergMarquardtParams, gtsam.LevenbergMarquardtOptimizer, graph, values)
+            result = optimizer.optimize()
+    except RuntimeError as exc:
+        first_line = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise SolveError(f"the joint LED refinement failed: {first_line}") from None
+    keys = [X(n) for n in nodes] + [L(3 * n + k) for n, k in sorted(seen)]
+    marginal_of = marginals_of(graph, result, keys) if marginals else None
+    refined = ChainEstimate(status=dict(estimate.status), iterations=optimizer.iterations())
+    refined.final_error = float(graph.error(result))
+    for node in nodes:
+        pose = result.atPose3(X(node)).matrix()
+        cov = marginal_of(X(node)) if marginal_of else np.full((6, 6), np.nan)
+        refined.world_from_node[node] = pose
+        refined.covariance[node] = cov
+        refined.position_cov_world[node] = pose[:3, :3] @ cov[3:, 3:] @ pose[:3, :3].T
+    link_chi2: dict[tuple[int, int], float] = {}
+    for index, link, base in factor_link:
+        whitened = graph.at(index).unwhitenedError(result)
+        chi2 = float(np.sum((np.asarray(whitened) / base.sigmas()) ** 2))
+        link_chi2[link] = link_chi2.get(link, 0.0) + chi2
+    refined.link_chi2 = link_chi2
+    return refined, link_chi2

@@ -1,0 +1,90 @@
+"""Incremental, consensus-based start for the chain solve (robust to bad links).
+
+Cameras look forward, so node j's pose is predicted by every link (i, j) with i < j
+from node i's pose, once node i is placed. Walking the chain from the base, each node
+is placed by the largest set of links whose predicted positions agree (every P3P
+alternative of a link is a candidate), links outside that set are rejected as
+inconsistent with the other views of the node, and the node starts from the agreeing
+prediction of the nearest camera. This is RANSAC-style voting on a chain (Fischler &
+Bolles 1981): a wrong link is outvoted where the node has several views, and a node
+with a single view keeps it. It costs O(links) and gives the global solve a start in
+the right basin, which a 120-node chain composed along single paths does not have.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from camchain.graph.solve import Link
+
+# Predictions of one node from different cameras agree when their positions are closer
+# than this: a base tolerance plus a share of the range, since a camera's small
+# orientation error (a few degrees) moves what it sees by range × angle.
+GATE_BASE_M = 0.08
+GATE_PER_M = 0.08
+
+
+@dataclass
+class ConsensusStart:
+    """world_from_node: initial poses; links: kept links (with the chosen alternative);
+    rejected: (from, to) -> reason."""
+
+    world_from_node: dict[int, np.ndarray]
+    links: list[Link]
+    rejected: dict[tuple[int, int], str]
+
+
+def consensus_start(node_count: int, links: list[Link], world_from_base: np.ndarray) -> ConsensusStart:
+    """Place nodes 1..N−1 in order by voting among the links into each."""
+    into: dict[int, list[Link]] = {}
+    for link in links:
+        if link.from_id < link.to_id:
+            into.setdefault(link.to_id, []).append(link)
+    placed: dict[int, np.ndarray] = {0: world_from_base}
+    kept: list[Link] = []
+    rejected: dict[tuple[int, int], str] = {}
+    for j in range(1, node_count):
+        candidates = []  # (link, alternative pose, covariance, predicted world pose)
+        for link in into.get(j, []):
+            if link.from_id not in placed:
+                continue
+            alts = link.alternatives or ((link.node_i_from_node_j, link.covariance),)
+            for pose, cov in alts:
+                candidates.append((link, pose, cov, placed[link.from_id] @ pose))
+        if not candidates:
+            continue
+        best_support: list[int] = []
+        best_key = None
+        for a, (link_a, _, _, pred_a) in enumerate(candidates):
+            support = []
+            used_links = set()
+            for b, (link_b, _, _, pred_b) in enumerate(candidates):
+                gate = GATE_BASE_M + GATE_PER_M * (
+                    np.linalg.norm(link_a.node_i_from_node_j[:3, 3]) + np.linalg.norm(link_b.node_i_from_node_j[:3, 3])
+                )
+                key_b = (link_b.from_id, link_b.to_id)
+                if key_b in used_links:
+                    continue
+                if np.linalg.norm(pred_a[:3, 3] - pred_b[:3, 3]) < gate:
+                    support.append(b)
+                    used_links.add(key_b)
+            # More agreeing links wins; then the nearer camera (better position).
+            key = (len(support), -(j - link_a.from_id))
+            if best_key is None or key > best_key:
+                best_key, best_support = key, support
+        chosen = [candidates[b] for b in best_support]
+        nearest = min(chosen, key=lambda c: j - c[0].from_id)
+        placed[j] = nearest[3]
+        chosen_links = {(c[0].from_id, c[0].to_id): c for c in chosen}
+        for link in into.get(j, []):
+            key = (link.from_id, link.to_id)
+            if link.from_id not in placed:
+                continue
+            if key in chosen_links:
+                _, pose, cov, _ = chosen_links[key]
+                kept.append(Link(link.from_id, link.to_id, pose, cov, link.alternatives))
+            else:
+                rejected[key] = f"rejected: disagrees with the other {len(chosen)} view(s) of node {j}"
+    return ConsensusStart(placed, kept, rejected)

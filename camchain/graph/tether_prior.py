@@ -1,0 +1,68 @@
+"""A smoothness prior from the tether's bending stiffness, as a gtsam factor.
+
+Between two consecutive nodes a stiff tether bends about evenly: for a constant-curvature
+span the chord from node i to node j bisects their tangents, so node j's axis is node
+i's axis reflected about the chord, x_j = 2(c·x_i)c − x_i. A real tether's curvature
+changes slowly along it (Δκ per span), so the reflection holds to about Δκ·s/2 rad;
+the factor penalises the difference with a robust loss so that a genuine kink
+(a wrap round a pillar) is fought only linearly beyond 5σ (Huber). It constrains the two bending angles of the pair,
+not the roll about the tether, and it never uses ground truth: it is the same physical
+fact that resolves the P3P ambiguity in `camchain.vision.pnp`.
+"""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+
+_I3 = np.eye(3)
+_ZERO3 = np.zeros(3)
+
+
+def bend_residual(
+    rotation_i: np.ndarray, t_i: np.ndarray, rotation_j: np.ndarray, t_j: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """r = x_j − (2(c·x_i)c − x_i) and its Jacobians w.r.t. both poses (gtsam tangent
+    order ω, v; right perturbation R·Exp(ω), t + R·v):
+
+        dx/dω = −R[e1]×,  dd/dv_i = −R_i,  dd/dv_j = R_j,  dc/dd = (I − ccᵀ)/|d|,
+        dr/dx_i = I − 2ccᵀ,  dr/dc = −2((c·x_i)I + c x_iᵀ).
+    """
+    x_i, x_j = rotation_i[:, 0], rotation_j[:, 0]
+    d = t_j - t_i
+    length = max(float(np.sqrt(d @ d)), 1e-9)
+    c = d / length
+    cx = float(c @ x_i)
+    r = x_j + x_i - 2.0 * cx * c
+    cc = c[:, None] * c[None, :]
+    dr_dc = -2.0 * (cx * _I3 + c[:, None] * x_i[None, :])
+    dr_dd = dr_dc @ ((_I3 - cc) / length)
+    jac_i = np.empty((3, 6))
+    jac_j = np.empty((3, 6))
+    # −R[e1]× has columns (0, R[:,2], −R[:,1]).
+    skew_i = np.column_stack([_ZERO3, -rotation_i[:, 2], rotation_i[:, 1]])
+    skew_j = np.column_stack([_ZERO3, -rotation_j[:, 2], rotation_j[:, 1]])
+    jac_i[:, :3] = (_I3 - 2.0 * cc) @ skew_i
+    jac_i[:, 3:] = -dr_dd @ rotation_i
+    jac_j[:, :3] = skew_j
+    jac_j[:, 3:] = dr_dd @ rotation_j
+    return r, jac_i, jac_j
+
+
+def _error(this: gtsam.CustomFactor, values: gtsam.Values, jacobians) -> np.ndarray:  # type: ignore[no-untyped-def]
+    key_i, key_j = this.keys()
+    pose_i, pose_j = values.atPose3(key_i), values.atPose3(key_j)
+    r, jac_i, jac_j = bend_residual(
+        pose_i.rotation().matrix(), pose_i.translation(), pose_j.rotation().matrix(), pose_j.translation()
+    )
+    if jacobians is not None:
+        jacobians[0] = jac_i
+        jacobians[1] = jac_j
+    return r
+
+
+def smooth_bend_factor(key_i: int, key_j: int, sigma_rad: float, robust_k: float = 5.0) -> gtsam.CustomFactor:
+    """Factor pulling node j's axis towards node i's axis reflected about their chord."""
+    base = gtsam.noiseModel.Isotropic.Sigma(3, sigma_rad)
+    noise = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(robust_k), base)
+    return gtsam.CustomFactor(noise, [key_i, key_j], _error)

@@ -1,0 +1,69 @@
+"""The picture of a run: top view of the true tether, true and estimated nodes, 2-σ
+ellipses, nodes not localised. matplotlib is imported here only (headless Agg)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def plot_chain(
+    result: dict[str, Any],
+    path: Path,
+    *,
+    tether_points_m: np.ndarray | None,
+    pillars: Sequence[Any] = (),
+    position_cov_world: dict[int, np.ndarray],
+) -> None:
+    """Write ``path`` (PNG, atomically) for ``result`` (schema camchain.result/1).
+
+    tether_points_m : (N, 3) the true tether centreline, m (None: not drawn)
+    pillars : objects with ``centre_xy_m`` and ``radius_m``
+    position_cov_world : node id -> (3, 3) world position covariance, m²
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle, Ellipse
+
+    fig, ax = plt.subplots(figsize=(9, 7))
+    if tether_points_m is not None:
+        pts = tether_points_m
+        ax.plot(pts[:, 0], pts[:, 1], color="#d4b000", lw=2, label="tether (truth)")
+    for pillar in pillars:
+        ax.add_patch(Circle(pillar.centre_xy_m, pillar.radius_m, color="0.6", alpha=0.6))
+    truth = np.array([n["truth"]["t_m"] for n in result["nodes"]])
+    ax.plot(truth[:, 0], truth[:, 1], "o", mfc="none", mec="k", ms=6, label="nodes (truth)")
+    est_nodes = [n for n in result["nodes"] if n["estimate"]]
+    if est_nodes:
+        e = np.array([n["estimate"]["t_m"] for n in est_nodes])
+        ax.plot(e[:, 0], e[:, 1], "x", color="tab:blue", ms=6, label="nodes (estimate)")
+        for node in est_nodes:
+            cov = position_cov_world[node["id"]][:2, :2]
+            vals, vecs = np.linalg.eigh(cov)
+            angle = np.degrees(np.arctan2(vecs[1, 1], vecs[0, 1]))
+            ax.add_patch(Ellipse(node["estimate"]["t_m"][:2], 4 * np.sqrt(max(vals[1], 0)),
+                                 4 * np.sqrt(max(vals[0], 0)), angle=angle, fill=False,
+                                 color="tab:blue", alpha=0.5))
+    lost = [n for n in result["nodes"] if not n["estimate"]]
+    if lost:
+        lo = np.array([n["truth"]["t_m"] for n in lost])
+        ax.plot(lo[:, 0], lo[:, 1], "s", color="tab:red", ms=7, mfc="none", label="not localised")
+    r = result["robot"]
+    title = f"{result['config'].get('scenario')} · turbidity {result['config'].get('turbidity_per_m')} /m · "
+    title += f"robot error {r['error_m']:.3f} m" if r["error_m"] is not None else "robot not localised"
+    ax.set_title(title)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.axis("equal")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)

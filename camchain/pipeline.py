@@ -1,0 +1,296 @@
+"""The localiser's pipeline: frames in, a solved chain out.
+
+frames → detections → triplets → P3P links (camchain.vision, per camera) → consensus
+start, robust between-factor solve, outlier loop, sheath fallback (camchain.graph) →
+per-LED refinement (camchain.graph.bundle) → `Localisation`, with the localiser's own
+reason for every unused link. Nothing here knows whether the frames were rendered or
+recorded.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from camchain import constants
+from camchain.frames import Frame
+from camchain.graph.bundle import LedObservation, refine_with_leds
+from camchain.graph.outliers import solve_rejecting_outliers
+from camchain.graph.solve import ChainEstimate, Link
+from camchain.graph.visibility import diagnose_unseen
+from camchain.spec import ChainSpec
+from camchain.vision.detect import DetectorConfig, FrameDetections
+from camchain.vision.observe import CameraObservation, observe_camera
+from camchain.vision.pnp import PnpSolution
+from camchain.vision.sheath import fit_sheath
+from camchain.vision.triplets import Triplet, TripletConfig
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class LocaliserConfig:
+    """How the localiser works; the defaults are the measured best (see the README)."""
+
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
+    triplets: TripletConfig = field(default_factory=TripletConfig)
+    robust: bool = True
+    joint_leds: bool = True  # refine with one reprojection factor per LED (camchain.graph.bundle)
+    sheath_fallback: bool = True  # place the next node from the yellow sheath at corners
+    # σ of the tether's smooth-bend prior between consecutive nodes (rad per span; None
+    # = off; camchain.graph.tether_prior). The departure from an even bend over a span s is
+    # about |dκ/ds|·s²/2: 0.5° on the s-curve, 0 on arcs and helices, ~3° where the
+    # curvature changes by 0.1 /m per metre. 1° measured best on the s-curve (robot error
+    # at c = 0.3 /m: 0.04 m vs 0.15 m at 3°; at c = 1 /m: 0.36 m vs 7 m); beyond 5σ the
+    # loss is linear (Huber), so a real kink is not forced straight.
+    bend_sigma_rad: float | None = float(np.deg2rad(1.0))
+    reach_slack: float = 0.10  # allowed range: k·spacing·(1 + slack) + 0.2 m
+    # The tightest bend the tether takes between nodes (1/m): with it, node k ahead is no
+    # nearer than the chord (2/κ)·sin(κ·k·s/2) of an arc of that curvature.
+    max_curvature_per_m: float = 0.6
+
+
+@dataclass
+class LinkReport:
+    """One candidate link: camera of node ``from_id`` looking for node ``to_id``."""
+
+    from_id: int
+    to_id: int
+    leds_detected: int = 0
+    used: bool = False
+    reason: str = ""
+    solution: PnpSolution | None = None
+
+
+@dataclass
+class Localisation:
+    """Everything the localiser produced for one set of frames."""
+
+    estimate: ChainEstimate
+    links: list[LinkReport]
+    detections: dict[int, FrameDetections]
+    triplets: dict[int, list[Triplet]]
+    failed_frames: dict[int, str]
+    timings_s: dict[str, float]
+
+
+def candidate_pairs(chain: ChainSpec, camera_id: int) -> list[int]:
+    """Node ids camera ``camera_id`` looks for: the next VIEWS_AHEAD that exist."""
+    return [j for j in range(camera_id + 1, camera_id + constants.VIEWS_AHEAD + 1) if j < chain.node_count]
+
+
+def localise(
+    frames: list[Frame],
+    chain: ChainSpec,
+    config: LocaliserConfig | None = None,
+    *,
+    progress: bool = False,
+) -> Localisation:
+    """Localise every node of ``chain`` that the frames connect to the base.
+
+    A frame that fails (bad image, detection error) is recorded in ``failed_frames``
+    and its links reported as unused; the sequence goes on.
+    """
+    cfg = config or LocaliserConfig()
+    timings = {"detect": 0.0, "pnp": 0.0, "solve": 0.0}
+    by_node = {f.node_id: f for f in frames}
+    reports: dict[tuple[int, int], LinkReport] = {}
+    observations, failed = _observe_all(chain, by_node, cfg, reports, timings, progress)
+    links = _links_from(observations, reports)
+    t0 = time.perf_counter()
+    estimate, rejected = _solve(chain, links, cfg)
+    for key, why in rejected.items():
+        reports[key].reason = why if isinstance(why, str) else f"rejected: inconsistent with the chain (χ² = {why:.0f})"
+    sheath_links: list[Link] = []
+    if cfg.sheath_fallback:
+        t_sheath = time.perf_counter()
+        estimate, sheath_links = _sheath_fallback(chain, estimate, links, by_node, reports, rejected, cfg)
+        timings["sheath"] = time.perf_counter() - t_sheath  # also counted in "solve"
+    if cfg.joint_leds and estimate.world_from_node:
+        estimate = _refine(chain, estimate, observations, sheath_links, reports, rejected, cfg)
+    timings["solve"] += time.perf_counter() - t0
+    _finish_reports(chain, estimate, sheath_links, reports, observations, by_node)
+    detections = {cam_id: obs.detections for cam_id, obs in observations.items()}
+    triplets = {cam_id: obs.triplets for cam_id, obs in observations.items()}
+    return Localisation(estimate, list(reports.values()), detections, triplets, failed, timings)
+
+
+def _observe_all(
+    chain: ChainSpec,
+    by_node: dict[int, Frame],
+    cfg: LocaliserConfig,
+    reports: dict[tuple[int, int], LinkReport],
+    timings: dict[str, float],
+    progress: bool,
+) -> tuple[dict[int, CameraObservation], dict[int, str]]:
+    """Every camera's observation; a report per candidate link; the frames that failed."""
+    observations: dict[int, CameraObservation] = {}
+    failed: dict[int, str] = {}
+    iterator = chain.camera_ids()
+    if progress:
+        from tqdm import tqdm
+
+        iterator = tqdm(iterator, desc="localise", unit="view", leave=False)
+    for cam_id in iterator:
+        for j in candidate_pairs(chain, cam_id):
+            reports[(cam_id, j)] = LinkReport(cam_id, j)
+        frame = by_node.get(cam_id)
+        if frame is None:
+            failed[cam_id] = "no frame"
+            for j in candidate_pairs(chain, cam_id):
+                reports[(cam_id, j)].reason = "no frame from this camera"
+            continue
+        try:
+            obs = observe_camera(
+                frame, chain, cam_id, detector=cfg.detector, triplets=cfg.triplets,
+                reach_slack=cfg.reach_slack, max_curvature_per_m=cfg.max_curvature_per_m,
+            )
+        except Exception as exc:  # a failed frame does not kill the sequence
+            log.warning("frame of node %d failed: %s", cam_id, exc)
+            failed[cam_id] = str(exc)
+            for j in candidate_pairs(chain, cam_id):
+                reports[(cam_id, j)].reason = f"frame failed: {exc}"
+            continue
+        for key in ("detect", "pnp"):
+            timings[key] += obs.timings_s[key]
+        observations[cam_id] = obs
+    return observations, failed
+
+
+def _links_from(observations: dict[int, CameraObservation], reports: dict[tuple[int, int], LinkReport]) -> list[Link]:
+    """One relative-pose link per chosen triplet; the P3P failures noted in the reports."""
+    links: list[Link] = []
+    for cam_id, obs in observations.items():
+        for j, why in obs.notes.items():
+            reports[(cam_id, j)].reason = why
+        for trip in obs.triplets:
+            report = reports[(cam_id, trip.node_id)]
+            report.leds_detected = 3
+            report.solution = obs.solutions[trip.node_id]
+            report.reason = "ambiguous (competing triplets; best used)" if trip.competitors else ""
+            links.append(
+                Link(cam_id, trip.node_id, report.solution.node_i_from_node_j, report.solution.covariance,
+                     report.solution.alternatives)
+            )
+    return links
+
+
+def _solve(
+    chain: ChainSpec, links: list[Link], cfg: LocaliserConfig, no_bend_prior: set[tuple[int, int]] | None = None
+) -> tuple[ChainEstimate, dict[tuple[int, int], float | str]]:
+    return solve_rejecting_outliers(
+        chain, links, robust=cfg.robust, bend_sigma_rad=cfg.bend_sigma_rad, no_bend_prior=no_bend_prior
+    )
+
+
+def _sheath_fallback(
+    chain: ChainSpec,
+    estimate: ChainEstimate,
+    links: list[Link],
+    by_node: dict[int, Frame],
+    reports: dict[tuple[int, int], LinkReport],
+    rejected: dict[tuple[int, int], float | str],
+    cfg: LocaliserConfig,
+) -> tuple[ChainEstimate, list[Link]]:
+    """Where the chain ends before the robot, place the next node from the yellow
+    sheath and solve again, until no camera at the chain's end can (no even-bend prior
+    across a sheath span)."""
+    sheath_links: list[Link] = []
+    while True:
+        link = _sheath_link(chain, estimate, by_node, reports, {ln.from_id for ln in sheath_links})
+        if link is None:
+            return estimate, sheath_links
+        sheath_links.append(link)
+        estimate, more = _solve(chain, links + sheath_links, cfg, {(ln.from_id, ln.to_id) for ln in sheath_links})
+        rejected.update(more)
+
+
+def _refine(
+    chain: ChainSpec,
+    estimate: ChainEstimate,
+    observations: dict[int, CameraObservation],
+    sheath_links: list[Link],
+    reports: dict[tuple[int, int], LinkReport],
+    rejected: dict[tuple[int, int], float | str],
+    cfg: LocaliserConfig,
+) -> ChainEstimate:
+    """The joint per-LED refinement; readmits links whose pixels agree with it."""
+    leds = [
+        LedObservation(cam_id, trip.node_id, k, trip.uv_px[k], float(trip.sigma_px[k]))
+        for cam_id, obs in observations.items()
+        for trip in obs.triplets  # every chosen triplet: pixels carry no P3P ambiguity
+        for k in range(3)
+    ]
+    estimate, led_rejected = refine_with_leds(
+        chain, estimate, leds, chain.camera, robust=cfg.robust, bend_sigma_rad=cfg.bend_sigma_rad,
+        pose_links=sheath_links,
+    )
+    for key in rejected:
+        if key not in led_rejected and key in estimate.link_chi2:
+            reports[key].reason = ""  # readmitted: its pixels agree with the refined chain
+    for key, chi2 in led_rejected.items():
+        reports[key].reason = f"rejected: its LEDs disagree with the chain (χ² = {chi2:.0f})"
+    return estimate
+
+
+def _finish_reports(
+    chain: ChainSpec,
+    estimate: ChainEstimate,
+    sheath_links: list[Link],
+    reports: dict[tuple[int, int], LinkReport],
+    observations: dict[int, CameraObservation],
+    by_node: dict[int, Frame],
+) -> None:
+    """Mark links used or not, say why the unused ones are, and flag sheath-only nodes."""
+    led_seen = {key[1] for key, r in reports.items() if r.solution is not None and key in estimate.link_chi2}
+    for link in sheath_links:
+        if link.to_id in estimate.world_from_node and link.to_id not in led_seen:
+            estimate.status[link.to_id] = "localised (sheath)"
+    for key, report in reports.items():
+        if report.solution is not None and key not in estimate.rejected_links:
+            report.used = key in estimate.link_chi2
+            if not report.used and not report.reason:
+                report.reason = "disconnected from the base"
+            elif report.used and not report.reason.startswith("ambiguous"):
+                report.reason = ""
+        elif not report.reason and report.from_id in observations:
+            blobs = observations[report.from_id].detections.blobs
+            blob_uv = np.array([b.uv_px for b in blobs]) if blobs else np.zeros((0, 2))
+            report.leds_detected, report.reason = diagnose_unseen(
+                report.from_id, report.to_id, chain, estimate, by_node[report.from_id].camera, blob_uv
+            )
+
+
+def _sheath_link(
+    chain: ChainSpec,
+    estimate: ChainEstimate,
+    by_node: dict[int, Frame],
+    reports: dict[tuple[int, int], LinkReport],
+    tried: set[int],
+) -> Link | None:
+    """The first camera whose chain ends (it is placed, nothing ahead is) fits the sheath."""
+    for cam_id in sorted(estimate.world_from_node):
+        nxt = cam_id + 1
+        if cam_id in tried or nxt >= chain.node_count or cam_id not in by_node:
+            continue
+        ahead = [j for j in candidate_pairs(chain, cam_id)]
+        if any(j in estimate.world_from_node for j in ahead):
+            continue
+        frame = by_node[cam_id]
+        span = float(chain.arc_lengths_m[nxt] - chain.arc_lengths_m[cam_id])
+        fit = fit_sheath(frame.image_rgb, frame.camera, chain.nodes[cam_id].node_from_cam, span)
+        tried.add(cam_id)
+        if fit is None:
+            continue
+        report = reports[(cam_id, nxt)]
+        report.used = True
+        report.reason = (
+            f"sheath: no LEDs ahead; node placed from the yellow tether's shape "
+            f"(arc κ = {fit.curvature_per_m:.2f} /m, fit {fit.score:.2f}), approximate"
+        )
+        log.info("camera %d sees no node ahead: node %d placed from the sheath", cam_id, nxt)
+        return Link(cam_id, nxt, fit.node_i_from_node_j, fit.covariance)
+    return None

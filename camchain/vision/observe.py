@@ -1,0 +1,112 @@
+"""One camera's frame, start to finish: LEDs → triplet candidates → P3P → one triplet
+per node ahead, each with its relative pose and covariance.
+
+Per-frame, per-camera work only: nothing here knows the rest of the chain's estimate.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from camchain.frames import Frame
+from camchain.spec import ChainSpec
+from camchain.vision.detect import DetectorConfig, FrameDetections, detect_leds
+from camchain.vision.pnp import PnpSolution, solve_triplet
+from camchain.vision.triplets import Triplet, TripletConfig, select_triplets, triplet_candidates
+
+
+@dataclass
+class CameraObservation:
+    """What one camera saw.
+
+    detections : every LED blob in the frame
+    triplets : the chosen triplet per node ahead (at most one each)
+    solutions : node id -> the P3P solution of its chosen triplet
+    notes : node id -> why every candidate triplet of that node failed the physical prior
+    timings_s : "detect" (LEDs and triplet candidates) and "pnp" (P3P and the choice), s
+    """
+
+    detections: FrameDetections
+    triplets: list[Triplet]
+    solutions: dict[int, PnpSolution] = field(default_factory=dict)
+    notes: dict[int, str] = field(default_factory=dict)
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+
+def observe_camera(
+    frame: Frame,
+    chain: ChainSpec,
+    cam_id: int,
+    *,
+    detector: DetectorConfig,
+    triplets: TripletConfig,
+    reach_slack: float,
+    max_curvature_per_m: float,
+) -> CameraObservation:
+    """Detect, identify and solve every triplet camera ``cam_id`` sees in ``frame``.
+
+    Raises the project's errors (`DetectionError`, ...) for a frame it cannot read.
+    """
+    t0 = time.perf_counter()
+    det = detect_leds(frame.image_rgb, cam_id, detector)
+    candidates = triplet_candidates(det, frame.camera, chain, cam_id, triplets)
+    t1 = time.perf_counter()
+    found, solutions, notes = solve_candidates(
+        candidates, chain, cam_id, frame, reach_slack=reach_slack, max_curvature_per_m=max_curvature_per_m
+    )
+    timings = {"detect": t1 - t0, "pnp": time.perf_counter() - t1}
+    return CameraObservation(det, found, solutions, notes, timings)
+
+
+def range_bounds_m(chain: ChainSpec, k: int, reach_slack: float, max_curvature_per_m: float) -> tuple[float, float]:
+    """(farthest, nearest) plausible range of the node k spans ahead.
+
+    Farthest: k·spacing·(1 + slack) + 0.2 m. Nearest: the chord (2/κ)·sin(κ·k·s/2) of an
+    arc of the tightest curvature the tether takes, less 0.1 m.
+    """
+    reach = k * chain.spacing_m * (1 + reach_slack) + 0.2
+    kappa = max_curvature_per_m
+    arc = k * chain.spacing_m
+    nearest = (2.0 / kappa) * np.sin(min(kappa * arc / 2.0, np.pi / 2)) - 0.1
+    return reach, nearest
+
+
+def solve_candidates(
+    candidates: list[Triplet],
+    chain: ChainSpec,
+    cam_id: int,
+    frame: Frame,
+    *,
+    reach_slack: float,
+    max_curvature_per_m: float,
+) -> tuple[list[Triplet], dict[int, PnpSolution], dict[int, str]]:
+    """PnP every candidate; keep the plausible; pick one per node by shape + prior cost.
+
+    Returns the chosen triplets, their solutions, and for nodes whose candidates all
+    failed the physical prior, the reason.
+    """
+    node_from_cam = chain.nodes[cam_id].node_from_cam
+    plausible: list[Triplet] = []
+    solved: dict[tuple[int, tuple[int, int, int]], PnpSolution] = {}
+    failures: dict[int, str] = {}
+    for trip in candidates:
+        reach, nearest = range_bounds_m(chain, trip.node_id - cam_id, reach_slack, max_curvature_per_m)
+        solution, why = solve_triplet(
+            chain.nodes[trip.node_id].led_positions_in_node,
+            trip.uv_px, trip.sigma_px, frame.camera, node_from_cam, reach, nearest,
+        )
+        if solution is None:
+            failures.setdefault(trip.node_id, why)
+            continue
+        solved[(trip.node_id, trip.blob_index)] = solution
+        plausible.append(
+            Triplet(trip.node_id, trip.blob_index, trip.uv_px, trip.sigma_px, trip.range_guess_m,
+                    trip.score + solution.prior_cost_rad)
+        )
+    chosen, _ = select_triplets(plausible)
+    solutions = {t.node_id: solved[(t.node_id, t.blob_index)] for t in chosen}
+    notes = {j: why for j, why in failures.items() if j not in solutions}
+    return chosen, solutions, notes

@@ -1,0 +1,227 @@
+"""Group detected LED blobs into triplets: which node, and which blob is which LED.
+
+A triplet candidate is three coloured blobs whose triangle has the right shape (the
+LEDs form an isosceles triangle, sides 53/32/32 mm, whose longest-to-shortest side ratio
+tilt stretches to at most ``max_side_ratio``),
+no other blob inside it, a size that puts it at a range the tether allows
+(range ≤ k·spacing·(1 + slack) for the k-th node ahead: a chord is never longer than
+its arc), and colours, read in image cyclic order, that spell the code of one of the
+next four nodes (see `camchain.spec`). The cyclic order fixes the correspondence.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from camchain import constants
+from camchain.camera import CameraModel
+from camchain.vision.detect import FrameDetections
+from camchain.spec import ChainSpec
+
+
+INSIDE_BLOB_RELATIVE_PEAK = 0.33
+
+
+@dataclass(frozen=True)
+class TripletConfig:
+    max_side_ratio: float = 2.6
+    range_slack: float = 0.15
+    range_margin_m: float = 0.25
+    neighbours: int = 8
+    brightness_weight: float = 0.15
+
+
+@dataclass(frozen=True)
+class Triplet:
+    """Three blobs identified as the LEDs of ``node_id``, in the node's LED order.
+
+    blob_index : (3,) indices into FrameDetections.blobs
+    uv_px : (3, 2) centroids, pixels
+    sigma_px : (3,) centroid noise, pixels
+    range_guess_m : range implied by the triangle's size (pinhole, no tilt)
+    score : lower is better (shape quality)
+    competitors : how many other candidates claimed the same node
+    """
+
+    node_id: int
+    blob_index: tuple[int, int, int]
+    uv_px: np.ndarray
+    sigma_px: np.ndarray
+    range_guess_m: float
+    score: float
+    competitors: int = 0
+
+
+def image_order_sign(chain: ChainSpec, node_id: int) -> float:
+    """Sign of the image-plane cross product of the LEDs in code order, seen from behind.
+
+    Computed, not assumed: the nominal view of a node's back face from one spacing
+    behind, along its axis, through the node camera's mounting rotation.
+    """
+    spec = chain.nodes[node_id]
+    cam_rotation = chain.nodes[0].node_from_cam[:3, :3]
+    leds = spec.led_positions_in_node
+    points_in_cam = (leds - [-chain.spacing_m, 0.0, 0.0]) @ cam_rotation  # R^T·(p − c)
+    uv = points_in_cam[:, :2] / points_in_cam[:, 2:3]
+    return float(np.sign(_cross(uv[1] - uv[0], uv[2] - uv[0])))
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> float:
+    return float(a[0] * b[1] - a[1] * b[0])
+
+
+def _led_side_m(chain: ChainSpec, node_id: int) -> float:
+    leds = chain.nodes[node_id].led_positions_in_node
+    return float(np.mean([np.linalg.norm(leds[a] - leds[b]) for a, b in ((0, 1), (1, 2), (2, 0))]))
+
+
+def triplet_candidates(
+    detections: FrameDetections,
+    camera: CameraModel,
+    chain: ChainSpec,
+    camera_node_id: int,
+    config: TripletConfig | None = None,
+) -> list[Triplet]:
+    """Every blob triple that could be a triplet of one of the next four nodes."""
+    cfg = config or TripletConfig()
+    ahead = [
+        camera_node_id + k
+        for k in range(1, constants.VIEWS_AHEAD + 1)
+        if camera_node_id + k < chain.node_count
+    ]
+    blobs = [b for b in detections.blobs]
+    coloured = [i for i, b in enumerate(blobs) if b.colour is not None]
+    if len(coloured) < 3 or not ahead:
+        return []
+    # Undistort the centroids so the shape tests see a pinhole image.
+    uv_all = np.array([blobs[i].uv_px for i in coloured])
+    rays = camera.unproject(uv_all)
+    xy = rays[:, :2] * camera.fx  # pinhole pixels, scale of fx
+    peaks_all = np.array([blobs[i].peak_dn for i in coloured])
+    wanted: dict[str, list[tuple[int, int]]] = {}
+    for node_id in ahead:
+        letters = chain.nodes[node_id].code_letters
+        for shift in range(3):
+            key = letters[shift:] + letters[:shift]
+            wanted.setdefault(key, []).append((node_id, shift))
+    sign_cache = {n: image_order_sign(chain, n) for n in ahead}
+    side_cache = {n: _led_side_m(chain, n) for n in ahead}
+    n = len(coloured)
+    order = np.argsort(((xy[:, None, :] - xy[None, :, :]) ** 2).sum(-1), axis=1)[:, 1 : cfg.neighbours + 1]
+    seen: set[tuple[int, int, int]] = set()
+    candidates: list[Triplet] = []
+    for a in range(n):
+        for b, c in itertools.combinations(order[a], 2):
+            key3 = tuple(sorted((a, int(b), int(c))))
+            if key3 in seen:
+                continue
+            seen.add(key3)
+            tri = np.array(key3)
+            pts = xy[tri]
+            sides = np.linalg.norm(pts - np.roll(pts, -1, axis=0), axis=1)
+            if sides.min() <= 1e-6 or sides.max() / sides.min() > cfg.max_side_ratio:
+                continue
+            if _blob_inside(pts, xy, tri, peaks_all):
+                continue
+            cross = _cross(pts[1] - pts[0], pts[2] - pts[0])
+            for node_id, shift in _match_codes(tri, cross, coloured, blobs, wanted, sign_cache):
+                leds_in_image = _ordered(tri, cross, sign_cache[node_id], shift)
+                range_guess = camera.fx * side_cache[node_id] / float(np.median(sides))
+                k = node_id - camera_node_id
+                if range_guess > k * chain.spacing_m * (1 + cfg.range_slack) + cfg.range_margin_m:
+                    continue
+                idx = tuple(coloured[i] for i in leds_in_image)
+                # The three LEDs share a range, so their brightness is alike; a faint
+                # speck beside two bright LEDs is more likely a fringe than the third.
+                peaks = np.array([blobs[i].peak_dn for i in idx])
+                shape_score = float(sides.max() / sides.min() - 1.0) + cfg.brightness_weight * float(
+                    np.abs(np.log(peaks / peaks.max())).sum()
+                )
+                candidates.append(
+                    Triplet(
+                        node_id=node_id,
+                        blob_index=idx,  # type: ignore[arg-type]
+                        uv_px=np.array([blobs[i].uv_px for i in idx]),
+                        sigma_px=np.array([blobs[i].sigma_px for i in idx]),
+                        range_guess_m=range_guess,
+                        score=shape_score,
+                    )
+                )
+    return candidates
+
+
+def _blob_inside(pts: np.ndarray, xy: np.ndarray, tri: np.ndarray, peaks: np.ndarray) -> bool:
+    """True when another blob, not much fainter than the triangle's, lies inside it.
+
+    Inside a node's LED triangle there is only its own body: a comparable blob there
+    means the three are not one node's LEDs. A faint speck (a halo fringe, under a
+    third of the faintest corner) does not count.
+    """
+    others = np.delete(np.arange(len(xy)), tri)
+    others = others[peaks[others] >= INSIDE_BLOB_RELATIVE_PEAK * peaks[tri].min()]
+    if len(others) == 0:
+        return False
+    p = xy[others]
+    signs = []
+    for k in range(3):
+        a, b = pts[k], pts[(k + 1) % 3]
+        signs.append((b[0] - a[0]) * (p[:, 1] - a[1]) - (b[1] - a[1]) * (p[:, 0] - a[0]))
+    s = np.stack(signs, axis=1)
+    return bool(np.any(np.all(s > 0, axis=1) | np.all(s < 0, axis=1)))
+
+
+def _match_codes(tri, cross, coloured, blobs, wanted, sign_cache):  # type: ignore[no-untyped-def]
+    """(node_id, shift) pairs whose code the triangle's colours spell in image order."""
+    matches = []
+    for node_id, sign in sign_cache.items():
+        ordered = tri if np.sign(cross) == sign else tri[[0, 2, 1]]
+        letters = "".join(blobs[coloured[i]].colour.letter for i in ordered)
+        for wanted_node, shift in wanted.get(letters, []):
+            if wanted_node == node_id:
+                matches.append((node_id, shift))
+    return matches
+
+
+def _ordered(tri: np.ndarray, cross: float, sign: float, shift: int) -> list[int]:
+    """Blob indices (into the coloured list) in the node's LED order 0, 1, 2.
+
+    ``ordered`` reads the node's code rotated by ``shift``: ordered[m] is LED
+    (m + shift) % 3.
+    """
+    ordered = tri if np.sign(cross) == sign else tri[[0, 2, 1]]
+    leds = [0, 0, 0]
+    for m in range(3):
+        leds[(m + shift) % 3] = int(ordered[m])
+    return leds
+
+
+def select_triplets(candidates: list[Triplet]) -> tuple[list[Triplet], dict[int, str]]:
+    """Greedy: best score first, one triplet per node, no blob used twice."""
+    per_node: dict[int, list[Triplet]] = {}
+    for cand in candidates:
+        per_node.setdefault(cand.node_id, []).append(cand)
+    chosen: list[Triplet] = []
+    used: set[int] = set()
+    done: set[int] = set()
+    notes: dict[int, str] = {}
+    for cand in sorted(candidates, key=lambda t: t.score):
+        if cand.node_id in done or used.intersection(cand.blob_index):
+            continue
+        # A competitor is another blob set for the same node with a shape nearly as good.
+        competitors = sum(
+            1 for other in per_node[cand.node_id]
+            if set(other.blob_index) != set(cand.blob_index)
+            and other.score < max(2.0 * cand.score, cand.score + 0.1)
+        )
+        chosen.append(
+            Triplet(cand.node_id, cand.blob_index, cand.uv_px, cand.sigma_px, cand.range_guess_m,
+                    cand.score, competitors)
+        )
+        used.update(cand.blob_index)
+        done.add(cand.node_id)
+        if competitors:
+            notes[cand.node_id] = "ambiguous"
+    return chosen, notes

@@ -1,0 +1,173 @@
+"""The closed loop that ``camchain run`` performs, as a library function: render a
+simulated chain → localise it from its pixels → score against the truth.
+
+Evaluation sweeps call `run_closed_loop` directly (no argparse). The localiser gets
+what a real one would have: the frames, the chain spec and the surveyed base pose;
+the truth is used to score only.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from camchain import constants
+from camchain.camera import CameraModel, rpi_v2_camera
+from camchain.errors import FlexError
+from camchain.evaluate import build_result
+from camchain.flex.readings import compare_flex
+from camchain.frames import ChainTruth, Frame
+from camchain.io.camera_yaml import load_camera_model
+from camchain.io.node_yaml import chain_with_node_specs
+from camchain.pipeline import Localisation, LocaliserConfig, localise
+from camchain.spec import ChainSpec
+from render.shapes import TetherShape, make_shape
+from render.simulate import simulate_chain
+from render.water import WaterModel
+
+log = logging.getLogger(__name__)
+
+SCENARIOS = ("s-curve", "straight", "arc", "helix", "corner", "dynamic")
+WATER_TYPES = ("I", "1C", "3C", "7C", "9C")
+
+
+@dataclass
+class RunOutput:
+    """The last frame's localisation (and, for frames > 1, every frame's images).
+
+    result : the result.json record (schema camchain.result/1)
+    chain : the `ChainSpec` the localiser was given (with the known base pose)
+    """
+
+    result: dict[str, Any]
+    localisation: Localisation
+    frames: list[Frame]
+    truth: ChainTruth
+    shape: TetherShape
+    frame_images: list[list[Frame]] | None = None
+    chain: ChainSpec | None = None
+
+
+def run_closed_loop(
+    *,
+    turbidity_per_m: float = 0.3,
+    water_type: str = "3C",
+    scenario: str = "s-curve",
+    length_m: float = constants.DEFAULT_TETHER_LENGTH_M,
+    spacing_m: float = constants.DEFAULT_SPACING_M,
+    seed: int = 1,
+    resolution_px: tuple[int, int] | None = None,
+    camera_file: str | None = None,
+    node_spec_files: dict[int, str] | None = None,
+    bend_sigma_deg: float = 1.0,
+    frames: int = 1,
+    progress: bool = True,
+    config: dict[str, Any] | None = None,
+) -> RunOutput:
+    """Render → detect → PnP → solve → score, for one simulated chain per frame.
+
+    The top-level record is the last frame's; with frames > 1 ``result["frames"]``
+    holds every frame's robot error, status and timings. ``config`` is recorded in
+    result.json as the run's parameters.
+    """
+    camera = _camera(camera_file, resolution_px)
+    chain = ChainSpec(length_m=length_m, spacing_m=spacing_m, camera=camera)
+    if node_spec_files:
+        chain = chain_with_node_specs(chain, node_spec_files)
+    water = WaterModel(turbidity_per_m=turbidity_per_m, water_type=water_type)
+    config = dict(config or {})
+    config["camera_model"] = {
+        "name": camera.name, "width": camera.width, "height": camera.height,
+        "fx": camera.fx, "fy": camera.fy, "cx": camera.cx, "cy": camera.cy,
+        "dist_k1_k2_p1_p2_k3": [float(v) for v in camera.dist[:5]],
+    }
+    shapes = _shapes(scenario, length_m, spacing_m, frames, seed)
+    rng = np.random.default_rng(seed)
+    localiser = LocaliserConfig(bend_sigma_rad=float(np.deg2rad(bend_sigma_deg)) if bend_sigma_deg > 0 else None)
+    per_frame: list[dict[str, Any]] = []
+    images: list[list[Frame]] = []
+    output: RunOutput | None = None
+    for index, shape in enumerate(shapes):
+        output = _one_frame(chain, shape, water, rng, localiser, config, seed, progress)
+        per_frame.append(_frame_summary(index, output.result))
+        images.append(output.frames)
+        if len(shapes) > 1:
+            err = output.result["robot"]["error_m"]
+            log.info("frame %d/%d: robot error %s", index + 1, len(shapes), "lost" if err is None else f"{err:.3f} m")
+    assert output is not None
+    if len(shapes) > 1:
+        output.result["frames"] = per_frame
+        output.frame_images = images
+    return output
+
+
+def _camera(camera_file: str | None, resolution_px: tuple[int, int] | None) -> CameraModel:
+    """The node camera: a calibrated file (rescaled to ``resolution_px`` if given) or the
+    RPi camera v2 behind a flat port."""
+    if camera_file:
+        camera = load_camera_model(camera_file)
+        if resolution_px and camera.size != tuple(resolution_px):
+            camera = camera.scaled(*resolution_px)
+        return camera
+    return rpi_v2_camera(tuple(resolution_px or constants.DEFAULT_RESOLUTION))
+
+
+def _shapes(scenario: str, length_m: float, spacing_m: float, frames: int, seed: int) -> list[TetherShape]:
+    """One tether shape per frame: the lumped-mass model for ``dynamic``, else the same
+    kinematic shape every frame."""
+    if scenario == "dynamic":
+        from render.dynamics.scenario import dynamic_shapes
+
+        return dynamic_shapes(length_m, frames, rng=np.random.default_rng([seed, 5]), spacing_m=spacing_m)
+    return [make_shape(scenario, length_m)] * frames
+
+
+def _one_frame(
+    chain: ChainSpec,
+    shape: TetherShape,
+    water: WaterModel,
+    rng: np.random.Generator,
+    localiser: LocaliserConfig,
+    config: dict[str, Any],
+    seed: int,
+    progress: bool,
+) -> RunOutput:
+    """Render one chain, localise it, score it."""
+    sim = simulate_chain(chain, shape, water, rng, progress=progress)
+    # The base's pose is known at deployment (surveyed): in simulation, node 0's.
+    known_base = replace(chain, world_from_base=sim.truth.world_from_node[0])
+    loc = localise(sim.frames, known_base, localiser, progress=progress)
+    timings = {"render": float(sim.timings_s.get("render", 0.0)), **loc.timings_s}
+    extra: dict[str, Any] = {}
+    flex = flex_comparison(shape, seed)
+    if flex is not None:
+        extra["flex"] = flex
+    reasons = getattr(sim, "link_truth", None)
+    result = build_result(config, loc, sim.truth, timings, truth_reasons=dict(reasons) if reasons else None,
+                          extra=extra)
+    return RunOutput(result, loc, sim.frames, sim.truth, shape, chain=known_base)
+
+
+def _frame_summary(index: int, result: dict[str, Any]) -> dict[str, Any]:
+    """One frame of a sequence in result["frames"]."""
+    return {
+        "index": index,
+        "robot": result["robot"],
+        "nodes_localised": sum(1 for n in result["nodes"] if n["estimate"] is not None),
+        "links_used": sum(1 for ln in result["links"] if ln["used"]),
+        "flex_error_m": (result.get("flex") or {}).get("error_m"),
+        "timings_s": result["timings_s"],
+    }
+
+
+def flex_comparison(shape: TetherShape, seed: int) -> dict[str, Any] | None:
+    """The thesis's flex-sensor chain on the same tether (camchain.flex)."""
+    rng = np.random.default_rng([seed, 4])  # a stream of its own: adding it changes nothing else
+    try:
+        return compare_flex(shape.points_m, shape.arc_m, rng=rng)
+    except FlexError as exc:  # e.g. a tether too short for one sensor
+        log.warning("no flex comparison: %s", exc)
+        return {"error_m": None, "reason": str(exc)}

@@ -1,0 +1,256 @@
+"""The ``dynamic`` scenario: the robot drives a path through the vessel and the tether
+follows under the lumped-mass model (render.dynamics.integrate); one `TetherShape` per frame.
+
+World frame as render.shapes: z up, the base at the origin, the tether leaving along
++x. The tether starts at rest on a gentle horizontal wave (`initial_positions`, its
+end 6 % nearer than its length), carrying a neutrally buoyant camera node every
+``spacing_m``. The robot end then drives, at
+``speed_m_s`` (after a 2 s smooth start): left by 12 % of the length, then back
+towards the base by 25 % while descending 2 %, past a 0.3 m pillar standing inside the
+turn (clear of the robot's path by max(5 % of L, 0.6 m)).
+Corners are rounded (1 m). Every waypoint stays well inside the tether's reach, so the robot never has to stretch
+it. A seeded generator jitters the waypoints (±0.3 m) for variety.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from camchain import constants
+from camchain.errors import TetherModelError
+from render.dynamics.integrate import EndPath, SimulationResult, build_model, simulate, to_tether_shape
+from render.dynamics.params import ModelConfig, camera_node_bodies
+from render.shapes import Pillar, TetherShape, vessel_around
+
+log = logging.getLogger(__name__)
+
+SCENARIO_NAME = "dynamic"
+RAMP_S = 2.0  # smooth start of the robot
+SEGMENT_M = 0.1  # default model segment length
+VESSEL_MARGIN_M = 2.5
+PILLAR_RADIUS_M = 0.3
+FILLET_M = 1.0  # corner radius of the robot's path
+
+
+@dataclass(frozen=True)
+class RobotPath:
+    """A polyline driven at constant speed after a smooth start.
+
+    Parameters
+    ----------
+    waypoints_m : (K, 3) world positions, the first is the start
+    speed_m_s : cruising speed
+    """
+
+    waypoints_m: np.ndarray
+    speed_m_s: float
+
+    def __post_init__(self) -> None:
+        seg = np.linalg.norm(np.diff(self.waypoints_m, axis=0), axis=1)
+        object.__setattr__(self, "_cumulative_m", np.concatenate([[0.0], np.cumsum(seg)]))
+
+    @property
+    def length_m(self) -> float:
+        return float(self._cumulative_m[-1])  # type: ignore[attr-defined]
+
+    @property
+    def duration_s(self) -> float:
+        """Time to drive the whole path (the start ramp costs RAMP_S/2)."""
+        return self.length_m / self.speed_m_s + 0.5 * RAMP_S
+
+    def distance_m(self, t_s: float) -> float:
+        if t_s <= 0.0:
+            return 0.0
+        if t_s < RAMP_S:  # speed ramps linearly from 0
+            s = 0.5 * self.speed_m_s * t_s * t_s / RAMP_S
+        else:
+            s = self.speed_m_s * (t_s - 0.5 * RAMP_S)
+        return min(s, self.length_m)
+
+    def position_m(self, t_s: float) -> np.ndarray:
+        """(3,) robot position at time ``t_s``."""
+        cum = self._cumulative_m  # type: ignore[attr-defined]
+        s = self.distance_m(t_s)
+        k = min(int(np.searchsorted(cum, s, side="right")) - 1, len(cum) - 2)
+        w = (s - cum[k]) / max(cum[k + 1] - cum[k], 1e-12)
+        return (1.0 - w) * self.waypoints_m[k] + w * self.waypoints_m[k + 1]
+
+
+@dataclass
+class DynamicRun:
+    """A run of the dynamic scenario.
+
+    Parameters
+    ----------
+    shapes : one `TetherShape` per frame (same pillars and vessel)
+    times_s : (F,) frame times
+    robot_positions_m : (F, 3) the robot end at each frame, world frame
+    robot_pull_n : (F, 3) force the tether exerts on the robot, N
+    path : the robot's path
+    simulation : the model's recorded states (one per frame)
+    """
+
+    shapes: list[TetherShape]
+    times_s: np.ndarray
+    robot_positions_m: np.ndarray
+    robot_pull_n: np.ndarray
+    path: RobotPath
+    simulation: SimulationResult
+
+
+def _fillet(corners_m: np.ndarray, radius_m: float) -> np.ndarray:
+    """Round each interior corner of a polyline with a quadratic Bézier from
+    ``radius_m`` before it to ``radius_m`` after it (a robot turns smoothly)."""
+    points = [corners_m[0]]
+    for k in range(1, len(corners_m) - 1):
+        w = corners_m[k]
+        d_in = w - corners_m[k - 1]
+        d_out = corners_m[k + 1] - w
+        r = min(radius_m, 0.4 * np.linalg.norm(d_in), 0.4 * np.linalg.norm(d_out))
+        a = w - r * d_in / np.linalg.norm(d_in)
+        b = w + r * d_out / np.linalg.norm(d_out)
+        u = np.linspace(0.0, 1.0, 21)[:, None]
+        points.extend((1 - u) ** 2 * a + 2 * u * (1 - u) * w + u**2 * b)
+    points.append(corners_m[-1])
+    return np.asarray(points)
+
+
+def initial_positions(length_m: float, segments: int) -> np.ndarray:
+    """(segments+1, 3) nodes of the resting start shape: a horizontal wave
+    y = A·(1 − cos(2πu/λ)), A = 0.04·L, λ = L/2, descending 2 cm per metre, with
+    chords of exactly L/segments (its end is about 6 % nearer the base than L)."""
+    amplitude, wavelength = 0.04 * length_m, 0.5 * length_m
+    u = np.linspace(0.0, 1.2 * length_m, 4000)
+    dense = np.column_stack([u, amplitude * (1.0 - np.cos(2 * np.pi * u / wavelength)), -0.02 * u])
+    return _walk_chords(dense, length_m / int(segments), int(segments))
+
+
+def _walk_chords(dense: np.ndarray, chord_m: float, segments: int) -> np.ndarray:
+    """Nodes on a dense polyline with every chord exactly ``chord_m`` (stress-free
+    segments, not the slightly short chords of equal arc steps). Set-up only."""
+    nodes = [dense[0]]
+    start = 0
+    for _ in range(segments):
+        p = nodes[-1]
+        dist = np.linalg.norm(dense[start:] - p, axis=1)
+        j = start + int(np.argmax(dist >= chord_m))  # first dense point a chord away
+        a, b = dense[j - 1], dense[j]
+        # solve |a + τ(b − a) − p| = chord for τ in [0, 1]
+        d, e = b - a, a - p
+        qa, qb, qc = d @ d, 2 * d @ e, e @ e - chord_m**2
+        tau = (-qb + np.sqrt(max(qb * qb - 4 * qa * qc, 0.0))) / (2 * qa)
+        nodes.append(a + tau * d)
+        start = j - 1
+    return np.asarray(nodes)
+
+
+def run_dynamic(
+    length_m: float,
+    frames: int,
+    *,
+    rng: np.random.Generator | None = None,
+    segments: int | None = None,
+    speed_m_s: float = 0.2,
+    spacing_m: float = constants.DEFAULT_SPACING_M,
+    dt_s: float | None = None,
+    config: ModelConfig | None = None,
+) -> DynamicRun:
+    """Simulate the dynamic scenario and return its frames.
+
+    Parameters
+    ----------
+    length_m : tether length, m
+    frames : number of frames, spread evenly from the start to the end of the drive
+    rng : jitters the waypoints (None: the nominal path)
+    segments : model segments (default one per 0.1 m, at least 20)
+    speed_m_s : robot cruising speed
+    spacing_m : camera-node spacing (their masses and sizes are in the model)
+    dt_s : integration step (default: the model's, 5 ms)
+    config : physical parameters (default: the 16 mm neutrally buoyant umbilical in
+        fresh water); node bodies are added unless ``config.bodies`` is set
+    """
+    if not (math.isfinite(length_m) and length_m > 0):
+        raise TetherModelError(f"tether length must be positive, got {length_m}")
+    if int(frames) != frames or frames < 1:
+        raise TetherModelError(f"frames must be a positive integer, got {frames}")
+    if not (math.isfinite(speed_m_s) and speed_m_s > 0):
+        raise TetherModelError(f"robot speed must be positive, got {speed_m_s}")
+    segments = int(segments) if segments is not None else max(20, int(round(length_m / SEGMENT_M)))
+    config = config or ModelConfig()
+    if not config.bodies:
+        config = ModelConfig(config.tether, config.medium, config.contact, camera_node_bodies(length_m, spacing_m))
+    x0 = initial_positions(length_m, segments)
+    start = x0[-1]
+    offsets = np.array([[0.0, 0.0, 0.0], [0.0, 0.12, 0.0], [-0.25, 0.12, -0.02]]) * length_m
+    if rng is not None:
+        offsets[1:] += rng.uniform(-0.3, 0.3, size=(2, 3)) * np.array([1.0, 1.0, 0.3])
+    corners = start + offsets
+    path = RobotPath(waypoints_m=_fillet(corners, FILLET_M), speed_m_s=float(speed_m_s))
+    reach = np.linalg.norm(path.waypoints_m, axis=1).max()
+    if reach > 0.97 * length_m:  # pragma: no cover - the offsets keep it near 0.9
+        raise TetherModelError(f"robot path reaches {reach:.2f} m, beyond the tether's {length_m} m")
+    # the pillar stands inside the turn, clear of the robot's second leg
+    w0, w1, w2 = corners[:, :2]
+    along = (w2 - w1) / np.linalg.norm(w2 - w1)
+    normal = np.array([-along[1], along[0]])
+    if normal @ (w0 - w1) < 0:
+        normal = -normal
+    centre = 0.5 * (w1 + w2) + (PILLAR_RADIUS_M + max(0.05 * length_m, 0.6)) * normal
+    pillar_xy = (float(centre[0]), float(centre[1]))
+    pillar = Pillar(centre_xy_m=pillar_xy, radius_m=PILLAR_RADIUS_M, z_min_m=float(x0[:, 2].min() - 1.5), z_max_m=3.0)
+    vessel = vessel_around(np.vstack([x0, path.waypoints_m, [[pillar_xy[0], pillar_xy[1], 0.0]]]), VESSEL_MARGIN_M)
+    model = build_model(length_m, segments, config, pillars=(pillar,), vessel=vessel)
+    duration = path.duration_s
+    interval = duration / max(frames - 1, 1)
+    result = simulate(
+        model,
+        x0,
+        EndPath(path.position_m),
+        interval * max(frames - 1, 1),
+        record_interval_s=interval,
+        dt_s=dt_s,
+    )
+    positions = result.positions_m[:frames]
+    material = model.rest_length_m * np.arange(model.n_nodes)
+    shapes = [
+        to_tether_shape(p, scenario=SCENARIO_NAME, pillars=(pillar,), vessel=vessel, material_arc_m=material)
+        for p in positions
+    ]
+    last = positions[:, -2] - positions[:, -1]
+    pull = result.tensions_n[:frames, -1:] * last / np.linalg.norm(last, axis=1, keepdims=True)
+    log.info(
+        "dynamic scenario: %d frames over %.1f s, %d segments, %.1fx real time",
+        frames,
+        duration,
+        segments,
+        result.realtime_factor,
+    )
+    return DynamicRun(
+        shapes=shapes,
+        times_s=result.times_s[:frames],
+        robot_positions_m=positions[:, -1].copy(),
+        robot_pull_n=pull,
+        path=path,
+        simulation=result,
+    )
+
+
+def dynamic_shapes(
+    length_m: float,
+    frames: int,
+    *,
+    rng: np.random.Generator | None = None,
+    segments: int | None = None,
+    speed_m_s: float = 0.2,
+    spacing_m: float = constants.DEFAULT_SPACING_M,
+    dt_s: float | None = None,
+) -> list[TetherShape]:
+    """One `TetherShape` per frame of the dynamic scenario (see `run_dynamic`)."""
+    run = run_dynamic(
+        length_m, frames, rng=rng, segments=segments, speed_m_s=speed_m_s, spacing_m=spacing_m, dt_s=dt_s
+    )
+    return run.shapes

@@ -1,0 +1,32 @@
+import gtsam
+import numpy as np
+
+from camchain.geometry import make_pose, rotation_from_rotvec
+from camchain.graph.tether_prior import bend_residual
+
+
+def test_constant_curvature_arc_has_zero_residual():
+    kappa, s = 0.3, 1.0
+    pose_i = np.eye(4)
+    pose_j = make_pose(rotation_from_rotvec([0, 0, kappa * s]), [np.sin(kappa * s) / kappa, (1 - np.cos(kappa * s)) / kappa, 0])
+    r, _, _ = bend_residual(pose_i[:3, :3], pose_i[:3, 3], pose_j[:3, :3], pose_j[:3, 3])
+    np.testing.assert_allclose(r, 0.0, atol=1e-12)
+
+
+def test_jacobians_match_numerical_derivatives_in_gtsam_tangent_space():
+    rng = np.random.default_rng(0)
+    pose_i = gtsam.Pose3(gtsam.Rot3.Expmap(rng.normal(0, 0.3, 3)), rng.normal(0, 1, 3))
+    pose_j = gtsam.Pose3(gtsam.Rot3.Expmap(rng.normal(0, 0.3, 3)), pose_i.translation() + [1.0, 0.2, -0.1])
+
+    def res(a, b):
+        return bend_residual(a.rotation().matrix(), a.translation(), b.rotation().matrix(), b.translation())[0]
+
+    _, jac_i, jac_j = bend_residual(pose_i.rotation().matrix(), pose_i.translation(), pose_j.rotation().matrix(), pose_j.translation())
+    h = 1e-6
+    for k in range(6):
+        d = np.zeros(6)
+        d[k] = h
+        num_i = (res(pose_i.retract(d), pose_j) - res(pose_i.retract(-d), pose_j)) / (2 * h)
+        num_j = (res(pose_i, pose_j.retract(d)) - res(pose_i, pose_j.retract(-d))) / (2 * h)
+        np.testing.assert_allclose(jac_i[:, k], num_i, atol=1e-6)
+        np.testing.assert_allclose(jac_j[:, k], num_j, atol=1e-6)
