@@ -20,9 +20,9 @@ DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 
 
 def real(quick: bool) -> None:
-    from calib.boards import BoardSpec
-    from calib.crossval import cross_validate
-    from calib.intrinsics import calibrate_intrinsics
+    from calib import BoardSpec
+    from calib import cross_validate
+    from calib import calibrate_intrinsics
 
     board = BoardSpec.parse("chessboard:9x6")
     print("| camera | dist model | views | RMS px | fx | fy | cx | cy | CV mean / max px | CV covered mean / max px |")
@@ -40,7 +40,7 @@ def real(quick: bool) -> None:
 
 
 def water(quick: bool) -> None:
-    from calib.simulate import simulate_calibration
+    from calib import simulate_calibration
 
     start = time.perf_counter()
     turbidities = [0.0, 1.0, 2.0, 3.0] if quick else [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
@@ -50,9 +50,9 @@ def water(quick: bool) -> None:
 
 
 def node(quick: bool) -> None:
-    from calib.node import calibrate_node, compare_with_truth
-    from calib.node_bench import synthesise_bench
-    from camchain.spec import default_node_spec
+    from calib import calibrate_node, compare_with_truth
+    from calib import synthesise_bench
+    from camchain import default_node_spec
 
     nominal = default_node_spec(0)
     rows = []

@@ -18,12 +18,9 @@ import time
 import cv2
 import numpy as np
 
-from camchain.vision.detect import detect_leds
-from camchain.pipeline import LocaliserConfig, localise
-from camchain.spec import ChainSpec
-from render.shapes import make_shape
-from render.simulate import simulate_chain
-from render.water import WaterModel
+from camchain import ChainSpec, LocaliserConfig, localise
+from camchain.vision import detect_leds
+from render import WaterModel, make_shape, simulate_chain
 
 
 def bench(length_m: float, turbidity: float) -> None:

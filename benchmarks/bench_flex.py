@@ -16,8 +16,7 @@ import resource
 
 import numpy as np
 
-from camchain.flex.model import FlexLayout
-from camchain.flex.montecarlo import monte_carlo
+from camchain.flex import FlexLayout, monte_carlo
 
 THESIS = {"x_std_m": 9.68, "x_mean_error_m": 0.01, "y_mean_abs_error_m": 2.79, "y_std_m": 3.00}
 

@@ -16,11 +16,8 @@ import time
 
 import numpy as np
 
-from camchain.spec import ChainSpec
-from render.scene import ChainScene
-from render.shapes import make_shape
-from render.simulate import render_view
-from render.water import WaterModel
+from camchain import ChainSpec
+from render import ChainScene, WaterModel, make_shape, render_view
 
 
 def bench(length_m: float, scenario: str, turbidity: float, views: int | None) -> dict[str, float]:

@@ -17,12 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from camchain.evaluate import score_nodes
-from camchain.pipeline import localise
-from camchain.spec import ChainSpec
-from render.shapes import make_shape
-from render.simulate import simulate_chain
-from render.water import WaterModel
+from camchain import ChainSpec, localise, score_nodes
+from render import WaterModel, make_shape, simulate_chain
 
 
 def seeds(text: str) -> list[int]:

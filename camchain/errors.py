@@ -1,6 +1,14 @@
 """One root exception; each module raises a subclass. The CLI turns any of them into a
 one-line message and exit code 2 (tracebacks only with ``--debug``)."""
 
+from __future__ import annotations
+
+import enum
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+E = TypeVar("E", bound=enum.Enum)
+
 
 class CamchainError(Exception):
     """Root of every error camchain raises on purpose."""
@@ -32,3 +40,22 @@ class FlexError(CamchainError):
 
 class TetherModelError(CamchainError):
     """Invalid input to, or divergence of, the tether dynamics model."""
+
+
+def parse_choice(
+    cls: type[E],
+    value: Any,
+    what: str,
+    *,
+    error: type[CamchainError] = ConfigError,
+    normalise: Callable[[Any], Any] = str,
+) -> E:
+    """The member of Enum ``cls`` whose value is ``normalise(value)`` (a member is
+    returned as it is); ``error`` naming ``what`` and the choices otherwise."""
+    if isinstance(value, cls):
+        return value
+    try:
+        return cls(normalise(value))
+    except ValueError:
+        known = ", ".join(str(m.value) for m in cls)
+        raise error(f"unknown {what} {value!r}; choose one of: {known}") from None

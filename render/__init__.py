@@ -5,7 +5,7 @@ The stable public API (scripts and notebooks import these names from ``render``)
 - `make_shape(scenario, length_m)` → `TetherShape` (kinematic scenarios; `Scenario`);
 - `WaterModel` (turbidity, Jerlov water type) — the turbid-water image model;
 - `simulate_chain(chain, shape, water, rng)` → `SimulatedChain` (frames for the
-  localiser, ground truth kept apart);
+  localiser, ground truth kept apart); `ChainScene` + `render_view` for one view;
 - `run_closed_loop(...)` → `RunOutput`: what ``camchain run`` does (render → localise
   → score), for evaluation sweeps without argparse;
 - `render.dynamics`: the lumped-mass tether model and its cases.
@@ -19,11 +19,12 @@ import os
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
 from render.closed_loop import RunOutput, run_closed_loop  # noqa: E402
+from render.scene import ChainScene  # noqa: E402
 from render.shapes import Pillar, Scenario, TetherShape, Vessel, make_shape  # noqa: E402
 from render.simulate import SimulatedChain, render_view, simulate_chain  # noqa: E402
 from render.water import WaterModel, WaterType  # noqa: E402
 
 __all__ = [
-    "Pillar", "RunOutput", "Scenario", "SimulatedChain", "TetherShape", "Vessel", "WaterModel", "WaterType",
+    "ChainScene", "Pillar", "RunOutput", "Scenario", "SimulatedChain", "TetherShape", "Vessel", "WaterModel", "WaterType",
     "make_shape", "render_view", "run_closed_loop", "simulate_chain",
 ]

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from camchain import constants
-from camchain.errors import ConfigError
+from camchain.errors import ConfigError, parse_choice
 from camchain.geometry import make_pose
 
 SAMPLE_STEP_M = 0.005  # dense polyline step used to build every curve
@@ -29,11 +29,7 @@ class Scenario(str, enum.Enum):
 
     @classmethod
     def parse(cls, name: str) -> Scenario:
-        try:
-            return cls(name)
-        except ValueError:
-            known = ", ".join(s.value for s in cls)
-            raise ConfigError(f"unknown scenario {name!r}; choose one of: {known}") from None
+        return parse_choice(cls, name, "scenario", normalise=lambda v: v)
 
 
 DEFAULT_SCENARIO = Scenario.S_CURVE

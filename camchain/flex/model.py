@@ -62,6 +62,7 @@ from typing import Any
 
 import numpy as np
 
+from camchain import errors
 from camchain.errors import FlexError
 
 log = logging.getLogger(__name__)
@@ -92,12 +93,8 @@ class Method(enum.IntEnum):
 
 def parse_choice(cls: Any, value: Any, what: str) -> Any:
     """A str-valued Enum member from its value (case-insensitive, '_' or '-'); `FlexError` otherwise."""
-    if isinstance(value, cls):
-        return value
-    try:
-        return cls(str(value).strip().lower().replace("_", "-"))
-    except ValueError:
-        raise FlexError(f"unknown {what} {value!r}; choose one of: {', '.join(m.value for m in cls)}") from None
+    return errors.parse_choice(cls, value, what, error=FlexError,
+                               normalise=lambda v: str(v).strip().lower().replace("_", "-"))
 
 
 class Junction(str, enum.Enum):

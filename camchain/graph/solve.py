@@ -189,7 +189,38 @@ def solve_chain(
     estimate = ChainEstimate()
     parent = _best_paths(node_count, links)
     reachable = set(parent)
-    seen_by_any = {link.to_id for link in links}
+    _set_status(estimate, node_count, reachable, {link.to_id for link in links})
+    initial_world = _initial_poses(world_from_base, parent, initial_world_from_node)
+    graph = gtsam.NonlinearFactorGraph()
+    values = gtsam.Values()
+    graph.add(gtsam.PriorFactorPose3(X(0), pose3(world_from_base), gtsam.noiseModel.Isotropic.Sigma(6, BASE_SIGMA)))
+    for node in sorted(reachable):
+        values.insert(X(node), pose3(initial_world[node]))
+    graph_links = [link for link in links if link.from_id in reachable and link.to_id in reachable]
+    for link in graph_links:
+        gaussian = gtsam.noiseModel.Gaussian.Covariance(floored_covariance(link))
+        noise = (
+            gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Cauchy.Create(CAUCHY_K), gaussian)
+            if robust
+            else gaussian
+        )
+        graph.add(gtsam.BetweenFactorPose3(X(link.from_id), X(link.to_id), pose3(link.node_i_from_node_j), noise))
+    if bend_sigma_rad is not None:
+        from camchain.graph.tether_prior import smooth_bend_factor
+
+        ordered = sorted(reachable)
+        for a, b in zip(ordered[:-1], ordered[1:]):
+            if (a, b) not in (no_bend_prior or set()):
+                graph.add(smooth_bend_factor(X(a), X(b), bend_sigma_rad * (b - a)))
+    optimizer, result = _optimize_or_regularise(graph, values, reachable, max_iterations)
+    _read_solution(estimate, graph, result, reachable, graph_links, marginals)
+    estimate.iterations = optimizer.iterations()
+    return estimate
+
+
+def _set_status(estimate: ChainEstimate, node_count: int, reachable: set[int], seen_by_any: set[int]) -> None:
+    """base / localised (reachable from the base) / disconnected (seen, not reachable) /
+    not seen."""
     for k in range(node_count):
         if k == 0:
             estimate.status[k] = "base"
@@ -200,12 +231,19 @@ def solve_chain(
         else:
             estimate.status[k] = "not seen"
 
-    # Initial values: as given (camchain.graph.consensus), else composed along the most
-    # certain paths.
+
+def _initial_poses(
+    world_from_base: np.ndarray,
+    parent: dict[int, tuple[int, Link | None]],
+    given: dict[int, np.ndarray] | None,
+) -> dict[int, np.ndarray]:
+    """Initial values of every reachable node: as given (camchain.graph.consensus), else
+    composed along the most certain paths from the base."""
     initial_world: dict[int, np.ndarray] = {0: world_from_base}
-    for node, pose in (initial_world_from_node or {}).items():
-        if node in reachable:
+    for node, pose in (given or {}).items():
+        if node in parent:
             initial_world[node] = pose
+
     def world_of(node: int) -> np.ndarray:
         if node not in initial_world:
             up, link = parent[node]
@@ -215,28 +253,15 @@ def solve_chain(
             initial_world[node] = base @ step
         return initial_world[node]
 
-    graph = gtsam.NonlinearFactorGraph()
-    values = gtsam.Values()
-    graph.add(gtsam.PriorFactorPose3(X(0), pose3(world_from_base), gtsam.noiseModel.Isotropic.Sigma(6, BASE_SIGMA)))
-    for node in sorted(reachable):
-        values.insert(X(node), pose3(world_of(node)))
-    graph_links = [link for link in links if link.from_id in reachable and link.to_id in reachable]
-    for link in graph_links:
-        gaussian = gtsam.noiseModel.Gaussian.Covariance(floored_covariance(link))
-        noise = (
-            gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Cauchy.Create(CAUCHY_K), gaussian)
-            if robust
-            else gaussian
-        )
-        graph.add(gtsam.BetweenFactorPose3(X(link.from_id), X(link.to_id), pose3(link.node_i_from_node_j), noise))
+    for node in sorted(parent):
+        world_of(node)
+    return initial_world
 
-    if bend_sigma_rad is not None:
-        from camchain.graph.tether_prior import smooth_bend_factor
 
-        ordered = sorted(reachable)
-        for a, b in zip(ordered[:-1], ordered[1:]):
-            if (a, b) not in (no_bend_prior or set()):
-                graph.add(smooth_bend_factor(X(a), X(b), bend_sigma_rad * (b - a)))
+def _optimize_or_regularise(
+    graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, reachable: set[int], max_iterations: int
+):  # type: ignore[no-untyped-def]
+    """Levenberg–Marquardt; if the system is indeterminate, again with weak priors."""
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(max_iterations)
     params.setRelativeErrorTol(1e-10)
@@ -256,8 +281,20 @@ def solve_chain(
         except RuntimeError as exc:  # gtsam reports indeterminant systems as RuntimeError
             first_line = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise SolveError(f"the chain's factor graph could not be solved: {first_line}") from None
+    return optimizer, result
+
+
+def _read_solution(
+    estimate: ChainEstimate,
+    graph: gtsam.NonlinearFactorGraph,
+    result: gtsam.Values,
+    reachable: set[int],
+    graph_links: list[Link],
+    marginals: bool,
+) -> None:
+    """Poses, marginal covariances (NaN without ``marginals``), world position
+    covariances and each link's χ² into ``estimate``."""
     marginal_of = marginals_of(graph, result, [X(n) for n in sorted(reachable)]) if marginals else None
-    estimate.iterations = optimizer.iterations()
     estimate.final_error = float(graph.error(result))
     for node in sorted(reachable):
         pose = result.atPose3(X(node)).matrix()
@@ -272,4 +309,3 @@ def solve_chain(
         estimate.link_chi2[(link.from_id, link.to_id)] = chi2
         if chi2 > OUTLIER_CHI2_6DOF:
             estimate.rejected_links.add((link.from_id, link.to_id))
-    return estimate

@@ -1,9 +1,9 @@
 """Offline datasets: a folder of node-camera images plus what the localiser needs to
 know about the chain. Recorded and rendered frames enter the localiser the same way.
 
-Layout (``camchain.io.dataset/1``)::
+Layout (``camchain.dataset/1``)::
 
-    DIR/dataset.json        {"schema": "camchain.io.dataset/1", "length_m": 30.0,
+    DIR/dataset.json        {"schema": "camchain.dataset/1", "length_m": 30.0,
                              "spacing_m": 1.0, "camera": "camera.yaml",
                              "world_from_base": [[...4x4...]],          (optional)
                              "node_specs": {"3": "node3.yaml", ...},   (optional)
@@ -35,7 +35,7 @@ from camchain.spec import ChainSpec
 
 log = logging.getLogger(__name__)
 
-DATASET_SCHEMA = "camchain.io.dataset/1"
+DATASET_SCHEMA = "camchain.dataset/1"
 IMAGE_NAME = re.compile(r"^node_(\d+)\.png$")
 
 

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from camchain.errors import TetherModelError
+from camchain.errors import TetherModelError, parse_choice
 from render.dynamics.scenario import run_dynamic
 from render.dynamics.integrate import EndForce, SimulationResult, build_model, simulate, straight_positions
 from render.dynamics.params import Medium, ModelConfig, TetherParams
@@ -37,11 +37,7 @@ class Case(str, enum.Enum):
 
     @classmethod
     def parse(cls, name: str) -> Case:
-        try:
-            return cls(name)
-        except ValueError:
-            known = ", ".join(c.value for c in cls)
-            raise TetherModelError(f"unknown case {name!r}; choose one of: {known}") from None
+        return parse_choice(cls, name, "case", error=TetherModelError, normalise=lambda v: v)
 
 
 @dataclass

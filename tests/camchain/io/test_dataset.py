@@ -27,7 +27,7 @@ def test_run_output_is_a_dataset_that_localises_to_the_same_estimate(tmp_path, c
 def test_bad_datasets_are_clear_errors(tmp_path, capsys):
     with pytest.raises(ConfigError, match="no dataset.json"):
         load_dataset(tmp_path)
-    (tmp_path / "dataset.json").write_text('{"schema": "camchain.io.dataset/1", "length_m": 4, "spacing_m": 1, "camera": "cam.yaml"}')
+    (tmp_path / "dataset.json").write_text('{"schema": "camchain.dataset/1", "length_m": 4, "spacing_m": 1, "camera": "cam.yaml"}')
     assert main(["localise", str(tmp_path), "--no-progress"]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
 
