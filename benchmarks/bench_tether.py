@@ -30,8 +30,7 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from render.dynamics.scenario import run_dynamic  # noqa: E402
-from render.dynamics.integrate import EndPath, _Stepper, explicit_stable_dt  # noqa: E402
+from render.dynamics import EndPath, Stepper, explicit_stable_dt, run_dynamic  # noqa: E402
 
 LENGTH_M, SEGMENTS, SPEED_M_S = 30.0, 300, 0.2
 
@@ -63,7 +62,7 @@ def main() -> None:
     # baseline: explicit symplectic Euler on the same model and state, at its stability limit
     model = sim.model
     dt_explicit = explicit_stable_dt(model)
-    stepper = _Stepper(model, EndPath(run.path.position_m), "explicit", dt_explicit)
+    stepper = Stepper(model, EndPath(run.path.position_m), "explicit", dt_explicit)
     x = sim.positions_m[0].copy()
     v = sim.velocities_m_s[0].copy()
     t0 = time.perf_counter()

@@ -42,12 +42,12 @@ all LED centroids; the covariance comes from its Jacobian). LEDs are found with
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.optimize import least_squares
+from scipy.optimize import OptimizeResult, least_squares
 from scipy.spatial.transform import Rotation
 
 from calib.boards import BoardDetection, BoardSpec, detect_board
@@ -215,6 +215,68 @@ def _pose_from(params: np.ndarray) -> np.ndarray:
     return make_pose(Rotation.from_rotvec(params[:3]).as_matrix(), params[3:6])
 
 
+def _initial_leds(
+    measured: Sequence[ShotMeasurement],
+    cam_from_board: Sequence[np.ndarray],
+    ref_from_board: Sequence[np.ndarray],
+    reference_camera: CameraModel,
+) -> list[np.ndarray]:
+    """Linear start: each LED's rays from R, expressed in C's frame, triangulated; 3 × (3,) points, m."""
+    leds0 = []
+    for j in range(3):
+        origins, directions = [], []
+        for m, c_b, r_b in zip(measured, cam_from_board, ref_from_board):
+            cam_from_ref = c_b @ invert_pose(r_b)
+            ray = reference_camera.unproject(m.leds_uv[j : j + 1])[0]
+            origins.append(cam_from_ref[:3, 3])
+            directions.append(cam_from_ref[:3, :3] @ ray)
+        leds0.append(triangulate_rays(np.array(origins), np.array(directions)))
+    return leds0
+
+
+def _bundle_residuals(
+    measured: Sequence[ShotMeasurement],
+    *,
+    node_camera: CameraModel,
+    reference_camera: CameraModel,
+    corner_sigma_px: float,
+    reference_fixed: bool,
+    offset_ref: int,
+    offset_leds: int,
+) -> Callable[[np.ndarray], np.ndarray]:
+    """x -> the bundle adjustment's weighted residuals, per shot: C's corners, R's corners, the LEDs in R."""
+
+    def residuals(x: np.ndarray) -> np.ndarray:
+        leds = x[offset_leds:].reshape(3, 3)
+        out = []
+        for k, m in enumerate(measured):
+            c_b = _pose_from(x[6 * k : 6 * k + 6])
+            r = 0 if reference_fixed else k
+            r_b = _pose_from(x[offset_ref + 6 * r : offset_ref + 6 * r + 6])
+            for det, cam, pose in ((m.node_board, node_camera, c_b), (m.reference_board, reference_camera, r_b)):
+                uv = cam.project(transform_points(pose, det.points_in_board))
+                out.append(((uv - det.pixels_uv) / corner_sigma_px).ravel())
+            leds_in_ref = transform_points(r_b @ invert_pose(c_b), leds)
+            uv = reference_camera.project(leds_in_ref)
+            out.append(((uv - m.leds_uv) / m.leds_sigma_px[:, None]).ravel())
+        return np.concatenate(out)
+
+    return residuals
+
+
+def _leds_sigma_m(solution: OptimizeResult) -> np.ndarray:
+    """(3, 3) 1-σ of the LEDs (the last 9 parameters), m, from the Jacobian; NaN if it is singular."""
+    dof = max(len(solution.fun) - len(solution.x), 1)
+    variance_scale = float(solution.fun @ solution.fun) / dof
+    jac = solution.jac
+    try:
+        cov = np.linalg.inv(jac.T @ jac)[-9:, -9:] * variance_scale
+        sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None)).reshape(3, 3)
+    except np.linalg.LinAlgError:
+        sigma = np.full((3, 3), np.nan)
+    return sigma
+
+
 def calibrate_node(
     shots: Sequence[BenchShot],
     *,
@@ -244,16 +306,7 @@ def calibrate_node(
         raise CalibrationError(f"need {MIN_SHOTS} usable bench shots, got {len(measured)} ({listing})")
     cam_from_board = [_pnp(m.node_board, node_camera) for m in measured]
     ref_from_board = [_pnp(m.reference_board, reference_camera) for m in measured]
-    # Linear start: each LED's rays from R, expressed in C's frame.
-    leds0 = []
-    for j in range(3):
-        origins, directions = [], []
-        for m, c_b, r_b in zip(measured, cam_from_board, ref_from_board):
-            cam_from_ref = c_b @ invert_pose(r_b)
-            ray = reference_camera.unproject(m.leds_uv[j : j + 1])[0]
-            origins.append(cam_from_ref[:3, 3])
-            directions.append(cam_from_ref[:3, :3] @ ray)
-        leds0.append(triangulate_rays(np.array(origins), np.array(directions)))
+    leds0 = _initial_leds(measured, cam_from_board, ref_from_board, reference_camera)
     count = len(measured)
     ref_poses = 1 if reference_fixed else count
     if reference_fixed:  # one R pose for all shots: start from the best-fitting shot's
@@ -265,34 +318,15 @@ def calibrate_node(
     )
     offset_ref = 6 * count
     offset_leds = offset_ref + 6 * ref_poses
-
-    def residuals(x: np.ndarray) -> np.ndarray:
-        leds = x[offset_leds:].reshape(3, 3)
-        out = []
-        for k, m in enumerate(measured):
-            c_b = _pose_from(x[6 * k : 6 * k + 6])
-            r = 0 if reference_fixed else k
-            r_b = _pose_from(x[offset_ref + 6 * r : offset_ref + 6 * r + 6])
-            for det, cam, pose in ((m.node_board, node_camera, c_b), (m.reference_board, reference_camera, r_b)):
-                uv = cam.project(transform_points(pose, det.points_in_board))
-                out.append(((uv - det.pixels_uv) / corner_sigma_px).ravel())
-            leds_in_ref = transform_points(r_b @ invert_pose(c_b), leds)
-            uv = reference_camera.project(leds_in_ref)
-            out.append(((uv - m.leds_uv) / m.leds_sigma_px[:, None]).ravel())
-        return np.concatenate(out)
-
+    residuals = _bundle_residuals(
+        measured, node_camera=node_camera, reference_camera=reference_camera, corner_sigma_px=corner_sigma_px,
+        reference_fixed=reference_fixed, offset_ref=offset_ref, offset_leds=offset_leds,
+    )
     solution = least_squares(residuals, x0, method="lm", x_scale="jac")
     if not solution.success or not np.all(np.isfinite(solution.x)):
         raise CalibrationError(f"node bundle adjustment failed: {solution.message}")
     leds = solution.x[offset_leds:].reshape(3, 3)
-    dof = max(len(solution.fun) - len(solution.x), 1)
-    variance_scale = float(solution.fun @ solution.fun) / dof
-    jac = solution.jac
-    try:
-        cov = np.linalg.inv(jac.T @ jac)[-9:, -9:] * variance_scale
-        sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None)).reshape(3, 3)
-    except np.linalg.LinAlgError:
-        sigma = np.full((3, 3), np.nan)
+    sigma = _leds_sigma_m(solution)
     final = residuals(solution.x)
     rms = _split_rms(final, measured, corner_sigma_px)
     spec = spec_from_leds_in_cam(leds, nominal)

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from camchain import constants
-from camchain.errors import ConfigError
+from camchain.errors import ConfigError, parse_choice
 
 # --- Jerlov water types: beam attenuation c (1/m) in (R, G, B), table midpoints (DOMAIN.md)
 _JERLOV_C_RGB_PER_M = {
@@ -78,13 +78,7 @@ class WaterType(str, enum.Enum):
 
     @classmethod
     def parse(cls, name: str | WaterType) -> WaterType:
-        if isinstance(name, WaterType):
-            return name
-        try:
-            return cls(str(name).upper())
-        except ValueError:
-            known = ", ".join(t.value for t in cls)
-            raise ConfigError(f"unknown water type {name!r}; choose one of: {known}") from None
+        return parse_choice(cls, name, "water type", normalise=lambda v: str(v).upper())
 
 
 DEFAULT_WATER_TYPE = WaterType.COASTAL_3C
@@ -364,6 +358,31 @@ def _max_eigenvalue(cov: np.ndarray) -> float:
     return float(mean + math.sqrt(max(mean * mean - (cov[0, 0] * cov[1, 1] - cov[0, 1] ** 2), 0.0)))
 
 
+def _add_led(
+    radiance: np.ndarray, range_m: np.ndarray | None, uv: np.ndarray, z: float, angular_cov: np.ndarray,
+    core: np.ndarray, halo: np.ndarray, halo_sigma: np.ndarray,
+) -> None:
+    """One LED, in place: uv (2,) px, z m, angular_cov (2, 2) px²/rad², core, halo (3,) FS·px², halo_sigma (3,) rad."""
+    disc_rad2 = 0.25 * (LED_EMITTER_RADIUS_M / z) ** 2
+    core_cov = disc_rad2 * angular_cov + OPTICS_PSF_SIGMA_PX**2 * np.eye(2)
+    for ch in range(3):
+        if core[ch] > 0:
+            _splat(radiance, ch, uv, core_cov, core[ch], CORE_WINDOW_SIGMAS)
+        if halo[ch] <= 0:
+            continue
+        for scale, weight in zip(HALO_COMPONENT_SCALES, HALO_COMPONENT_WEIGHTS):
+            halo_cov = (scale * halo_sigma[ch]) ** 2 * angular_cov + core_cov
+            shrink = HALO_MAX_SIGMA_PX**2 / max(_max_eigenvalue(halo_cov), 1e-12)
+            if shrink < 1.0:
+                halo_cov = halo_cov * shrink
+            energy = weight * halo[ch]
+            det = halo_cov[0, 0] * halo_cov[1, 1] - halo_cov[0, 1] ** 2
+            peak = energy / (2.0 * math.pi * math.sqrt(det))
+            if peak < HALO_NEGLIGIBLE_PEAK:
+                continue  # far below one DN of quantisation: not worth a window
+            _splat(radiance, ch, uv, halo_cov, energy, HALO_WINDOW_SIGMAS, range_m, float(z))
+
+
 def add_leds(
     radiance: np.ndarray,
     range_m: np.ndarray | None,
@@ -416,41 +435,16 @@ def add_leds(
     z = np.asarray(leds_range_m, dtype=float).reshape(-1)
     intensity = np.asarray(leds_rgb_intensity, dtype=float).reshape(-1, 3)
     if not (len(uv) == len(z) == len(intensity)):
-        raise ConfigError(
-            f"add_leds: {len(uv)} pixels, {len(z)} ranges and {len(intensity)} intensities differ"
-        )
+        raise ConfigError(f"add_leds: {len(uv)} pixels, {len(z)} ranges and {len(intensity)} intensities differ")
     if pixels_per_rad is None:
         jac = np.broadcast_to(np.eye(2) * camera_fx, (len(uv), 2, 2))
     else:
         jac = np.asarray(pixels_per_rad, dtype=float).reshape(-1, 2, 2)
-    core, halo = led_energies(z, intensity, water)
-    halo_sigma = halo_sigma_rad(z, water)
-    eye = np.eye(2)
+    (core, halo), halo_sigma = led_energies(z, intensity, water), halo_sigma_rad(z, water)
     for k in range(len(uv)):
         if not np.all(np.isfinite(uv[k])) or z[k] <= 0:
             continue
-        disc_rad2 = 0.25 * (LED_EMITTER_RADIUS_M / z[k]) ** 2
-        core_cov = disc_rad2 * (jac[k] @ jac[k].T) + OPTICS_PSF_SIGMA_PX**2 * eye
-        for ch in range(3):
-            if core[k, ch] > 0:
-                _splat(radiance, ch, uv[k], core_cov, core[k, ch], CORE_WINDOW_SIGMAS)
-            if halo[k, ch] <= 0:
-                continue
-            angular_cov = jac[k] @ jac[k].T  # px² per rad²
-            for scale, weight in zip(HALO_COMPONENT_SCALES, HALO_COMPONENT_WEIGHTS):
-                halo_cov = (scale * halo_sigma[k, ch]) ** 2 * angular_cov + core_cov
-                shrink = HALO_MAX_SIGMA_PX**2 / max(_max_eigenvalue(halo_cov), 1e-12)
-                if shrink < 1.0:
-                    halo_cov = halo_cov * shrink
-                energy = weight * halo[k, ch]
-                det = halo_cov[0, 0] * halo_cov[1, 1] - halo_cov[0, 1] ** 2
-                peak = energy / (2.0 * math.pi * math.sqrt(det))
-                if peak < HALO_NEGLIGIBLE_PEAK:
-                    continue  # far below one DN of quantisation: not worth a window
-                _splat(
-                    radiance, ch, uv[k], halo_cov, energy, HALO_WINDOW_SIGMAS,
-                    range_m, float(z[k]),
-                )
+        _add_led(radiance, range_m, uv[k], z[k], jac[k] @ jac[k].T, core[k], halo[k], halo_sigma[k])
     return radiance
 
 

@@ -6,7 +6,7 @@ as `camchain run` reports it), ``precision`` (reading precision needed for a tar
 end-point σ, fig. 4.19), ``gamma`` (separation-angle error, eqs. 4.14–4.18) and
 ``budget`` (sensor count, cost and power, eqs. 4.1, 4.19, 5.1). Each can save a plot
 (``--plot FILE.png``) and print JSON (``--json``). Angles are radians unless the option
-says degrees; lengths are metres. The CLI only parses, calls `camchain.flex.model*`, prints
+says degrees; lengths are metres. The CLI only parses, calls `camchain.flex`, prints
 and saves.
 """
 
@@ -104,15 +104,8 @@ def _save_plot(path: str | None, make_png: Any) -> None:
         log.info("plot saved to %s", path)
 
 
-def register(subparsers) -> None:  # type: ignore[no-untyped-def]
-    parser = subparsers.add_parser(
-        "flex", help="the flex-sensor chain comparator (thesis ch. 4)",
-        description="The thesis's flex-sensor chain: forward kinematics, Monte Carlo error "
-        "propagation, required precision, separation-angle error and budget.",
-    )
-    sub = parser.add_subparsers(dest="flex_command", metavar="SUBCOMMAND")
-    parser.set_defaults(func=lambda args: (parser.print_help(), 2)[1])
-
+def _add_forward_parser(sub: Any) -> None:
+    """`camchain flex forward`: the end point of given readings."""
     p = sub.add_parser(
         "forward", help="end point of a chain of readings",
         description="End point (x across, y along the deployment) of a planar flex chain "
@@ -126,6 +119,9 @@ def register(subparsers) -> None:  # type: ignore[no-untyped-def]
     _add_output_options(p)
     p.set_defaults(func=cmd_forward)
 
+
+def _add_montecarlo_parser(sub: Any) -> None:
+    """`camchain flex montecarlo`: reading noise propagated to the end point."""
     p = sub.add_parser(
         "montecarlo", help="reading noise propagated to the end point",
         description="Monte Carlo of a straight chain (all readings 0, deployed along y) with "
@@ -142,6 +138,9 @@ def register(subparsers) -> None:  # type: ignore[no-untyped-def]
     _add_output_options(p)
     p.set_defaults(func=cmd_montecarlo)
 
+
+def _add_precision_parser(sub: Any) -> None:
+    """`camchain flex precision`: the reading precision needed for a target end-point σ."""
     p = sub.add_parser(
         "precision", help="reading precision needed for a target end-point σ (fig. 4.19)",
         description="First-order (eq. 4.13) reading σ at which the across-track end-point σ "
@@ -158,6 +157,9 @@ def register(subparsers) -> None:  # type: ignore[no-untyped-def]
     _add_output_options(p)
     p.set_defaults(func=cmd_precision)
 
+
+def _add_compare_parser(sub: Any) -> None:
+    """`camchain flex compare`: the flex chain on a simulated tether shape."""
     p = sub.add_parser(
         "compare", help="the flex chain on a simulated tether shape",
         description="Simulate flex readings from a render/ tether shape (projected on its "
@@ -177,6 +179,9 @@ def register(subparsers) -> None:  # type: ignore[no-untyped-def]
     _add_output_options(p)
     p.set_defaults(func=cmd_compare)
 
+
+def _add_gamma_parser(sub: Any) -> None:
+    """`camchain flex gamma`: the end-point error from unseen bends γ in the separations."""
     p = sub.add_parser(
         "gamma", help="end-point error from unseen bends γ in the separations",
         description="One section's error against γ (eqs. 4.14-4.17, figs. 4.22-4.23) and the "
@@ -194,6 +199,9 @@ def register(subparsers) -> None:  # type: ignore[no-untyped-def]
     _add_output_options(p)
     p.set_defaults(func=cmd_gamma)
 
+
+def _add_budget_parser(sub: Any) -> None:
+    """`camchain flex budget`: sensor count, cost and power against the camera chain."""
     p = sub.add_parser(
         "budget", help="sensor count, cost and power against the camera chain",
         description="Eqs. 4.1 and 4.19 for each sampling interval, beside eq. 5.1 for camera nodes.",
@@ -208,6 +216,22 @@ def register(subparsers) -> None:  # type: ignore[no-untyped-def]
     _add_output_options(p)
     p.set_defaults(func=cmd_budget)
 
+
+def register(subparsers) -> None:  # type: ignore[no-untyped-def]
+    """Add ``camchain flex`` and its sub-commands (one ``_add_*_parser`` each) to the CLI."""
+    parser = subparsers.add_parser(
+        "flex", help="the flex-sensor chain comparator (thesis ch. 4)",
+        description="The thesis's flex-sensor chain: forward kinematics, Monte Carlo error "
+        "propagation, required precision, separation-angle error and budget.",
+    )
+    sub = parser.add_subparsers(dest="flex_command", metavar="SUBCOMMAND")
+    parser.set_defaults(func=lambda args: (parser.print_help(), 2)[1])
+    _add_forward_parser(sub)
+    _add_montecarlo_parser(sub)
+    _add_precision_parser(sub)
+    _add_compare_parser(sub)
+    _add_gamma_parser(sub)
+    _add_budget_parser(sub)
 
 def _layout(args: Any, n_sensors: int, lead_out: float = 0.0) -> Any:
     from camchain.flex.model import FlexLayout

@@ -97,6 +97,77 @@ class MonteCarloResult:
         }
 
 
+def _check_iterations(iterations: int) -> int:
+    """The number of noisy chains as an int; `FlexError` unless it is a positive integer."""
+    if isinstance(iterations, bool) or int(iterations) != iterations or iterations < 1:
+        raise FlexError(f"iterations must be a positive integer, got {iterations}")
+    return int(iterations)
+
+
+def _chunk_size(chunk_iterations: int | None, n_sensors: int) -> int:
+    """Chains per chunk: ``chunk_iterations``, or about 2^20 angles' worth if it is not given."""
+    chunk = int(chunk_iterations) if chunk_iterations else max(1, DEFAULT_CHUNK_ELEMENTS // n_sensors)
+    if chunk < 1:
+        raise FlexError(f"chunk size must be >= 1, got {chunk_iterations}")
+    return chunk
+
+
+def _merge_moments(
+    count: int, mean: np.ndarray, m2: np.ndarray, err: np.ndarray
+) -> tuple[int, np.ndarray, np.ndarray]:
+    """Merge a (k, 2) chunk of errors, m, into the running count, (2,) mean, m, and (2,) sum
+    of squared deviations, m^2 (Chan et al.'s pairwise update)."""
+    k = len(err)
+    c_mean = err.mean(axis=0)
+    c_m2 = ((err - c_mean) ** 2).sum(axis=0)
+    delta = c_mean - mean
+    total = count + k
+    mean = mean + delta * (k / total)
+    m2 = m2 + c_m2 + delta**2 * (count * k / total)
+    count = total
+    return count, mean, m2
+
+
+def _draw_errors(
+    theta0: np.ndarray,
+    nominal: np.ndarray,
+    layout: FlexLayout,
+    *,
+    sigma_rad: float,
+    iterations: int,
+    chunk: int,
+    rng: np.random.Generator,
+    noise: NoiseModel,
+    method: Method,
+    junction: Junction,
+    keep_samples: int,
+) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Run the noisy chains chunk by chunk: count, (2,) mean error, m, (2,) sum of squared
+    deviations, m^2, (2,) sum of absolute errors, m, and the (S, 2) first errors kept, m."""
+    n = layout.n_sensors
+    count = 0
+    mean = np.zeros(2)
+    m2 = np.zeros(2)
+    abs_sum = np.zeros(2)
+    kept: list[np.ndarray] = []
+    n_kept = 0
+    done = 0
+    while done < iterations:
+        k = min(chunk, iterations - done)
+        theta = draw_noise(rng, (k, n), sigma_rad, noise)
+        theta += theta0
+        err = end_point(theta, layout, method=method, junction=junction) - nominal
+        count, mean, m2 = _merge_moments(count, mean, m2, err)
+        abs_sum += np.abs(err).sum(axis=0)
+        if n_kept < keep_samples:
+            take = err[: keep_samples - n_kept]
+            kept.append(take)
+            n_kept += len(take)
+        done += k
+    samples = np.concatenate(kept) if kept else np.zeros((0, 2))
+    return count, mean, m2, abs_sum, samples
+
+
 def monte_carlo(
     theta_nominal_rad: np.ndarray,
     layout: FlexLayout,
@@ -131,40 +202,15 @@ def monte_carlo(
         raise FlexError(f"nominal angles must be (N,), got shape {theta0.shape}")
     sigma_rad = check_sigma_rad(sigma_rad)
     noise, method, junction = NoiseModel.parse(noise), Method.parse(method), Junction.parse(junction)
-    if isinstance(iterations, bool) or int(iterations) != iterations or iterations < 1:
-        raise FlexError(f"iterations must be a positive integer, got {iterations}")
-    iterations = int(iterations)
+    iterations = _check_iterations(iterations)
     n = layout.n_sensors
-    chunk = int(chunk_iterations) if chunk_iterations else max(1, DEFAULT_CHUNK_ELEMENTS // n)
-    if chunk < 1:
-        raise FlexError(f"chunk size must be >= 1, got {chunk_iterations}")
+    chunk = _chunk_size(chunk_iterations, n)
     nominal = end_point(theta0, layout, method=method, junction=junction)
-    count = 0
-    mean = np.zeros(2)
-    m2 = np.zeros(2)
-    abs_sum = np.zeros(2)
-    kept: list[np.ndarray] = []
-    n_kept = 0
     start = time.perf_counter()
-    done = 0
-    while done < iterations:
-        k = min(chunk, iterations - done)
-        theta = draw_noise(rng, (k, n), sigma_rad, noise)
-        theta += theta0
-        err = end_point(theta, layout, method=method, junction=junction) - nominal
-        c_mean = err.mean(axis=0)
-        c_m2 = ((err - c_mean) ** 2).sum(axis=0)
-        delta = c_mean - mean
-        total = count + k
-        mean = mean + delta * (k / total)
-        m2 = m2 + c_m2 + delta**2 * (count * k / total)
-        count = total
-        abs_sum += np.abs(err).sum(axis=0)
-        if n_kept < keep_samples:
-            take = err[: keep_samples - n_kept]
-            kept.append(take)
-            n_kept += len(take)
-        done += k
+    count, mean, m2, abs_sum, samples = _draw_errors(
+        theta0, nominal, layout, sigma_rad=sigma_rad, iterations=iterations, chunk=chunk, rng=rng, noise=noise,
+        method=method, junction=junction, keep_samples=keep_samples,
+    )
     seconds = time.perf_counter() - start
     std = np.sqrt(m2 / count)
     mae = abs_sum / count
@@ -180,7 +226,7 @@ def monte_carlo(
         junction=junction,
         layout=layout,
         nominal_end_m=nominal,
-        samples_error_m=np.concatenate(kept) if kept else np.zeros((0, 2)),
+        samples_error_m=samples,
     )
 
 

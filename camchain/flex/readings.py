@@ -193,6 +193,64 @@ def _vec(v: np.ndarray) -> list[float]:
     return [float(x) for x in v]
 
 
+def _check_sigma_deg(sigma_deg: float) -> float:
+    """The reading noise as a float, degrees; `FlexError` unless it is finite and >= 0."""
+    sigma_deg = float(sigma_deg)
+    if not (math.isfinite(sigma_deg) and sigma_deg >= 0):
+        raise FlexError(f"sigma must be finite and >= 0 degrees, got {sigma_deg}")
+    return sigma_deg
+
+
+def _plane_json(plane: PlaneFrame) -> dict[str, Any]:
+    """The ``plane`` entry of `compare_flex`'s result: origin (3,) m, unit axes (3,), RMS m."""
+    return {
+        "origin_world_m": _vec(plane.origin_world_m),
+        "x_axis_world": _vec(plane.world_from_plane[:, 0]),
+        "y_axis_world": _vec(plane.world_from_plane[:, 1]),
+        "normal_world": _vec(plane.world_from_plane[:, 2]),
+        "rms_out_of_plane_m": plane.rms_out_of_plane_m,
+    }
+
+
+def _compare_json(
+    readings: FlexReadings,
+    estimate: np.ndarray,
+    noise_free: np.ndarray,
+    *,
+    method: Method,
+    junction: Junction,
+    sigma_deg: float,
+) -> dict[str, Any]:
+    """`compare_flex`'s JSON-ready result from the (2,) plane-frame end points (m) of the
+    chain on the measured (``estimate``) and the true (``noise_free``) readings."""
+    layout = readings.layout
+    plane = readings.plane
+    estimate_world = plane.to_world(estimate[None])[0]
+    error_plane = estimate - readings.true_end_plane_m
+    error_world = estimate_world - readings.true_end_world_m
+    return {
+        "layout": layout.to_json(),
+        "method": int(method),
+        "method_name": method.name.lower().replace("_", "-"),
+        "junction": junction.value,
+        "noise": {"model": readings.noise.value, "sigma_deg": sigma_deg},
+        "plane": _plane_json(plane),
+        "true_end_plane_m": _vec(readings.true_end_plane_m),
+        "estimated_end_plane_m": _vec(estimate),
+        "error_plane_m": _vec(error_plane),
+        "error_plane_norm_m": float(np.linalg.norm(error_plane)),
+        "noise_free_end_plane_m": _vec(noise_free),
+        "model_error_plane_m": _vec(noise_free - readings.true_end_plane_m),
+        "true_end_world_m": _vec(readings.true_end_world_m),
+        "estimated_end_world_m": _vec(estimate_world),
+        "error_world_m": _vec(error_world),
+        "error_world_norm_m": float(np.linalg.norm(error_world)),
+        "error_m": float(np.linalg.norm(error_world)),
+        "theta_true_deg": _vec(np.degrees(readings.theta_true_rad)),
+        "theta_measured_deg": _vec(np.degrees(readings.theta_measured_rad)),
+    }
+
+
 def compare_flex(
     centreline_m: Any,
     arc_m: Any,
@@ -249,52 +307,14 @@ def compare_flex(
       chain's 3D end-point error, to sit beside the camera chain's robot error)
     - ``theta_true_deg``, ``theta_measured_deg`` (N): the readings, degrees
     """
-    sigma_deg = float(sigma_deg)
-    if not (math.isfinite(sigma_deg) and sigma_deg >= 0):
-        raise FlexError(f"sigma must be finite and >= 0 degrees, got {sigma_deg}")
+    sigma_deg = _check_sigma_deg(sigma_deg)
     method = Method.parse(method)
     junction = Junction.parse(junction)
     readings = simulate_readings(
-        centreline_m,
-        arc_m,
-        rng=rng,
-        sensor_length_m=sensor_length_m,
-        separation_m=separation_m,
-        lead_in_m=lead_in_m,
-        sigma_rad=math.radians(sigma_deg),
-        noise=noise,
+        centreline_m, arc_m, rng=rng, sensor_length_m=sensor_length_m, separation_m=separation_m,
+        lead_in_m=lead_in_m, sigma_rad=math.radians(sigma_deg), noise=noise,
     )
     layout = readings.layout
     estimate = end_point(readings.theta_measured_rad, layout, method=method, junction=junction)
     noise_free = end_point(readings.theta_true_rad, layout, method=method, junction=junction)
-    plane = readings.plane
-    estimate_world = plane.to_world(estimate[None])[0]
-    error_plane = estimate - readings.true_end_plane_m
-    error_world = estimate_world - readings.true_end_world_m
-    return {
-        "layout": layout.to_json(),
-        "method": int(method),
-        "method_name": method.name.lower().replace("_", "-"),
-        "junction": junction.value,
-        "noise": {"model": readings.noise.value, "sigma_deg": sigma_deg},
-        "plane": {
-            "origin_world_m": _vec(plane.origin_world_m),
-            "x_axis_world": _vec(plane.world_from_plane[:, 0]),
-            "y_axis_world": _vec(plane.world_from_plane[:, 1]),
-            "normal_world": _vec(plane.world_from_plane[:, 2]),
-            "rms_out_of_plane_m": plane.rms_out_of_plane_m,
-        },
-        "true_end_plane_m": _vec(readings.true_end_plane_m),
-        "estimated_end_plane_m": _vec(estimate),
-        "error_plane_m": _vec(error_plane),
-        "error_plane_norm_m": float(np.linalg.norm(error_plane)),
-        "noise_free_end_plane_m": _vec(noise_free),
-        "model_error_plane_m": _vec(noise_free - readings.true_end_plane_m),
-        "true_end_world_m": _vec(readings.true_end_world_m),
-        "estimated_end_world_m": _vec(estimate_world),
-        "error_world_m": _vec(error_world),
-        "error_world_norm_m": float(np.linalg.norm(error_world)),
-        "error_m": float(np.linalg.norm(error_world)),
-        "theta_true_deg": _vec(np.degrees(readings.theta_true_rad)),
-        "theta_measured_deg": _vec(np.degrees(readings.theta_measured_rad)),
-    }
+    return _compare_json(readings, estimate, noise_free, method=method, junction=junction, sigma_deg=sigma_deg)

@@ -86,21 +86,12 @@ class ContactResult:
     friction_damping_n_s_m: np.ndarray
 
 
-def contact_forces(
-    obstacles: Obstacles,
-    params: ContactParams,
-    positions_m: np.ndarray,
-    velocities_m_s: np.ndarray,
-    radii_m: np.ndarray,
-    node_length_m: np.ndarray,
-) -> ContactResult | None:
-    """Penalty forces on every node touching an obstacle; None when nothing touches.
+def _penetrations(
+    obstacles: Obstacles, positions_m: np.ndarray, radii_m: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Touching (node, obstacle) pairs, planes first, then pillar by pillar; None when nothing touches.
 
-    Parameters
-    ----------
-    positions_m, velocities_m_s : (n, 3) node states, world frame
-    radii_m : (n,) contact radius of each node
-    node_length_m : (n,) tether length each node stands for (scales the penalty)
+    Returns the node index (K,), unit normal into free space (K, 3) and penetration depth (K,), m, of each.
     """
     # Most steps touch nothing: each test below is a handful of whole-array operations
     # (cheaper than a bounding box, whose axis-0 reductions are slow on (n, 3) arrays).
@@ -138,9 +129,29 @@ def contact_forces(
         pen_list.append(pen)
     if not nodes_list:
         return None
-    nodes = np.concatenate(nodes_list)
-    normals = np.concatenate(normals_list)
-    pen = np.concatenate(pen_list)
+    return np.concatenate(nodes_list), np.concatenate(normals_list), np.concatenate(pen_list)
+
+
+def contact_forces(
+    obstacles: Obstacles,
+    params: ContactParams,
+    positions_m: np.ndarray,
+    velocities_m_s: np.ndarray,
+    radii_m: np.ndarray,
+    node_length_m: np.ndarray,
+) -> ContactResult | None:
+    """Penalty forces on every node touching an obstacle; None when nothing touches.
+
+    Parameters
+    ----------
+    positions_m, velocities_m_s : (n, 3) node states, world frame
+    radii_m : (n,) contact radius of each node
+    node_length_m : (n,) tether length each node stands for (scales the penalty)
+    """
+    touching = _penetrations(obstacles, positions_m, radii_m)
+    if touching is None:
+        return None
+    nodes, normals, pen = touching
     length = node_length_m[nodes]
     v = velocities_m_s[nodes]
     v_normal = (v * normals).sum(axis=1)

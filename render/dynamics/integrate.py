@@ -47,6 +47,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -59,10 +60,10 @@ from render.dynamics.model import (
     EndForce,
     EndPath,
     TetherModel,
-    _buckling_load,
     _dot,
     _Eval,
     _evaluate,
+    _implicit_axial_law,
     _mass_scalars,
     build_model,
 )
@@ -102,7 +103,7 @@ def explicit_stable_dt(model: TetherModel) -> float:
     return EXPLICIT_SAFETY * (2.0 / omega) * (math.sqrt(1.0 + zeta * zeta) - zeta)
 
 
-class _Stepper:
+class Stepper:
     """Advances positions/velocities in place."""
 
     def __init__(self, model: TetherModel, end: EndCondition, scheme: str, dt: float) -> None:
@@ -173,9 +174,29 @@ class _Stepper:
         force at x̃ or at x is above the floor (0, or −π²EI/l0² with bending). Woodbury: with y = M̃⁻¹ r and P = G M̃⁻¹ Gᵀ (tridiagonal),
         (I + S^½ P S^½)·μ = S^½ G y, Δv = y − M̃⁻¹ Gᵀ S^½ μ.
         """
-        model = self.model
-        tp = model.config.tether
-        l0 = model.rest_length_m
+        ts, t_new, s_diag = self._axial_at_predictor(x, v, ev, h, x_next)
+        # swap the axial force at x for the one at x̃
+        old = ev.tension[:, None] * ev.tangent_seg
+        new = t_new[:, None] * ts
+        f = f.copy()
+        f[:-1] += new - old
+        f[1:] -= new - old
+        minv = self._block_inverse(ev, h)
+        # right-hand side h·f − h²·K_c·v (contact is linearised about x)
+        r = h * f
+        c = ev.contact
+        if c is not None:
+            kc = (h * h * c.stiffness_n_m * _dot(v[c.nodes], c.normals))[:, None] * c.normals
+            np.add.at(r, c.nodes, -kc)
+        dv = self._woodbury_dv(minv, r, ts, s_diag, v)
+        v[1 : self.hi] += dv[1 : self.hi]
+
+    def _axial_at_predictor(
+        self, x: np.ndarray, v: np.ndarray, ev: _Eval, h: float, x_next: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Axial springs linearised at x̃: ts (N, 3) unit tangents, t_new (N,) tensions (N), s_diag (N,) S (kg)."""
+        tp = self.model.config.tether
+        l0 = self.model.rest_length_m
         # Linearise the axial springs about the explicit predictor x̃ = x + h·v (one Newton
         # step of backward Euler from it): a segment rotating during the step keeps its
         # length to second order, and one snapping taut is caught within the step.
@@ -188,32 +209,14 @@ class _Stepper:
         ts = seg / ell[:, None]
         elastic = tp.axial_stiffness_n * (ell / l0 - 1.0)
         damping = tp.axial_damping_n_s * _dot(v_pred[1:] - v_pred[:-1], ts) / l0
-        # implicit where taut at x̃ or now: a segment going slack does so over a step,
-        # never flip-flopping between an explicit stiff spring and none
-        p_cr = _buckling_load(model)
-        c_seg = tp.axial_damping_n_s / l0
-        if p_cr > 0.0:
-            t_lin = elastic + damping
-            active = (t_lin > -p_cr) | (ev.tension > -p_cr)
-            t_new = np.where(active, t_lin, -p_cr)
-            c_vec = np.where(active, c_seg, 0.0)
-        elif tp.slack_damping:
-            active = (elastic > 0.0) | (ev.strain > 0.0)
-            t_new = np.where(active, elastic, 0.0) + damping
-            c_vec = np.full(len(ell), c_seg)
-        else:
-            t_lin = elastic + damping
-            active = (t_lin > 0.0) | (ev.tension > 0.0)
-            t_new = np.where(active, t_lin, 0.0)
-            c_vec = np.where(active, c_seg, 0.0)
+        active, t_new, c_vec = _implicit_axial_law(self.model, ev, elastic, damping)
         k_mat = np.where(active, tp.axial_stiffness_n / l0, 0.0)
         s_diag = h * c_vec + h * h * k_mat
-        # swap the axial force at x for the one at x̃
-        old = ev.tension[:, None] * ev.tangent_seg
-        new = t_new[:, None] * ts
-        f = f.copy()
-        f[:-1] += new - old
-        f[1:] -= new - old
+        return ts, t_new, s_diag
+
+    def _block_inverse(self, ev: _Eval, h: float) -> Callable[[np.ndarray], np.ndarray]:
+        """M̃⁻¹ as a function of (..., n, 3) arrays: block-diagonal mass, added mass, secant drag, contact."""
+        model = self.model
         # block-diagonal M̃ = s_I·I + s_q·qqᵀ (+ contact blocks), inverted analytically
         q = ev.tangent_node
         s_i = self.alpha + h * (
@@ -229,26 +232,27 @@ class _Stepper:
             def minv(w: np.ndarray) -> np.ndarray:
                 return inv_si[:, None] * (w - (gamma * _dot(q, w))[..., None] * q)
 
-        else:
-            nodes = np.unique(c.nodes)
-            blk = s_q[nodes, None, None] * (q[nodes, :, None] * q[nodes, None, :])
-            blk[:, [0, 1, 2], [0, 1, 2]] += s_i[nodes, None]
-            nn = c.normals[:, :, None] * c.normals[:, None, :]
-            cblk = (h * h * c.stiffness_n_m + h * (c.normal_damping_n_s_m - c.friction_damping_n_s_m))[:, None, None] * nn
-            cblk[:, [0, 1, 2], [0, 1, 2]] += (h * c.friction_damping_n_s_m)[:, None]
-            np.add.at(blk, np.searchsorted(nodes, c.nodes), cblk)
-            blk_inv = np.linalg.inv(blk) * free[nodes, None, None]
+            return minv
+        nodes = np.unique(c.nodes)
+        blk = s_q[nodes, None, None] * (q[nodes, :, None] * q[nodes, None, :])
+        blk[:, [0, 1, 2], [0, 1, 2]] += s_i[nodes, None]
+        nn = c.normals[:, :, None] * c.normals[:, None, :]
+        cblk = (h * h * c.stiffness_n_m + h * (c.normal_damping_n_s_m - c.friction_damping_n_s_m))[:, None, None] * nn
+        cblk[:, [0, 1, 2], [0, 1, 2]] += (h * c.friction_damping_n_s_m)[:, None]
+        np.add.at(blk, np.searchsorted(nodes, c.nodes), cblk)
+        blk_inv = np.linalg.inv(blk) * free[nodes, None, None]
 
-            def minv(w: np.ndarray) -> np.ndarray:
-                out = inv_si[:, None] * (w - (gamma * _dot(q, w))[..., None] * q)
-                out[..., nodes, :] = np.einsum("kij,...kj->...ki", blk_inv, w[..., nodes, :])
-                return out
+        def minv_contact(w: np.ndarray) -> np.ndarray:
+            out = inv_si[:, None] * (w - (gamma * _dot(q, w))[..., None] * q)
+            out[..., nodes, :] = np.einsum("kij,...kj->...ki", blk_inv, w[..., nodes, :])
+            return out
 
-        # right-hand side h·f − h²·K_c·v (contact is linearised about x)
-        r = h * f
-        if c is not None:
-            kc = (h * h * c.stiffness_n_m * _dot(v[c.nodes], c.normals))[:, None] * c.normals
-            np.add.at(r, c.nodes, -kc)
+        return minv_contact
+
+    def _woodbury_dv(
+        self, minv: Callable[[np.ndarray], np.ndarray], r: np.ndarray, ts: np.ndarray, s_diag: np.ndarray, v: np.ndarray
+    ) -> np.ndarray:
+        """(n, 3) Δv (m/s) from (M̃ + Gᵀ S G)·Δv = r by Woodbury; r (n, 3) (N s), ts (N, 3), s_diag (N,)."""
         # one batched M̃⁻¹ product: r, t_i at node i, t_{i−1} at node i (end rows unused)
         stacked = np.empty((3,) + r.shape)
         stacked[0] = r
@@ -269,8 +273,7 @@ class _Stepper:
         gt_lam = np.zeros_like(v)
         gt_lam[1:] += lam[:, None] * ts
         gt_lam[:-1] -= lam[:, None] * ts
-        dv = y - minv(gt_lam)
-        v[1 : self.hi] += dv[1 : self.hi]
+        return y - minv(gt_lam)
 
 
 @dataclass
@@ -316,6 +319,60 @@ class SimulationResult:
         )
 
 
+def _initial_state(
+    model: TetherModel, positions_m: np.ndarray, velocities_m_s: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Checked copies of the initial state, x and v (n, 3) in m and m/s (the base at rest)."""
+    n = model.n_nodes
+    x = np.array(positions_m, dtype=float)
+    if x.shape != (n, 3) or not np.all(np.isfinite(x)):
+        raise TetherModelError(f"initial positions must be a finite ({n}, 3) array, got shape {x.shape}")
+    v = np.zeros_like(x) if velocities_m_s is None else np.array(velocities_m_s, dtype=float)
+    if v.shape != (n, 3) or not np.all(np.isfinite(v)):
+        raise TetherModelError(f"initial velocities must be a finite ({n}, 3) array, got shape {v.shape}")
+    v[0] = 0.0
+    return x, v
+
+
+def _step_schedule(
+    model: TetherModel, end: EndCondition, duration_s: float, record_s: float | None, dt_s: float | None, scheme: str
+) -> tuple[float, int, int]:
+    """Check the run's arguments; the step dt (s), whole steps per record and records after the first."""
+    if not (math.isfinite(duration_s) and duration_s > 0):
+        raise TetherModelError(f"duration must be positive, got {duration_s}")
+    if scheme not in ("implicit", "explicit"):
+        raise TetherModelError(f"unknown scheme {scheme!r}; choose implicit or explicit")
+    if not isinstance(end, (EndPath, EndForce)):
+        raise TetherModelError("end must be an EndPath or an EndForce")
+    record = duration_s / 100.0 if record_s is None else float(record_s)
+    if not (math.isfinite(record) and record > 0):
+        raise TetherModelError(f"record interval must be positive, got {record_s}")
+    if scheme == "explicit":
+        limit = explicit_stable_dt(model)
+        dt = limit if dt_s is None else min(float(dt_s), limit)
+    else:
+        dt = DEFAULT_IMPLICIT_DT_S if dt_s is None else float(dt_s)
+    if not (math.isfinite(dt) and dt > 0):
+        raise TetherModelError(f"time step must be positive, got {dt_s}")
+    # whole steps per record interval (sub-stepping); the step may shrink a little
+    dt = min(dt, record)
+    substeps = int(math.ceil(record / dt - 1e-9))
+    dt = record / substeps
+    n_records = int(math.floor(duration_s / record + 1e-9))
+    if n_records < 1:
+        raise TetherModelError(f"record interval {record} s is longer than the run ({duration_s} s)")
+    return dt, substeps, n_records
+
+
+def _check_not_diverged(model: TetherModel, x: np.ndarray, t: float, scheme: str, dt: float) -> None:
+    """Raise if the (n, 3) positions ``x`` (m) at time ``t`` (s) are not finite or a segment overstretched."""
+    seg = np.sqrt((np.diff(x, axis=0) ** 2).sum(axis=1))
+    if not (np.all(np.isfinite(x)) and np.max(seg) < (1.0 + MAX_STRAIN) * model.rest_length_m):
+        raise TetherModelError(
+            f"tether model diverged at t={t:.3f} s (scheme {scheme}, dt {dt:.2e} s); use a smaller dt"
+        )
+
+
 def simulate(
     model: TetherModel,
     initial_positions_m: np.ndarray,
@@ -346,40 +403,11 @@ def simulate(
     -------
     SimulationResult, the initial state included as record 0.
     """
-    n = model.n_nodes
-    x = np.array(initial_positions_m, dtype=float)
-    if x.shape != (n, 3) or not np.all(np.isfinite(x)):
-        raise TetherModelError(f"initial positions must be a finite ({n}, 3) array, got shape {x.shape}")
-    v = np.zeros_like(x) if initial_velocities_m_s is None else np.array(initial_velocities_m_s, dtype=float)
-    if v.shape != (n, 3) or not np.all(np.isfinite(v)):
-        raise TetherModelError(f"initial velocities must be a finite ({n}, 3) array, got shape {v.shape}")
-    if not (math.isfinite(duration_s) and duration_s > 0):
-        raise TetherModelError(f"duration must be positive, got {duration_s}")
-    if scheme not in ("implicit", "explicit"):
-        raise TetherModelError(f"unknown scheme {scheme!r}; choose implicit or explicit")
-    if not isinstance(end, (EndPath, EndForce)):
-        raise TetherModelError("end must be an EndPath or an EndForce")
-    v[0] = 0.0
-    record = duration_s / 100.0 if record_interval_s is None else float(record_interval_s)
-    if not (math.isfinite(record) and record > 0):
-        raise TetherModelError(f"record interval must be positive, got {record_interval_s}")
-    if scheme == "explicit":
-        limit = explicit_stable_dt(model)
-        dt = limit if dt_s is None else min(float(dt_s), limit)
-    else:
-        dt = DEFAULT_IMPLICIT_DT_S if dt_s is None else float(dt_s)
-    if not (math.isfinite(dt) and dt > 0):
-        raise TetherModelError(f"time step must be positive, got {dt_s}")
-    # whole steps per record interval (sub-stepping); the step may shrink a little
-    dt = min(dt, record)
-    substeps = int(math.ceil(record / dt - 1e-9))
-    dt = record / substeps
-    n_records = int(math.floor(duration_s / record + 1e-9))
-    if n_records < 1:
-        raise TetherModelError(f"record interval {record} s is longer than the run ({duration_s} s)")
+    x, v = _initial_state(model, initial_positions_m, initial_velocities_m_s)
+    dt, substeps, n_records = _step_schedule(model, end, duration_s, record_interval_s, dt_s, scheme)
     if isinstance(end, EndPath):
         x[-1] = np.asarray(end.position_m(start_time_s), dtype=float)
-    stepper = _Stepper(model, end, scheme, dt)
+    stepper = Stepper(model, end, scheme, dt)
     times = [start_time_s]
     pos, vel = [x.copy()], [v.copy()]
     tens = [_evaluate(model, x, v).tension]
@@ -391,11 +419,7 @@ def simulate(
             stepper.step(x, v, t)
             steps += 1
             t = start_time_s + steps * dt
-        seg = np.sqrt((np.diff(x, axis=0) ** 2).sum(axis=1))
-        if not (np.all(np.isfinite(x)) and np.max(seg) < (1.0 + MAX_STRAIN) * model.rest_length_m):
-            raise TetherModelError(
-                f"tether model diverged at t={t:.3f} s (scheme {scheme}, dt {dt:.2e} s); use a smaller dt"
-            )
+        _check_not_diverged(model, x, t, scheme, dt)
         times.append(t)
         pos.append(x.copy())
         vel.append(v.copy())

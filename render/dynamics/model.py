@@ -134,31 +134,11 @@ def build_model(
     rho = medium.density_kg_m3
     volume = tp.area_m2 * node_length
     mass = tp.mass_per_length_kg_m * node_length
-    added_iso = np.zeros(n)
-    drag_iso = np.zeros(n)
-    body_volume = np.zeros(n)
-    radius = np.full(n, tp.diameter_m / 2.0)
-    for body in config.bodies:
-        if body.arc_m > length_m + 1e-9:
-            raise TetherModelError(f"node body at {body.arc_m} m lies beyond the tether ({length_m} m)")
-        u = body.arc_m / l0
-        i0 = min(int(math.floor(u)), segments - 1)
-        w1 = u - i0
-        for i, w in ((i0, 1.0 - w1), (i0 + 1, w1)):
-            mass[i] += w * body.mass_kg
-            body_volume[i] += w * body.volume_m3
-            added_iso[i] += w * rho * body.added_mass_coefficient * body.volume_m3
-            drag_iso[i] += w * 0.5 * rho * body.drag_area_m2
-        nearest = int(round(u))
-        radius[nearest] = max(radius[nearest], body.radius_m)
+    added_iso, drag_iso, body_volume, radius = _lump_bodies(config, length_m, segments, mass)
     gravity = np.asarray(medium.gravity_m_s2, dtype=float)
     net_weight = ((mass - rho * (volume + body_volume))[:, None]) * gravity[None, :]
     if base_direction is not None:
-        base_direction = np.asarray(base_direction, dtype=float).reshape(3)
-        norm = np.linalg.norm(base_direction)
-        if not norm > 0:
-            raise TetherModelError("base_direction must be a non-zero vector")
-        base_direction = base_direction / norm
+        base_direction = _unit_direction(base_direction)
     return TetherModel(
         config=config,
         length_m=float(length_m),
@@ -179,6 +159,46 @@ def build_model(
         pillars=tuple(pillars),
         vessel=vessel,
     )
+
+
+def _lump_bodies(
+    config: ModelConfig, length_m: float, segments: int, mass: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Share each node body between its two nearest model nodes, adding its mass to ``mass`` (n,) kg in place.
+
+    Returns the bodies' added mass (n,) kg, drag factors (n,) kg/m, volume (n,) m³, and every node's
+    contact radius (n,) m (the tether's, or the largest body's nearest it).
+    """
+    tp, rho = config.tether, config.medium.density_kg_m3
+    l0 = length_m / segments
+    n = segments + 1
+    added_iso = np.zeros(n)
+    drag_iso = np.zeros(n)
+    body_volume = np.zeros(n)
+    radius = np.full(n, tp.diameter_m / 2.0)
+    for body in config.bodies:
+        if body.arc_m > length_m + 1e-9:
+            raise TetherModelError(f"node body at {body.arc_m} m lies beyond the tether ({length_m} m)")
+        u = body.arc_m / l0
+        i0 = min(int(math.floor(u)), segments - 1)
+        w1 = u - i0
+        for i, w in ((i0, 1.0 - w1), (i0 + 1, w1)):
+            mass[i] += w * body.mass_kg
+            body_volume[i] += w * body.volume_m3
+            added_iso[i] += w * rho * body.added_mass_coefficient * body.volume_m3
+            drag_iso[i] += w * 0.5 * rho * body.drag_area_m2
+        nearest = int(round(u))
+        radius[nearest] = max(radius[nearest], body.radius_m)
+    return added_iso, drag_iso, body_volume, radius
+
+
+def _unit_direction(direction: np.ndarray) -> np.ndarray:
+    """(3,) ``direction`` scaled to unit length; it must be non-zero."""
+    base_direction = np.asarray(direction, dtype=float).reshape(3)
+    norm = np.linalg.norm(base_direction)
+    if not norm > 0:
+        raise TetherModelError("base_direction must be a non-zero vector")
+    return base_direction / norm
 
 
 # --- forces -----------------------------------------------------------------------------
@@ -258,6 +278,36 @@ def _evaluate(model: TetherModel, x: np.ndarray, v: np.ndarray) -> _Eval:
         if contact is not None:
             np.add.at(force, contact.nodes, contact.force_n)
     return _Eval(force, t, seg_len, tension, strain, strain_rate, q, speed_n, speed_t, speed, contact)
+
+
+def _implicit_axial_law(
+    model: TetherModel, ev: _Eval, elastic: np.ndarray, damping: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The axial law of the implicit step (render.dynamics.integrate), the counterpart of `_evaluate`'s.
+
+    ``elastic``, ``damping`` : (N,) EA·ε and BA·ε̇ at the predictor x̃, N. Returns ``active`` (N,) bool,
+    the segments in the implicit solve; ``t_new`` (N,) their tension at x̃, N; ``c_vec`` (N,) BA/l0, N s/m.
+    """
+    tp = model.config.tether
+    # implicit where taut at x̃ or now: a segment going slack does so over a step,
+    # never flip-flopping between an explicit stiff spring and none
+    p_cr = _buckling_load(model)
+    c_seg = tp.axial_damping_n_s / model.rest_length_m
+    if p_cr > 0.0:
+        t_lin = elastic + damping
+        active = (t_lin > -p_cr) | (ev.tension > -p_cr)
+        t_new = np.where(active, t_lin, -p_cr)
+        c_vec = np.where(active, c_seg, 0.0)
+    elif tp.slack_damping:
+        active = (elastic > 0.0) | (ev.strain > 0.0)
+        t_new = np.where(active, elastic, 0.0) + damping
+        c_vec = np.full(len(elastic), c_seg)
+    else:
+        t_lin = elastic + damping
+        active = (t_lin > 0.0) | (ev.tension > 0.0)
+        t_new = np.where(active, t_lin, 0.0)
+        c_vec = np.where(active, c_seg, 0.0)
+    return active, t_new, c_vec
 
 
 def _buckling_load(model: TetherModel) -> float:

@@ -184,24 +184,9 @@ def run_dynamic(
     if not config.bodies:
         config = ModelConfig(config.tether, config.medium, config.contact, camera_node_bodies(length_m, spacing_m))
     x0 = initial_positions(length_m, segments)
-    start = x0[-1]
-    offsets = np.array([[0.0, 0.0, 0.0], [0.0, 0.12, 0.0], [-0.25, 0.12, -0.02]]) * length_m
-    if rng is not None:
-        offsets[1:] += rng.uniform(-0.3, 0.3, size=(2, 3)) * np.array([1.0, 1.0, 0.3])
-    corners = start + offsets
-    path = RobotPath(waypoints_m=_fillet(corners, FILLET_M), speed_m_s=float(speed_m_s))
-    reach = np.linalg.norm(path.waypoints_m, axis=1).max()
-    if reach > 0.97 * length_m:  # pragma: no cover - the offsets keep it near 0.9
-        raise TetherModelError(f"robot path reaches {reach:.2f} m, beyond the tether's {length_m} m")
-    # the pillar stands inside the turn, clear of the robot's second leg
-    w0, w1, w2 = corners[:, :2]
-    along = (w2 - w1) / np.linalg.norm(w2 - w1)
-    normal = np.array([-along[1], along[0]])
-    if normal @ (w0 - w1) < 0:
-        normal = -normal
-    centre = 0.5 * (w1 + w2) + (PILLAR_RADIUS_M + max(0.05 * length_m, 0.6)) * normal
-    pillar_xy = (float(centre[0]), float(centre[1]))
-    pillar = Pillar(centre_xy_m=pillar_xy, radius_m=PILLAR_RADIUS_M, z_min_m=float(x0[:, 2].min() - 1.5), z_max_m=3.0)
+    corners, path = _robot_path(x0[-1], length_m, speed_m_s, rng)
+    pillar = _pillar_inside_turn(corners, length_m, float(x0[:, 2].min() - 1.5))
+    pillar_xy = pillar.centre_xy_m
     vessel = vessel_around(np.vstack([x0, path.waypoints_m, [[pillar_xy[0], pillar_xy[1], 0.0]]]), VESSEL_MARGIN_M)
     model = build_model(length_m, segments, config, pillars=(pillar,), vessel=vessel)
     duration = path.duration_s
@@ -214,10 +199,45 @@ def run_dynamic(
         record_interval_s=interval,
         dt_s=dt_s,
     )
+    return _frames(result, frames, path)
+
+
+def _robot_path(
+    start_m: np.ndarray, length_m: float, speed_m_s: float, rng: np.random.Generator | None
+) -> tuple[np.ndarray, RobotPath]:
+    """The corners (3, 3) of the robot's drive from ``start_m`` (world frame, m; jittered by ``rng``) and
+    its rounded `RobotPath`."""
+    offsets = np.array([[0.0, 0.0, 0.0], [0.0, 0.12, 0.0], [-0.25, 0.12, -0.02]]) * length_m
+    if rng is not None:
+        offsets[1:] += rng.uniform(-0.3, 0.3, size=(2, 3)) * np.array([1.0, 1.0, 0.3])
+    corners = start_m + offsets
+    path = RobotPath(waypoints_m=_fillet(corners, FILLET_M), speed_m_s=float(speed_m_s))
+    reach = np.linalg.norm(path.waypoints_m, axis=1).max()
+    if reach > 0.97 * length_m:  # pragma: no cover - the offsets keep it near 0.9
+        raise TetherModelError(f"robot path reaches {reach:.2f} m, beyond the tether's {length_m} m")
+    return corners, path
+
+
+def _pillar_inside_turn(corners_m: np.ndarray, length_m: float, z_min_m: float) -> Pillar:
+    """The pillar inside the turn at the middle corner of ``corners_m`` (3, 3), clear of the second leg."""
+    # the pillar stands inside the turn, clear of the robot's second leg
+    w0, w1, w2 = corners_m[:, :2]
+    along = (w2 - w1) / np.linalg.norm(w2 - w1)
+    normal = np.array([-along[1], along[0]])
+    if normal @ (w0 - w1) < 0:
+        normal = -normal
+    centre = 0.5 * (w1 + w2) + (PILLAR_RADIUS_M + max(0.05 * length_m, 0.6)) * normal
+    pillar_xy = (float(centre[0]), float(centre[1]))
+    return Pillar(centre_xy_m=pillar_xy, radius_m=PILLAR_RADIUS_M, z_min_m=z_min_m, z_max_m=3.0)
+
+
+def _frames(result: SimulationResult, frames: int, path: RobotPath) -> DynamicRun:
+    """The first ``frames`` records of ``result`` as a `DynamicRun` (shapes, robot positions, pull)."""
+    model = result.model
     positions = result.positions_m[:frames]
     material = model.rest_length_m * np.arange(model.n_nodes)
     shapes = [
-        to_tether_shape(p, scenario=SCENARIO_NAME, pillars=(pillar,), vessel=vessel, material_arc_m=material)
+        to_tether_shape(p, scenario=SCENARIO_NAME, pillars=model.pillars, vessel=model.vessel, material_arc_m=material)
         for p in positions
     ]
     last = positions[:, -2] - positions[:, -1]
@@ -225,8 +245,8 @@ def run_dynamic(
     log.info(
         "dynamic scenario: %d frames over %.1f s, %d segments, %.1fx real time",
         frames,
-        duration,
-        segments,
+        path.duration_s,
+        model.segments,
         result.realtime_factor,
     )
     return DynamicRun(
