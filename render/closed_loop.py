@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, replace
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
 from camchain import constants
 from camchain.camera import CameraModel, rpi_v2_camera
-from camchain.errors import FlexError
+from camchain.errors import ConfigError, FlexError
 from camchain.evaluate import build_result
 from camchain.flex.readings import compare_flex
 from camchain.frames import ChainTruth, Frame
@@ -24,6 +25,7 @@ from camchain.io.camera_yaml import load_camera_model
 from camchain.io.node_yaml import chain_with_node_specs
 from camchain.pipeline import Localisation, LocaliserConfig, localise
 from camchain.spec import ChainSpec
+from render.faults import Fault, parse_faults
 from render.shapes import TetherShape, make_shape
 from render.simulate import simulate_chain
 from render.water import WaterModel
@@ -64,6 +66,7 @@ def run_closed_loop(
     node_spec_files: dict[int, str] | None = None,
     bend_sigma_deg: float = 1.0,
     frames: int = 1,
+    faults: Sequence[str | Fault] = (),
     progress: bool = True,
     config: dict[str, Any] | None = None,
 ) -> RunOutput:
@@ -77,6 +80,9 @@ def run_closed_loop(
     chain = ChainSpec(length_m=length_m, spacing_m=spacing_m, camera=camera)
     if node_spec_files:
         chain = chain_with_node_specs(chain, node_spec_files)
+    fault_list = parse_faults(list(faults), chain.node_count)
+    if fault_list:
+        raise ConfigError("faults are not simulated yet: " + ", ".join(f.spec for f in fault_list))
     water = WaterModel(turbidity_per_m=turbidity_per_m, water_type=water_type)
     config = dict(config or {})
     config["camera_model"] = {

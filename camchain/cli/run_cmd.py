@@ -21,6 +21,7 @@ from camchain.cli.common import (
 from camchain.evaluate import format_table
 from camchain.io.results import save_run
 from render.closed_loop import SCENARIOS, WATER_TYPES, run_closed_loop
+from render.faults import FAULT_HELP
 
 HELP = """\
 Render a simulated tether with camera + LED nodes in turbid water, detect the LED
@@ -73,6 +74,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
     p.add_argument("--node-spec", action="append", default=[], metavar="ID=FILE",
                    help="a calibrated node spec (camchain calib node) for node ID; repeatable. "
                         "The simulator builds that node to it and the localiser uses it")
+    p.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                   help="simulate a hardware or scene fault; repeatable. " + FAULT_HELP)
     p.add_argument("--out", metavar="DIR",
                    help="write DIR/result.json, the rendered images, TUM trajectories and a plot")
     p.add_argument("--json", action="store_true", help="print result.json to stdout instead of the table")
@@ -95,6 +98,7 @@ def build_config(args: argparse.Namespace) -> dict[str, Any]:
         "node_specs": list(args.node_spec),
         "views_ahead": constants.VIEWS_AHEAD,
         "bend_sigma_deg": args.bend_sigma_deg,
+        "faults": list(args.fault),
     }
 
 
@@ -120,7 +124,7 @@ def _main(args: argparse.Namespace) -> int:
         length_m=args.length, spacing_m=args.spacing, seed=args.seed,
         resolution_px=args.resolution, camera_file=args.camera,
         node_spec_files=parse_node_specs(args.node_spec), bend_sigma_deg=args.bend_sigma_deg,
-        frames=config["frames"],
+        frames=config["frames"], faults=args.fault,
         progress=not args.no_progress, config=config,
     )
     output.result["timings_s"]["total"] = time.perf_counter() - t0
