@@ -53,12 +53,16 @@ def build_result(
     timings_s: dict[str, float],
     truth_reasons: dict[tuple[int, int], str] | None = None,
     extra: dict[str, Any] | None = None,
+    truth_leds_visible: dict[tuple[int, int], int] | None = None,
 ) -> dict[str, Any]:
     """The result.json record (schema ``camchain.result/1``).
 
-    ``truth_reasons`` (from a simulator) replaces the localiser's own diagnosis of why a
-    link is unused, which can only be predicted from the estimate; the localiser's
-    guess is kept under ``predicted_reason``.
+    Every link's ``reason`` is the localiser's own. A simulator may add, for scoring
+    only, ``truth_reasons`` (its account of why a link cannot be measured, kept as
+    ``truth_reason``) and ``truth_leds_visible`` ((camera, node) -> how many of the
+    node's LEDs were really in the image): a triplet identified for a node none of whose
+    LEDs was in the image is a *false triplet* (``false_triplet`` on the link, counted
+    in ``false_triplets``).
     """
     est = localisation.estimate
     scores = score_nodes(localisation, truth) if truth is not None else None
@@ -88,12 +92,16 @@ def build_result(
             "from": r.from_id,
             "to": r.to_id,
             "leds_detected": int(r.leds_detected),
+            "triplet_candidates": int(r.candidates),
             "used": bool(r.used),
             "reason": r.reason,
         }
-        if truth_reasons is not None and not r.used and (r.from_id, r.to_id) in truth_reasons:
-            entry["predicted_reason"] = r.reason
-            entry["reason"] = truth_reasons[(r.from_id, r.to_id)]
+        if truth_reasons is not None:
+            entry["truth_reason"] = truth_reasons.get((r.from_id, r.to_id), "")
+        if truth_leds_visible is not None:
+            visible = int(truth_leds_visible.get((r.from_id, r.to_id), 0))
+            entry["truth_leds_visible"] = visible
+            entry["false_triplet"] = bool(r.candidates > 0 and visible == 0)
         if r.solution is not None:
             entry["range_m"] = float(np.linalg.norm(r.solution.node_i_from_node_j[:3, 3]))
             entry["pnp_solutions"] = r.solution.candidates
@@ -114,11 +122,24 @@ def build_result(
         "nodes": nodes,
         "links": links,
         "failed_frames": {str(k): v for k, v in localisation.failed_frames.items()},
+        "false_triplets": (_false_triplets(links) if truth_leds_visible is not None else None),
         "timings_s": {k: float(v) for k, v in timings_s.items()},
     }
     if extra:
         result.update(extra)
     return result
+
+
+def _false_triplets(links: list[dict[str, Any]]) -> dict[str, int]:
+    """False triplets: identified (their colour code read) for a node none of whose LEDs
+    was in the image; how many of them the solve used."""
+    false = [ln for ln in links if ln.get("false_triplet")]
+    return {"identified": len(false), "used": sum(1 for ln in false if ln["used"])}
+
+
+def _reason_key(reason: str) -> str:
+    """The table's group of an unused link's reason: its text up to a comma or a '('."""
+    return reason.split(" (")[0].split(",")[0] or "unused"
 
 
 def format_table(result: dict[str, Any]) -> str:
@@ -135,10 +156,20 @@ def format_table(result: dict[str, Any]) -> str:
     reasons: dict[str, int] = {}
     for ln in result["links"]:
         if not ln["used"]:
-            key = ln["reason"].split(":")[0].split(" (")[0] or "unused"
+            key = _reason_key(ln["reason"])
             reasons[key] = reasons.get(key, 0) + 1
     if reasons:
         lines.append("unused links: " + ", ".join(f"{v} {k}" for k, v in sorted(reasons.items(), key=lambda kv: -kv[1])))
+    false = result.get("false_triplets")
+    if false:
+        lines.append(f"false triplets (scored against the simulator): {false['identified']} identified for a node "
+                     f"none of whose LEDs was in the image, {false['used']} of them used")
+    failed = {k: v for k, v in result.get("failed_frames", {}).items() if v != "no frame"}
+    missing = [k for k, v in result.get("failed_frames", {}).items() if v == "no frame"]
+    if missing:
+        lines.append(f"no frame from camera(s): {', '.join(missing)}")
+    for node, why in failed.items():
+        lines.append(f"frame of camera {node} failed: {why}")
     robot = result["robot"]
     if robot["estimate_m"] is None:
         lines.append(f"robot (node {robot['id']}): NOT LOCALISED — the chain does not reach it")
@@ -150,4 +181,12 @@ def format_table(result: dict[str, Any]) -> str:
     else:
         xyz = ", ".join(f"{v:.3f}" for v in robot["estimate_m"])
         lines.append(f"robot (node {robot['id']}): estimate ({xyz}) m, stated 1-σ {robot['sigma_m']:.3f} m")
+    flex = result.get("flex") or {}
+    if flex.get("error_m") is not None and "draws" in flex:
+        lines.append(
+            f"flex-sensor chain on the same tether (method {flex['method']} {flex['method_name']}, best of 4; "
+            f"{flex['draws']} draws of σ {flex['sigma_deg']:.2f}° noise): RMS end-point error "
+            f"{flex['error_m']:.2f} m (median {flex['median_error_m']:.2f}, 10–90 % "
+            f"{flex['p10_error_m']:.2f}–{flex['p90_error_m']:.2f} m; {flex['model_error_m']:.2f} m noise-free)"
+        )
     return "\n".join(lines)

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from camchain import constants
+from camchain.errors import CamchainError
 from camchain.frames import Frame
 from camchain.graph.bundle import LedObservation, refine_with_leds
 from camchain.graph.outliers import solve_rejecting_outliers
@@ -60,6 +61,7 @@ class LinkReport:
     from_id: int
     to_id: int
     leds_detected: int = 0
+    candidates: int = 0  # triplets whose colour code read as this node
     used: bool = False
     reason: str = ""
     solution: PnpSolution | None = None
@@ -91,8 +93,9 @@ def localise(
 ) -> Localisation:
     """Localise every node of ``chain`` that the frames connect to the base.
 
-    A frame that fails (bad image, detection error) is recorded in ``failed_frames``
-    and its links reported as unused; the sequence goes on.
+    A frame the localiser cannot use (a `CamchainError` from detection: a bad image) is
+    recorded in ``failed_frames`` and its links reported as unused; the sequence goes
+    on. Any other exception is a bug and propagates.
     """
     cfg = config or LocaliserConfig()
     timings = {"detect": 0.0, "pnp": 0.0, "solve": 0.0}
@@ -148,7 +151,7 @@ def _observe_all(
                 frame, chain, cam_id, detector=cfg.detector, triplets=cfg.triplets,
                 reach_slack=cfg.reach_slack, max_curvature_per_m=cfg.max_curvature_per_m,
             )
-        except Exception as exc:  # a failed frame does not kill the sequence
+        except CamchainError as exc:  # a bad frame does not kill the sequence; a bug does
             log.warning("frame of node %d failed: %s", cam_id, exc)
             failed[cam_id] = str(exc)
             for j in candidate_pairs(chain, cam_id):
@@ -164,6 +167,9 @@ def _links_from(observations: dict[int, CameraObservation], reports: dict[tuple[
     """One relative-pose link per chosen triplet; the P3P failures noted in the reports."""
     links: list[Link] = []
     for cam_id, obs in observations.items():
+        for j, count in obs.candidates.items():
+            if (cam_id, j) in reports:
+                reports[(cam_id, j)].candidates = count
         for j, why in obs.notes.items():
             reports[(cam_id, j)].reason = why
         for trip in obs.triplets:

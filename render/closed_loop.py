@@ -19,7 +19,7 @@ from camchain import constants
 from camchain.camera import CameraModel, rpi_v2_camera
 from camchain.errors import ConfigError, FlexError
 from camchain.evaluate import build_result
-from camchain.flex.readings import compare_flex
+from camchain.flex.comparison import flex_monte_carlo
 from camchain.frames import ChainTruth, Frame
 from camchain.io.camera_yaml import load_camera_model
 from camchain.io.node_yaml import chain_with_node_specs
@@ -27,7 +27,7 @@ from camchain.pipeline import Localisation, LocaliserConfig, localise
 from camchain.spec import ChainSpec
 from render.faults import Fault, parse_faults
 from render.shapes import TetherShape, make_shape
-from render.simulate import simulate_chain
+from render.simulate import SimulatedChain, simulate_chain
 from render.water import WaterModel
 
 log = logging.getLogger(__name__)
@@ -96,8 +96,11 @@ def run_closed_loop(
     per_frame: list[dict[str, Any]] = []
     images: list[list[Frame]] = []
     output: RunOutput | None = None
+    # The base's pose is surveyed once, at deployment (in simulation: node 0 of the first
+    # frame); the localiser keeps it for every frame.
+    surveyed = replace(chain, world_from_base=chain.world_from_base @ shapes[0].node_poses(chain.arc_lengths_m[:1])[0])
     for index, shape in enumerate(shapes):
-        output = _one_frame(chain, shape, water, rng, localiser, config, seed, progress)
+        output = _one_frame(chain, surveyed, shape, water, rng, localiser, config, seed, progress)
         per_frame.append(_frame_summary(index, output.result))
         images.append(output.frames)
         if len(shapes) > 1:
@@ -133,6 +136,7 @@ def _shapes(scenario: str, length_m: float, spacing_m: float, frames: int, seed:
 
 def _one_frame(
     chain: ChainSpec,
+    surveyed: ChainSpec,
     shape: TetherShape,
     water: WaterModel,
     rng: np.random.Generator,
@@ -141,20 +145,18 @@ def _one_frame(
     seed: int,
     progress: bool,
 ) -> RunOutput:
-    """Render one chain, localise it, score it."""
+    """Render the world's ``chain``, localise it with what the localiser believes
+    (``surveyed``: the same specs and the surveyed base pose), score it."""
     sim = simulate_chain(chain, shape, water, rng, progress=progress)
-    # The base's pose is known at deployment (surveyed): in simulation, node 0's.
-    known_base = replace(chain, world_from_base=sim.truth.world_from_node[0])
-    loc = localise(sim.frames, known_base, localiser, progress=progress)
+    loc = localise(sim.frames, surveyed, localiser, progress=progress)
     timings = {"render": float(sim.timings_s.get("render", 0.0)), **loc.timings_s}
     extra: dict[str, Any] = {}
     flex = flex_comparison(shape, seed)
     if flex is not None:
         extra["flex"] = flex
-    reasons = getattr(sim, "link_truth", None)
-    result = build_result(config, loc, sim.truth, timings, truth_reasons=dict(reasons) if reasons else None,
-                          extra=extra)
-    return RunOutput(result, loc, sim.frames, sim.truth, shape, chain=known_base)
+    result = build_result(config, loc, sim.truth, timings, truth_reasons=dict(sim.link_truth),
+                          extra=extra, truth_leds_visible=leds_visible(sim))
+    return RunOutput(result, loc, sim.frames, sim.truth, shape, chain=surveyed)
 
 
 def _frame_summary(index: int, result: dict[str, Any]) -> dict[str, Any]:
@@ -169,11 +171,22 @@ def _frame_summary(index: int, result: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def leds_visible(sim: SimulatedChain) -> dict[tuple[int, int], int]:
+    """(camera, node) -> how many of the node's LEDs were really in that camera's image
+    (unoccluded), for j up to VIEWS_AHEAD ahead: scoring only."""
+    out: dict[tuple[int, int], int] = {}
+    for cam, leds in sim.led_truth.items():
+        for j in range(cam + 1, cam + constants.VIEWS_AHEAD + 1):
+            out[(cam, j)] = int(np.sum((leds.node_ids == j) & leds.visible))
+    return out
+
+
 def flex_comparison(shape: TetherShape, seed: int) -> dict[str, Any] | None:
-    """The thesis's flex-sensor chain on the same tether (camchain.flex)."""
+    """The thesis's flex-sensor chain on the same tether (camchain.flex): a Monte Carlo
+    over its reading noise, the best of its four separation methods on this shape."""
     rng = np.random.default_rng([seed, 4])  # a stream of its own: adding it changes nothing else
     try:
-        return compare_flex(shape.points_m, shape.arc_m, rng=rng)
+        return flex_monte_carlo(shape.points_m, shape.arc_m, rng=rng)
     except FlexError as exc:  # e.g. a tether too short for one sensor
         log.warning("no flex comparison: %s", exc)
         return {"error_m": None, "reason": str(exc)}

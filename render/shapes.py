@@ -66,6 +66,8 @@ class TetherShape:
     arc_m : (M,) cumulative arc length from the base, arc_m[0] == 0
     pillars : obstacles
     vessel : floor and walls
+    base_pose : (4, 4) the base clamp's pose, or None; when set, the node at s = 0 has
+        this pose whatever the centreline's tangent there (a rigid surveyed clamp)
     """
 
     scenario: str
@@ -74,6 +76,7 @@ class TetherShape:
     pillars: tuple[Pillar, ...] = ()
     vessel: Vessel | None = None
     up_world: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+    base_pose: np.ndarray | None = None
 
     @property
     def length_m(self) -> float:
@@ -131,6 +134,8 @@ class TetherShape:
             z_axis = normals[i]
             y_axis = np.cross(z_axis, x_axis)
             poses[k] = make_pose(np.column_stack([x_axis, y_axis, z_axis]), x[i])
+        if self.base_pose is not None:
+            poses[s_nodes <= 0.0] = self.base_pose
         return poses
 
 

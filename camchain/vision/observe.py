@@ -27,6 +27,7 @@ class CameraObservation:
     solutions : node id -> the P3P solution of its chosen triplet
     notes : node id -> why every candidate triplet of that node failed the physical prior
     timings_s : "detect" (LEDs and triplet candidates) and "pnp" (P3P and the choice), s
+    candidates : node id -> how many candidate triplets its code was read from
     """
 
     detections: FrameDetections
@@ -34,6 +35,7 @@ class CameraObservation:
     solutions: dict[int, PnpSolution] = field(default_factory=dict)
     notes: dict[int, str] = field(default_factory=dict)
     timings_s: dict[str, float] = field(default_factory=dict)
+    candidates: dict[int, int] = field(default_factory=dict)
 
 
 def observe_camera(
@@ -58,7 +60,10 @@ def observe_camera(
         candidates, chain, cam_id, frame, reach_slack=reach_slack, max_curvature_per_m=max_curvature_per_m
     )
     timings = {"detect": t1 - t0, "pnp": time.perf_counter() - t1}
-    return CameraObservation(det, found, solutions, notes, timings)
+    counts: dict[int, int] = {}
+    for trip in candidates:
+        counts[trip.node_id] = counts.get(trip.node_id, 0) + 1
+    return CameraObservation(det, found, solutions, notes, timings, counts)
 
 
 def range_bounds_m(chain: ChainSpec, k: int, reach_slack: float, max_curvature_per_m: float) -> tuple[float, float]:

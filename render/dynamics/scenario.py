@@ -14,6 +14,7 @@ it. A seeded generator jitters the waypoints (±0.3 m) for variety.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from dataclasses import dataclass
@@ -188,7 +189,10 @@ def run_dynamic(
     pillar = _pillar_inside_turn(corners, length_m, float(x0[:, 2].min() - 1.5))
     pillar_xy = pillar.centre_xy_m
     vessel = vessel_around(np.vstack([x0, path.waypoints_m, [[pillar_xy[0], pillar_xy[1], 0.0]]]), VESSEL_MARGIN_M)
-    model = build_model(length_m, segments, config, pillars=(pillar,), vessel=vessel)
+    # The base is a surveyed clamp: the tether leaves it along its resting direction,
+    # whatever the robot does (a pinned base would swing and the localiser's known base
+    # would then be a fiction).
+    model = build_model(length_m, segments, config, pillars=(pillar,), vessel=vessel, base_direction=x0[1] - x0[0])
     duration = path.duration_s
     interval = duration / max(frames - 1, 1)
     result = simulate(
@@ -240,6 +244,9 @@ def _frames(result: SimulationResult, frames: int, path: RobotPath) -> DynamicRu
         to_tether_shape(p, scenario=SCENARIO_NAME, pillars=model.pillars, vessel=model.vessel, material_arc_m=material)
         for p in positions
     ]
+    # The base node is rigidly clamped: its pose is the resting shape's, every frame.
+    clamp = shapes[0].node_poses(np.array([0.0]))[0]
+    shapes = [dataclasses.replace(shape, base_pose=clamp) for shape in shapes]
     last = positions[:, -2] - positions[:, -1]
     pull = result.tensions_n[:frames, -1:] * last / np.linalg.norm(last, axis=1, keepdims=True)
     log.info(

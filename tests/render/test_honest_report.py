@@ -1,0 +1,110 @@
+"""What `camchain run` reports is what the localiser knew: its own reasons, a surveyed
+(not true) base, a flex figure that is a distribution, bugs that are not hidden."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from camchain import ChainSpec, localise
+from camchain.errors import DetectionError, FlexError
+from camchain.evaluate import format_table
+from camchain.flex import flex_monte_carlo
+from helpers import synthetic_chain_frames
+from render import make_shape, run_closed_loop
+
+
+@pytest.fixture(scope="module")
+def short_run():
+    return run_closed_loop(length_m=6.0, seed=3, progress=False)
+
+
+def test_link_reasons_are_the_localisers_own(short_run):
+    loc_reasons = {(r.from_id, r.to_id): r.reason for r in short_run.localisation.links}
+    links = short_run.result["links"]
+    assert links
+    for ln in links:
+        assert ln["reason"] == loc_reasons[(ln["from"], ln["to"])]
+        assert "truth_reason" in ln and "truth_leds_visible" in ln
+    # the simulator's reasons differ from the localiser's somewhere (it knows more)
+    assert any(ln["truth_reason"] and ln["truth_reason"] != ln["reason"] for ln in links if not ln["used"])
+
+
+def test_false_triplets_are_counted(short_run):
+    false = short_run.result["false_triplets"]
+    flagged = [ln for ln in short_run.result["links"] if ln["false_triplet"]]
+    assert false == {"identified": len(flagged), "used": sum(ln["used"] for ln in flagged)}
+    for ln in flagged:
+        assert ln["truth_leds_visible"] == 0 and ln["triplet_candidates"] > 0
+
+
+def test_dynamic_base_is_clamped_and_surveyed_once():
+    out = run_closed_loop(scenario="dynamic", length_m=8.0, frames=3, seed=2, progress=False)
+    # The simulated base node does not move or turn between frames (a rigid clamp) ...
+    first = out.shape.node_poses(np.array([0.0]))[0]
+    from render.dynamics import dynamic_shapes
+
+    shapes = dynamic_shapes(8.0, 3, rng=np.random.default_rng([2, 5]))
+    for shape in shapes:
+        np.testing.assert_allclose(shape.node_poses(np.array([0.0]))[0], shapes[0].node_poses(np.array([0.0]))[0])
+    # ... and the localiser was given the surveyed pose, the same for every frame.
+    np.testing.assert_allclose(out.chain.world_from_base, first)
+    frames = out.result["frames"]
+    assert len(frames) == 3
+    first = frames[0]["robot"]
+    assert first["error_m"] is not None and np.isfinite(first["error_m"]) and first["error_m"] < 1.0
+    for frame in frames:  # a number, or honestly lost: never a string or NaN
+        err = frame["robot"]["error_m"]
+        assert err is None or (np.isfinite(err) and frame["robot"]["sigma_m"] > 0)
+
+
+def test_flex_figure_is_a_monte_carlo_of_the_best_method(short_run):
+    flex = short_run.result["flex"]
+    assert flex["draws"] >= 200
+    assert flex["method_name"] in flex["per_method"]
+    assert flex["error_m"] == min(m["rms_error_m"] for m in flex["per_method"].values())
+    assert flex["p10_error_m"] <= flex["median_error_m"] <= flex["p90_error_m"] <= flex["max_error_m"]
+    assert "RMS end-point error" in format_table(short_run.result)
+
+
+def test_flex_monte_carlo_needs_enough_draws_and_is_reproducible():
+    shape = make_shape("arc", 10.0)
+    a = flex_monte_carlo(shape.points_m, shape.arc_m, rng=np.random.default_rng(1))
+    b = flex_monte_carlo(shape.points_m, shape.arc_m, rng=np.random.default_rng(1))
+    assert a == b
+    # on an arc, the arc method models the bend between sensors best (noise-free)
+    model = {name: m["model_error_m"] for name, m in a["per_method"].items()}
+    assert min(model, key=model.get) == "arc"
+    with pytest.raises(FlexError, match="at least 200"):
+        flex_monte_carlo(shape.points_m, shape.arc_m, rng=np.random.default_rng(1), draws=20)
+
+
+def test_a_bug_in_one_frame_is_not_reported_as_a_failed_frame(monkeypatch):
+    chain = ChainSpec(length_m=4.0)
+    poses = make_shape("s-curve", chain.length_m).node_poses(chain.arc_lengths_m)
+    frames = synthetic_chain_frames(chain, poses, rng=np.random.default_rng(3))
+    import camchain.pipeline as pipeline
+
+    real = pipeline.observe_camera
+
+    def buggy(frame, *args, **kwargs):
+        if frame.node_id == 1:
+            raise ZeroDivisionError("a bug")
+        return real(frame, *args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "observe_camera", buggy)
+    with pytest.raises(ZeroDivisionError):
+        localise(frames, chain)
+
+    def bad_image(frame, *args, **kwargs):
+        if frame.node_id == 1:
+            raise DetectionError("image is unreadable")
+        return real(frame, *args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "observe_camera", bad_image)
+    loc = localise(frames, chain)
+    assert loc.failed_frames == {1: "image is unreadable"}
+    from camchain.evaluate import build_result
+
+    table = format_table(build_result({}, loc, None, {}))
+    assert "frame of camera 1 failed: image is unreadable" in table
