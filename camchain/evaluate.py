@@ -15,6 +15,8 @@ from camchain.geometry import quat_wxyz_from_matrix, rotation_angle_rad
 from camchain.pipeline import Localisation
 
 RESULT_SCHEMA = "camchain.result/1"
+#: χ²(3) at 99.73 %: the 3-dof equivalent of "within 3σ" for a position error.
+CHI2_3DOF_3SIGMA = 14.16
 
 
 @dataclass(frozen=True)
@@ -42,6 +44,25 @@ def score_nodes(localisation: Localisation, truth: ChainTruth) -> list[NodeScore
     return scores
 
 
+def position_nees(error_m: np.ndarray, covariance_m2: np.ndarray) -> float:
+    """Normalised estimation error squared eᵀ Σ⁻¹ e of a (3,) position error against its
+    (3, 3) stated covariance (Bar-Shalom, Li & Kirubarajan 2001, §5.4): χ²(3)-distributed,
+    mean 3, when the σ is honest."""
+    e = np.asarray(error_m, dtype=float).reshape(3)
+    try:
+        return float(e @ np.linalg.solve(np.asarray(covariance_m2, dtype=float), e))
+    except np.linalg.LinAlgError:
+        return float("inf")
+
+
+def robot_verdict(error_m: float | None, nees: float | None) -> str:
+    """"lost" (no estimate), "ok" (within 3σ: NEES below χ²(3) at 99.73 %) or
+    "CONFIDENT WRONG" (the stated σ does not cover the error)."""
+    if error_m is None or nees is None:
+        return "lost"
+    return "ok" if nees <= CHI2_3DOF_3SIGMA else "CONFIDENT WRONG"
+
+
 def _pose_record(pose: np.ndarray) -> dict[str, list[float]]:
     return {"t_m": [float(v) for v in pose[:3, 3]], "quat_wxyz": [float(v) for v in quat_wxyz_from_matrix(pose[:3, :3])]}
 
@@ -67,6 +88,42 @@ def build_result(
     est = localisation.estimate
     scores = score_nodes(localisation, truth) if truth is not None else None
     robot_id = max(est.status)
+    nodes = _node_records(localisation, truth, scores)
+    links = _link_records(localisation, truth_reasons, truth_leds_visible)
+    robot_pose = est.world_from_node.get(robot_id)
+    nees = None
+    if truth is not None and robot_pose is not None:
+        nees = position_nees(robot_pose[:3, 3] - truth.world_from_node[robot_id][:3, 3], est.position_cov_world[robot_id])
+    robot = {
+        "id": robot_id,
+        "truth_m": [float(v) for v in truth.world_from_node[robot_id][:3, 3]] if truth is not None else None,
+        "estimate_m": [float(v) for v in robot_pose[:3, 3]] if robot_pose is not None else None,
+        "error_m": scores[robot_id].position_error_m if scores else None,
+        "sigma_m": float(np.sqrt(np.trace(est.position_cov_world[robot_id]))) if robot_pose is not None else None,
+        "nees": nees,
+        "verdict": robot_verdict(scores[robot_id].position_error_m, nees) if scores else None,
+    }
+    result = {
+        "schema": RESULT_SCHEMA,
+        "config": config,
+        "robot": robot,
+        "nodes": nodes,
+        "links": links,
+        "failed_frames": {str(k): v for k, v in localisation.failed_frames.items()},
+        "false_triplets": (_false_triplets(links) if truth_leds_visible is not None else None),
+        "timings_s": {k: float(v) for k, v in timings_s.items()},
+    }
+    if extra:
+        result.update(extra)
+    return result
+
+
+def _node_records(
+    localisation: Localisation, truth: ChainTruth | None, scores: list[NodeScore] | None
+) -> list[dict[str, Any]]:
+    """result["nodes"]: per node its truth, estimate (pose, σ, covariance), error, status
+    and the cameras whose views of it were used."""
+    est = localisation.estimate
     nodes = []
     for k in sorted(est.status):
         pose = est.world_from_node.get(k)
@@ -86,6 +143,16 @@ def build_result(
         record["status"] = est.status[k]
         record["seen_by"] = sorted(r.from_id for r in localisation.links if r.to_id == k and r.used)
         nodes.append(record)
+    return nodes
+
+
+def _link_records(
+    localisation: Localisation,
+    truth_reasons: dict[tuple[int, int], str] | None,
+    truth_leds_visible: dict[tuple[int, int], int] | None,
+) -> list[dict[str, Any]]:
+    """result["links"]: every candidate link, the localiser's reason, and (simulated
+    runs) the simulator's account beside it."""
     links = []
     for r in sorted(localisation.links, key=lambda r: (r.from_id, r.to_id)):
         entry: dict[str, Any] = {
@@ -107,27 +174,7 @@ def build_result(
             entry["pnp_solutions"] = r.solution.candidates
             entry["pnp_plausible"] = r.solution.plausible
         links.append(entry)
-    robot_pose = est.world_from_node.get(robot_id)
-    robot = {
-        "id": robot_id,
-        "truth_m": [float(v) for v in truth.world_from_node[robot_id][:3, 3]] if truth is not None else None,
-        "estimate_m": [float(v) for v in robot_pose[:3, 3]] if robot_pose is not None else None,
-        "error_m": scores[robot_id].position_error_m if scores else None,
-        "sigma_m": float(np.sqrt(np.trace(est.position_cov_world[robot_id]))) if robot_pose is not None else None,
-    }
-    result = {
-        "schema": RESULT_SCHEMA,
-        "config": config,
-        "robot": robot,
-        "nodes": nodes,
-        "links": links,
-        "failed_frames": {str(k): v for k, v in localisation.failed_frames.items()},
-        "false_triplets": (_false_triplets(links) if truth_leds_visible is not None else None),
-        "timings_s": {k: float(v) for k, v in timings_s.items()},
-    }
-    if extra:
-        result.update(extra)
-    return result
+    return links
 
 
 def _false_triplets(links: list[dict[str, Any]]) -> dict[str, int]:
@@ -139,6 +186,8 @@ def _false_triplets(links: list[dict[str, Any]]) -> dict[str, int]:
 
 def _reason_key(reason: str) -> str:
     """The table's group of an unused link's reason: its text up to a comma or a '('."""
+    if reason.startswith("frame failed"):
+        return "frame failed"
     return reason.split(" (")[0].split(",")[0] or "unused"
 
 
@@ -174,9 +223,10 @@ def format_table(result: dict[str, Any]) -> str:
     if robot["estimate_m"] is None:
         lines.append(f"robot (node {robot['id']}): NOT LOCALISED — the chain does not reach it")
     elif robot["error_m"] is not None:
+        nees = f", NEES {robot['nees']:.1f}: {robot['verdict']}" if robot.get("nees") is not None else ""
         lines.append(
             f"robot (node {robot['id']}): position error {robot['error_m']:.3f} m "
-            f"(stated 1-σ {robot['sigma_m']:.3f} m)"
+            f"(stated 1-σ {robot['sigma_m']:.3f} m{nees})"
         )
     else:
         xyz = ", ".join(f"{v:.3f}" for v in robot["estimate_m"])

@@ -9,6 +9,7 @@ recorded.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass, field
@@ -22,6 +23,7 @@ from camchain.graph.bundle import LedObservation, refine_with_leds
 from camchain.graph.outliers import solve_rejecting_outliers
 from camchain.graph.solve import ChainEstimate, Link
 from camchain.graph.visibility import diagnose_unseen
+from camchain.partial_views import PartialViews, find_partial_views
 from camchain.spec import ChainSpec
 from camchain.vision.detect import DetectorConfig, FrameDetections
 from camchain.vision.observe import CameraObservation, observe_camera
@@ -52,6 +54,10 @@ class LocaliserConfig:
     # The tightest bend the tether takes between nodes (1/m): with it, node k ahead is no
     # nearer than the chord (2/κ)·sin(κ·k·s/2) of an arc of that curvature.
     max_curvature_per_m: float = 0.6
+    # Use the LEDs of nodes seen without a whole triplet, matched where the refined
+    # chain predicts them (camchain.partial_views): one dead or hidden LED no longer
+    # drops a node.
+    partial_views: bool = True
 
 
 @dataclass
@@ -62,6 +68,7 @@ class LinkReport:
     to_id: int
     leds_detected: int = 0
     candidates: int = 0  # triplets whose colour code read as this node
+    partial: bool = False  # no triplet: LEDs matched where the chain predicts them
     used: bool = False
     reason: str = ""
     solution: PnpSolution | None = None
@@ -114,6 +121,9 @@ def localise(
         timings["sheath"] = time.perf_counter() - t_sheath  # also counted in "solve"
     if cfg.joint_leds and estimate.world_from_node:
         estimate = _refine(chain, estimate, observations, sheath_links, reports, rejected, cfg)
+        if cfg.partial_views:
+            estimate = _refine_with_partial_views(chain, estimate, observations, by_node, sheath_links, reports,
+                                                  rejected, cfg)
     timings["solve"] += time.perf_counter() - t0
     _finish_reports(chain, estimate, sheath_links, reports, observations, by_node)
     detections = {cam_id: obs.detections for cam_id, obs in observations.items()}
@@ -179,7 +189,7 @@ def _links_from(observations: dict[int, CameraObservation], reports: dict[tuple[
             report.reason = "ambiguous (competing triplets; best used)" if trip.competitors else ""
             links.append(
                 Link(cam_id, trip.node_id, report.solution.node_i_from_node_j, report.solution.covariance,
-                     report.solution.alternatives)
+                     report.solution.alternatives, ambiguous=bool(trip.competitors))
             )
     return links
 
@@ -222,14 +232,22 @@ def _refine(
     reports: dict[tuple[int, int], LinkReport],
     rejected: dict[tuple[int, int], float | str],
     cfg: LocaliserConfig,
+    partial: PartialViews | None = None,
 ) -> ChainEstimate:
-    """The joint per-LED refinement; readmits links whose pixels agree with it."""
+    """The joint per-LED refinement (with the ``partial`` views found by prediction, if
+    any); readmits links whose pixels agree with it."""
     leds = [
         LedObservation(cam_id, trip.node_id, k, trip.uv_px[k], float(trip.sigma_px[k]))
         for cam_id, obs in observations.items()
         for trip in obs.triplets  # every chosen triplet: pixels carry no P3P ambiguity
         for k in range(3)
     ]
+    if partial is not None:
+        leds += partial.observations
+        estimate = dataclasses.replace(
+            estimate, world_from_node={**estimate.world_from_node, **partial.initial_world_from_node},
+            status={**estimate.status, **{n: "localised (partial LEDs)" for n in partial.initial_world_from_node}},
+        )
     estimate, led_rejected = refine_with_leds(
         chain, estimate, leds, chain.camera, robust=cfg.robust, bend_sigma_rad=cfg.bend_sigma_rad,
         pose_links=sheath_links,
@@ -240,6 +258,29 @@ def _refine(
     for key, chi2 in led_rejected.items():
         reports[key].reason = f"rejected: its LEDs disagree with the chain (χ² = {chi2:.0f})"
     return estimate
+
+
+def _refine_with_partial_views(
+    chain: ChainSpec,
+    estimate: ChainEstimate,
+    observations: dict[int, CameraObservation],
+    by_node: dict[int, Frame],
+    sheath_links: list[Link],
+    reports: dict[tuple[int, int], LinkReport],
+    rejected: dict[tuple[int, int], float | str],
+    cfg: LocaliserConfig,
+) -> ChainEstimate:
+    """Refine again with the LEDs of links that gave no triplet, found where the refined
+    chain predicts them (camchain.partial_views); unchanged if none are found."""
+    unexplained = [key for key, r in reports.items() if r.solution is None and not r.reason.startswith("frame")]
+    partial = find_partial_views(chain, estimate, observations, by_node, unexplained)
+    if not partial.observations:
+        return estimate
+    for key, count in partial.links.items():
+        reports[key].leds_detected = count
+        reports[key].partial = True
+        reports[key].reason = ""
+    return _refine(chain, estimate, observations, sheath_links, reports, rejected, cfg, partial)
 
 
 def _finish_reports(
@@ -256,7 +297,13 @@ def _finish_reports(
         if link.to_id in estimate.world_from_node and link.to_id not in led_seen:
             estimate.status[link.to_id] = "localised (sheath)"
     for key, report in reports.items():
-        if report.solution is not None and key not in estimate.rejected_links:
+        if report.partial:
+            report.used = key in estimate.link_chi2 and key not in estimate.rejected_links
+            if report.used:
+                report.reason = f"partial: {report.leds_detected} of 3 LEDs, found where the chain predicts them"
+            elif not report.reason:
+                report.reason = "rejected: its LEDs disagree with the chain"
+        elif report.solution is not None and key not in estimate.rejected_links:
             report.used = key in estimate.link_chi2
             if not report.used and not report.reason:
                 report.reason = "disconnected from the base"

@@ -17,7 +17,7 @@ import numpy as np
 
 from camchain import constants
 from camchain.camera import CameraModel, rpi_v2_camera
-from camchain.errors import ConfigError, FlexError
+from camchain.errors import FlexError
 from camchain.evaluate import build_result
 from camchain.flex.comparison import flex_monte_carlo
 from camchain.frames import ChainTruth, Frame
@@ -25,7 +25,7 @@ from camchain.io.camera_yaml import load_camera_model
 from camchain.io.node_yaml import chain_with_node_specs
 from camchain.pipeline import Localisation, LocaliserConfig, localise
 from camchain.spec import ChainSpec
-from render.faults import Fault, parse_faults
+from render.faults import Fault, FaultPlan, plan_faults
 from render.shapes import TetherShape, make_shape
 from render.simulate import SimulatedChain, simulate_chain
 from render.water import WaterModel
@@ -80,9 +80,7 @@ def run_closed_loop(
     chain = ChainSpec(length_m=length_m, spacing_m=spacing_m, camera=camera)
     if node_spec_files:
         chain = chain_with_node_specs(chain, node_spec_files)
-    fault_list = parse_faults(list(faults), chain.node_count)
-    if fault_list:
-        raise ConfigError("faults are not simulated yet: " + ", ".join(f.spec for f in fault_list))
+    plan = plan_faults(list(faults), chain.node_count)
     water = WaterModel(turbidity_per_m=turbidity_per_m, water_type=water_type)
     config = dict(config or {})
     config["camera_model"] = {
@@ -90,6 +88,7 @@ def run_closed_loop(
         "fx": camera.fx, "fy": camera.fy, "cx": camera.cx, "cy": camera.cy,
         "dist_k1_k2_p1_p2_k3": [float(v) for v in camera.dist[:5]],
     }
+    config["faults"] = plan.specs
     shapes = _shapes(scenario, length_m, spacing_m, frames, seed)
     rng = np.random.default_rng(seed)
     localiser = LocaliserConfig(bend_sigma_rad=float(np.deg2rad(bend_sigma_deg)) if bend_sigma_deg > 0 else None)
@@ -99,8 +98,9 @@ def run_closed_loop(
     # The base's pose is surveyed once, at deployment (in simulation: node 0 of the first
     # frame); the localiser keeps it for every frame.
     surveyed = replace(chain, world_from_base=chain.world_from_base @ shapes[0].node_poses(chain.arc_lengths_m[:1])[0])
+    world = plan.world_chain(chain)  # the chain as it is; the localiser believes `surveyed`
     for index, shape in enumerate(shapes):
-        output = _one_frame(chain, surveyed, shape, water, rng, localiser, config, seed, progress)
+        output = _one_frame(world, surveyed, shape, water, rng, localiser, config, seed, progress, plan, index)
         per_frame.append(_frame_summary(index, output.result))
         images.append(output.frames)
         if len(shapes) > 1:
@@ -144,11 +144,15 @@ def _one_frame(
     config: dict[str, Any],
     seed: int,
     progress: bool,
+    plan: FaultPlan,
+    index: int,
 ) -> RunOutput:
-    """Render the world's ``chain``, localise it with what the localiser believes
-    (``surveyed``: the same specs and the surveyed base pose), score it."""
-    sim = simulate_chain(chain, shape, water, rng, progress=progress)
-    loc = localise(sim.frames, surveyed, localiser, progress=progress)
+    """Render the world's ``chain`` (with its faults), localise it with what the
+    localiser believes (``surveyed``: the calibrated specs and the surveyed base pose),
+    score it."""
+    sim = simulate_chain(chain, shape, water, rng, progress=progress, faults=plan, fault_seed=seed)
+    frames = plan.apply_to_frames(sim.frames, np.random.default_rng([seed, 8, index]))
+    loc = localise(frames, surveyed, localiser, progress=progress)
     timings = {"render": float(sim.timings_s.get("render", 0.0)), **loc.timings_s}
     extra: dict[str, Any] = {}
     flex = flex_comparison(shape, seed)
@@ -156,7 +160,7 @@ def _one_frame(
         extra["flex"] = flex
     result = build_result(config, loc, sim.truth, timings, truth_reasons=dict(sim.link_truth),
                           extra=extra, truth_leds_visible=leds_visible(sim))
-    return RunOutput(result, loc, sim.frames, sim.truth, shape, chain=surveyed)
+    return RunOutput(result, loc, frames, sim.truth, shape, chain=surveyed)
 
 
 def _frame_summary(index: int, result: dict[str, Any]) -> dict[str, Any]:

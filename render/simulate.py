@@ -11,6 +11,7 @@ light that reached it, up to noise and clipping.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass, field
@@ -22,6 +23,7 @@ from camchain.errors import ConfigError
 from camchain.frames import ChainTruth, Frame
 from camchain.geometry import invert_pose, transform_points
 from camchain.spec import ChainSpec
+from render.faults import HIDE_FROM_U_PENDING, FaultPlan, ViewFaults, add_reflections, sheath_split_u
 from render.scene import ChainScene
 from render.shapes import TetherShape
 from render.water import (
@@ -44,6 +46,9 @@ LED_VISIBLE_MIN_SAMPLES = 5
 #: `link_truth` calls an LED too faint when its noise-free core peak is below this many
 #: times the read noise (above whatever background it sits on).
 FAINT_PEAK_READ_NOISES = 3.0
+#: Clutter that hides part of a view (a fault): a dark surface this close to the lens.
+CLUTTER_REFLECTANCE = 0.02
+CLUTTER_DEPTH_M = 0.4
 
 
 @dataclass(frozen=True)
@@ -121,6 +126,7 @@ def leds_in_view(
     water: WaterModel | None = None,
     *,
     max_range_m: float | None = None,
+    dark_leds: frozenset[tuple[int, int]] = frozenset(),
 ) -> LedTruth:
     """Project the LEDs of the nodes ahead of ``cam_node`` and test them against depth.
 
@@ -128,7 +134,8 @@ def leds_in_view(
     plus any LED of a later node within ``max_range_m`` (default the scene's cull
     radius), that lie in front of the camera and inside the image. An LED is visible
     when at least `LED_VISIBLE_MIN_SAMPLES` of the 3×3 depth samples round its pixel are
-    no-hit or no nearer than its depth minus `LED_DEPTH_TOLERANCE_M`.
+    no-hit or no nearer than its depth minus `LED_DEPTH_TOLERANCE_M`. LEDs in
+    ``dark_leds`` ((node id, LED index): a fault) emit nothing and are never visible.
     """
     chain = scene.chain
     camera = scene.camera
@@ -161,8 +168,9 @@ def leds_in_view(
             rows["pixels_uv"].append(uv[k])
             rows["depth_m"].append(leds_cam[k, 2])
             rows["range_m"].append(ranges[k])
-            rows["visible"].append(_depth_test(depth_m, uv[k], leds_cam[k, 2]))
-            rows["intensity_rgb"].append(node.led_colours[k].rgb * node.led_intensity * emission[k])
+            dark = (j, int(k)) in dark_leds
+            rows["visible"].append(not dark and _depth_test(depth_m, uv[k], leds_cam[k, 2]))
+            rows["intensity_rgb"].append(node.led_colours[k].rgb * node.led_intensity * emission[k] * (not dark))
     intensity_rgb = np.array(rows["intensity_rgb"], dtype=float).reshape(-1, 3)
     range_m = np.array(rows["range_m"], dtype=float)
     visible = np.array(rows["visible"], dtype=bool)
@@ -213,9 +221,19 @@ def _depth_test(depth_m: np.ndarray, uv: np.ndarray, led_depth_m: float) -> bool
 
 
 def render_view(
-    scene: ChainScene, cam_node: int, water: WaterModel, rng: np.random.Generator
+    scene: ChainScene,
+    cam_node: int,
+    water: WaterModel,
+    rng: np.random.Generator,
+    *,
+    view: ViewFaults | None = None,
+    fault_rng: np.random.Generator | None = None,
 ) -> tuple[np.ndarray, LedTruth, dict[str, float]]:
     """One camera's frame: render, water, LEDs, sensor.
+
+    ``view`` (render.faults) changes the view: dark LEDs, a plume's water, clutter
+    hiding part of the image, reflections (drawn with ``fault_rng``, so faults never
+    change the sensor noise of the rest).
 
     Returns
     -------
@@ -226,9 +244,15 @@ def render_view(
     t0 = time.perf_counter()
     colour, depth = scene.render(cam_node)
     t1 = time.perf_counter()
+    if view is not None and view.water is not None:
+        water = view.water
+    if view is not None and view.hidden_from_u is not None:
+        u0 = int(np.clip(np.ceil(view.hidden_from_u), 0, colour.shape[1]))
+        colour[:, u0:] = CLUTTER_REFLECTANCE  # a dark object close in front of the lens
+        depth[:, u0:] = CLUTTER_DEPTH_M
     range_m = scene.range_m(depth)
     radiance = apply_water(colour, range_m, water, lamp_at_camera=True)
-    truth = leds_in_view(scene, cam_node, depth, water)
+    truth = leds_in_view(scene, cam_node, depth, water, dark_leds=view.dark_leds if view else frozenset())
     shown = truth.visible
     if np.any(shown):
         leds_in_cam = truth.pixels_uv[shown]
@@ -238,6 +262,9 @@ def render_view(
             radiance, range_m, leds_in_cam, truth.range_m[shown], truth.intensity_rgb[shown],
             water, scene.camera.fx, pixels_per_rad=jac,
         )
+    if view is not None and view.reflections:
+        add_reflections(radiance, range_m, truth.pixels_uv[shown], truth.range_m[shown], truth.intensity_rgb[shown],
+                        water, scene.camera, fault_rng or np.random.default_rng([cam_node, 7]))
     image = apply_sensor(radiance, rng)
     t2 = time.perf_counter()
     return image, truth, {"raster": t1 - t0, "water": t2 - t1}
@@ -251,6 +278,8 @@ def simulate_chain(
     *,
     progress: bool = True,
     camera_ids: list[int] | None = None,
+    faults: FaultPlan | None = None,
+    fault_seed: int = 0,
 ) -> SimulatedChain:
     """Render every node camera of ``chain`` on ``shape`` through ``water``.
 
@@ -262,6 +291,9 @@ def simulate_chain(
     rng : numpy.random.Generator, the only randomness (sensor noise): same seed, same frames
     progress : show a tqdm progress bar
     camera_ids : render only these cameras (default: every node with a camera)
+    faults : what faults do to each view (render.faults); the frame faults (dead
+        cameras, corrupt frames, ...) are applied by the caller to the returned frames
+    fault_seed : seeds the faults' own randomness (reflections), per camera
 
     Returns
     -------
@@ -288,7 +320,13 @@ def simulate_chain(
     timings = {"raster": 0.0, "water": 0.0}
     with ChainScene(chain, shape, world_from_node) as scene:
         for k in tqdm(cameras, desc="render", unit="view", disable=not progress):
-            image, leds, times = render_view(scene, k, water, rng)
+            view = faults.view(k, water) if faults is not None else None
+            if view is not None and view.hidden_from_u == HIDE_FROM_U_PENDING:
+                split = sheath_split_u(shape, scene.world_from_cam(k), chain.camera, float(chain.arc_lengths_m[k]),
+                                       chain.spacing_m)
+                view = dataclasses.replace(view, hidden_from_u=split)
+            image, leds, times = render_view(scene, k, water, rng, view=view,
+                                             fault_rng=np.random.default_rng([fault_seed, 7, k]))
             frames.append(Frame(node_id=k, image_rgb=image, camera=chain.camera))
             led_truth[k] = leds
             link_truth.update(link_reasons(k, leds, chain.node_count))

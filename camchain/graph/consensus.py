@@ -70,12 +70,13 @@ def consensus_start(node_count: int, links: list[Link], world_from_base: np.ndar
                 if np.linalg.norm(pred_a[:3, 3] - pred_b[:3, 3]) < gate:
                     support.append(b)
                     used_links.add(key_b)
-            # More agreeing links wins; then the nearer camera (better position).
-            key = (len(support), -(j - link_a.from_id))
+            # More agreeing links wins; then one whose triplet was unambiguous; then
+            # the nearer camera (better position).
+            key = (len(support), not link_a.ambiguous, -(j - link_a.from_id))
             if best_key is None or key > best_key:
                 best_key, best_support = key, support
         chosen = [candidates[b] for b in best_support]
-        nearest = min(chosen, key=lambda c: j - c[0].from_id)
+        nearest = min(chosen, key=lambda c: (c[0].ambiguous, j - c[0].from_id))
         placed[j] = nearest[3]
         chosen_links = {(c[0].from_id, c[0].to_id): c for c in chosen}
         for link in into.get(j, []):
@@ -84,7 +85,7 @@ def consensus_start(node_count: int, links: list[Link], world_from_base: np.ndar
                 continue
             if key in chosen_links:
                 _, pose, cov, _ = chosen_links[key]
-                kept.append(Link(link.from_id, link.to_id, pose, cov, link.alternatives))
+                kept.append(Link(link.from_id, link.to_id, pose, cov, link.alternatives, link.ambiguous))
             else:
                 rejected[key] = f"rejected: disagrees with the other {len(chosen)} view(s) of node {j}"
     return ConsensusStart(placed, kept, rejected)

@@ -119,6 +119,6 @@ def switch_ambiguous(
         best = int(np.argmin(costs))
         current = relative_chi2(link.node_i_from_node_j, floored_covariance(link), predicted)
         if costs[best] < 0.5 * current:
-            links[n] = Link(link.from_id, link.to_id, alts[best][0], alts[best][1])
+            links[n] = Link(link.from_id, link.to_id, alts[best][0], alts[best][1], ambiguous=link.ambiguous)
             changed = True
     return changed

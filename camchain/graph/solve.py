@@ -38,6 +38,9 @@ class Link:
 
     node_i_from_node_j : (4, 4) measured pose of node j in node i's frame
     covariance : (6, 6) gtsam tangent order (rotation, translation), right perturbation
+    alternatives : every P3P solution (pose, covariance) when the choice is ambiguous
+    ambiguous : another set of blobs made a triplet of the same node nearly as good (a
+        reflection, a stray blob): trust it less where views disagree
     """
 
     from_id: int
@@ -45,6 +48,7 @@ class Link:
     node_i_from_node_j: np.ndarray
     covariance: np.ndarray
     alternatives: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
+    ambiguous: bool = False
 
 
 @dataclass

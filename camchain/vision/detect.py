@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from camchain.errors import DetectionError
+from camchain.errors import ConfigError, DetectionError
 from camchain.spec import LedColour
 
 log = logging.getLogger(__name__)
@@ -58,6 +58,20 @@ class DetectorConfig:
     model_sigma_px: float = 0.05
     size_sigma_px: float = 0.0035
     peak_separation_px: int = 2
+
+    def __post_init__(self) -> None:
+        for name in ("tophat_px", "max_area_px", "min_area_px", "peak_separation_px"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+                raise ConfigError(f"DetectorConfig.{name} must be a whole number >= 0, got {value!r}")
+        if self.tophat_px < 1 or self.min_area_px > self.max_area_px:
+            raise ConfigError(f"DetectorConfig: need tophat_px >= 1 and min_area_px <= max_area_px, got "
+                              f"{self.tophat_px}, {self.min_area_px}..{self.max_area_px}")
+        for name in ("threshold_sigma", "min_threshold_dn", "max_elongation", "min_dip_sigma",
+                     "model_sigma_px", "size_sigma_px"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float, np.number)) or not np.isfinite(value) or value < 0:
+                raise ConfigError(f"DetectorConfig.{name} must be a finite number >= 0, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -104,6 +118,8 @@ def fit_noise_model(image_rgb: np.ndarray, bins: int = 12) -> tuple[float, float
     img = image_rgb[::4, : image_rgb.shape[1] // 2 * 2].astype(np.float32)
     level = 0.5 * (img[:, 1::2] + img[:, 0::2]).reshape(-1)
     diff = (img[:, 1::2] - img[:, 0::2]).reshape(-1)
+    if level.size == 0:  # an image one pixel wide has no neighbour pairs: the floor
+        return 0.5, 0.0
     edges = np.quantile(level, np.linspace(0.0, 1.0, bins + 1))
     xs, ys, ws = [], [], []
     for lo, hi in zip(edges[:-1], edges[1:]):
@@ -124,10 +140,17 @@ def fit_noise_model(image_rgb: np.ndarray, bins: int = 12) -> tuple[float, float
 
 
 def detect_leds(image_rgb: np.ndarray, node_id: int = -1, config: DetectorConfig | None = None) -> FrameDetections:
-    """Find LED blobs in an (H, W, 3) uint8 RGB image."""
+    """Find LED blobs in an (H, W, 3) uint8 RGB image (any strides; H, W >= 1).
+
+    An image of another type, shape or dtype, or an empty one, raises `DetectionError`.
+    """
     cfg = config or DetectorConfig()
+    if not isinstance(image_rgb, np.ndarray):
+        raise DetectionError(f"expected an (H, W, 3) uint8 image array, got {type(image_rgb).__name__}")
     if image_rgb.ndim != 3 or image_rgb.shape[2] != 3 or image_rgb.dtype != np.uint8:
         raise DetectionError(f"expected an (H, W, 3) uint8 image, got {image_rgb.shape} {image_rgb.dtype}")
+    if image_rgb.size == 0:
+        raise DetectionError(f"empty image {image_rgb.shape}")
     read_sigma, gain = fit_noise_model(image_rgb)
     kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (cfg.tophat_px, cfg.tophat_px))
     r, g, b = cv2.split(image_rgb)

@@ -6,11 +6,13 @@ Per-frame, per-camera work only: nothing here knows the rest of the chain's esti
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from camchain.errors import DetectionError
 from camchain.frames import Frame
 from camchain.spec import ChainSpec
 from camchain.vision.detect import DetectorConfig, FrameDetections, detect_leds
@@ -50,9 +52,11 @@ def observe_camera(
 ) -> CameraObservation:
     """Detect, identify and solve every triplet camera ``cam_id`` sees in ``frame``.
 
-    Raises the project's errors (`DetectionError`, ...) for a frame it cannot read.
+    Raises `DetectionError` for a frame that is not a picture of the scene (see
+    `check_frame`) and the project's errors for one it cannot read.
     """
     t0 = time.perf_counter()
+    check_frame(frame.image_rgb)
     det = detect_leds(frame.image_rgb, cam_id, detector)
     candidates = triplet_candidates(det, frame.camera, chain, cam_id, triplets)
     t1 = time.perf_counter()
@@ -64,6 +68,33 @@ def observe_camera(
     for trip in candidates:
         counts[trip.node_id] = counts.get(trip.node_id, 0) + 1
     return CameraObservation(det, found, solutions, notes, timings, counts)
+
+
+WIDEN_AMBIGUOUS = False
+#: A frame whose pixels are this uniform, or this saturated, is not a picture of the
+#: scene. Every real frame carries read noise (≈ 2 DN), so no real row is constant.
+CONSTANT_ROWS_FRACTION = 0.25
+SATURATED_FRACTION = 0.5
+
+
+def check_frame(image_rgb: np.ndarray) -> None:
+    """`DetectionError` for a frame that cannot be a picture of the scene: one value
+    everywhere (a dead sensor, a black or blank frame), mostly saturated, or with a
+    block of constant rows (a transfer cut short decodes grey)."""
+    lo, hi = int(image_rgb.min()), int(image_rgb.max())
+    if lo == hi:
+        kind = "black" if hi == 0 else "saturated" if hi == 255 else "blank"
+        raise DetectionError(f"frame is {kind}: every pixel is {hi} DN (a dead sensor or a bad frame)")
+    saturated = float(np.mean(np.all(image_rgb == 255, axis=2)))
+    if saturated > SATURATED_FRACTION:
+        raise DetectionError(f"frame is saturated: {100 * saturated:.0f} % of its pixels are 255 DN")
+    flat = image_rgb.reshape(image_rgb.shape[0], -1)
+    constant = np.flatnonzero(flat.min(axis=1) == flat.max(axis=1))
+    if len(constant) > CONSTANT_ROWS_FRACTION * image_rgb.shape[0]:
+        raise DetectionError(
+            f"frame looks corrupt: {len(constant)} of {image_rgb.shape[0]} rows are constant "
+            f"(rows {constant[0]}–{constant[-1]}; a broken transfer decodes grey)"
+        )
 
 
 def range_bounds_m(chain: ChainSpec, k: int, reach_slack: float, max_curvature_per_m: float) -> tuple[float, float]:
@@ -112,6 +143,32 @@ def solve_candidates(
                     trip.score + solution.prior_cost_rad)
         )
     chosen, _ = select_triplets(plausible)
-    solutions = {t.node_id: solved[(t.node_id, t.blob_index)] for t in chosen}
+    chosen = [_widened_if_ambiguous(t, plausible) for t in chosen] if WIDEN_AMBIGUOUS else chosen
+    solutions = {}
+    for t in chosen:
+        solution = solved[(t.node_id, t.blob_index)]
+        if t.competitors:  # the pose's covariance from the widened pixel σ
+            k = t.node_id - cam_id
+            reach, nearest = range_bounds_m(chain, k, reach_slack, max_curvature_per_m)
+            again, _ = solve_triplet(chain.nodes[t.node_id].led_positions_in_node, t.uv_px, t.sigma_px,
+                                     frame.camera, node_from_cam, reach, nearest)
+            solution = again or solution
+        solutions[t.node_id] = solution
     notes = {j: why for j, why in failures.items() if j not in solutions}
     return chosen, solutions, notes
+
+
+def _widened_if_ambiguous(chosen: Triplet, plausible: list[Triplet]) -> Triplet:
+    """An ambiguous triplet (another blob set for the same node, nearly as good: a
+    reflection, a stray blob) with each LED's pixel σ widened to cover the competitors:
+    σ_k ← hypot(σ_k, d_k / 2), d_k the farthest competitor's pixel for LED k (the σ of
+    an even two-point mixture). Its pixels then weigh what they are worth."""
+    if not chosen.competitors:
+        return chosen
+    rivals = [t for t in plausible if t.node_id == chosen.node_id and set(t.blob_index) != set(chosen.blob_index)
+              and t.score < max(2.0 * chosen.score, chosen.score + 0.1)]
+    if not rivals:
+        return chosen
+    spread = np.max([np.linalg.norm(t.uv_px - chosen.uv_px, axis=1) for t in rivals], axis=0)
+    sigma = np.hypot(chosen.sigma_px, spread / 2.0)
+    return dataclasses.replace(chosen, sigma_px=sigma)

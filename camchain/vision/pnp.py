@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 
 from camchain.camera import CameraModel
+from camchain.errors import ConfigError
 from camchain.geometry import make_pose, transform_points
 
 MAX_FACING_ANGLE_RAD = np.deg2rad(80.0)
@@ -33,6 +34,16 @@ PRIOR_SIGMA_TRANS_M = 2.0
 # between two nodes a few metres apart (κ ≤ 0.3 /m over 4 m is 1.2 rad in all, shared
 # between both ends); beyond it the triplet's correspondence is wrong.
 MAX_PRIOR_COST_RAD = np.deg2rad(45.0)
+# Centroid noise outside this range is not a measurement (the detector's floor is 0.05
+# px): 1/σ² would overflow to an infinitely confident link, or underflow to none.
+SIGMA_PX_RANGE = (1e-6, 1e6)
+MIN_PIXEL_SEPARATION_PX = 1e-6  # closer LED images are one point: no triangle to solve
+# Every true P3P solution reprojects its three points exactly: measured ≤ 0.006 px over
+# the 2650 solutions of rendered s-curve, corner and helix frames, ≤ 0.05 px over 50000
+# random triangles inside the image. Outside it the solver's undistortion diverges and
+# its roots miss by up to 500 px: those solved another problem. (1 px, not less, so a
+# strongly distorted calibrated camera keeps its corners.)
+MAX_P3P_RESIDUAL_PX = 1.0
 
 
 @dataclass(frozen=True)
@@ -66,15 +77,85 @@ class PnpSolution:
 def p3p_solutions(
     leds_in_node: np.ndarray, pixels_uv: np.ndarray, camera: CameraModel
 ) -> list[np.ndarray]:
-    """Every P3P solution ``cam_from_node`` (4×4) for three LEDs and their pixels."""
+    """Every P3P solution ``cam_from_node`` (4×4) for three LEDs and their pixels.
+
+    leds_in_node : (3, 3) metres, node frame; pixels_uv : (3, 2) pixels. Wrong shapes
+    or non-finite LED positions raise `ConfigError`; pixels P3P cannot use (see
+    `p3p_degeneracy`) give no solution; so do the solver's roots that are not finite or
+    do not reproject the pixels (``MAX_P3P_RESIDUAL_PX``).
+    """
+    leds, pixels = _check_p3p_input(leds_in_node, pixels_uv)
+    if p3p_degeneracy(leds, pixels, camera):
+        return []
     n, rvecs, tvecs = cv2.solveP3P(
-        np.ascontiguousarray(leds_in_node, dtype=np.float64),
-        np.ascontiguousarray(pixels_uv, dtype=np.float64).reshape(-1, 1, 2),
+        np.ascontiguousarray(leds),
+        np.ascontiguousarray(pixels).reshape(-1, 1, 2),
         camera.K,
         camera.dist,
         flags=cv2.SOLVEPNP_P3P,
     )
-    return [make_pose(cv2.Rodrigues(r)[0], t.ravel()) for r, t in zip(rvecs[:n], tvecs[:n])]
+    poses = [make_pose(cv2.Rodrigues(r)[0], t.ravel()) for r, t in zip(rvecs[:n], tvecs[:n])]
+    return [pose for pose in poses if _reprojects(pose, leds, pixels, camera)]
+
+
+def _reprojects(cam_from_node: np.ndarray, leds: np.ndarray, pixels: np.ndarray, camera: CameraModel) -> bool:
+    """True for a finite pose that puts the LEDs in front of the camera, on their pixels."""
+    if not np.all(np.isfinite(cam_from_node)):
+        return False
+    points_in_cam = transform_points(cam_from_node, leds)
+    if np.any(points_in_cam[:, 2] <= 0):
+        return True  # behind the camera: not a reprojection question (solve_triplet rejects it)
+    with np.errstate(all="ignore"):
+        residual = np.abs(camera.project(points_in_cam) - pixels).max()
+    return bool(residual <= MAX_P3P_RESIDUAL_PX)
+
+
+def p3p_degeneracy(leds_in_node: np.ndarray, pixels_uv: np.ndarray, camera: CameraModel) -> str:
+    """Why P3P has no solution for these (3, 2) pixels, or "" when it may have one:
+    non-finite pixels, pixels far outside the image (where the distortion model has no
+    meaning), or two LED images on one point."""
+    pixels = np.asarray(pixels_uv, dtype=float)
+    if not np.all(np.isfinite(pixels)):
+        return "LED pixels are not finite"
+    size = np.array([camera.width, camera.height], dtype=float)
+    if np.any(pixels < -size) or np.any(pixels > 2.0 * size):
+        return "LED pixels lie far outside the image"
+    sides = np.linalg.norm(pixels - np.roll(pixels, -1, axis=0), axis=1)
+    if sides.min() < MIN_PIXEL_SEPARATION_PX:
+        return "two LED pixels coincide"
+    return ""
+
+
+def _check_p3p_input(leds_in_node: np.ndarray, pixels_uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(3, 3) LED positions and (3, 2) pixels as float arrays, or `ConfigError`."""
+    leds = _float_array(leds_in_node, (3, 3), "leds_in_node")
+    pixels = _float_array(pixels_uv, (3, 2), "pixels_uv")
+    if not np.all(np.isfinite(leds)):
+        raise ConfigError("leds_in_node must be finite")
+    sides = np.linalg.norm(leds - np.roll(leds, -1, axis=0), axis=1)
+    area = 0.5 * np.linalg.norm(np.cross(leds[1] - leds[0], leds[2] - leds[0]))
+    if not area > 1e-3 * sides.max() ** 2:
+        raise ConfigError("leds_in_node must form a triangle (they are coincident or collinear)")
+    return leds, pixels
+
+
+def _float_array(value: np.ndarray, shape: tuple[int, ...], name: str) -> np.ndarray:
+    try:
+        array = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{name} must be a {shape} array of numbers ({exc})") from None
+    if array.shape != shape:
+        raise ConfigError(f"{name} must have shape {shape}, got {array.shape}")
+    return array
+
+
+def _check_sigma(sigma_px: np.ndarray) -> np.ndarray:
+    """(3,) centroid noise, pixels, within SIGMA_PX_RANGE, or `ConfigError`."""
+    sigma = _float_array(sigma_px, (3,), "sigma_px")
+    lo, hi = SIGMA_PX_RANGE
+    if not np.all((sigma >= lo) & (sigma <= hi)):
+        raise ConfigError(f"sigma_px must be finite and in [{lo:g}, {hi:g}] px, got {sigma}")
+    return sigma
 
 
 def reprojection_jacobian(
@@ -106,7 +187,7 @@ def pose_covariance(
     large rotation variance, which is the honest answer.
     """
     jac = reprojection_jacobian(cam_from_node, leds_in_node, camera)
-    weights = np.repeat(1.0 / np.asarray(sigma_px, dtype=float) ** 2, 2)
+    weights = np.repeat(1.0 / _check_sigma(sigma_px) ** 2, 2)
     info = jac.T @ (weights[:, None] * jac)
     # Information floor from the physical prior alone (the triplet faces the camera, so
     # its tilt is within ±80°; the node is within a few metres): a view that is exactly
@@ -135,7 +216,16 @@ def solve_triplet(
     """Choose and return the pose of a triplet, or (None, reason).
 
     ``min_range_m``/``max_range_m`` bound the distance between the two node centres.
+    Invalid arguments (shapes, σ, LED positions, range bounds) raise `ConfigError`;
+    pixels P3P cannot use give (None, "rejected: no P3P solution (why)").
     """
+    leds_in_node, pixels_uv = _check_p3p_input(leds_in_node, pixels_uv)
+    _check_sigma(sigma_px)
+    if np.isnan(min_range_m) or np.isnan(max_range_m):
+        raise ConfigError(f"range bounds must be numbers, got {min_range_m}..{max_range_m} m")
+    degenerate = p3p_degeneracy(leds_in_node, pixels_uv, camera)
+    if degenerate:
+        return None, f"rejected: no P3P solution ({degenerate})"
     solutions = p3p_solutions(leds_in_node, pixels_uv, camera)
     if not solutions:
         return None, "rejected: no P3P solution"

@@ -18,8 +18,9 @@ import numpy as np
 
 from camchain import constants
 from camchain.camera import CameraModel
-from camchain.vision.detect import FrameDetections
-from camchain.spec import ChainSpec
+from camchain.errors import ConfigError, DetectionError
+from camchain.vision.detect import FrameDetections, LedBlob
+from camchain.spec import ChainSpec, LedColour
 
 
 INSIDE_BLOB_RELATIVE_PEAK = 0.33
@@ -32,6 +33,17 @@ class TripletConfig:
     range_margin_m: float = 0.25
     neighbours: int = 8
     brightness_weight: float = 0.15
+
+    def __post_init__(self) -> None:
+        if isinstance(self.neighbours, bool) or not isinstance(self.neighbours, (int, np.integer)) \
+                or self.neighbours < 2:
+            raise ConfigError(f"TripletConfig.neighbours must be a whole number >= 2, got {self.neighbours!r}")
+        for name in ("max_side_ratio", "range_slack", "range_margin_m", "brightness_weight"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float, np.number)) or not np.isfinite(value) or value < 0:
+                raise ConfigError(f"TripletConfig.{name} must be a finite number >= 0, got {value!r}")
+        if self.max_side_ratio < 1.0:
+            raise ConfigError(f"TripletConfig.max_side_ratio must be >= 1, got {self.max_side_ratio}")
 
 
 @dataclass(frozen=True)
@@ -85,8 +97,16 @@ def triplet_candidates(
     camera_node_id: int,
     config: TripletConfig | None = None,
 ) -> list[Triplet]:
-    """Every blob triple that could be a triplet of one of the next four nodes."""
+    """Every blob triple that could be a triplet of one of the next four nodes.
+
+    A camera id not in the chain raises `ConfigError`; blobs that no detector makes
+    (non-finite centroid, σ or peak) raise `DetectionError`.
+    """
     cfg = config or TripletConfig()
+    if isinstance(camera_node_id, bool) or not isinstance(camera_node_id, (int, np.integer)) \
+            or not 0 <= camera_node_id < chain.node_count:
+        raise ConfigError(f"camera node {camera_node_id!r} is not in this chain (0..{chain.node_count - 1})")
+    _check_blobs(detections, camera)
     ahead = [
         camera_node_id + k
         for k in range(1, constants.VIEWS_AHEAD + 1)
@@ -151,6 +171,28 @@ def triplet_candidates(
                     )
                 )
     return candidates
+
+
+def _check_blobs(detections: FrameDetections, camera: CameraModel) -> None:
+    """`DetectionError` unless every blob is one a detector could have made from this
+    camera's image."""
+    if not isinstance(detections, FrameDetections):
+        raise DetectionError(f"expected FrameDetections, got {type(detections).__name__}")
+    for k, blob in enumerate(detections.blobs):
+        if not isinstance(blob, LedBlob):
+            raise DetectionError(f"blob {k} is a {type(blob).__name__}, not an LedBlob")
+        uv = np.asarray(blob.uv_px)
+        if uv.shape != (2,) or uv.dtype.kind not in "fiu" or not camera.in_image(uv.reshape(1, 2))[0]:
+            raise DetectionError(f"blob {k}: centroid must be two pixel coordinates inside the "
+                                 f"{camera.width}×{camera.height} image, got {blob.uv_px!r}")
+        if not (_positive_number(blob.sigma_px) and _positive_number(blob.peak_dn)):
+            raise DetectionError(f"blob {k}: σ and peak must be finite and > 0, got {blob.sigma_px!r}, {blob.peak_dn!r}")
+        if blob.colour is not None and not isinstance(blob.colour, LedColour):
+            raise DetectionError(f"blob {k}: colour must be an LedColour or None, got {blob.colour!r}")
+
+
+def _positive_number(value: object) -> bool:
+    return isinstance(value, (int, float, np.number)) and bool(np.isfinite(value)) and value > 0  # type: ignore[operator]
 
 
 def _blob_inside(pts: np.ndarray, xy: np.ndarray, tri: np.ndarray, peaks: np.ndarray) -> bool:

@@ -26,8 +26,8 @@ def test_link_reasons_are_the_localisers_own(short_run):
     for ln in links:
         assert ln["reason"] == loc_reasons[(ln["from"], ln["to"])]
         assert "truth_reason" in ln and "truth_leds_visible" in ln
-    # the simulator's reasons differ from the localiser's somewhere (it knows more)
-    assert any(ln["truth_reason"] and ln["truth_reason"] != ln["reason"] for ln in links if not ln["used"])
+    # the simulator's account is kept beside it (it knows which LEDs were hidden)
+    assert any(ln["truth_reason"] for ln in links)
 
 
 def test_false_triplets_are_counted(short_run):

@@ -71,7 +71,11 @@ def test_pinhole_render_matches_the_camera_model_to_a_pixel():
     assert lo == int(np.ceil(uv[1, 0])) and hi == int(np.floor(uv[2, 0]))
     assert colour.dtype == np.float32 and colour.shape == (SIZE[1], SIZE[0], 3)
     assert 0.0 <= colour.min() and colour.max() <= 1.0
-    assert depth.dtype == np.float32 and np.any(depth == 0.0) is not None
+    # depth 0 means no surface on that ray (open water round the chain: 12 % of this view).
+    no_hit = depth == 0.0
+    assert depth.dtype == np.float32 and np.all(depth >= 0.0)
+    assert 0.02 < no_hit.mean() < 0.5
+    assert colour[no_hit].max() < 0.01  # nothing lit there
 
 
 def test_distorted_render_matches_the_camera_model(straight_scene):
