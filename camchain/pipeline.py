@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from camchain import constants
-from camchain.errors import CamchainError
+from camchain.errors import CamchainError, ConfigError
 from camchain.frames import Frame
 from camchain.graph.bundle import LedObservation, refine_with_leds
 from camchain.graph.outliers import solve_rejecting_outliers
@@ -58,6 +58,14 @@ class LocaliserConfig:
     # chain predicts them (camchain.partial_views): one dead or hidden LED no longer
     # drops a node.
     partial_views: bool = True
+
+    def __post_init__(self) -> None:
+        if self.bend_sigma_rad is not None and not (np.isfinite(self.bend_sigma_rad) and self.bend_sigma_rad > 0):
+            raise ConfigError(f"bend_sigma_rad must be > 0 (or None: no prior), got {self.bend_sigma_rad}")
+        if not (np.isfinite(self.reach_slack) and 0 <= self.reach_slack <= 1):
+            raise ConfigError(f"reach_slack must be in [0, 1], got {self.reach_slack}")
+        if not (np.isfinite(self.max_curvature_per_m) and self.max_curvature_per_m > 0):
+            raise ConfigError(f"max_curvature_per_m must be > 0, got {self.max_curvature_per_m}")
 
 
 @dataclass

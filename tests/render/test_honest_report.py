@@ -108,3 +108,15 @@ def test_a_bug_in_one_frame_is_not_reported_as_a_failed_frame(monkeypatch):
 
     table = format_table(build_result({}, loc, None, {}))
     assert "frame of camera 1 failed: image is unreadable" in table
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"max_curvature_per_m": 0.0}, "max_curvature_per_m"), ({"bend_sigma_rad": -1.0}, "bend_sigma_rad"),
+    ({"reach_slack": float("nan")}, "reach_slack"),
+])
+def test_a_nonsense_localiser_config_is_refused(kwargs, message):
+    from camchain import LocaliserConfig
+    from camchain.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=message):
+        LocaliserConfig(**kwargs)
