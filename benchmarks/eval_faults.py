@@ -1,5 +1,6 @@
 """Faults survived? Each `camchain run --fault` case over several seeds: the robot's
-error, its stated σ, NEES, and the verdict (ok = within 3σ, lost, CONFIDENT WRONG).
+error, its stated σ, NEES, and the verdict (ok = within 3σ, lost or flagged — the localiser says its chain contradicts itself —,
+CONFIDENT WRONG).
 
     python3 benchmarks/eval_faults.py [--seeds 1-10] [--jobs 2] [--length 30]
         [--faults dead-camera:7,knock:9:3] [--markdown]
@@ -66,7 +67,8 @@ def summarise(rows: list[dict]) -> dict:
     return {
         "n": len(rows), "median_error_m": float(np.median(err)), "max_error_m": float(np.max(err)),
         "median_sigma_m": float(np.median(sig)), "median_nees": float(np.median(nees)), "max_nees": float(np.max(nees)),
-        "ok": verdicts.count("ok"), "lost": verdicts.count("lost"), "wrong": verdicts.count("CONFIDENT WRONG"),
+        "ok": verdicts.count("ok"), "lost": verdicts.count("lost") + verdicts.count("flagged"),
+        "wrong": verdicts.count("CONFIDENT WRONG"),
     }
 
 
@@ -88,7 +90,7 @@ def main() -> None:
         rows = list(pool.map(one, jobs))
     print(f"{len(jobs)} runs in {time.perf_counter() - t0:.0f} s ({args.jobs} jobs), seeds {args.seeds}, "
           f"{args.length:g} m, c = 0.3 /m")
-    head = "| fault | robot error, median (max) | stated σ, median | NEES, median (max) | ok / lost / confident wrong |"
+    head = "| fault | robot error, median (max) | stated σ, median | NEES, median (max) | ok / lost or flagged / confident wrong |"
     print(head if args.markdown else head.replace("|", " ").strip())
     if args.markdown:
         print("|---|---|---|---|---|")

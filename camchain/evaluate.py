@@ -55,11 +55,14 @@ def position_nees(error_m: np.ndarray, covariance_m2: np.ndarray) -> float:
         return float("inf")
 
 
-def robot_verdict(error_m: float | None, nees: float | None) -> str:
-    """"lost" (no estimate), "ok" (within 3σ: NEES below χ²(3) at 99.73 %) or
-    "CONFIDENT WRONG" (the stated σ does not cover the error)."""
+def robot_verdict(error_m: float | None, nees: float | None, status: str = "") -> str:
+    """"lost" (no estimate), "flagged" (the localiser says its chain contradicts
+    itself), "ok" (within 3σ: NEES below χ²(3) at 99.73 %) or "CONFIDENT WRONG" (the
+    stated σ does not cover the error)."""
     if error_m is None or nees is None:
         return "lost"
+    if status.startswith("inconsistent"):
+        return "flagged"
     return "ok" if nees <= CHI2_3DOF_3SIGMA else "CONFIDENT WRONG"
 
 
@@ -101,7 +104,8 @@ def build_result(
         "error_m": scores[robot_id].position_error_m if scores else None,
         "sigma_m": float(np.sqrt(np.trace(est.position_cov_world[robot_id]))) if robot_pose is not None else None,
         "nees": nees,
-        "verdict": robot_verdict(scores[robot_id].position_error_m, nees) if scores else None,
+        "status": est.status[robot_id],
+        "verdict": robot_verdict(scores[robot_id].position_error_m, nees, est.status[robot_id]) if scores else None,
     }
     result = {
         "schema": RESULT_SCHEMA,
@@ -199,7 +203,8 @@ def format_table(result: dict[str, Any]) -> str:
         sigma = f"{np.linalg.norm(est['position_sigma_m']):8.3f}" if est else f"{'-':>8}"
         err = f"{node['error_m']:8.3f}" if node.get("error_m") is not None else f"{'-':>8}"
         seen = ",".join(str(s) for s in node["seen_by"]) or "-"
-        lines.append(f"{node['id']:>4}  {node['status']:<12} {seen:<16} {err} {sigma}")
+        status = node["status"].split(" (")[0] if node["status"].startswith("inconsistent") else node["status"]
+        lines.append(f"{node['id']:>4}  {status:<12} {seen:<16} {err} {sigma}")
     used = sum(1 for ln in result["links"] if ln["used"])
     lines.append(f"links used: {used} of {len(result['links'])} candidates")
     reasons: dict[str, int] = {}
@@ -222,6 +227,10 @@ def format_table(result: dict[str, Any]) -> str:
     robot = result["robot"]
     if robot["estimate_m"] is None:
         lines.append(f"robot (node {robot['id']}): NOT LOCALISED — the chain does not reach it")
+    elif str(robot.get("status", "")).startswith("inconsistent"):
+        err = f"; error {robot['error_m']:.3f} m" if robot["error_m"] is not None else ""
+        lines.append(f"robot (node {robot['id']}): NOT VOUCHED FOR — {robot['status']}; "
+                     f"stated 1-σ {robot['sigma_m']:.3f} m{err}")
     elif robot["error_m"] is not None:
         nees = f", NEES {robot['nees']:.1f}: {robot['verdict']}" if robot.get("nees") is not None else ""
         lines.append(

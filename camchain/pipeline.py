@@ -134,6 +134,7 @@ def localise(
                                                   rejected, cfg)
     timings["solve"] += time.perf_counter() - t0
     _finish_reports(chain, estimate, sheath_links, reports, observations, by_node)
+    flag_inconsistent(estimate, reports)
     detections = {cam_id: obs.detections for cam_id, obs in observations.items()}
     triplets = {cam_id: obs.triplets for cam_id, obs in observations.items()}
     return Localisation(estimate, list(reports.values()), detections, triplets, failed, timings)
@@ -323,6 +324,26 @@ def _finish_reports(
             report.leds_detected, report.reason = diagnose_unseen(
                 report.from_id, report.to_id, chain, estimate, by_node[report.from_id].camera, blob_uv
             )
+
+
+#: A link the solve kept (the last one into its node) whose LEDs disagree with the
+#: solved chain this much (χ², about 10× the rejection threshold) shows the solution
+#: contradicts its own measurements: nothing from that node on can be vouched for.
+INCONSISTENT_LINK_CHI2 = 300.0
+
+
+def flag_inconsistent(estimate: ChainEstimate, reports: dict[tuple[int, int], LinkReport]) -> None:
+    """Mark every node from the first self-contradicting link on as "inconsistent"
+    (kept, but not vouched for: a wrong link elsewhere outweighed a right one)."""
+    bad = [(key, chi2) for key, chi2 in estimate.link_chi2.items()
+           if chi2 > INCONSISTENT_LINK_CHI2 and key in reports and reports[key].used]
+    if not bad:
+        return
+    (i, j), chi2 = min(bad, key=lambda kv: kv[0][1])
+    log.warning("link %d->%d contradicts the solved chain (χ² = %.0f): nodes %d.. flagged inconsistent", i, j, chi2, j)
+    for node in estimate.world_from_node:
+        if node >= j:
+            estimate.status[node] = f"inconsistent (link {i}→{j} contradicts the chain, χ² = {chi2:.0f})"
 
 
 def _sheath_link(

@@ -120,3 +120,25 @@ def test_a_nonsense_localiser_config_is_refused(kwargs, message):
 
     with pytest.raises(ConfigError, match=message):
         LocaliserConfig(**kwargs)
+
+
+def test_a_self_contradicting_chain_is_flagged_not_vouched_for():
+    from camchain.evaluate import robot_verdict
+    from camchain.graph.solve import ChainEstimate
+    from camchain.pipeline import INCONSISTENT_LINK_CHI2, LinkReport, flag_inconsistent
+
+    est = ChainEstimate(world_from_node={k: np.eye(4) for k in range(5)},
+                        status={0: "base", **{k: "localised" for k in range(1, 5)}})
+    est.link_chi2 = {(0, 1): 2.0, (1, 2): 5.0 * INCONSISTENT_LINK_CHI2, (2, 3): 3.0, (3, 4): 2.0 * INCONSISTENT_LINK_CHI2}
+    reports = {key: LinkReport(*key, used=True) for key in est.link_chi2}
+    flag_inconsistent(est, reports)
+    assert est.status[1] == "localised" and est.status[0] == "base"
+    assert all(est.status[k].startswith("inconsistent (link 1→2") for k in (2, 3, 4))
+    assert robot_verdict(10.0, 400.0, est.status[4]) == "flagged"
+    assert robot_verdict(0.1, 1.0, "localised") == "ok"
+    assert robot_verdict(10.0, 400.0, "localised") == "CONFIDENT WRONG"
+    # a contradicting link the solve did not use flags nothing
+    est2 = ChainEstimate(world_from_node={0: np.eye(4), 1: np.eye(4)}, status={0: "base", 1: "localised"})
+    est2.link_chi2 = {(0, 1): 1e6}
+    flag_inconsistent(est2, {(0, 1): LinkReport(0, 1, used=False)})
+    assert est2.status[1] == "localised"
