@@ -31,6 +31,14 @@ log = logging.getLogger(__name__)
 
 MIN_CORNERS_PER_VIEW = 6  # fewer than this constrains a pose + intrinsics too weakly
 SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-4)
+# A printable board: the dpi range, and at most this many pixels on the page.
+MIN_DPI, MAX_DPI = 50.0, 1200.0
+MAX_PAGE_PIXELS = 150e6
+# Sub-grid test: an extrapolated corner is a chessboard X-corner when the 2nd harmonic of
+# the grey values on a ring around it dominates, with at least half an inner corner's
+# contrast; a side whose extrapolated row is mostly such corners has more board beyond it.
+X_CORNER_HARMONIC_RATIO = 0.5
+LARGER_BOARD_FRACTION = 0.6
 
 
 class BoardKind(enum.Enum):
@@ -227,6 +235,50 @@ def detect_board(image: np.ndarray, board: BoardSpec) -> BoardDetection | None:
     return BoardDetection(ids, pixels, board.object_points()[ids], size)
 
 
+def _ring_response(grey: np.ndarray, points_uv: np.ndarray, radius_px: float, samples: int = 32) -> np.ndarray:
+    """(N, 2) per point: the share of the 2nd harmonic in the grey values sampled on a ring
+    of ``radius_px`` around it (near 1 at an X-corner, low at an edge or a T), and their
+    range in DN; (0, 0) for a ring that leaves the image."""
+    angles = np.arange(samples) * 2.0 * np.pi / samples
+    xs = points_uv[:, :1] + radius_px * np.cos(angles)[None]
+    ys = points_uv[:, 1:2] + radius_px * np.sin(angles)[None]
+    height, width = grey.shape
+    inside = (xs.min(axis=1) >= 0) & (ys.min(axis=1) >= 0) & (xs.max(axis=1) <= width - 1) & (ys.max(axis=1) <= height - 1)
+    values = cv2.remap(grey.astype(np.float32), xs.astype(np.float32), ys.astype(np.float32), cv2.INTER_LINEAR)
+    spectrum = np.abs(np.fft.rfft(values - values.mean(axis=1, keepdims=True), axis=1))
+    ratio = spectrum[:, 2] / (spectrum[:, 1] + spectrum[:, 2] + spectrum[:, 3] + 1e-9)
+    contrast = values.max(axis=1) - values.min(axis=1)
+    return np.where(inside[:, None], np.column_stack([ratio, contrast]), 0.0)
+
+
+def larger_board_side(image: np.ndarray, detection: BoardDetection, board: BoardSpec) -> str | None:
+    """The side ("top", "bottom", "left", "right" of the corner grid) beyond which the
+    image shows more chessboard corners, or None.
+
+    `cv2.findChessboardCorners` finds an 8x6 grid inside a 9x6 board; the calibration
+    that follows is then wrong (the grid is placed at the wrong squares in some views)
+    with nothing to show it. The row one step beyond each edge of the grid (linear
+    extrapolation) lies on the board's outer edge for the true board, on real X-corners
+    for a sub-grid.
+    """
+    if board.kind is not BoardKind.CHESSBOARD or len(detection) != board.corner_count:
+        return None
+    grey = to_grey(image)
+    grid = detection.pixels_uv.reshape(board.rows, board.cols, 2)
+    spacing = float(np.median(np.linalg.norm(np.diff(grid, axis=1), axis=2)))
+    radius = 0.35 * spacing
+    inner = grid[1:-1, 1:-1].reshape(-1, 2) if board.rows > 2 and board.cols > 2 else grid.reshape(-1, 2)
+    reference_contrast = float(np.median(_ring_response(grey, inner, radius)[:, 1]))
+    beyond = {"top": 2 * grid[0] - grid[1], "bottom": 2 * grid[-1] - grid[-2],
+              "left": 2 * grid[:, 0] - grid[:, 1], "right": 2 * grid[:, -1] - grid[:, -2]}
+    for side, points in beyond.items():
+        response = _ring_response(grey, points, radius)
+        corner = (response[:, 0] > X_CORNER_HARMONIC_RATIO) & (response[:, 1] > 0.5 * reference_contrast)
+        if corner.mean() >= LARGER_BOARD_FRACTION:
+            return side
+    return None
+
+
 # --- printable board ------------------------------------------------------------------
 def board_image(board: BoardSpec, pixels_per_m: float, margin_m: float = 0.0) -> np.ndarray:
     """(H, W) uint8 image of the printed board: squares plus a white margin.
@@ -292,7 +344,17 @@ def write_printable_board(
                 f"({page_w * 1e3:.0f}x{page_h * 1e3:.0f} mm) with {margin_m * 1e3:.0f} mm margins; "
                 "use a bigger page, --page fit, or a smaller square"
             )
+    if not MIN_DPI <= dpi <= MAX_DPI:
+        raise ConfigError(f"dpi must be in {MIN_DPI:g}..{MAX_DPI:g}, got {dpi:g}")
+    page_pixels = (page_w / 0.0254 * dpi) * (page_h / 0.0254 * dpi)
+    if page_pixels > MAX_PAGE_PIXELS:
+        raise ConfigError(f"a {page_w * 1e3:.0f}x{page_h * 1e3:.0f} mm page at {dpi:g} dpi is "
+                          f"{page_pixels / 1e6:.0f} Mpx; the limit is {MAX_PAGE_PIXELS / 1e6:.0f} Mpx (lower --dpi)")
     pixels_per_m = max(dpi / 0.0254, 8.0 / board.square_m)
+    board_pixels = board_w * board_h * pixels_per_m**2
+    if board_pixels > MAX_PAGE_PIXELS:
+        raise ConfigError(f"the board's squares need {board_pixels / 1e6:.0f} Mpx to print at >= 8 px each; "
+                          f"the limit is {MAX_PAGE_PIXELS / 1e6:.0f} Mpx")
     image = board_image(board, pixels_per_m)
     inch = 0.0254
     fig = plt.figure(figsize=(page_w / inch, page_h / inch))

@@ -12,6 +12,7 @@ both, and optionally drops views whose RMS error is an outlier and calibrates ag
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import os
 from collections.abc import Sequence
@@ -20,9 +21,10 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from calib.boards import MIN_CORNERS_PER_VIEW, BoardDetection, BoardSpec, detect_board
+from calib.boards import MIN_CORNERS_PER_VIEW, BoardDetection, BoardSpec, detect_board, larger_board_side
 from camchain.camera import CameraModel
-from camchain.errors import CalibrationError
+from camchain.errors import CalibrationError, CamchainError
+from camchain.io.files import read_bounded
 
 log = logging.getLogger(__name__)
 
@@ -35,6 +37,13 @@ DIST_MODELS = {
 }
 STD_NAMES = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
 CALIB_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
+MAX_IMAGE_FILE_BYTES = 256 << 20
+# Two views whose corners all lie within this of each other are the same view (px).
+SAME_VIEW_PX = 0.5
+# Plausibility of a fit: a focal length determined worse than this (1-σ, relative) is not a calibration.
+MAX_FOCAL_STD_REL = 0.02
+MAX_ASPECT = 2.0  # fx / fy (or fy / fx) beyond this is not a real sensor and lens
+VIEW_RMS_OUTLIER = 3.0  # a view with an RMS over this many times the median (and > 0.5 px) is flagged
 
 
 @dataclass(frozen=True)
@@ -105,9 +114,38 @@ class IntrinsicsResult:
         }
 
 
-def _read_image(path: str) -> np.ndarray | None:
-    image = cv2.imread(os.fspath(path), cv2.IMREAD_UNCHANGED)
-    return image
+def _read_image(path: str) -> tuple[np.ndarray | None, str, bytes]:
+    """(image or None, why not, SHA-256 of the file) — read as bytes, so that the same
+    file given twice is recognised, and only from a regular file of bounded size."""
+    try:
+        data = read_bounded(path, "image", MAX_IMAGE_FILE_BYTES)
+    except CamchainError as exc:
+        return None, f"unreadable: {exc}", b""
+    digest = hashlib.sha256(data).digest()
+    try:
+        image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    except cv2.error:
+        image = None
+    return image, "unreadable (not an image)", digest
+
+
+def _array_digest(image: np.ndarray) -> bytes:
+    return hashlib.sha256(repr((image.shape, image.dtype.str)).encode() + np.ascontiguousarray(image).tobytes()).digest()
+
+
+def _refuse_duplicates(digests: Sequence[tuple[str, bytes]]) -> None:
+    """`CalibrationError` when one image is given twice: it would count as two views of
+    one pose and pull the fit (the same image three times gives fx 977 for 515)."""
+    first: dict[bytes, str] = {}
+    pairs = []
+    for name, digest in digests:
+        if digest in first:
+            pairs.append(f"{name} = {first[digest]}")
+        else:
+            first[digest] = name
+    if pairs:
+        shown = "; ".join(pairs[:10]) + (" ..." if len(pairs) > 10 else "")
+        raise CalibrationError(f"the same image is given more than once ({shown}); give each view once")
 
 
 def detect_views(
@@ -136,41 +174,21 @@ def detect_views(
     """
     if len(images) == 0:
         raise CalibrationError("no images given")
-    loaded: list[tuple[str, np.ndarray]] = []
-    dropped: list[DroppedImage] = []
-    for k, item in enumerate(images):
-        if isinstance(item, np.ndarray):
-            name = names[k] if names is not None else f"image{k}"
-            loaded.append((name, item))
-            continue
-        name = os.fspath(item)
-        image = _read_image(name)
-        if image is None:
-            dropped.append(DroppedImage(name, "unreadable (missing file or not an image)"))
-        else:
-            loaded.append((name, image))
-    sizes = [(im.shape[1], im.shape[0]) for _, im in loaded]
+    loaded, dropped = _load_images(images, names)
+    sizes = [(im.shape[1], im.shape[0]) for _, im, _ in loaded]
     if not sizes:
         if min_views <= 0:
             return [], dropped, (0, 0)
         raise CalibrationError(_no_views_message(dropped, board))
     common = max(set(sizes), key=sizes.count)
-    odd = [(name, size) for (name, _), size in zip(loaded, sizes) if size != common]
+    odd = [(name, size) for (name, _, _), size in zip(loaded, sizes) if size != common]
     if odd:
         listing = ", ".join(f"{name} ({w}x{h})" for name, (w, h) in odd[:20])
         raise CalibrationError(
             f"images differ in size: {sizes.count(common)} are {common[0]}x{common[1]} but {listing}"
             f"{' ...' if len(odd) > 20 else ''}; calibrate one camera and one sensor mode at a time"
         )
-    detections: list[tuple[str, BoardDetection]] = []
-    for name, image in loaded:
-        detection = detect_board(image, board)
-        if detection is None:
-            dropped.append(DroppedImage(name, f"board {board} not found"))
-        elif len(detection) < MIN_CORNERS_PER_VIEW:
-            dropped.append(DroppedImage(name, f"only {len(detection)} corners found"))
-        else:
-            detections.append((name, detection))
+    detections = _detect_all(loaded, board, dropped)
     for item in dropped:
         log.debug("dropped %s: %s", item.name, item.reason)
     if len(detections) < min_views:
@@ -178,11 +196,73 @@ def detect_views(
     return detections, dropped, common
 
 
+def _load_images(
+    images: Sequence[str | np.ndarray], names: Sequence[str] | None
+) -> tuple[list[tuple[str, np.ndarray, bytes]], list[DroppedImage]]:
+    """(name, image, SHA-256) of every readable input, and the unreadable ones."""
+    loaded: list[tuple[str, np.ndarray, bytes]] = []
+    dropped: list[DroppedImage] = []
+    for k, item in enumerate(images):
+        if isinstance(item, np.ndarray):
+            name = names[k] if names is not None else f"image{k}"
+            loaded.append((name, item, _array_digest(item)))
+            continue
+        name = os.fspath(item)
+        image, why, digest = _read_image(name)
+        if image is None:
+            dropped.append(DroppedImage(name, why))
+        else:
+            loaded.append((name, image, digest))
+    return loaded, dropped
+
+
+def _detect_all(
+    loaded: Sequence[tuple[str, np.ndarray, bytes]], board: BoardSpec, dropped: list[DroppedImage]
+) -> list[tuple[str, BoardDetection]]:
+    """The board in every image; drops (into ``dropped``, with the reason) images without it,
+    with too few corners, with a larger board than ``board`` (a sub-grid was found), or
+    with the board where an earlier view has it; `CalibrationError` when one image with
+    the board is given twice."""
+    found: list[tuple[str, BoardDetection, bytes]] = []
+    for name, image, digest in loaded:
+        detection = detect_board(image, board)
+        if detection is None:
+            dropped.append(DroppedImage(name, f"board {board} not found"))
+            continue
+        if len(detection) < MIN_CORNERS_PER_VIEW:
+            dropped.append(DroppedImage(name, f"only {len(detection)} corners found"))
+            continue
+        side = larger_board_side(image, detection, board)
+        if side is not None:
+            dropped.append(DroppedImage(name, f"a larger board than {board}: more corners beyond the {side} "
+                                              "edge of the grid found"))
+            continue
+        found.append((name, detection, digest))
+    _refuse_duplicates([(name, digest) for name, _, digest in found])
+    detections: list[tuple[str, BoardDetection]] = []
+    for name, detection, _ in found:
+        same = next((n for n, d in detections if _same_view(d, detection)), None)
+        if same is not None:
+            dropped.append(DroppedImage(name, f"the board is where it is in {same} (corners within "
+                                              f"{SAME_VIEW_PX:g} px): a repeated view"))
+            continue
+        detections.append((name, detection))
+    return detections
+
+
+def _same_view(a: BoardDetection, b: BoardDetection) -> bool:
+    if len(a) != len(b) or not np.array_equal(a.ids, b.ids):
+        return False
+    return bool(np.max(np.linalg.norm(a.pixels_uv - b.pixels_uv, axis=1)) < SAME_VIEW_PX)
+
+
 def _no_views_message(dropped: list[DroppedImage], board: BoardSpec, usable: int = 0) -> str:
     listing = "; ".join(f"{d.name}: {d.reason}" for d in dropped[:20])
     more = f" (and {len(dropped) - 20} more)" if len(dropped) > 20 else ""
     hint = ""
-    if any("not found" in d.reason for d in dropped):
+    if any("larger board" in d.reason for d in dropped):
+        hint = f" — the images show a larger board than {board}: check --board (inner corners)"
+    elif any("not found" in d.reason for d in dropped):
         hint = (
             f" — check the pattern size: {board} counts inner corners for a chessboard "
             "(a board of 10x7 squares is 9x6) and squares for ChArUco"
@@ -270,3 +350,29 @@ def calibrate_intrinsics(
             ]
             result = calibrate_detections(kept, size, board, dist_model=dist_model, dropped=dropped)
     return result
+
+
+def implausible(result: IntrinsicsResult) -> list[str]:
+    """Why ``result`` is not a calibration to use (empty when it is plausible): a focal
+    length determined worse than `MAX_FOCAL_STD_REL` (1-σ), the principal point off the
+    image, or an aspect ratio beyond `MAX_ASPECT` — what too few or wrong views give."""
+    cam, std = result.camera, result.std
+    problems = []
+    for key in ("fx", "fy"):
+        rel = std.get(key, 0.0) / getattr(cam, key)
+        if not np.isfinite(rel) or rel > MAX_FOCAL_STD_REL:
+            problems.append(f"{key} {getattr(cam, key):.1f} ± {100 * rel:.1f} % (limit {100 * MAX_FOCAL_STD_REL:g} %)")
+    if not (0 <= cam.cx < cam.width and 0 <= cam.cy < cam.height):
+        problems.append(f"principal point ({cam.cx:.1f}, {cam.cy:.1f}) is off the {cam.width}x{cam.height} image")
+    if not 1.0 / MAX_ASPECT <= cam.fx / cam.fy <= MAX_ASPECT:
+        problems.append(f"fx / fy = {cam.fx / cam.fy:.2f}")
+    return problems
+
+
+def view_rms_outliers(result: IntrinsicsResult) -> dict[str, float]:
+    """Views whose RMS error is over `VIEW_RMS_OUTLIER` times the median and over 0.5 px
+    (a wrong or blurred detection): name -> RMS, px."""
+    if len(result.views) < 3:
+        return {}
+    median = float(np.median([v.rms_px for v in result.views]))
+    return {v.name: v.rms_px for v in result.views if v.rms_px > max(VIEW_RMS_OUTLIER * median, 0.5)}

@@ -71,6 +71,8 @@ def plot_calibration(
         fig.savefig(os.fspath(path), dpi=110)
     except OSError as exc:
         raise ConfigError(f"cannot write plot {os.fspath(path)!r}: {exc.strerror or exc}") from None
+    except ValueError as exc:  # an unknown file type: matplotlib names the formats it has
+        raise ConfigError(f"cannot write plot {os.fspath(path)!r}: {exc}") from None
     finally:
         plt.close(fig)
 

@@ -13,8 +13,11 @@ import logging
 from pathlib import Path
 
 from camchain.cli.common import (
+    bounded_int,
+    non_negative_int,
+    out_path,
+    plot_file,
     positive_float,
-    positive_int,
     prepare_out_dir,
     resolution,
     write_atomic,
@@ -31,6 +34,8 @@ BOARD_HELP = (
 
 
 def register(subparsers) -> None:  # type: ignore[no-untyped-def]
+    from calib.boards import MAX_DPI, MIN_DPI
+
     parser = subparsers.add_parser(
         "calib", help="calibrate cameras and node geometry",
         description="Calibrate node cameras (intrinsics, in air or in water) and node LED geometry.",
@@ -50,8 +55,8 @@ def register(subparsers) -> None:  # type: ignore[no-untyped-def]
     )
     p.add_argument("images", nargs="+", help="board images (any format OpenCV reads)")
     p.add_argument("--board", required=True, help=BOARD_HELP)
-    p.add_argument("--out", metavar="DIR", help="output directory for the model files, JSON and plot")
-    p.add_argument("--plot", metavar="FILE.png", help="write the coverage/residual picture here")
+    p.add_argument("--out", metavar="DIR", type=out_path, help="output directory for the model files, JSON and plot")
+    p.add_argument("--plot", metavar="FILE.png", type=plot_file, help="write the coverage/residual picture here")
     p.add_argument(
         "--dist-model", default="k1k2p1p2k3", choices=("k1k2p1p2k3", "k1k2p1p2", "k1k2", "none"),
         help="distortion terms to estimate (others held at 0); default %(default)s",
@@ -64,6 +69,11 @@ def register(subparsers) -> None:  # type: ignore[no-untyped-def]
         "--split", default="alternate", choices=("alternate", "first-second", "none"),
         help="cross-validation split of the used views (default %(default)s: even/odd)",
     )
+    p.add_argument(
+        "--allow-implausible", action="store_true",
+        help="save the model even when the fit is implausible (a poorly determined focal length, "
+             "the principal point off the image): by default that is an error, exit 2",
+    )
     p.set_defaults(func=cmd_intrinsics)
 
     p = sub.add_parser(
@@ -71,12 +81,22 @@ def register(subparsers) -> None:  # type: ignore[no-untyped-def]
         description="Write STEM.png and STEM.pdf: the board at its true physical size on a page.",
     )
     p.add_argument("--board", required=True, help=BOARD_HELP + "; SQUARE_M is required here")
-    p.add_argument("--output", required=True, metavar="STEM", help="output path without extension")
+    p.add_argument("--output", required=True, type=out_path, metavar="STEM", help="output path without extension")
     p.add_argument("--page", default="a4", help="a4, a3, letter or fit (default %(default)s)")
-    p.add_argument("--dpi", type=positive_float, default=300.0, help="raster resolution (default %(default)s)")
+    p.add_argument("--dpi", type=_dpi, default=300.0,
+                   help=f"raster resolution, {MIN_DPI:g}..{MAX_DPI:g} (default %(default)s)")
     p.set_defaults(func=cmd_board)
 
     _register_later_commands(sub)
+
+
+def _dpi(text: str) -> float:
+    from calib.boards import MAX_DPI, MIN_DPI
+
+    value = positive_float(text)
+    if not MIN_DPI <= value <= MAX_DPI:
+        raise argparse.ArgumentTypeError(f"must be in {MIN_DPI:g}..{MAX_DPI:g}, got {text}")
+    return value
 
 
 def _turbidity_list(text: str) -> list[float]:
@@ -104,15 +124,17 @@ def _register_later_commands(sub) -> None:  # type: ignore[no-untyped-def]
                    metavar="C1,C2,...", help="beam attenuation at green, 1/m (default 0,0.5,...,3)")
     p.add_argument("--water-type", default="3C", help="Jerlov type for the R:G:B spectrum (default %(default)s)")
     p.add_argument("--board", default="chessboard:9x6:0.03", help=BOARD_HELP + " (default %(default)s)")
-    p.add_argument("--views", type=positive_int, default=20, help="views per turbidity (default %(default)s)")
+    p.add_argument("--views", type=bounded_int(1, 500), default=20,
+                   help="views per turbidity, at most 500 (default %(default)s)")
     p.add_argument("--optics", choices=("snell", "model"), default="snell",
                    help="snell: physical flat port; model: the CameraModel polynomial (default %(default)s)")
-    p.add_argument("--supersample", type=positive_int, default=3, help="sub-pixels per side (default %(default)s)")
+    p.add_argument("--supersample", type=bounded_int(1, 8), default=3,
+                   help="sub-pixels per side, 1..8 (default %(default)s)")
     p.add_argument("--resolution", type=resolution, default=(640, 480), help="WxH (default 640x480)")
     p.add_argument("--dist-model", default="k1k2p1p2k3", choices=("k1k2p1p2k3", "k1k2p1p2", "k1k2"),
                    help="distortion terms to estimate (default %(default)s)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", metavar="DIR", help="write simulate.json, table.md and example images here")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="random seed, >= 0 (default %(default)s)")
+    p.add_argument("--out", metavar="DIR", type=out_path, help="write simulate.json, table.md and example images here")
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser(
@@ -131,13 +153,14 @@ def _register_later_commands(sub) -> None:  # type: ignore[no-untyped-def]
     p.add_argument("--node-images", nargs="+", default=[], metavar="IMG", help="node camera images, one per shot")
     p.add_argument("--reference-images", nargs="+", default=[], metavar="IMG",
                    help="reference camera images, same order")
-    p.add_argument("--node-id", type=int, default=0, help="node id (sets its LED colour code; default 0)")
+    p.add_argument("--node-id", type=non_negative_int, default=0,
+                   help="node id (sets its LED colour code; default 0)")
     p.add_argument("--reference-moved", action="store_true",
                    help="the reference camera moved between shots (default: it stayed put)")
     p.add_argument("--simulate", action="store_true", help="run on a rendered bench with known truth")
-    p.add_argument("--shots", type=positive_int, default=8, help="--simulate: shots (default %(default)s)")
-    p.add_argument("--seed", type=int, default=0, help="--simulate: seed")
-    p.add_argument("--out", metavar="FILE", help="write the node spec here (.yaml/.yml or .json)")
+    p.add_argument("--shots", type=bounded_int(1, 100), default=8, help="--simulate: shots, at most 100 (default %(default)s)")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="--simulate: seed, >= 0")
+    p.add_argument("--out", metavar="FILE", type=out_path, help="write the node spec here (.yaml/.yml or .json)")
     p.set_defaults(func=cmd_node)
 
 
@@ -172,12 +195,11 @@ def _print_intrinsics(result, crossval) -> None:  # type: ignore[no-untyped-def]
 def cmd_intrinsics(args: argparse.Namespace) -> int:
     from calib.boards import BoardSpec
     from calib.crossval import cross_validate
-    from calib.intrinsics import calibrate_intrinsics
-    from calib.plots import plot_calibration
-    from camchain.io.camera_yaml import save_camera_model
+    from calib.intrinsics import calibrate_intrinsics, implausible, view_rms_outliers
+    from camchain.errors import CalibrationError
 
     board = BoardSpec.parse(args.board)
-    out = prepare_out_dir(args.out) if args.out else None
+    out = prepare_out_dir(args.out) if args.out is not None else None
     result = calibrate_intrinsics(
         args.images, board, dist_model=args.dist_model, max_view_rms_px=args.max_view_rms
     )
@@ -191,10 +213,30 @@ def cmd_intrinsics(args: argparse.Namespace) -> int:
         else:
             log.warning("only %d views: no cross-validation (needs 6)", len(detections))
     _print_intrinsics(result, crossval)
+    outliers = view_rms_outliers(result)
+    if outliers:
+        log.warning("views with an outlying RMS (a wrong or blurred detection? --max-view-rms drops them): %s",
+                    ", ".join(f"{Path(n).name} {e:.3f} px" for n, e in outliers.items()))
+    problems = implausible(result)
+    if problems and not args.allow_implausible:
+        raise CalibrationError("implausible calibration, nothing saved: " + "; ".join(problems)
+                               + " — check --board and the images (or --allow-implausible)")
+    for problem in problems:
+        log.warning("implausible calibration: %s", problem)
     summary = result.summary()
+    summary["view_rms_outliers_px"] = outliers
+    summary["implausible"] = problems
     if crossval is not None:
         summary["crossval"] = crossval.summary()
-    plot_path = args.plot or (str(out / "calibration.png") if out else None)
+    _save_intrinsics(result, summary, crossval, out, args.plot)
+    return 0
+
+
+def _save_intrinsics(result, summary, crossval, out: Path | None, plot: str | None) -> None:  # type: ignore[no-untyped-def]
+    from calib.plots import plot_calibration
+    from camchain.io.camera_yaml import save_camera_model
+
+    plot_path = Path(plot) if plot else (out / "calibration.png" if out else None)
     if plot_path:
         plot_calibration(result, plot_path, crossval=crossval)
         print(f"wrote {plot_path}")
@@ -203,7 +245,6 @@ def cmd_intrinsics(args: argparse.Namespace) -> int:
             save_camera_model(result.camera, out / name, fmt)
         write_json_atomic(out / "calibration.json", summary)
         print(f"wrote {', '.join(str(out / n) for n in CAMERA_FILES.values())}, {out / 'calibration.json'}")
-    return 0
 
 
 def cmd_board(args: argparse.Namespace) -> int:
@@ -232,7 +273,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from calib.simulate import TOLERANCE_FX_REL, TOLERANCE_PROJECTION_PX, simulate_calibration
     from camchain.camera import rpi_v2_camera
 
-    out = prepare_out_dir(args.out) if args.out else None
+    out = prepare_out_dir(args.out) if args.out is not None else None
     result = simulate_calibration(
         args.turbidity, truth=rpi_v2_camera(args.resolution), board=BoardSpec.parse(args.board),
         water_type=args.water_type, views=args.views, seed=args.seed, supersample=args.supersample,
@@ -246,6 +287,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     )
     if out:
         import cv2
+        import numpy as np
 
         write_atomic(out / "table.md", table + "\n")
         write_json_atomic(out / "simulate.json", {
@@ -255,7 +297,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             "rows": [r.summary() for r in result.rows],
         })
         for turbidity, image in result.example_images.items():
-            cv2.imwrite(str(out / f"view_c{turbidity:g}.png"), image[..., ::-1])
+            ok, png = cv2.imencode(".png", np.ascontiguousarray(image[..., ::-1]))
+            if ok:
+                write_atomic(out / f"view_c{turbidity:g}.png", png.tobytes())
         print(f"wrote {out / 'table.md'}, {out / 'simulate.json'} and example images")
     return 0
 
@@ -284,9 +328,8 @@ def cmd_node(args: argparse.Namespace) -> int:
     if args.simulate:
         from calib.node_bench import synthesise_bench
 
-        bench = synthesise_bench(args.shots, args.seed, board=BoardSpec.parse(args.board))
+        bench = synthesise_bench(args.shots, args.seed, board=BoardSpec.parse(args.board), node_id=args.node_id)
         shots, node_cam, ref_cam, truth = bench.shots, bench.node_camera, bench.reference_camera, bench.truth
-        nominal = default_node_spec(0)
     else:
         if not (args.node_camera and args.reference_camera):
             raise ConfigError("give --node-camera and --reference-camera (or --simulate)")
@@ -326,7 +369,7 @@ def cmd_node(args: argparse.Namespace) -> int:
             f"frame; camera position {errors['camera_position_mm']:.3f} mm, rotation "
             f"{errors['camera_rotation_deg']:.4f} deg"
         )
-    if args.out:
+    if args.out is not None:
         parent = Path(args.out).parent
         prepare_out_dir(parent if str(parent) else ".")
         save_node_spec(spec, args.out, calibration={k: v for k, v in summary.items() if k not in (

@@ -17,15 +17,23 @@ import json
 import logging
 import math
 import operator
+import sys
 from typing import Any
 
 import numpy as np
 
 from camchain import constants
-from camchain.cli.common import finite_float, positive_int, write_atomic
+from camchain.cli.common import bounded_int, finite_float, non_negative_int, plot_file, positive_int, write_atomic
 from camchain.errors import FlexError
 
 log = logging.getLogger(__name__)
+
+# Limits (stated in --help and on refusal): beyond them a run takes hours or more memory than a machine has.
+MAX_SENSORS = 100_000
+MAX_JACOBIAN_SENSORS = 2_000  # precision builds an (N, N) batch for the Jacobian
+MAX_ITERATIONS = 100_000_000
+MAX_CHAIN_ANGLES = 10**11  # iterations x sensors of one Monte Carlo run: ~2 h at ~1.6e7 angles/s
+MAX_CHUNK_ANGLES = 1 << 26  # iterations x sensors held at once: ~0.5 GB per float64 temporary
 
 METHOD_HELP = "separation method: 1 arc, 2 chord, 3 tip-tangent, 4 mean (default %(default)s)"
 JUNCTION_HELP = (
@@ -92,7 +100,7 @@ def _add_chain_options(p: Any, *, separation: float, method: str, junction: str,
 
 def _add_output_options(p: Any) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
-    p.add_argument("--plot", metavar="FILE.png", help="save a plot of what was computed")
+    p.add_argument("--plot", metavar="FILE.png", type=plot_file, help="save a plot of what was computed")
 
 
 def _save_plot(path: str | None, make_png: Any) -> None:
@@ -127,14 +135,20 @@ def _add_montecarlo_parser(sub: Any) -> None:
         description="Monte Carlo of a straight chain (all readings 0, deployed along y) with "
         "noisy readings (§4.3.2); error = estimate minus the noise-free end point.",
     )
-    p.add_argument("--sensors", type=positive_int, default=541, metavar="N", help="number of sensors (default %(default)s)")
+    p.add_argument("--sensors", type=bounded_int(1, MAX_SENSORS), default=541, metavar="N",
+                   help=f"number of sensors, at most {MAX_SENSORS} (default %(default)s)")
     _add_chain_options(p, separation=0.0, method="3", junction="chord", lead_in=0.0)
     p.add_argument("--sigma-deg", type=finite_float, default=constants.FLEX_SIGMA_DEG, metavar="S",
                    help="reading noise, degrees: σ (gaussian) or half-width (uniform) (default %(default)s)")
     p.add_argument("--noise", default="gaussian", help="gaussian or uniform (default %(default)s)")
-    p.add_argument("--iterations", type=positive_int, default=100_000, metavar="K", help="default %(default)s")
-    p.add_argument("--seed", type=int, default=0, metavar="Q", help="random seed (default %(default)s)")
-    p.add_argument("--chunk", type=positive_int, default=None, metavar="K", help="iterations per chunk (default: ~2^20 angles)")
+    p.add_argument("--iterations", type=bounded_int(1, MAX_ITERATIONS), default=100_000, metavar="K",
+                   help=f"noisy chains drawn, at most {MAX_ITERATIONS:.0e} and {MAX_CHAIN_ANGLES:.0e} "
+                        "sensor readings in all (default %(default)s); the expected time is logged after "
+                        "the first chunk")
+    p.add_argument("--seed", type=non_negative_int, default=0, metavar="Q", help="random seed, >= 0 (default %(default)s)")
+    p.add_argument("--chunk", type=positive_int, default=None, metavar="K",
+                   help=f"iterations per chunk (default: ~2^20 angles; at most {MAX_CHUNK_ANGLES:.1e} angles)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_output_options(p)
     p.set_defaults(func=cmd_montecarlo)
 
@@ -147,13 +161,15 @@ def _add_precision_parser(sub: Any) -> None:
         "reaches the target, checked by Monte Carlo, plus a Monte Carlo sweep of σ.",
     )
     p.add_argument("--target-std", type=finite_float, default=0.1, metavar="M", help="target σ across, m (default %(default)s)")
-    p.add_argument("--sensors", type=positive_int, default=300, metavar="N", help="number of sensors (default %(default)s)")
+    p.add_argument("--sensors", type=bounded_int(1, MAX_JACOBIAN_SENSORS), default=300, metavar="N",
+                   help=f"number of sensors, at most {MAX_JACOBIAN_SENSORS} (default %(default)s)")
     _add_chain_options(p, separation=constants.FLEX_SEPARATION_M, method="3", junction="chord", lead_in=0.0)
     p.add_argument("--noise", default="gaussian", help="gaussian or uniform (default %(default)s)")
     p.add_argument("--sweep-deg", default="0.001,0.003,0.01,0.02,0.03,0.1,0.3,1,3.1",
                    help="σ values for the sweep, degrees (default %(default)s)")
-    p.add_argument("--iterations", type=positive_int, default=20_000, metavar="K", help="per σ (default %(default)s)")
-    p.add_argument("--seed", type=int, default=0, metavar="Q", help="random seed (default %(default)s)")
+    p.add_argument("--iterations", type=bounded_int(1, MAX_ITERATIONS // 10), default=20_000, metavar="K",
+                   help="per σ (default %(default)s)")
+    p.add_argument("--seed", type=non_negative_int, default=0, metavar="Q", help="random seed, >= 0 (default %(default)s)")
     _add_output_options(p)
     p.set_defaults(func=cmd_precision)
 
@@ -174,8 +190,9 @@ def _add_compare_parser(sub: Any) -> None:
     p.add_argument("--sigma-deg", type=finite_float, default=constants.FLEX_SIGMA_DEG, metavar="S",
                    help="reading noise, degrees (default %(default)s)")
     p.add_argument("--noise", default="gaussian", help="gaussian or uniform (default %(default)s)")
-    p.add_argument("--trials", type=positive_int, default=1, metavar="K", help="noise draws (default %(default)s)")
-    p.add_argument("--seed", type=int, default=0, metavar="Q", help="random seed (default %(default)s)")
+    p.add_argument("--trials", type=bounded_int(1, 100_000), default=1, metavar="K",
+                   help="noise draws, at most 100000 (default %(default)s)")
+    p.add_argument("--seed", type=non_negative_int, default=0, metavar="Q", help="random seed, >= 0 (default %(default)s)")
     _add_output_options(p)
     p.set_defaults(func=cmd_compare)
 
@@ -191,9 +208,11 @@ def _add_gamma_parser(sub: Any) -> None:
                    help="active length, m (default %(default)s)")
     p.add_argument("--separation", type=finite_float, default=constants.FLEX_SEPARATION_M, metavar="S",
                    help="gap after each sensor, m (default %(default)s)")
-    p.add_argument("--sections", type=positive_int, default=300, metavar="N", help="sections in the spiral (default %(default)s)")
+    p.add_argument("--sections", type=bounded_int(1, MAX_SENSORS), default=300, metavar="N",
+                   help=f"sections in the spiral, at most {MAX_SENSORS} (default %(default)s)")
     p.add_argument("--gamma-max-deg", type=finite_float, default=1.0, metavar="G", help="spiral γ range 0..G (default %(default)s)")
-    p.add_argument("--steps", type=positive_int, default=11, help="number of γ values in the table (default %(default)s)")
+    p.add_argument("--steps", type=bounded_int(1, 10_000), default=11,
+                   help="number of γ values in the table, at most 10000 (default %(default)s)")
     p.add_argument("--single-max-deg", type=finite_float, default=90.0, metavar="G",
                    help="one-section γ range 0..G (default %(default)s)")
     _add_output_options(p)
@@ -270,11 +289,12 @@ def cmd_montecarlo(args: Any) -> int:
     from camchain.flex import model as flex
     from camchain.flex import montecarlo as flex_montecarlo
 
+    _check_montecarlo_size(args)
     layout = _layout(args, args.sensors)
     result = flex_montecarlo.monte_carlo(
         np.zeros(args.sensors), layout, sigma_rad=_sigma_rad(args.sigma_deg), iterations=args.iterations,
         rng=np.random.default_rng(args.seed), noise=args.noise, method=args.method, junction=args.junction,
-        chunk_iterations=args.chunk,
+        chunk_iterations=args.chunk, progress=not args.no_progress and sys.stderr.isatty(),
     )
     if args.json:
         print(json.dumps(result.to_json()))
@@ -289,6 +309,17 @@ def cmd_montecarlo(args: Any) -> int:
         print(f"{result.iterations} iterations in {result.seconds:.2f} s")
     _save_plot(args.plot, lambda: _plots().montecarlo_png(result))
     return 0
+
+
+def _check_montecarlo_size(args: Any) -> None:
+    """Refuse a Monte Carlo run too long or too big for one go (the limits stated)."""
+    angles = args.iterations * args.sensors
+    if angles > MAX_CHAIN_ANGLES:
+        raise FlexError(f"{args.iterations} iterations x {args.sensors} sensors is {angles:.2e} readings; the limit "
+                        f"is {MAX_CHAIN_ANGLES:.0e} (about 2 hours): fewer iterations or sensors")
+    if args.chunk and args.chunk * args.sensors > MAX_CHUNK_ANGLES:
+        raise FlexError(f"--chunk {args.chunk} x {args.sensors} sensors holds {args.chunk * args.sensors:.2e} "
+                        f"readings at once; the limit is {MAX_CHUNK_ANGLES:.2e}")
 
 
 def _sigma_rad(sigma_deg: float) -> float:
@@ -337,6 +368,13 @@ def cmd_compare(args: Any) -> int:
     from camchain.flex.readings import compare_flex
     from render.shapes import make_shape
 
+    from camchain.io.dataset import MAX_TETHER_LENGTH_M
+
+    if not 0 < args.length <= MAX_TETHER_LENGTH_M:
+        raise FlexError(f"--length must be in (0, {MAX_TETHER_LENGTH_M:g}] m, got {args.length:g}")
+    pitch = args.sensor_length + args.separation
+    if pitch > 0 and args.length / pitch > MAX_SENSORS:
+        raise FlexError(f"{args.length:g} m at {pitch:g} m per sensor is over {MAX_SENSORS} sensors")
     shape = make_shape(args.scenario, args.length)
     rng = np.random.default_rng(args.seed)
     runs = [compare_flex(shape.points_m, shape.arc_m, rng=rng, sensor_length_m=args.sensor_length,

@@ -6,7 +6,7 @@ import argparse
 import json
 import time
 
-from camchain.cli.common import non_negative_float, prepare_out_dir, write_json_atomic
+from camchain.cli.common import non_negative_float, out_path, prepare_out_dir, staged_output, write_json_atomic
 from camchain.io.dataset import load_dataset
 from camchain.evaluate import build_result, format_table
 from camchain.pipeline import LocaliserConfig, localise
@@ -16,6 +16,12 @@ Localise the chain from a dataset folder: DIR/dataset.json (chain length, spacin
 camera model file, optional base pose and node specs) and DIR/images/node_NNN.png.
 `camchain run --out DIR` writes this layout, so a simulated run can be re-localised.
 There is no ground truth here: the table shows the estimate and its stated σ.
+
+A dataset is not trusted: the files dataset.json names must lie inside DIR (no
+absolute path, no '..', no symlink leading out; --allow-outside lifts this), must be
+regular files (no FIFO or device), and text files may be at most 1 MB; an image larger
+than the camera model says is not decoded. --out must not be DIR itself, and a folder
+holding another run is refused unless --force.
 """
 
 
@@ -25,7 +31,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
     p.add_argument("dataset", metavar="DIR", help="dataset folder (with dataset.json)")
     p.add_argument("--bend-sigma-deg", type=non_negative_float, default=1.0, metavar="DEG",
                    help="σ of the tether's smooth-bend prior per span, degrees (default 1; 0 = off)")
-    p.add_argument("--out", metavar="DIR", help="write DIR/result.json")
+    p.add_argument("--out", metavar="DIR", type=out_path, help="write DIR/result.json")
+    p.add_argument("--force", action="store_true", help="--out may replace the run already in DIR")
+    p.add_argument("--allow-outside", action="store_true",
+                   help="let dataset.json name files outside DIR (absolute paths, '..', symlinks out)")
     p.add_argument("--json", action="store_true", help="print result.json to stdout instead of the table")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=_main)
@@ -34,19 +43,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
 def _main(args: argparse.Namespace) -> int:
     import numpy as np
 
-    out_dir = prepare_out_dir(args.out) if args.out else None
+    out_dir = (prepare_out_dir(args.out, force=args.force, protect=args.dataset)
+               if args.out is not None else None)
     t0 = time.perf_counter()
-    data = load_dataset(args.dataset)
+    data = load_dataset(args.dataset, allow_outside=args.allow_outside)
     bend = float(np.deg2rad(args.bend_sigma_deg)) if args.bend_sigma_deg > 0 else None
     loc = localise(data.frames, data.chain, LocaliserConfig(bend_sigma_rad=bend), progress=not args.no_progress)
     config = {"dataset": str(args.dataset), "bend_sigma_deg": args.bend_sigma_deg, "skipped_images": data.problems}
     result = build_result(config, loc, None, {**loc.timings_s, "total": time.perf_counter() - t0})
-    if out_dir is not None:
-        write_json_atomic(out_dir / "result.json", result)
     if args.json:
         print(json.dumps(result, indent=2))
     else:
         print(format_table(result))
-        if out_dir is not None:
+    if out_dir is not None:  # after the table: a write error must not lose the result
+        with staged_output(out_dir) as stage:
+            write_json_atomic(stage / "result.json", result)
+        if not args.json:
             print(f"wrote {out_dir / 'result.json'}")
     return 0

@@ -1,13 +1,16 @@
 """`camchain` entry point: one sub-command per tool.
 
 Every `CamchainError` (and every argparse error) becomes a one-line message and exit
-code 2; ``--debug`` keeps the traceback.
+code 2, and so does an OSError no command caught (a full disk, a read-only folder);
+``--debug`` keeps the traceback. A closed stdout (``camchain ... --json | head``) ends
+the command quietly.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 
 from camchain import __version__
@@ -57,15 +60,38 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
+        sys.stdout.flush()  # here, not at exit, so a full or closed stdout is reported below
+        return code
+    except BrokenPipeError:
+        _silence_stdout()
+        return 1
     except CamchainError as exc:
         if args.debug:
             raise
         print(f"camchain: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:
+        if args.debug:
+            raise
+        where = f": {exc.filename}" if getattr(exc, "filename", None) else " (standard output?)"
+        _silence_stdout()
+        print(f"camchain: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("camchain: interrupted", file=sys.stderr)
         return 130
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, so Python's flush at exit does not fail again
+    (the recipe of the `signal` module's documentation for SIGPIPE)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # a replaced stdout without a descriptor (tests)
+        pass
 
 
 if __name__ == "__main__":

@@ -7,21 +7,34 @@ meet), print, save.
 from __future__ import annotations
 
 import argparse
+import logging
 import time
 from typing import Any
 
 from camchain import constants
 from camchain.cli.common import (
+    bounded_int,
     non_negative_float,
+    non_negative_int,
+    out_path,
     positive_float,
-    positive_int,
     prepare_out_dir,
     resolution,
+    staged_output,
 )
+from camchain.errors import ConfigError
 from camchain.evaluate import format_table
+from camchain.io.dataset import MAX_NODES, MAX_TETHER_LENGTH_M, check_chain_size
 from camchain.io.results import save_run
 from render.closed_loop import SCENARIOS, WATER_TYPES, run_closed_loop
 from render.faults import FAULT_HELP
+
+log = logging.getLogger(__name__)
+
+MAX_FRAMES = 1000
+MAX_HELD_IMAGE_BYTES = 8 << 30  # the frames a run keeps for --out and the table
+# Measured: about 0.25 s to render and localise one node camera's 640x480 frame.
+SECONDS_PER_MEGAPIXEL_FRAME = 0.8
 
 HELP = """\
 Render a simulated tether with camera + LED nodes in turbid water, detect the LED
@@ -39,8 +52,14 @@ stated 1-σ), why unused links were unused, the robot's error, and the thesis's
 flex-sensor chain on the same tether for comparison. With --out DIR: result.json
 (schema camchain.result/1), images/node_NNN.png (the linear 8-bit frames the
 localiser saw; they look dark), estimate.tum / truth.tum (TUM: id x y z qx qy qz qw)
-and chain.png (top view with 2-σ ellipses).
-"""
+and chain.png (top view with 2-σ ellipses); node_specs/node_NNN.yaml for the nodes
+given --node-spec, so the folder is a dataset for `camchain localise`. The set is
+written into a temporary folder beside DIR and moved in at the end; a DIR that holds
+another run is refused unless --force (which replaces that run's files).
+
+Limits: at most {nodes} nodes and {length:g} m of tether, {frames} frames, and {gib} GiB
+of frames held in memory; a big run logs its estimated memory and time first.
+""".format(nodes=MAX_NODES, length=MAX_TETHER_LENGTH_M, frames=MAX_FRAMES, gib=MAX_HELD_IMAGE_BYTES >> 30)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
@@ -58,11 +77,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
                    metavar="M", help="tether length in metres (default 30)")
     p.add_argument("--spacing", type=positive_float, default=constants.DEFAULT_SPACING_M,
                    metavar="M", help="arc length between nodes in metres (default 1)")
-    p.add_argument("--frames", type=positive_int, default=None, metavar="N",
+    p.add_argument("--frames", type=bounded_int(1, MAX_FRAMES), default=None, metavar="N",
                    help="localise N frames, each on its own (default 1; 6 for --scenario dynamic, "
                         "where the robot drives through the vessel at 0.2 m/s and the tether "
                         "follows the lumped-mass model)")
-    p.add_argument("--seed", type=int, default=1, help="random seed of the sensor noise (default 1)")
+    p.add_argument("--seed", type=non_negative_int, default=1,
+                   help="random seed of the sensor noise, an integer >= 0 (default 1)")
     p.add_argument("--resolution", type=resolution, default=None,
                    metavar="WxH", help="node camera resolution (default 640x480, or the --camera file's own)")
     p.add_argument("--camera", metavar="FILE",
@@ -76,8 +96,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
                         "The simulator builds that node to it and the localiser uses it")
     p.add_argument("--fault", action="append", default=[], metavar="SPEC",
                    help="simulate a hardware or scene fault; repeatable. " + FAULT_HELP)
-    p.add_argument("--out", metavar="DIR",
+    p.add_argument("--out", metavar="DIR", type=out_path,
                    help="write DIR/result.json, the rendered images, TUM trajectories and a plot")
+    p.add_argument("--force", action="store_true", help="--out may replace the run already in DIR")
     p.add_argument("--json", action="store_true", help="print result.json to stdout instead of the table")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=_main)
@@ -115,9 +136,33 @@ def parse_node_specs(items: list[str]) -> dict[int, str]:
     return out
 
 
+def check_run_size(args: argparse.Namespace, frames: int) -> None:
+    """Refuse a run that cannot fit (limits stated); log the estimated memory and time of
+    a big one."""
+    nodes = check_chain_size(args.length, args.spacing)
+    width, height = args.resolution or _camera_size(args.camera) or constants.DEFAULT_RESOLUTION
+    held = nodes * frames * width * height * 3
+    if held > MAX_HELD_IMAGE_BYTES:
+        raise ConfigError(f"{nodes} nodes x {frames} frames at {width}x{height} hold {held / 2**30:.1f} GiB of "
+                          f"frames; the limit is {MAX_HELD_IMAGE_BYTES >> 30} GiB (fewer frames, nodes or pixels)")
+    seconds = nodes * frames * width * height * 1e-6 * SECONDS_PER_MEGAPIXEL_FRAME
+    if seconds > 120 or held > 1 << 30:
+        log.info("a big run: %d nodes x %d frames at %dx%d, about %.1f GiB of frames and roughly %.0f min",
+                 nodes, frames, width, height, held / 2**30, seconds / 60)
+
+
+def _camera_size(camera_file: str | None) -> tuple[int, int] | None:
+    if not camera_file:
+        return None
+    from camchain.io.camera_yaml import load_camera_model
+
+    return load_camera_model(camera_file).size
+
+
 def _main(args: argparse.Namespace) -> int:
-    out_dir = prepare_out_dir(args.out) if args.out else None
     config = build_config(args)
+    check_run_size(args, config["frames"])
+    out_dir = prepare_out_dir(args.out, force=args.force) if args.out is not None else None
     t0 = time.perf_counter()
     output = run_closed_loop(
         turbidity_per_m=args.turbidity, water_type=args.water, scenario=args.scenario,
@@ -128,13 +173,22 @@ def _main(args: argparse.Namespace) -> int:
         progress=not args.no_progress, config=config,
     )
     output.result["timings_s"]["total"] = time.perf_counter() - t0
-    if out_dir is not None:
-        save_run(
-            out_dir, result=output.result, frames=output.frames, chain=output.chain,
-            frame_sequence=output.frame_images, tether_points_m=output.shape.points_m,
-            pillars=getattr(output.shape, "pillars", ()),
-            position_cov_world=output.localisation.estimate.position_cov_world,
-        )
+    _print(args, output)
+    if out_dir is not None:  # after the table: a write error must not lose the result
+        with staged_output(out_dir) as stage:
+            save_run(
+                stage, result=output.result, frames=output.frames, chain=output.chain,
+                frame_sequence=output.frame_images, tether_points_m=output.shape.points_m,
+                pillars=getattr(output.shape, "pillars", ()),
+                position_cov_world=output.localisation.estimate.position_cov_world,
+            )
+        if not args.json:
+            print(f"wrote {out_dir / 'result.json'} and the run's images, trajectories and plot in {out_dir}")
+    return 0
+
+
+def _print(args: argparse.Namespace, output: Any) -> None:
+    """The result: JSON, or the table and the per-frame and flex lines."""
     if args.json:
         import json
 
@@ -143,10 +197,8 @@ def _main(args: argparse.Namespace) -> int:
         print(format_table(output.result))
         for frame in output.result.get("frames", []):
             err = frame["robot"]["error_m"]
-            print(f"frame {frame['index']}: robot error {'not localised' if err is None else f'{err:.3f} m'}, "
+            robot = frame["robot"]
+            detail = "not localised" if err is None else (
+                f"{err:.3f} m (σ {robot['sigma_m']:.3f} m, {robot.get('verdict') or '-'})")
+            print(f"frame {frame['index']}: robot error {detail}, "
                   f"{frame['nodes_localised']} nodes localised, {frame['links_used']} links used")
-        if "flex" in output.result and output.result["flex"].get("error_m") is not None:
-            print(f"flex-sensor chain on the same tether: end-point error {output.result['flex']['error_m']:.3f} m")
-        if out_dir is not None:
-            print(f"wrote {out_dir / 'result.json'}")
-    return 0

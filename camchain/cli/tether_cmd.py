@@ -14,10 +14,31 @@ from collections.abc import Callable
 
 import numpy as np
 
-from camchain.cli.common import positive_float, positive_int, write_atomic, write_json_atomic
+from camchain.cli.common import (
+    bounded_int,
+    non_negative_int,
+    out_path,
+    plot_file,
+    positive_float,
+    positive_int,
+    write_atomic,
+    write_json_atomic,
+)
 from camchain.errors import ConfigError
 
 log = logging.getLogger(__name__)
+
+MAX_SEGMENTS = 10_000
+MAX_LENGTH_M = 2000.0
+
+
+def _json_file(text: str) -> str:
+    import os
+
+    text = out_path(text)
+    if os.path.isdir(text):
+        raise argparse.ArgumentTypeError(f"{text!r} is a folder; give a file name, e.g. {os.path.join(text, 'tether.json')}")
+    return text
 
 
 def register(subparsers) -> None:  # type: ignore[no-untyped-def]
@@ -33,14 +54,17 @@ def register(subparsers) -> None:  # type: ignore[no-untyped-def]
     )
     sim.add_argument("--case", default="fall", choices=("fall", "pull", "dynamic"), help="which run (default fall)")
     sim.add_argument("--length", type=positive_float, default=None, help="tether length in m (1.45 / 30 by case)")
-    sim.add_argument("--segments", type=positive_int, default=None, help="model segments (5 cm links / 0.1 m)")
+    sim.add_argument("--segments", type=bounded_int(1, MAX_SEGMENTS), default=None,
+                     help=f"model segments, at most {MAX_SEGMENTS} (5 cm links / 0.1 m)")
     sim.add_argument("--duration", type=positive_float, default=None, help="simulated time in s (by case)")
     sim.add_argument("--force", type=positive_float, default=1.0, help="pull case: south-west force in N (1)")
     sim.add_argument("--dt", type=positive_float, default=None, help="integration step in s")
     sim.add_argument("--snapshots", type=positive_int, default=8, help="snapshots of the chain drawn (8)")
-    sim.add_argument("--seed", type=int, default=None, help="dynamic case: jitter the robot's waypoints")
-    sim.add_argument("--plot", metavar="FILE.png", default=None, help="write the snapshots figure")
-    sim.add_argument("--json", metavar="FILE.json", default=None, help="write the recorded node positions")
+    sim.add_argument("--seed", type=non_negative_int, default=None,
+                     help="dynamic case: jitter the robot's waypoints (an integer >= 0)")
+    sim.add_argument("--plot", metavar="FILE.png", type=plot_file, default=None, help="write the snapshots figure")
+    sim.add_argument("--json", metavar="FILE.json", type=_json_file, default=None,
+                     help="write the recorded node positions")
     sim.set_defaults(func=_simulate)
     parser.set_defaults(func=lambda args: (parser.print_help(), 2)[1])
 
@@ -48,6 +72,8 @@ def register(subparsers) -> None:  # type: ignore[no-untyped-def]
 def _simulate(args: argparse.Namespace) -> int:
     from render.dynamics.cases import run_case
 
+    if args.length is not None and args.length > MAX_LENGTH_M:
+        raise ConfigError(f"--length {args.length:g} m is over the limit of {MAX_LENGTH_M:g} m")
     rng = np.random.default_rng(args.seed) if args.seed is not None else None
     run = run_case(
         args.case,

@@ -141,9 +141,15 @@ def _draw_errors(
     method: Method,
     junction: Junction,
     keep_samples: int,
+    progress: bool = False,
 ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Run the noisy chains chunk by chunk: count, (2,) mean error, m, (2,) sum of squared
-    deviations, m^2, (2,) sum of absolute errors, m, and the (S, 2) first errors kept, m."""
+    deviations, m^2, (2,) sum of absolute errors, m, and the (S, 2) first errors kept, m.
+
+    After the first chunk the expected total time is logged (when it is over a few
+    seconds); ``progress`` shows a tqdm bar."""
+    from tqdm import tqdm
+
     n = layout.n_sensors
     count = 0
     mean = np.zeros(2)
@@ -152,6 +158,9 @@ def _draw_errors(
     kept: list[np.ndarray] = []
     n_kept = 0
     done = 0
+    start = time.perf_counter()
+    bar = tqdm(total=iterations, desc="monte carlo", unit="chain", unit_scale=True, leave=False,
+               disable=not progress)
     while done < iterations:
         k = min(chunk, iterations - done)
         theta = draw_noise(rng, (k, n), sigma_rad, noise)
@@ -163,9 +172,21 @@ def _draw_errors(
             take = err[: keep_samples - n_kept]
             kept.append(take)
             n_kept += len(take)
+        if done == 0 and k < iterations:
+            _log_estimate(time.perf_counter() - start, k, iterations, n)
         done += k
+        bar.update(k)
+    bar.close()
     samples = np.concatenate(kept) if kept else np.zeros((0, 2))
     return count, mean, m2, abs_sum, samples
+
+
+def _log_estimate(first_chunk_s: float, chunk: int, iterations: int, n_sensors: int) -> None:
+    """Log the expected wall time of the whole draw from its first chunk's."""
+    total_s = first_chunk_s * iterations / chunk
+    if total_s > 5.0:
+        log.info("monte carlo: %d chains of %d sensors, about %.0f s (%.1f min) at %.2g chains/s",
+                 iterations, n_sensors, total_s, total_s / 60.0, chunk / max(first_chunk_s, 1e-9))
 
 
 def monte_carlo(
@@ -180,6 +201,7 @@ def monte_carlo(
     junction: Junction | str = Junction.CHORD,
     chunk_iterations: int | None = None,
     keep_samples: int = 100_000,
+    progress: bool = False,
 ) -> MonteCarloResult:
     """Propagate reading noise to the end point by simulation (the thesis's §4.3.2 study).
 
@@ -196,6 +218,7 @@ def monte_carlo(
     sigma_rad : noise standard deviation (gaussian) or half-width (uniform), rad, >= 0
     iterations : number of noisy chains, >= 1
     rng : seeded generator
+    progress : show a progress bar (the expected time is logged after the first chunk)
     """
     theta0 = check_angles(theta_nominal_rad, layout.n_sensors)
     if theta0.ndim != 1:
@@ -209,7 +232,7 @@ def monte_carlo(
     start = time.perf_counter()
     count, mean, m2, abs_sum, samples = _draw_errors(
         theta0, nominal, layout, sigma_rad=sigma_rad, iterations=iterations, chunk=chunk, rng=rng, noise=noise,
-        method=method, junction=junction, keep_samples=keep_samples,
+        method=method, junction=junction, keep_samples=keep_samples, progress=progress,
     )
     seconds = time.perf_counter() - start
     std = np.sqrt(m2 / count)

@@ -29,11 +29,12 @@ import numpy as np
 
 from camchain.camera import CameraModel
 from camchain.errors import CamchainError, ConfigError
-from camchain.io.files import write_text_atomic
+from camchain.io.files import read_text_bounded, write_text_atomic
 
 log = logging.getLogger(__name__)
 
 FORMATS = ("opencv", "ros", "kalibr")
+MAX_IMAGE_SIDE_PX = 16384  # a camera file claiming more is refused (a frame would not fit in memory)
 PathOrFile = str | os.PathLike[str] | IO[str]
 
 
@@ -53,10 +54,7 @@ def _read_text(source: PathOrFile) -> tuple[str, str]:
             text = text.decode("utf-8", errors="replace")
         return text, str(getattr(source, "name", "<stream>"))
     name = os.fspath(source)  # type: ignore[arg-type]
-    try:
-        return Path(name).read_text(encoding="utf-8", errors="replace"), name
-    except OSError as exc:
-        raise ConfigError(f"cannot read camera file {name!r}: {exc.strerror or exc}") from None
+    return read_text_bounded(name, "camera file"), name
 
 
 # --- format detection -----------------------------------------------------------------
@@ -221,7 +219,12 @@ def parse_kalibr(text: str, camera: str | None = None) -> dict[str, Any]:
 # --- public API ----------------------------------------------------------------------------
 def _build(data: dict[str, Any]) -> CameraModel:
     """The one constructor every reader feeds."""
-    K = data["K"]
+    K = np.asarray(data["K"], dtype=float)
+    width, height = int(data["width"]), int(data["height"])
+    if not (0 < width <= MAX_IMAGE_SIDE_PX and 0 < height <= MAX_IMAGE_SIDE_PX):
+        raise ConfigError(f"image size {width}x{height} is out of range (1..{MAX_IMAGE_SIDE_PX} px per side)")
+    if not np.all(np.isfinite(K)):
+        raise ConfigError("camera matrix has a non-finite entry")
     if abs(K[0, 1]) > 1e-9 or not np.allclose(K[2], [0.0, 0.0, 1.0]):
         raise ConfigError("camera matrix must be [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (no skew)")
     dist = np.asarray(data["dist"], dtype=float).ravel()
@@ -230,7 +233,7 @@ def _build(data: dict[str, Any]) -> CameraModel:
     if dist.size > 5:
         dist = dist[:5]
     return CameraModel(
-        width=data["width"], height=data["height"],
+        width=width, height=height,
         fx=float(K[0, 0]), fy=float(K[1, 1]), cx=float(K[0, 2]), cy=float(K[1, 2]),
         dist=dist, name=data.get("name", ""),
     )

@@ -27,7 +27,7 @@ from typing import IO, Any
 import numpy as np
 
 from camchain.errors import CamchainError, ConfigError
-from camchain.io.files import write_text_atomic
+from camchain.io.files import read_text_bounded, write_text_atomic
 from camchain.spec import ChainSpec, LedColour, NodeSpec
 
 log = logging.getLogger(__name__)
@@ -60,7 +60,10 @@ def node_spec_from_dict(data: Any) -> NodeSpec:
         raise ConfigError("node spec must be a mapping")
     if data.get("format", FORMAT_NAME) != FORMAT_NAME:
         raise ConfigError(f"not a node spec (format {data.get('format')!r})")
-    if int(data.get("version", FORMAT_VERSION)) > FORMAT_VERSION:
+    version = data.get("version", FORMAT_VERSION)
+    if isinstance(version, bool) or not isinstance(version, int):
+        raise ConfigError(f"node spec version must be an integer, got {str(version)[:20]!r}")
+    if version > FORMAT_VERSION:
         raise ConfigError(f"node spec version {data.get('version')} is newer than this reader ({FORMAT_VERSION})")
     try:
         leds = np.asarray(data["led_positions_in_node_m"], dtype=float)
@@ -69,6 +72,8 @@ def node_spec_from_dict(data: Any) -> NodeSpec:
         raise ConfigError(f"node spec: missing or unknown {exc}") from None
     except (TypeError, ValueError):
         raise ConfigError("node spec: led_positions_in_node_m must be 3 rows of 3 numbers") from None
+    if not np.all(np.isfinite(leds)):
+        raise ConfigError("node spec: led_positions_in_node_m has a non-finite entry")
     pose = data.get("node_from_cam")
     try:
         node_from_cam = None if pose is None else np.asarray(pose, dtype=float)
@@ -77,10 +82,17 @@ def node_spec_from_dict(data: Any) -> NodeSpec:
     if node_from_cam is not None:
         if node_from_cam.shape != (4, 4):
             raise ConfigError(f"node spec: node_from_cam must be 4x4, got {node_from_cam.shape}")
+        if not np.all(np.isfinite(node_from_cam)) or np.any(node_from_cam[3] != [0.0, 0.0, 0.0, 1.0]):
+            raise ConfigError("node spec: node_from_cam must be finite with last row 0 0 0 1")
         rotation = node_from_cam[:3, :3]
         if not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-6) or np.linalg.det(rotation) < 0:
             raise ConfigError("node spec: node_from_cam rotation is not a rotation")
-    kwargs = {k: float(data[k]) for k in ("body_radius_m", "body_length_m", "led_intensity") if k in data}
+    try:
+        kwargs = {k: float(data[k]) for k in ("body_radius_m", "body_length_m", "led_intensity") if k in data}
+    except (TypeError, ValueError):
+        raise ConfigError("node spec: body_radius_m, body_length_m and led_intensity must be numbers") from None
+    if not all(np.isfinite(v) and v >= 0 for v in kwargs.values()):
+        raise ConfigError("node spec: body_radius_m, body_length_m and led_intensity must be finite and >= 0")
     return NodeSpec(led_positions_in_node=leds, led_colours=colours, node_from_cam=node_from_cam, **kwargs)
 
 
@@ -132,10 +144,7 @@ def load_node_spec(path: PathOrFile) -> NodeSpec:
         text, name = path.read(), str(getattr(path, "name", "<stream>"))  # type: ignore[union-attr]
     else:
         name = os.fspath(path)  # type: ignore[arg-type]
-        try:
-            text = Path(name).read_text(encoding="utf-8")
-        except OSError as exc:
-            raise ConfigError(f"cannot read node spec {name!r}: {exc.strerror or exc}") from None
+        text = read_text_bounded(name, "node spec")
     try:
         return parse_node_spec(text)
     except CamchainError as exc:

@@ -15,7 +15,8 @@ from camchain.frames import Frame
 from camchain.io.camera_yaml import save_camera_model
 from camchain.io.dataset import dataset_record
 from camchain.io.files import write_atomic, write_json_atomic
-from camchain.spec import ChainSpec
+from camchain.io.node_yaml import save_node_spec
+from camchain.spec import ChainSpec, NodeSpec, default_node_spec
 
 log = logging.getLogger(__name__)
 
@@ -45,6 +46,31 @@ def write_frames(folder: Path, frames: Sequence[Frame]) -> None:
             write_atomic(folder / f"node_{frame.node_id:03d}.png", png.tobytes())
 
 
+def same_node_spec(a: NodeSpec, b: NodeSpec) -> bool:
+    """True when two node specs describe the same hardware (every field equal)."""
+    poses_equal = (a.node_from_cam is None and b.node_from_cam is None) or (
+        a.node_from_cam is not None and b.node_from_cam is not None
+        and np.array_equal(a.node_from_cam, b.node_from_cam))
+    return (poses_equal and np.array_equal(a.led_positions_in_node, b.led_positions_in_node)
+            and a.led_colours == b.led_colours and a.body_radius_m == b.body_radius_m
+            and a.body_length_m == b.body_length_m and a.led_intensity == b.led_intensity)
+
+
+def write_node_specs(out_dir: Path, chain: ChainSpec, folder: str = "node_specs") -> dict[int, str]:
+    """Write every node spec of ``chain`` that is not the design's
+    (``out_dir/node_specs/node_NNN.yaml``); returns node id -> file, relative to ``out_dir``."""
+    written: dict[int, str] = {}
+    for node_id, spec in enumerate(chain.nodes):
+        design = default_node_spec(node_id, is_robot=(node_id == chain.robot_id))
+        if same_node_spec(spec, design):
+            continue
+        (out_dir / folder).mkdir(exist_ok=True)
+        name = f"{folder}/node_{node_id:03d}.yaml"
+        save_node_spec(spec, out_dir / name)
+        written[node_id] = name
+    return written
+
+
 def save_run(
     out_dir: Path,
     *,
@@ -56,7 +82,7 @@ def save_run(
     pillars: Sequence[Any] = (),
     position_cov_world: dict[int, np.ndarray] | None = None,
 ) -> None:
-    """Write the run folder.
+    """Write the run folder (a dataset too: calibrated node specs go to ``node_specs/``).
 
     frames : the (last) frame set the result describes
     frame_sequence : every frame set of a sequence (``images/frame_KKK/``), or None
@@ -73,7 +99,8 @@ def save_run(
     # The output folder is also a dataset (camchain.dataset/1) for `camchain localise`.
     save_camera_model(frames[0].camera, out_dir / "camera.yaml", fmt="ros")
     last = f"images/frame_{len(frame_sequence) - 1:03d}" if frame_sequence else "images"
-    write_json_atomic(out_dir / "dataset.json", dataset_record(chain, images=last))
+    node_specs = write_node_specs(out_dir, chain)
+    write_json_atomic(out_dir / "dataset.json", dataset_record(chain, images=last, node_specs=node_specs))
     write_atomic(out_dir / "estimate.tum", tum_text(result, "estimate"))
     write_atomic(out_dir / "truth.tum", tum_text(result, "truth"))
     try:

@@ -40,3 +40,34 @@ def test_a_broken_image_is_skipped_not_fatal(tmp_path):
     assert data.problems == {"node_002.png": "not a readable image"}
     assert sorted(f.node_id for f in data.frames) == [0, 1, 3]
     assert main(["localise", str(out), "--no-progress"]) == 0
+
+
+def test_calibrated_node_specs_travel_with_the_dataset(tmp_path, monkeypatch, capsys):
+    """`run --node-spec` writes the calibrated spec into the dataset; `localise` uses it."""
+    from camchain.cli import localise_cmd
+    from camchain.io.node_yaml import save_node_spec
+    from camchain.spec import NodeSpec, default_node_spec
+
+    design = default_node_spec(2)
+    measured = NodeSpec(design.led_positions_in_node + np.array([[0.0, 0.002, -0.001]] * 3), design.led_colours,
+                        design.node_from_cam)
+    spec_file = tmp_path / "node2.yaml"
+    save_node_spec(measured, spec_file)
+    out = tmp_path / "run"
+    assert main(["run", "--length", "4", "--node-spec", f"2={spec_file}", "--out", str(out), "--no-progress"]) == 0
+    manifest = json.loads((out / "dataset.json").read_text())
+    assert manifest["node_specs"] == {"2": "node_specs/node_002.yaml"}
+    data = load_dataset(out)
+    np.testing.assert_array_equal(data.chain.nodes[2].led_positions_in_node, measured.led_positions_in_node)
+    np.testing.assert_array_equal(data.chain.nodes[1].led_positions_in_node, default_node_spec(1).led_positions_in_node)
+    seen = {}
+    real = localise_cmd.localise
+
+    def spy(frames, chain, *args, **kwargs):
+        seen["chain"] = chain
+        return real(frames, chain, *args, **kwargs)
+
+    monkeypatch.setattr(localise_cmd, "localise", spy)
+    assert main(["localise", str(out), "--no-progress"]) == 0
+    np.testing.assert_array_equal(seen["chain"].nodes[2].led_positions_in_node, measured.led_positions_in_node)
+    assert not np.array_equal(seen["chain"].nodes[2].led_positions_in_node, design.led_positions_in_node)
