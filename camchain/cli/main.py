@@ -43,7 +43,21 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(f"camchain.cli.{name}").register(subparsers)
+    _add_global_flags(subparsers)
     return parser
+
+
+def _add_global_flags(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
+    """--debug and --quiet after any (sub-)command too (`camchain run --debug`); SUPPRESS
+    keeps a flag given before the command from being reset by the sub-parser."""
+    for sub in subparsers.choices.values():
+        sub.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                         help="show tracebacks and debug logs")
+        sub.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
+                         help="only warnings and results")
+        for action in sub._actions:  # noqa: SLF001 - nested commands (flex forward, calib node)
+            if isinstance(action, argparse._SubParsersAction):  # noqa: SLF001
+                _add_global_flags(action)
 
 
 def main(argv: list[str] | None = None) -> int:
