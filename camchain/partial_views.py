@@ -68,7 +68,8 @@ def find_partial_views(
 ) -> PartialViews:
     """Match the LEDs of every ``unexplained`` (camera, node) link by prediction."""
     found = PartialViews([], {}, {})
-    for i, j in unexplained:
+    claimed: dict[int, set[int]] = {}  # camera -> blobs matched here: one node each
+    for i, j in sorted(unexplained):
         if i not in observations or i not in estimate.world_from_node or i not in frames:
             continue
         pose_j = estimate.world_from_node.get(j)
@@ -86,10 +87,11 @@ def find_partial_views(
         uv[~camera.in_image(uv)] = np.nan
         gate = float(np.clip(GATE_SIGMAS * sigma_m * camera.fx / np.median(leds_cam[:, 2]), MIN_GATE_PX, MAX_GATE_PX))
         obs = observations[i]
-        used = {b for trip in obs.triplets for b in trip.blob_index}
+        used = {b for trip in obs.triplets for b in trip.blob_index} | claimed.setdefault(i, set())
         matches = associate_predicted(obs.detections, uv, chain.nodes[j].led_colours, gate, used)
         if not matches:
             continue
+        claimed[i].update(matches.values())
         if j not in estimate.world_from_node:
             found.initial_world_from_node[j] = pose_j
         found.links[(i, j)] = len(matches)

@@ -5,7 +5,8 @@ A node whose triplet was not identified (one LED dead or hidden, a stray blob sp
 the triangle) still shows two LEDs; matched to their predicted pixels they are two
 bearings, and the joint refinement (camchain.graph.bundle) uses them like any other
 LED observation. Only unambiguous matches are kept: one blob of the right colour
-within the gate, the next candidate at least `AMBIGUITY_RATIO` times farther.
+within the gate, the next candidate at least `AMBIGUITY_RATIO` times farther, and the
+gate less than a third of the way to a neighbouring LED's prediction.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from camchain.vision.detect import FrameDetections
 
 AMBIGUITY_RATIO = 2.0
 MIN_LEDS = 2
+NEIGHBOUR_GATE_FRACTION = 0.3
 
 
 def associate_predicted(
@@ -41,6 +43,12 @@ def associate_predicted(
     blobs = detections.blobs
     if not blobs or not np.isfinite(gate_px):
         return {}
+    # The gate never reaches a third of the way to a neighbouring LED's prediction, so
+    # two LEDs of one colour cannot swap blobs when the prediction is a little off.
+    shown = predicted_uv_px[np.all(np.isfinite(predicted_uv_px), axis=1)]
+    if len(shown) >= 2:
+        gaps = [np.linalg.norm(a - b) for n, a in enumerate(shown) for b in shown[n + 1:]]
+        gate_px = min(gate_px, NEIGHBOUR_GATE_FRACTION * min(gaps))
     uv = np.array([b.uv_px for b in blobs], dtype=float)
     free = np.array([i not in used_blobs for i in range(len(blobs))])
     dist = np.full((3, len(blobs)), np.inf)

@@ -45,3 +45,10 @@ def test_two_leds_of_one_colour_take_one_blob_each():
     pred = np.array([[100.0, 100.0], [112.0, 95.0], [124.0, 100.0]])
     dets = _dets((100.5, 100.0, G), (112.0, 95.5, G))
     assert associate_predicted(dets, pred, (G, G, B), gate_px=6.0, used_blobs=set()) == {0: 0, 1: 1}
+
+
+def test_same_colour_leds_do_not_swap_when_the_prediction_is_off():
+    # the prediction is off by half the LED spacing: either assignment would do, so none
+    pred = np.array([[100.0, 100.0], [108.0, 100.0], [116.0, 100.0]])
+    dets = _dets((104.0, 100.0, G), (112.0, 100.0, G), (120.0, 100.0, B))
+    assert associate_predicted(dets, pred, (G, G, B), gate_px=20.0, used_blobs=set()) == {}
