@@ -6,7 +6,6 @@ Per-frame, per-camera work only: nothing here knows the rest of the chain's esti
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -70,7 +69,6 @@ def observe_camera(
     return CameraObservation(det, found, solutions, notes, timings, counts)
 
 
-WIDEN_AMBIGUOUS = False
 #: A frame whose pixels are this uniform, or this saturated, is not a picture of the
 #: scene. Every real frame carries read noise (≈ 2 DN), so no real row is constant.
 CONSTANT_ROWS_FRACTION = 0.25
@@ -143,32 +141,7 @@ def solve_candidates(
                     trip.score + solution.prior_cost_rad)
         )
     chosen, _ = select_triplets(plausible)
-    chosen = [_widened_if_ambiguous(t, plausible) for t in chosen] if WIDEN_AMBIGUOUS else chosen
-    solutions = {}
-    for t in chosen:
-        solution = solved[(t.node_id, t.blob_index)]
-        if t.competitors:  # the pose's covariance from the widened pixel σ
-            k = t.node_id - cam_id
-            reach, nearest = range_bounds_m(chain, k, reach_slack, max_curvature_per_m)
-            again, _ = solve_triplet(chain.nodes[t.node_id].led_positions_in_node, t.uv_px, t.sigma_px,
-                                     frame.camera, node_from_cam, reach, nearest)
-            solution = again or solution
-        solutions[t.node_id] = solution
+    solutions = {t.node_id: solved[(t.node_id, t.blob_index)] for t in chosen}
     notes = {j: why for j, why in failures.items() if j not in solutions}
     return chosen, solutions, notes
 
-
-def _widened_if_ambiguous(chosen: Triplet, plausible: list[Triplet]) -> Triplet:
-    """An ambiguous triplet (another blob set for the same node, nearly as good: a
-    reflection, a stray blob) with each LED's pixel σ widened to cover the competitors:
-    σ_k ← hypot(σ_k, d_k / 2), d_k the farthest competitor's pixel for LED k (the σ of
-    an even two-point mixture). Its pixels then weigh what they are worth."""
-    if not chosen.competitors:
-        return chosen
-    rivals = [t for t in plausible if t.node_id == chosen.node_id and set(t.blob_index) != set(chosen.blob_index)
-              and t.score < max(2.0 * chosen.score, chosen.score + 0.1)]
-    if not rivals:
-        return chosen
-    spread = np.max([np.linalg.norm(t.uv_px - chosen.uv_px, axis=1) for t in rivals], axis=0)
-    sigma = np.hypot(chosen.sigma_px, spread / 2.0)
-    return dataclasses.replace(chosen, sigma_px=sigma)
