@@ -32,7 +32,7 @@ from render.water import WaterModel
 
 log = logging.getLogger(__name__)
 
-SCENARIOS = ("s-curve", "straight", "arc", "helix", "corner", "dynamic")
+SCENARIOS = ("s-curve", "straight", "arc", "helix", "corner", "random", "dynamic")
 WATER_TYPES = ("I", "1C", "3C", "7C", "9C")
 
 
@@ -67,6 +67,7 @@ def run_closed_loop(
     bend_sigma_deg: float = 1.0,
     frames: int = 1,
     faults: Sequence[str | Fault] = (),
+    shape_seed: int = 0,
     progress: bool = True,
     config: dict[str, Any] | None = None,
 ) -> RunOutput:
@@ -89,7 +90,7 @@ def run_closed_loop(
         "dist_k1_k2_p1_p2_k3": [float(v) for v in camera.dist[:5]],
     }
     config["faults"] = plan.specs
-    shapes = _shapes(scenario, length_m, spacing_m, frames, seed)
+    shapes = _shapes(scenario, length_m, spacing_m, frames, seed, shape_seed)
     rng = np.random.default_rng(seed)
     localiser = LocaliserConfig(bend_sigma_rad=float(np.deg2rad(bend_sigma_deg)) if bend_sigma_deg > 0 else None)
     per_frame: list[dict[str, Any]] = []
@@ -124,14 +125,16 @@ def _camera(camera_file: str | None, resolution_px: tuple[int, int] | None) -> C
     return rpi_v2_camera(tuple(resolution_px or constants.DEFAULT_RESOLUTION))
 
 
-def _shapes(scenario: str, length_m: float, spacing_m: float, frames: int, seed: int) -> list[TetherShape]:
+def _shapes(
+    scenario: str, length_m: float, spacing_m: float, frames: int, seed: int, shape_seed: int
+) -> list[TetherShape]:
     """One tether shape per frame: the lumped-mass model for ``dynamic``, else the same
     kinematic shape every frame."""
     if scenario == "dynamic":
         from render.dynamics.scenario import dynamic_shapes
 
         return dynamic_shapes(length_m, frames, rng=np.random.default_rng([seed, 5]), spacing_m=spacing_m)
-    return [make_shape(scenario, length_m)] * frames
+    return [make_shape(scenario, length_m, shape_seed=shape_seed)] * frames
 
 
 def _one_frame(

@@ -26,6 +26,7 @@ class Scenario(str, enum.Enum):
     S_CURVE = "s-curve"
     HELIX = "helix"
     CORNER = "corner"
+    RANDOM = "random"
 
     @classmethod
     def parse(cls, name: str) -> Scenario:
@@ -162,7 +163,7 @@ def vessel_around(points: np.ndarray, margin_m: float = 2.5) -> Vessel:
     )
 
 
-def make_shape(scenario: Scenario | str, length_m: float) -> TetherShape:
+def make_shape(scenario: Scenario | str, length_m: float, *, shape_seed: int = 0) -> TetherShape:
     """The tether curve of a named scenario, ``length_m`` long, base at the origin.
 
     - straight: along +x (node i+2 hides behind node i+1, honestly)
@@ -176,6 +177,8 @@ def make_shape(scenario: Scenario | str, length_m: float) -> TetherShape:
 
     - corner: straight for 40 % of the length, then wraps 90° round a 0.4 m pillar
       and carries on straight (the pillar hides what follows the corner)
+    - random: a smooth random 3D curve with straight stretches and a sag, drawn from
+      ``shape_seed`` (render.random_shapes)
     """
     scenario = Scenario.parse(scenario) if isinstance(scenario, str) else scenario
     if not (np.isfinite(length_m) and length_m > 0):
@@ -213,6 +216,10 @@ def make_shape(scenario: Scenario | str, length_m: float) -> TetherShape:
         leg2 = np.column_stack([np.full_like(u2, straight_1 + wrap_r), wrap_r + u2, np.zeros_like(u2)])
         dense = np.vstack([leg1, wrap, leg2])
         pillars = (Pillar((float(centre[0]), float(centre[1])), pillar_r, -4.0, 3.0),)
+    elif scenario is Scenario.RANDOM:
+        from render.random_shapes import random_centreline
+
+        dense = random_centreline(length_m, shape_seed, SAMPLE_STEP_M)
     else:  # pragma: no cover - Scenario is closed
         raise ConfigError(f"scenario {scenario.value!r} has no kinematic shape")
     points, arc = _resample(dense, length_m)

@@ -83,6 +83,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
                         "follows the lumped-mass model)")
     p.add_argument("--seed", type=non_negative_int, default=1,
                    help="random seed of the sensor noise, an integer >= 0 (default 1)")
+    p.add_argument("--shape-seed", type=non_negative_int, default=0, metavar="N",
+                   help="which random tether shape, for --scenario random (an integer >= 0, default 0): "
+                        "smooth random 3D curvature and torsion, straight stretches, a sag")
     p.add_argument("--resolution", type=resolution, default=None,
                    metavar="WxH", help="node camera resolution (default 640x480, or the --camera file's own)")
     p.add_argument("--camera", metavar="FILE",
@@ -113,6 +116,7 @@ def build_config(args: argparse.Namespace) -> dict[str, Any]:
         "length_m": args.length,
         "spacing_m": args.spacing,
         "seed": args.seed,
+        "shape_seed": args.shape_seed,
         "frames": args.frames or (6 if args.scenario == "dynamic" else 1),
         "resolution": list(args.resolution) if args.resolution else None,
         "camera_file": args.camera,
@@ -166,7 +170,7 @@ def _main(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     output = run_closed_loop(
         turbidity_per_m=args.turbidity, water_type=args.water, scenario=args.scenario,
-        length_m=args.length, spacing_m=args.spacing, seed=args.seed,
+        length_m=args.length, spacing_m=args.spacing, seed=args.seed, shape_seed=args.shape_seed,
         resolution_px=args.resolution, camera_file=args.camera,
         node_spec_files=parse_node_specs(args.node_spec), bend_sigma_deg=args.bend_sigma_deg,
         frames=config["frames"], faults=args.fault,
