@@ -26,6 +26,7 @@ from camchain.io.node_yaml import chain_with_node_specs
 from camchain.pipeline import Localisation, LocaliserConfig, localise
 from camchain.spec import ChainSpec
 from render.faults import Fault, FaultPlan, plan_faults
+from render.hardware import HardwareError, built_chain
 from render.shapes import TetherShape, make_shape
 from render.simulate import SimulatedChain, simulate_chain
 from render.water import WaterModel
@@ -68,6 +69,7 @@ def run_closed_loop(
     frames: int = 1,
     faults: Sequence[str | Fault] = (),
     shape_seed: int = 0,
+    hardware_error: HardwareError | str | None = None,
     progress: bool = True,
     config: dict[str, Any] | None = None,
 ) -> RunOutput:
@@ -99,7 +101,10 @@ def run_closed_loop(
     # The base's pose is surveyed once, at deployment (in simulation: node 0 of the first
     # frame); the localiser keeps it for every frame.
     surveyed = replace(chain, world_from_base=chain.world_from_base @ shapes[0].node_poses(chain.arc_lengths_m[:1])[0])
-    world = plan.world_chain(chain)  # the chain as it is; the localiser believes `surveyed`
+    hardware = HardwareError.parse(hardware_error) if isinstance(hardware_error, str) else hardware_error
+    config["hardware_error"] = hardware.to_json() if hardware is not None else None
+    world = chain if hardware is None else built_chain(chain, hardware, np.random.default_rng([seed, 12]))
+    world = plan.world_chain(world)  # the chain as it is; the localiser believes `surveyed`
     for index, shape in enumerate(shapes):
         output = _one_frame(world, surveyed, shape, water, rng, localiser, config, seed, progress, plan, index)
         per_frame.append(_frame_summary(index, output.result))

@@ -83,6 +83,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
                         "follows the lumped-mass model)")
     p.add_argument("--seed", type=non_negative_int, default=1,
                    help="random seed of the sensor noise, an integer >= 0 (default 1)")
+    p.add_argument("--hardware-error", default=None, metavar="LED_MM,MOUNT_DEG,MOUNT_MM",
+                   help="build each simulated node off its spec by these 1-σ errors (per axis; 'default' = "
+                        "0.5,0.2,0.5; default: perfect nodes); the localiser keeps the nominal specs")
     p.add_argument("--shape-seed", type=non_negative_int, default=0, metavar="N",
                    help="which random tether shape, for --scenario random (an integer >= 0, default 0): "
                         "smooth random 3D curvature and torsion, straight stretches, a sag")
@@ -117,6 +120,7 @@ def build_config(args: argparse.Namespace) -> dict[str, Any]:
         "spacing_m": args.spacing,
         "seed": args.seed,
         "shape_seed": args.shape_seed,
+        "hardware_error_arg": args.hardware_error,
         "frames": args.frames or (6 if args.scenario == "dynamic" else 1),
         "resolution": list(args.resolution) if args.resolution else None,
         "camera_file": args.camera,
@@ -171,6 +175,7 @@ def _main(args: argparse.Namespace) -> int:
     output = run_closed_loop(
         turbidity_per_m=args.turbidity, water_type=args.water, scenario=args.scenario,
         length_m=args.length, spacing_m=args.spacing, seed=args.seed, shape_seed=args.shape_seed,
+        hardware_error=args.hardware_error,
         resolution_px=args.resolution, camera_file=args.camera,
         node_spec_files=parse_node_specs(args.node_spec), bend_sigma_deg=args.bend_sigma_deg,
         frames=config["frames"], faults=args.fault,

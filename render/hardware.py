@@ -1,0 +1,78 @@
+"""Imperfect hardware: every simulated node differs from its design (or calibration) by
+manufacturing and calibration error, drawn per node; the localiser keeps the nominal
+spec. ``camchain run --hardware-error LED_MM,MOUNT_DEG,MOUNT_MM`` (0 = perfect).
+
+Defaults (the accuracy issue's realistic figures): each LED 0.5 mm (per axis), each
+camera mount 0.2° (per axis, a rotation vector) and 0.5 mm (per axis). Not yet
+simulated: per-node intrinsics (the renderer shares one camera model), the clamp's
+position along the tether and the node's roll about it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from camchain.errors import ConfigError
+from camchain.geometry import make_pose, rotation_from_rotvec
+from camchain.spec import ChainSpec
+
+MAX_LED_MM, MAX_MOUNT_DEG, MAX_MOUNT_MM = 20.0, 10.0, 20.0
+
+
+@dataclass(frozen=True)
+class HardwareError:
+    """1-σ per axis of each node's deviation from its spec."""
+
+    led_mm: float = 0.5
+    mount_deg: float = 0.2
+    mount_mm: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name, value, top in (("LED", self.led_mm, MAX_LED_MM), ("mount angle", self.mount_deg, MAX_MOUNT_DEG),
+                                 ("mount offset", self.mount_mm, MAX_MOUNT_MM)):
+            if not (np.isfinite(value) and 0 <= value <= top):
+                raise ConfigError(f"--hardware-error: the {name} σ must be in [0, {top:g}], got {value:g}")
+
+    @classmethod
+    def parse(cls, text: str) -> HardwareError:
+        """"0.5,0.2,0.5" (LED mm, mount °, mount mm), "default", or "0" (perfect)."""
+        text = str(text).strip().lower()
+        if text == "default":
+            return cls()
+        if text in ("0", "none", "perfect"):
+            return cls(0.0, 0.0, 0.0)
+        parts = text.split(",")
+        if len(parts) != 3:
+            raise ConfigError(f"--hardware-error must be LED_MM,MOUNT_DEG,MOUNT_MM, 'default' or 0, got {text!r}")
+        try:
+            return cls(*(float(p) for p in parts))
+        except ValueError:
+            raise ConfigError(f"--hardware-error: not numbers: {text!r}") from None
+
+    @property
+    def perfect(self) -> bool:
+        return self.led_mm == 0 and self.mount_deg == 0 and self.mount_mm == 0
+
+    def to_json(self) -> dict[str, float]:
+        return {"led_mm": self.led_mm, "mount_deg": self.mount_deg, "mount_mm": self.mount_mm}
+
+
+def built_chain(chain: ChainSpec, error: HardwareError, rng: np.random.Generator) -> ChainSpec:
+    """The chain as built: each node's LEDs moved and camera mount turned and shifted by
+    a draw of ``error`` (from ``rng``, node by node); the base node included, the
+    design kept for everything else."""
+    if error.perfect:
+        return chain
+    nodes = []
+    for spec in chain.nodes:
+        leds = spec.led_positions_in_node + rng.normal(0.0, error.led_mm * 1e-3, size=(3, 3))
+        mount = spec.node_from_cam
+        turn = rng.normal(0.0, np.deg2rad(error.mount_deg), size=3)
+        shift = rng.normal(0.0, error.mount_mm * 1e-3, size=3)
+        if mount is not None:
+            mount = mount @ make_pose(rotation_from_rotvec(turn), shift)
+        nodes.append(dataclasses.replace(spec, led_positions_in_node=leds, node_from_cam=mount))
+    return dataclasses.replace(chain, nodes=tuple(nodes))

@@ -1,0 +1,47 @@
+"""Imperfect hardware reaches the renderer, never the localiser."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from camchain import ChainSpec, default_node_spec
+from camchain.errors import ConfigError
+from render import WaterModel, make_shape, run_closed_loop, simulate_chain
+from render.hardware import HardwareError, built_chain
+
+
+def test_built_nodes_differ_from_their_spec_by_about_the_stated_sigma():
+    chain = ChainSpec(length_m=30.0)
+    built = built_chain(chain, HardwareError(0.5, 0.2, 0.5), np.random.default_rng(0))
+    led_dev = np.array([b.led_positions_in_node - n.led_positions_in_node for b, n in zip(built.nodes, chain.nodes)])
+    assert np.std(led_dev) == pytest.approx(0.5e-3, rel=0.25)
+    mount_dev = np.array([b.node_from_cam[:3, 3] - n.node_from_cam[:3, 3]
+                          for b, n in zip(built.nodes, chain.nodes) if n.has_camera])
+    assert np.std(mount_dev) == pytest.approx(0.5e-3, rel=0.25)
+    assert built_chain(chain, HardwareError(0, 0, 0), np.random.default_rng(0)) is chain
+    again = built_chain(chain, HardwareError(), np.random.default_rng(0))
+    assert np.array_equal(again.nodes[5].led_positions_in_node, built.nodes[5].led_positions_in_node)
+
+
+def test_the_renderer_sees_the_built_nodes_and_the_localiser_the_spec():
+    chain = ChainSpec(length_m=3.0)
+    shape = make_shape("s-curve", 3.0)
+    built = built_chain(chain, HardwareError(2.0, 0.0, 0.0), np.random.default_rng(1))
+    water = WaterModel(turbidity_per_m=0.0)
+    nominal = simulate_chain(chain, shape, water, np.random.default_rng(2), progress=False).led_truth[0]
+    real = simulate_chain(built, shape, water, np.random.default_rng(2), progress=False).led_truth[0]
+    moved = np.linalg.norm(real.pixels_uv - nominal.pixels_uv, axis=1)
+    assert moved.max() > 0.3  # 2 mm LEDs at 1-3 m move by a pixel or so
+    out = run_closed_loop(length_m=3.0, hardware_error="2,0.5,1", progress=False)
+    for k, spec in enumerate(out.chain.nodes):  # what the localiser was given
+        assert np.array_equal(spec.led_positions_in_node,
+                              default_node_spec(k, is_robot=(k == out.chain.node_count - 1)).led_positions_in_node)
+    assert out.result["config"]["hardware_error"] == {"led_mm": 2.0, "mount_deg": 0.5, "mount_mm": 1.0}
+
+
+@pytest.mark.parametrize("text, message", [("1,2", "LED_MM,MOUNT_DEG,MOUNT_MM"), ("a,b,c", "not numbers"),
+                                           ("-1,0,0", r"\[0, 20\]"), ("0,45,0", r"\[0, 10\]")])
+def test_bad_hardware_error_is_refused(text, message):
+    with pytest.raises(ConfigError, match=message):
+        HardwareError.parse(text)
