@@ -26,7 +26,7 @@ from camchain.io.node_yaml import chain_with_node_specs
 from camchain.pipeline import Localisation, LocaliserConfig, localise
 from camchain.spec import ChainSpec
 from render.faults import Fault, FaultPlan, plan_faults
-from render.hardware import HardwareError, built_chain
+from render.hardware import HardwareError, built_chain, clamp_errors
 from render.shapes import TetherShape, make_shape
 from render.simulate import SimulatedChain, simulate_chain
 from render.water import WaterModel
@@ -104,9 +104,10 @@ def run_closed_loop(
     hardware = HardwareError.parse(hardware_error) if isinstance(hardware_error, str) else hardware_error
     config["hardware_error"] = hardware.to_json() if hardware is not None else None
     world = chain if hardware is None else built_chain(chain, hardware, np.random.default_rng([seed, 12]))
+    clamps = None if hardware is None else clamp_errors(chain.node_count, hardware, np.random.default_rng([seed, 13]))
     world = plan.world_chain(world)  # the chain as it is; the localiser believes `surveyed`
     for index, shape in enumerate(shapes):
-        output = _one_frame(world, surveyed, shape, water, rng, localiser, config, seed, progress, plan, index)
+        output = _one_frame(world, surveyed, shape, water, rng, localiser, config, seed, progress, plan, index, clamps)
         per_frame.append(_frame_summary(index, output.result))
         images.append(output.frames)
         if len(shapes) > 1:
@@ -154,11 +155,12 @@ def _one_frame(
     progress: bool,
     plan: FaultPlan,
     index: int,
+    clamps: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> RunOutput:
     """Render the world's ``chain`` (with its faults), localise it with what the
     localiser believes (``surveyed``: the calibrated specs and the surveyed base pose),
     score it."""
-    sim = simulate_chain(chain, shape, water, rng, progress=progress, faults=plan, fault_seed=seed)
+    sim = simulate_chain(chain, shape, water, rng, progress=progress, faults=plan, fault_seed=seed, clamp_errors=clamps)
     frames = plan.apply_to_frames(sim.frames, np.random.default_rng([seed, 8, index]))
     loc = localise(frames, surveyed, localiser, progress=progress)
     timings = {"render": float(sim.timings_s.get("render", 0.0)), **loc.timings_s}

@@ -1,11 +1,14 @@
 """Imperfect hardware: every simulated node differs from its design (or calibration) by
 manufacturing and calibration error, drawn per node; the localiser keeps the nominal
-spec. ``camchain run --hardware-error LED_MM,MOUNT_DEG,MOUNT_MM`` (0 = perfect).
+spec. ``camchain run --hardware-error LED_MM,MOUNT_DEG,MOUNT_MM[,CLAMP_MM,ROLL_DEG]``
+(0 = perfect).
 
-Defaults (the accuracy issue's realistic figures): each LED 0.5 mm (per axis), each
-camera mount 0.2° (per axis, a rotation vector) and 0.5 mm (per axis). Not yet
-simulated: per-node intrinsics (the renderer shares one camera model), the clamp's
-position along the tether and the node's roll about it.
+Defaults (the accuracy issue's realistic figures where it gives them): each LED 0.5 mm
+(per axis), each camera mount 0.2° (per axis, a rotation vector) and 0.5 mm (per
+axis); and, our own guesses for a hand-fitted clamp, the node's position along the
+tether 5 mm and its roll about the tether 1°. The base node's clamp is surveyed, so
+it has no clamp or roll error. Not yet simulated: per-node intrinsics (the renderer
+shares one camera model).
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from camchain.errors import ConfigError
 from camchain.geometry import make_pose, rotation_from_rotvec
 from camchain.spec import ChainSpec
 
-MAX_LED_MM, MAX_MOUNT_DEG, MAX_MOUNT_MM = 20.0, 10.0, 20.0
+MAX_LED_MM, MAX_MOUNT_DEG, MAX_MOUNT_MM, MAX_CLAMP_MM, MAX_ROLL_DEG = 20.0, 10.0, 20.0, 100.0, 30.0
 
 
 @dataclass(frozen=True)
@@ -29,24 +32,31 @@ class HardwareError:
     led_mm: float = 0.5
     mount_deg: float = 0.2
     mount_mm: float = 0.5
+    clamp_mm: float = 5.0
+    roll_deg: float = 1.0
 
     def __post_init__(self) -> None:
         for name, value, top in (("LED", self.led_mm, MAX_LED_MM), ("mount angle", self.mount_deg, MAX_MOUNT_DEG),
-                                 ("mount offset", self.mount_mm, MAX_MOUNT_MM)):
+                                 ("mount offset", self.mount_mm, MAX_MOUNT_MM), ("clamp", self.clamp_mm, MAX_CLAMP_MM),
+                                 ("roll", self.roll_deg, MAX_ROLL_DEG)):
             if not (np.isfinite(value) and 0 <= value <= top):
                 raise ConfigError(f"--hardware-error: the {name} σ must be in [0, {top:g}], got {value:g}")
 
     @classmethod
     def parse(cls, text: str) -> HardwareError:
-        """"0.5,0.2,0.5" (LED mm, mount °, mount mm), "default", or "0" (perfect)."""
+        """"0.5,0.2,0.5[,5,1]" (LED mm, mount °, mount mm[, clamp mm, roll °]; clamp and
+        roll 0 when left out), "default", or "0" (perfect)."""
         text = str(text).strip().lower()
         if text == "default":
             return cls()
         if text in ("0", "none", "perfect"):
-            return cls(0.0, 0.0, 0.0)
+            return cls(0.0, 0.0, 0.0, 0.0, 0.0)
         parts = text.split(",")
-        if len(parts) != 3:
-            raise ConfigError(f"--hardware-error must be LED_MM,MOUNT_DEG,MOUNT_MM, 'default' or 0, got {text!r}")
+        if len(parts) == 3:
+            parts += ["0", "0"]
+        if len(parts) != 5:
+            raise ConfigError("--hardware-error must be LED_MM,MOUNT_DEG,MOUNT_MM[,CLAMP_MM,ROLL_DEG], "
+                              f"'default' or 0, got {text!r}")
         try:
             return cls(*(float(p) for p in parts))
         except ValueError:
@@ -54,17 +64,18 @@ class HardwareError:
 
     @property
     def perfect(self) -> bool:
-        return self.led_mm == 0 and self.mount_deg == 0 and self.mount_mm == 0
+        return all(v == 0 for v in (self.led_mm, self.mount_deg, self.mount_mm, self.clamp_mm, self.roll_deg))
 
     def to_json(self) -> dict[str, float]:
-        return {"led_mm": self.led_mm, "mount_deg": self.mount_deg, "mount_mm": self.mount_mm}
+        return {"led_mm": self.led_mm, "mount_deg": self.mount_deg, "mount_mm": self.mount_mm,
+                "clamp_mm": self.clamp_mm, "roll_deg": self.roll_deg}
 
 
 def built_chain(chain: ChainSpec, error: HardwareError, rng: np.random.Generator) -> ChainSpec:
     """The chain as built: each node's LEDs moved and camera mount turned and shifted by
     a draw of ``error`` (from ``rng``, node by node); the base node included, the
     design kept for everything else."""
-    if error.perfect:
+    if error.led_mm == 0 and error.mount_deg == 0 and error.mount_mm == 0:
         return chain
     nodes = []
     for spec in chain.nodes:
@@ -76,3 +87,12 @@ def built_chain(chain: ChainSpec, error: HardwareError, rng: np.random.Generator
             mount = mount @ make_pose(rotation_from_rotvec(turn), shift)
         nodes.append(dataclasses.replace(spec, led_positions_in_node=leds, node_from_cam=mount))
     return dataclasses.replace(chain, nodes=tuple(nodes))
+
+
+def clamp_errors(node_count: int, error: HardwareError, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """(N,) each node's true position along the tether minus its design, m, and (N,) its
+    roll about the tether, rad; zero for the surveyed base."""
+    offsets = rng.normal(0.0, error.clamp_mm * 1e-3, size=node_count)
+    roll = rng.normal(0.0, np.deg2rad(error.roll_deg), size=node_count)
+    offsets[0] = roll[0] = 0.0
+    return offsets, roll

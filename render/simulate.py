@@ -21,7 +21,7 @@ import numpy as np
 from camchain import constants
 from camchain.errors import ConfigError
 from camchain.frames import ChainTruth, Frame
-from camchain.geometry import invert_pose, transform_points
+from camchain.geometry import invert_pose, make_pose, rotation_from_rotvec, transform_points
 from camchain.spec import ChainSpec
 from render.faults import HIDE_FROM_U_PENDING, FaultPlan, ViewFaults, add_reflections, sheath_split_u
 from render.scene import ChainScene
@@ -280,6 +280,7 @@ def simulate_chain(
     camera_ids: list[int] | None = None,
     faults: FaultPlan | None = None,
     fault_seed: int = 0,
+    clamp_errors: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> SimulatedChain:
     """Render every node camera of ``chain`` on ``shape`` through ``water``.
 
@@ -294,6 +295,8 @@ def simulate_chain(
     faults : what faults do to each view (render.faults); the frame faults (dead
         cameras, corrupt frames, ...) are applied by the caller to the returned frames
     fault_seed : seeds the faults' own randomness (reflections), per camera
+    clamp_errors : ((N,) arc-length offset, m, (N,) roll about the tether, rad) of each
+        node's clamp from the design (render.hardware), or None
 
     Returns
     -------
@@ -308,7 +311,13 @@ def simulate_chain(
     from tqdm import tqdm
 
     t_start = time.perf_counter()
-    world_from_node = chain.world_from_base @ shape.node_poses(chain.arc_lengths_m)
+    if clamp_errors is None:
+        world_from_node = chain.world_from_base @ shape.node_poses(chain.arc_lengths_m)
+    else:
+        offsets, roll = clamp_errors
+        arc = np.clip(chain.arc_lengths_m + offsets, 0.0, shape.length_m)
+        rolled = [make_pose(rotation_from_rotvec(np.array([r, 0.0, 0.0])), np.zeros(3)) for r in roll]
+        world_from_node = chain.world_from_base @ shape.node_poses(arc) @ np.array(rolled)
     truth = ChainTruth(world_from_node=world_from_node, arc_lengths_m=chain.arc_lengths_m)
     cameras = chain.camera_ids() if camera_ids is None else list(camera_ids)
     for k in cameras:

@@ -83,9 +83,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
                         "follows the lumped-mass model)")
     p.add_argument("--seed", type=non_negative_int, default=1,
                    help="random seed of the sensor noise, an integer >= 0 (default 1)")
-    p.add_argument("--hardware-error", default=None, metavar="LED_MM,MOUNT_DEG,MOUNT_MM",
-                   help="build each simulated node off its spec by these 1-σ errors (per axis; 'default' = "
-                        "0.5,0.2,0.5; default: perfect nodes); the localiser keeps the nominal specs")
+    p.add_argument("--hardware-error", default=None, metavar="LED_MM,MOUNT_DEG,MOUNT_MM[,CLAMP_MM,ROLL_DEG]",
+                   help="build each simulated node off its spec by these 1-σ errors (LEDs and mount per axis, "
+                        "clamp along and roll about the tether; 'default' = 0.5,0.2,0.5,5,1; default: perfect "
+                        "nodes); the localiser keeps the nominal specs")
     p.add_argument("--shape-seed", type=non_negative_int, default=0, metavar="N",
                    help="which random tether shape, for --scenario random (an integer >= 0, default 0): "
                         "smooth random 3D curvature and torsion, straight stretches, a sag")

@@ -8,7 +8,7 @@ import pytest
 from camchain import ChainSpec, default_node_spec
 from camchain.errors import ConfigError
 from render import WaterModel, make_shape, run_closed_loop, simulate_chain
-from render.hardware import HardwareError, built_chain
+from render.hardware import HardwareError, built_chain, clamp_errors
 
 
 def test_built_nodes_differ_from_their_spec_by_about_the_stated_sigma():
@@ -37,7 +37,8 @@ def test_the_renderer_sees_the_built_nodes_and_the_localiser_the_spec():
     for k, spec in enumerate(out.chain.nodes):  # what the localiser was given
         assert np.array_equal(spec.led_positions_in_node,
                               default_node_spec(k, is_robot=(k == out.chain.node_count - 1)).led_positions_in_node)
-    assert out.result["config"]["hardware_error"] == {"led_mm": 2.0, "mount_deg": 0.5, "mount_mm": 1.0}
+    assert out.result["config"]["hardware_error"] == {"led_mm": 2.0, "mount_deg": 0.5, "mount_mm": 1.0,
+                                                      "clamp_mm": 0.0, "roll_deg": 0.0}
 
 
 @pytest.mark.parametrize("text, message", [("1,2", "LED_MM,MOUNT_DEG,MOUNT_MM"), ("a,b,c", "not numbers"),
@@ -45,3 +46,22 @@ def test_the_renderer_sees_the_built_nodes_and_the_localiser_the_spec():
 def test_bad_hardware_error_is_refused(text, message):
     with pytest.raises(ConfigError, match=message):
         HardwareError.parse(text)
+
+
+def test_clamp_errors_move_and_roll_the_true_nodes_but_not_the_base():
+    from camchain.geometry import rotation_angle_rad
+
+    chain = ChainSpec(length_m=6.0)
+    shape = make_shape("arc", 6.0)
+    offsets, roll = clamp_errors(chain.node_count, HardwareError(0, 0, 0, 5.0, 1.0), np.random.default_rng(3))
+    assert offsets[0] == 0 and roll[0] == 0 and np.any(offsets != 0) and np.any(roll != 0)
+    water = WaterModel(turbidity_per_m=0.0)
+    nominal = simulate_chain(chain, shape, water, np.random.default_rng(2), progress=False, camera_ids=[0]).truth
+    real = simulate_chain(chain, shape, water, np.random.default_rng(2), progress=False, camera_ids=[0],
+                          clamp_errors=(offsets, roll)).truth
+    np.testing.assert_allclose(real.world_from_node[0], nominal.world_from_node[0])
+    for k in range(1, chain.node_count):
+        moved = np.linalg.norm(real.world_from_node[k][:3, 3] - nominal.world_from_node[k][:3, 3])
+        assert moved == pytest.approx(abs(offsets[k]), rel=0.05, abs=1e-5)  # along the tether
+        turned = nominal.world_from_node[k][:3, :3].T @ real.world_from_node[k][:3, :3]
+        assert np.degrees(rotation_angle_rad(turned)) == pytest.approx(np.degrees(abs(roll[k])), abs=0.05)
