@@ -75,7 +75,9 @@ def find_partial_views(
         pose_j = estimate.world_from_node.get(j)
         sigma_m = float(np.sqrt(np.trace(estimate.position_cov_world[j]))) if pose_j is not None else INTERPOLATED_SIGMA_M
         if pose_j is None:
-            pose_j = found.initial_world_from_node.get(j, _interpolated(estimate, j, chain.spacing_m))
+            pose_j = found.initial_world_from_node.get(j)
+            if pose_j is None:
+                pose_j = _interpolated(estimate, j, chain.spacing_m)
         if pose_j is None or not np.isfinite(sigma_m):
             continue
         camera = frames[i].camera

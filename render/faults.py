@@ -175,12 +175,15 @@ class ViewFaults:
     dark_leds : (node id, LED index) pairs that emit nothing
     water : the water this camera sees through (a plume), or None for the run's
     reflections : draw specular ghosts of the LEDs in view, and the robot's lamps
-    hidden_from_u : pixels with u >= this are hidden by clutter near the camera, or None
+    hide_sheath : clutter near the camera hides the half of the view the tether runs into
+    hidden_from_u : pixels with u >= this are hidden (set by the renderer, which knows
+        where the tether projects), or None
     """
 
     dark_leds: frozenset[tuple[int, int]] = frozenset()
     water: WaterModel | None = None
     reflections: bool = False
+    hide_sheath: bool = False
     hidden_from_u: float | None = None
 
 
@@ -225,7 +228,7 @@ class FaultPlan:
         hidden = any(f.nodes[0] == cam_id for f in self.of(FaultKind.SHEATH_HIDDEN))
         if not (dark or murky or reflections or hidden):
             return None
-        return ViewFaults(frozenset(dark), murky, reflections, HIDE_FROM_U_PENDING if hidden else None)
+        return ViewFaults(frozenset(dark), murky, reflections, hidden)
 
     def apply_to_frames(self, frames: list[Frame], rng: np.random.Generator) -> list[Frame]:
         """The frames that arrive: dead cameras and missing frames dropped, black,
@@ -247,10 +250,6 @@ class FaultPlan:
                 image = corrupt_image(image, rng)
             out.append(Frame(swap.get(frame.node_id, frame.node_id), image, frame.camera))
         return out
-
-
-#: Marker: the occluder's edge is found from the tether's projection at render time.
-HIDE_FROM_U_PENDING = -1.0
 
 
 def plan_faults(specs: list[str] | tuple[str, ...] | list[Fault], node_count: int) -> FaultPlan:

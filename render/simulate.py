@@ -23,7 +23,7 @@ from camchain.errors import ConfigError
 from camchain.frames import ChainTruth, Frame
 from camchain.geometry import invert_pose, make_pose, rotation_from_rotvec, transform_points
 from camchain.spec import ChainSpec
-from render.faults import HIDE_FROM_U_PENDING, FaultPlan, ViewFaults, add_reflections, sheath_split_u
+from render.faults import FaultPlan, ViewFaults, add_reflections, sheath_split_u
 from render.scene import ChainScene
 from render.shapes import TetherShape
 from render.water import (
@@ -330,7 +330,7 @@ def simulate_chain(
     with ChainScene(chain, shape, world_from_node) as scene:
         for k in tqdm(cameras, desc="render", unit="view", disable=not progress):
             view = faults.view(k, water) if faults is not None else None
-            if view is not None and view.hidden_from_u == HIDE_FROM_U_PENDING:
+            if view is not None and view.hide_sheath:
                 split = sheath_split_u(shape, scene.world_from_cam(k), chain.camera, float(chain.arc_lengths_m[k]),
                                        chain.spacing_m)
                 view = dataclasses.replace(view, hidden_from_u=split)

@@ -112,7 +112,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
 
 
 def build_config(args: argparse.Namespace) -> dict[str, Any]:
-    """Every parameter of the run, as recorded in result.json."""
+    """The run's parameters as given, for result.json (`run_closed_loop` adds the camera
+    model, the parsed faults and the hardware error)."""
     return {
         "turbidity_per_m": args.turbidity,
         "water_type": args.water,
@@ -121,14 +122,12 @@ def build_config(args: argparse.Namespace) -> dict[str, Any]:
         "spacing_m": args.spacing,
         "seed": args.seed,
         "shape_seed": args.shape_seed,
-        "hardware_error_arg": args.hardware_error,
         "frames": args.frames or (6 if args.scenario == "dynamic" else 1),
         "resolution": list(args.resolution) if args.resolution else None,
         "camera_file": args.camera,
         "node_specs": list(args.node_spec),
         "views_ahead": constants.VIEWS_AHEAD,
         "bend_sigma_deg": args.bend_sigma_deg,
-        "faults": list(args.fault),
     }
 
 
