@@ -21,7 +21,7 @@ from camchain.errors import CamchainError, ConfigError
 from camchain.frames import Frame
 from camchain.graph.bundle import LedObservation, refine_with_leds
 from camchain.graph.outliers import solve_rejecting_outliers
-from camchain.graph.solve import ChainEstimate, Link
+from camchain.graph.solve import ChainEstimate, ExtraFactors, Link
 from camchain.graph.visibility import diagnose_unseen
 from camchain.partial_views import PartialViews, find_partial_views
 from camchain.spec import ChainSpec
@@ -92,6 +92,11 @@ class Localisation:
     triplets: dict[int, list[Triplet]]
     failed_frames: dict[int, str]
     timings_s: dict[str, float]
+    # What the final estimate was solved from (the Cramér–Rao bound, camchain.graph.bound,
+    # rebuilds the same graph at the true poses): the LED pixels kept by the joint
+    # refinement and the sheath-only relative poses.
+    led_observations: list[LedObservation] = field(default_factory=list)
+    pose_links: list[Link] = field(default_factory=list)
 
 
 def candidate_pairs(chain: ChainSpec, camera_id: int) -> list[int]:
@@ -105,12 +110,14 @@ def localise(
     config: LocaliserConfig | None = None,
     *,
     progress: bool = False,
+    extra_factors: ExtraFactors | None = None,
 ) -> Localisation:
     """Localise every node of ``chain`` that the frames connect to the base.
 
     A frame the localiser cannot use (a `CamchainError` from detection: a bad image) is
     recorded in ``failed_frames`` and its links reported as unused; the sequence goes
-    on. Any other exception is a bug and propagates.
+    on. Any other exception is a bug and propagates. ``extra_factors`` adds factors of
+    the caller's (aiding sensors) to every solve: see `camchain.graph.solve.ExtraFactors`.
     """
     cfg = config or LocaliserConfig()
     timings = {"detect": 0.0, "pnp": 0.0, "solve": 0.0}
@@ -119,25 +126,30 @@ def localise(
     observations, failed = _observe_all(chain, by_node, cfg, reports, timings, progress)
     links = _links_from(observations, reports)
     t0 = time.perf_counter()
-    estimate, rejected = _solve(chain, links, cfg)
+    estimate, rejected = _solve(chain, links, cfg, extra_factors)
     for key, why in rejected.items():
         reports[key].reason = why if isinstance(why, str) else f"rejected: inconsistent with the chain (χ² = {why:.0f})"
     sheath_links: list[Link] = []
+    leds_used: list[LedObservation] = []
     if cfg.sheath_fallback:
         t_sheath = time.perf_counter()
-        estimate, sheath_links = _sheath_fallback(chain, estimate, links, by_node, reports, rejected, cfg)
+        estimate, sheath_links = _sheath_fallback(chain, estimate, links, by_node, reports, rejected, cfg,
+                                                  extra_factors)
         timings["sheath"] = time.perf_counter() - t_sheath  # also counted in "solve"
     if cfg.joint_leds and estimate.world_from_node:
-        estimate = _refine(chain, estimate, observations, sheath_links, reports, rejected, cfg)
+        estimate, leds_used = _refine(chain, estimate, observations, sheath_links, reports, rejected, cfg,
+                                      extra_factors)
         if cfg.partial_views:
-            estimate = _refine_with_partial_views(chain, estimate, observations, by_node, sheath_links, reports,
-                                                  rejected, cfg)
+            estimate, leds_used = _refine_with_partial_views(
+                chain, (estimate, leds_used), observations, by_node, sheath_links, reports, rejected, cfg, extra_factors
+            )
     timings["solve"] += time.perf_counter() - t0
     _finish_reports(chain, estimate, sheath_links, reports, observations, by_node)
     flag_inconsistent(estimate, reports)
     detections = {cam_id: obs.detections for cam_id, obs in observations.items()}
     triplets = {cam_id: obs.triplets for cam_id, obs in observations.items()}
-    return Localisation(estimate, list(reports.values()), detections, triplets, failed, timings)
+    return Localisation(estimate, list(reports.values()), detections, triplets, failed, timings, leds_used,
+                        sheath_links)
 
 
 def _observe_all(
@@ -204,10 +216,12 @@ def _links_from(observations: dict[int, CameraObservation], reports: dict[tuple[
 
 
 def _solve(
-    chain: ChainSpec, links: list[Link], cfg: LocaliserConfig, no_bend_prior: set[tuple[int, int]] | None = None
+    chain: ChainSpec, links: list[Link], cfg: LocaliserConfig, extra: ExtraFactors | None,
+    no_bend_prior: set[tuple[int, int]] | None = None,
 ) -> tuple[ChainEstimate, dict[tuple[int, int], float | str]]:
     return solve_rejecting_outliers(
-        chain, links, robust=cfg.robust, bend_sigma_rad=cfg.bend_sigma_rad, no_bend_prior=no_bend_prior
+        chain, links, robust=cfg.robust, bend_sigma_rad=cfg.bend_sigma_rad, no_bend_prior=no_bend_prior,
+        extra_factors=extra,
     )
 
 
@@ -219,6 +233,7 @@ def _sheath_fallback(
     reports: dict[tuple[int, int], LinkReport],
     rejected: dict[tuple[int, int], float | str],
     cfg: LocaliserConfig,
+    extra: ExtraFactors | None,
 ) -> tuple[ChainEstimate, list[Link]]:
     """Where the chain ends before the robot, place the next node from the yellow
     sheath and solve again, until no camera at the chain's end can (no even-bend prior
@@ -229,7 +244,7 @@ def _sheath_fallback(
         if link is None:
             return estimate, sheath_links
         sheath_links.append(link)
-        estimate, more = _solve(chain, links + sheath_links, cfg, {(ln.from_id, ln.to_id) for ln in sheath_links})
+        estimate, more = _solve(chain, links + sheath_links, cfg, extra, {(ln.from_id, ln.to_id) for ln in sheath_links})
         rejected.update(more)
 
 
@@ -241,10 +256,11 @@ def _refine(
     reports: dict[tuple[int, int], LinkReport],
     rejected: dict[tuple[int, int], float | str],
     cfg: LocaliserConfig,
+    extra: ExtraFactors | None,
     partial: PartialViews | None = None,
-) -> ChainEstimate:
+) -> tuple[ChainEstimate, list[LedObservation]]:
     """The joint per-LED refinement (with the ``partial`` views found by prediction, if
-    any); readmits links whose pixels agree with it."""
+    any); readmits links whose pixels agree with it. Returns it and the LEDs it kept."""
     leds = [
         LedObservation(cam_id, trip.node_id, k, trip.uv_px[k], float(trip.sigma_px[k]))
         for cam_id, obs in observations.items()
@@ -259,37 +275,42 @@ def _refine(
         )
     estimate, led_rejected = refine_with_leds(
         chain, estimate, leds, chain.camera, robust=cfg.robust, bend_sigma_rad=cfg.bend_sigma_rad,
-        pose_links=sheath_links,
+        pose_links=sheath_links, extra_factors=extra,
     )
     for key in rejected:
         if key not in led_rejected and key in estimate.link_chi2:
             reports[key].reason = ""  # readmitted: its pixels agree with the refined chain
     for key, chi2 in led_rejected.items():
         reports[key].reason = f"rejected: its LEDs disagree with the chain (χ² = {chi2:.0f})"
-    return estimate
+    in_graph = estimate.world_from_node
+    kept = [o for o in leds if (o.cam_id, o.node_id) not in led_rejected and o.cam_id in in_graph
+            and o.node_id in in_graph]
+    return estimate, kept
 
 
 def _refine_with_partial_views(
     chain: ChainSpec,
-    estimate: ChainEstimate,
+    refined: tuple[ChainEstimate, list[LedObservation]],
     observations: dict[int, CameraObservation],
     by_node: dict[int, Frame],
     sheath_links: list[Link],
     reports: dict[tuple[int, int], LinkReport],
     rejected: dict[tuple[int, int], float | str],
     cfg: LocaliserConfig,
-) -> ChainEstimate:
+    extra: ExtraFactors | None,
+) -> tuple[ChainEstimate, list[LedObservation]]:
     """Refine again with the LEDs of links that gave no triplet, found where the refined
     chain predicts them (camchain.partial_views); unchanged if none are found."""
+    estimate = refined[0]
     unexplained = [key for key, r in reports.items() if r.solution is None and not r.reason.startswith("frame")]
     partial = find_partial_views(chain, estimate, observations, by_node, unexplained)
     if not partial.observations:
-        return estimate
+        return refined
     for key, count in partial.links.items():
         reports[key].leds_detected = count
         reports[key].partial = True
         reports[key].reason = ""
-    return _refine(chain, estimate, observations, sheath_links, reports, rejected, cfg, partial)
+    return _refine(chain, estimate, observations, sheath_links, reports, rejected, cfg, extra, partial)
 
 
 def _finish_reports(

@@ -22,7 +22,9 @@ from gtsam.symbol_shorthand import L, X
 from camchain.camera import CameraModel
 from camchain.errors import SolveError
 from camchain.geometry import transform_points
-from camchain.graph.solve import BASE_SIGMA, HUBER_K, ChainEstimate, Link, marginals_of, pose3, worst_per_neighbourhood
+from camchain.graph.solve import (
+    BASE_SIGMA, HUBER_K, ChainEstimate, ExtraFactors, Link, marginals_of, pose3, worst_per_neighbourhood,
+)
 from camchain.spec import ChainSpec
 from camchain.graph.tether_prior import smooth_bend_factor
 
@@ -60,6 +62,7 @@ def refine_with_leds(
     max_rounds: int = 10,
     bend_sigma_rad: float | None = None,
     pose_links: list[Link] | None = None,
+    extra_factors: ExtraFactors | None = None,
 ) -> tuple[ChainEstimate, dict[tuple[int, int], float]]:
     """Refine ``estimate`` with every LED observation; returns it and the links rejected.
 
@@ -67,6 +70,7 @@ def refine_with_leds(
     ``bend_sigma_rad`` adds the tether's smooth-bend prior between consecutive nodes
     (`camchain.graph.tether_prior`); None leaves it out. ``pose_links`` are relative-pose
     measurements that have no pixels (the yellow-sheath fallback), kept as between-factors.
+    ``extra_factors`` adds factors on the nodes in the graph (aiding sensors).
     """
     nodes = sorted(estimate.world_from_node)
     in_graph = set(nodes)
@@ -74,7 +78,8 @@ def refine_with_leds(
     rejected: dict[tuple[int, int], float] = {}
     for _ in range(max_rounds):
         refined, link_chi2 = _solve(
-            chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links or [], marginals=False
+            chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links or [], marginals=False,
+            extra_factors=extra_factors,
         )
         # As in the coarse solve, never drop the last link into a node.
         into: dict[int, set[int]] = {}
@@ -86,7 +91,8 @@ def refine_with_leds(
         for key in worst_per_neighbourhood(bad):
             rejected[key] = bad[key]
         obs = [o for o in obs if (o.cam_id, o.node_id) not in rejected]
-    refined, _ = _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links or [], marginals=True)
+    refined, _ = _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links or [], marginals=True,
+                        extra_factors=extra_factors)
     refined.rejected_links = set(rejected)
     return refined, rejected
 
@@ -99,27 +105,49 @@ def _optimizer(params_type, optimizer_type, graph, values):  # type: ignore[no-u
     return optimizer_type(graph, values, params)
 
 
-def _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links, marginals):  # type: ignore[no-untyped-def]
+@dataclass
+class LedGraph:
+    """The joint refinement's factor graph, its values, and per projection factor its
+    index, link (camera, node) and pixel noise."""
+
+    graph: gtsam.NonlinearFactorGraph
+    values: gtsam.Values
+    factor_link: list[tuple[int, tuple[int, int], gtsam.noiseModel.Base]]
+    keys: list[int]
+
+
+def build_led_graph(
+    chain: ChainSpec,
+    world_from_node: dict[int, np.ndarray],
+    obs: list[LedObservation],
+    camera: CameraModel,
+    *,
+    robust: bool,
+    bend_sigma_rad: float | None,
+    pose_links: list[Link],
+    extra_factors: ExtraFactors | None = None,
+) -> LedGraph:
+    """The graph of `refine_with_leds` over the nodes of ``world_from_node`` (its poses
+    are the values). The Cramér–Rao bound (camchain.graph.bound) linearises the same
+    graph at the true poses."""
+    nodes = sorted(world_from_node)
     cal = _calibration(camera)
     graph = gtsam.NonlinearFactorGraph()
     values = gtsam.Values()
     graph.add(gtsam.PriorFactorPose3(X(0), pose3(chain.world_from_base), gtsam.noiseModel.Isotropic.Sigma(6, BASE_SIGMA)))
     for node in nodes:
-        values.insert(X(node), pose3(estimate.world_from_node[node]))
-    rigid = gtsam.noiseModel.Isotropic.Sigma(3, 1.0)  # replaced per LED below
-    seen: set[tuple[int, int]] = set()
-    for o in obs:
-        seen.add((o.node_id, o.led_index))
-    for node_id, k in sorted(seen):
+        values.insert(X(node), pose3(world_from_node[node]))
+    seen = sorted({(o.node_id, o.led_index) for o in obs})
+    for node_id, k in seen:
         p = chain.nodes[node_id].led_positions_in_node[k]
         rng = float(np.linalg.norm(p))
-        led_world = transform_points(estimate.world_from_node[node_id], p[None])[0]
+        led_world = transform_points(world_from_node[node_id], p[None])[0]
         values.insertPoint3(L(3 * node_id + k), led_world)
         # Bearing σ = position σ / range, range σ = position σ.
         rigid = gtsam.noiseModel.Diagonal.Sigmas(np.array([LED_POSITION_SIGMA_M / rng] * 2 + [LED_POSITION_SIGMA_M]))
         graph.add(gtsam.BearingRangeFactor3D(X(node_id), L(3 * node_id + k), gtsam.Unit3(gtsam.Point3(*p)), rng, rigid))
     for link in pose_links:
-        if link.from_id in estimate.world_from_node and link.to_id in estimate.world_from_node:
+        if link.from_id in world_from_node and link.to_id in world_from_node:
             graph.add(gtsam.BetweenFactorPose3(X(link.from_id), X(link.to_id), pose3(link.node_i_from_node_j),
                                                gtsam.noiseModel.Gaussian.Covariance(link.covariance)))
     if bend_sigma_rad is not None:
@@ -129,6 +157,8 @@ def _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_lin
         for a, b in zip(nodes[:-1], nodes[1:]):
             if (a, b) not in sheath_spans:
                 graph.add(smooth_bend_factor(X(a), X(b), bend_sigma_rad * (b - a)))
+    for factor in extra_factors(nodes) if extra_factors is not None else ():
+        graph.add(factor)
     mounts = {}
     factor_link = []
     for o in obs:
@@ -142,6 +172,16 @@ def _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_lin
             )
         )
         factor_link.append((graph.size() - 1, (o.cam_id, o.node_id), base))
+    keys = [X(n) for n in nodes] + [L(3 * n + k) for n, k in seen]
+    return LedGraph(graph, values, factor_link, keys)
+
+
+def _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links, marginals, extra_factors=None):  # type: ignore[no-untyped-def]
+    built = build_led_graph(
+        chain, {n: estimate.world_from_node[n] for n in nodes}, obs, camera, robust=robust,
+        bend_sigma_rad=bend_sigma_rad, pose_links=pose_links, extra_factors=extra_factors,
+    )
+    graph, values, factor_link = built.graph, built.values, built.factor_link
     # Powell's dogleg (trust region): on long chains it needs ~6x fewer iterations than
     # Levenberg–Marquardt here (121 nodes: 50 vs 309, same answer to 5 cm). It has no
     # damping, so a nearly indeterminate graph (a node held by one faint view) falls
@@ -156,8 +196,7 @@ def _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_lin
     except RuntimeError as exc:
         first_line = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise SolveError(f"the joint LED refinement failed: {first_line}") from None
-    keys = [X(n) for n in nodes] + [L(3 * n + k) for n, k in sorted(seen)]
-    marginal_of = marginals_of(graph, result, keys) if marginals else None
+    marginal_of = marginals_of(graph, result, built.keys) if marginals else None
     refined = ChainEstimate(status=dict(estimate.status), iterations=optimizer.iterations())
     refined.final_error = float(graph.error(result))
     for node in nodes:

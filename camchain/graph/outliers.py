@@ -12,6 +12,7 @@ from camchain.graph.consensus import consensus_start
 from camchain.graph.solve import (
     OUTLIER_CHI2_6DOF,
     ChainEstimate,
+    ExtraFactors,
     Link,
     floored_covariance,
     relative_chi2,
@@ -29,6 +30,7 @@ def solve_rejecting_outliers(
     bend_sigma_rad: float | None,
     max_rounds: int = 20,
     no_bend_prior: set[tuple[int, int]] | None = None,
+    extra_factors: ExtraFactors | None = None,
 ) -> tuple[ChainEstimate, dict[tuple[int, int], float | str]]:
     """Consensus start, then solve, drop the worst link of each neighbourhood that
     fails the χ² test, and solve again; finally readmit what the estimate no longer
@@ -48,6 +50,7 @@ def solve_rejecting_outliers(
             chain.node_count, kept, chain.world_from_base, robust=robust,
             bend_sigma_rad=bend_sigma_rad, marginals=with_marginals,
             initial_world_from_node=start.world_from_node, no_bend_prior=no_bend_prior,
+            extra_factors=extra_factors,
         )
 
     for _ in range(max_rounds):

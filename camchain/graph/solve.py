@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import heapq
 import logging
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 
 import gtsam
@@ -30,6 +31,10 @@ LINK_MIN_SIGMA_ROT_RAD = np.deg2rad(2.0)
 LINK_MIN_SIGMA_RANGE_FRACTION = 0.01
 OUTLIER_CHI2_6DOF = 22.46  # χ²(6) at 99.9 %: a link beyond this after the solve is rejected
 BASE_SIGMA = 1e-4  # the base's pose is known (m, rad)
+
+#: More factors for the chain's graph (aiding sensors): called with the ids of the nodes
+#: in the graph (pose keys X(id)), returns factors on those keys only.
+ExtraFactors = Callable[[Sequence[int]], Iterable[gtsam.NonlinearFactor]]
 
 
 @dataclass(frozen=True)
@@ -184,11 +189,13 @@ def solve_chain(
     marginals: bool = True,
     initial_world_from_node: dict[int, np.ndarray] | None = None,
     no_bend_prior: set[tuple[int, int]] | None = None,
+    extra_factors: ExtraFactors | None = None,
 ) -> ChainEstimate:
     """Estimate every node reachable from the base. Never raises for missing links.
 
     ``bend_sigma_rad`` adds the tether's smooth-bend prior between consecutive nodes
-    (`camchain.graph.tether_prior`), σ per span; None leaves it out.
+    (`camchain.graph.tether_prior`), σ per span; None leaves it out. ``extra_factors``
+    adds factors on the reachable nodes (aiding sensors).
     """
     estimate = ChainEstimate()
     parent = _best_paths(node_count, links)
@@ -216,6 +223,8 @@ def solve_chain(
         for a, b in zip(ordered[:-1], ordered[1:]):
             if (a, b) not in (no_bend_prior or set()):
                 graph.add(smooth_bend_factor(X(a), X(b), bend_sigma_rad * (b - a)))
+    for factor in extra_factors(sorted(reachable)) if extra_factors is not None else ():
+        graph.add(factor)
     optimizer, result = _optimize_or_regularise(graph, values, reachable, max_iterations)
     _read_solution(estimate, graph, result, reachable, graph_links, marginals)
     estimate.iterations = optimizer.iterations()
