@@ -9,14 +9,18 @@ Data model
     the nodes and the chain; `Frame` — one node camera's image; `ChainTruth` — a
     simulator's ground truth (scoring only).
 Localise
-    `localise(frames, chain, config)` → `Localisation` (its ``estimate`` is a
-    `ChainEstimate`: poses and covariances); `LocaliserConfig`.
+    `localise(frames, chain, config, extra_factors=...)` → `Localisation` (its
+    ``estimate`` is a `ChainEstimate`: poses and covariances); `LocaliserConfig`;
+    `ExtraFactors` (your own gtsam factors, e.g. aiding sensors, in every solve).
 Files
     `load_dataset` / `Dataset` (offline datasets, schema camchain.dataset/1),
     `load_camera_model` / `save_camera_model` (OpenCV, ROS, Kalibr YAML),
     `load_node_spec` / `save_node_spec`.
 Score
-    `score_nodes`, `build_result` (the camchain.result/1 record), `format_table`.
+    `score_nodes`, `build_result` (the camchain.result/1 record), `format_table`;
+    `cramer_rao_bound` → `ChainBound` (the bound of every node for the same
+    detections); `summarise_trials` / `format_trials` (the statistics of a sweep,
+    camchain.eval/1).
 Errors
     `CamchainError` and its subclasses (`ConfigError`, `DetectionError`, ...).
 
@@ -39,16 +43,19 @@ from camchain.errors import (
 )
 from camchain.evaluate import build_result, format_table, score_nodes
 from camchain.frames import ChainTruth, Frame
-from camchain.graph.solve import ChainEstimate
+from camchain.graph.bound import ChainBound, cramer_rao_bound
+from camchain.graph.solve import ChainEstimate, ExtraFactors
 from camchain.io.camera_yaml import load_camera_model, save_camera_model
 from camchain.io.dataset import Dataset, load_dataset
 from camchain.io.node_yaml import load_node_spec, save_node_spec
 from camchain.pipeline import Localisation, LocaliserConfig, localise
 from camchain.spec import ChainSpec, LedColour, NodeSpec, default_node_spec
+from camchain.trials import format_trials, summarise_trials
 
 __version__ = "0.1.0"
 __all__ = [
-    "CalibrationError", "CamchainError", "CameraModel", "ChainEstimate", "ChainSpec", "ChainTruth",
+    "CalibrationError", "CamchainError", "CameraModel", "ChainBound", "ChainEstimate", "ExtraFactors",
+    "cramer_rao_bound", "format_trials", "summarise_trials", "ChainSpec", "ChainTruth",
     "ConfigError", "Dataset", "DetectionError", "FlexError", "Frame", "LedColour", "Localisation",
     "LocaliserConfig", "NodeSpec", "RenderError", "SolveError", "TetherModelError", "__version__",
     "build_result", "default_node_spec", "format_table", "load_camera_model", "load_dataset",

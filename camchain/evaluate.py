@@ -195,6 +195,10 @@ def _reason_key(reason: str) -> str:
     return reason.split(" (")[0].split(",")[0] or "unused"
 
 
+def _metres(value: float | None) -> str:
+    return "unobservable" if value is None else f"{value:.3f} m"
+
+
 def format_table(result: dict[str, Any]) -> str:
     """A short human-readable table: per node, who saw it, its error, its σ."""
     lines = [f"{'node':>4}  {'status':<12} {'seen by':<16} {'error m':>8} {'σ m':>8}"]
@@ -237,6 +241,10 @@ def format_table(result: dict[str, Any]) -> str:
             f"robot (node {robot['id']}): position error {robot['error_m']:.3f} m "
             f"(stated 1-σ {robot['sigma_m']:.3f} m{nees})"
         )
+        bound = result.get("bound") or {}
+        if "robot_with_priors_m" in bound:
+            lines.append(f"Cramér–Rao bound of the robot (same detections, √trace): {_metres(bound['robot_with_priors_m'])} "
+                         f"with the priors in use, {_metres(bound['robot_pixels_only_m'])} from the pixels only")
     else:
         xyz = ", ".join(f"{v:.3f}" for v in robot["estimate_m"])
         lines.append(f"robot (node {robot['id']}): estimate ({xyz}) m, stated 1-σ {robot['sigma_m']:.3f} m")

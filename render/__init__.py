@@ -8,6 +8,8 @@ The stable public API (scripts and notebooks import these names from ``render``)
   localiser, ground truth kept apart); `ChainScene` + `render_view` for one view;
 - `run_closed_loop(...)` → `RunOutput`: what ``camchain run`` does (render → localise
   → score), for evaluation sweeps without argparse;
+- `make_trials` / `run_trials` (`Trial`): many closed loops in parallel, one record
+  each (what ``camchain eval`` does);
 - `render.dynamics`: the lumped-mass tether model and its cases.
 
 Imports camchain's data model and localiser; camchain's core never imports render.
@@ -19,6 +21,7 @@ import os
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
 from render.closed_loop import RunOutput, run_closed_loop  # noqa: E402
+from render.evaluation import Trial, make_trials, run_trials  # noqa: E402
 from render.scene import ChainScene  # noqa: E402
 from render.shapes import Pillar, Scenario, TetherShape, Vessel, make_shape  # noqa: E402
 from render.simulate import SimulatedChain, render_view, simulate_chain  # noqa: E402
@@ -26,5 +29,5 @@ from render.water import WaterModel, WaterType  # noqa: E402
 
 __all__ = [
     "ChainScene", "Pillar", "RunOutput", "Scenario", "SimulatedChain", "TetherShape", "Vessel", "WaterModel", "WaterType",
-    "make_shape", "render_view", "run_closed_loop", "simulate_chain",
+    "Trial", "make_shape", "make_trials", "render_view", "run_closed_loop", "run_trials", "simulate_chain",
 ]

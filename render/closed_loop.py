@@ -20,6 +20,7 @@ from camchain.camera import CameraModel, rpi_v2_camera
 from camchain.errors import FlexError
 from camchain.evaluate import build_result
 from camchain.flex.comparison import flex_monte_carlo
+from camchain.graph.bound import cramer_rao_bound
 from camchain.frames import ChainTruth, Frame
 from camchain.io.camera_yaml import load_camera_model
 from camchain.io.node_yaml import chain_with_node_specs
@@ -168,9 +169,32 @@ def _one_frame(
     flex = flex_comparison(shape, seed)
     if flex is not None:
         extra["flex"] = flex
+    extra["bound"] = bound_record(loc, sim.truth, surveyed, localiser)
     result = build_result(config, loc, sim.truth, timings, truth_reasons=dict(sim.link_truth),
                           extra=extra, truth_leds_visible=leds_visible(sim))
     return RunOutput(result, loc, frames, sim.truth, shape, chain=surveyed)
+
+
+def bound_record(
+    loc: Localisation, truth: ChainTruth, chain: ChainSpec, localiser: LocaliserConfig, extra_factors=None,  # type: ignore[no-untyped-def]
+) -> dict[str, Any]:
+    """result["bound"]: the Cramér–Rao bound (camchain.graph.bound) of the robot and of
+    every node the localiser placed, √trace of the position covariance in m: from the
+    pixels only, and with the priors (and aiding) the localiser used. None where a node
+    is not placed or the information does not determine it."""
+    placed = {k: truth.world_from_node[k] for k in loc.estimate.world_from_node}
+    if not placed:
+        return {"pixels_only_m": [], "with_priors_m": [], "robot_pixels_only_m": None, "robot_with_priors_m": None}
+    pixels = cramer_rao_bound(chain, placed, loc.led_observations, chain.camera, pose_links=loc.pose_links)
+    priors = cramer_rao_bound(chain, placed, loc.led_observations, chain.camera, pose_links=loc.pose_links,
+                              bend_sigma_rad=localiser.bend_sigma_rad, extra_factors=extra_factors)
+    robot = chain.node_count - 1
+    return {
+        "pixels_only_m": [pixels.sigma_m(k) for k in range(chain.node_count)],
+        "with_priors_m": [priors.sigma_m(k) for k in range(chain.node_count)],
+        "robot_pixels_only_m": pixels.sigma_m(robot),
+        "robot_with_priors_m": priors.sigma_m(robot),
+    }
 
 
 def _frame_summary(index: int, result: dict[str, Any]) -> dict[str, Any]:
@@ -178,6 +202,7 @@ def _frame_summary(index: int, result: dict[str, Any]) -> dict[str, Any]:
     return {
         "index": index,
         "robot": result["robot"],
+        "robot_bound_m": result["bound"]["robot_with_priors_m"],
         "nodes_localised": sum(1 for n in result["nodes"] if n["estimate"] is not None),
         "links_used": sum(1 for ln in result["links"] if ln["used"]),
         "flex_error_m": (result.get("flex") or {}).get("error_m"),

@@ -126,10 +126,11 @@ def build_led_graph(
     bend_sigma_rad: float | None,
     pose_links: list[Link],
     extra_factors: ExtraFactors | None = None,
+    unit_weights: bool = False,
 ) -> LedGraph:
     """The graph of `refine_with_leds` over the nodes of ``world_from_node`` (its poses
     are the values). The Cramér–Rao bound (camchain.graph.bound) linearises the same
-    graph at the true poses."""
+    graph at the true poses, with ``unit_weights`` (no robust kernel anywhere)."""
     nodes = sorted(world_from_node)
     cal = _calibration(camera)
     graph = gtsam.NonlinearFactorGraph()
@@ -156,7 +157,7 @@ def build_led_graph(
         sheath_spans = {(ln.from_id, ln.to_id) for ln in pose_links}
         for a, b in zip(nodes[:-1], nodes[1:]):
             if (a, b) not in sheath_spans:
-                graph.add(smooth_bend_factor(X(a), X(b), bend_sigma_rad * (b - a)))
+                graph.add(smooth_bend_factor(X(a), X(b), bend_sigma_rad * (b - a), None if unit_weights else 5.0))
     for factor in extra_factors(nodes) if extra_factors is not None else ():
         graph.add(factor)
     mounts = {}
@@ -164,7 +165,8 @@ def build_led_graph(
     for o in obs:
         mount = mounts.setdefault(o.cam_id, pose3(chain.nodes[o.cam_id].node_from_cam))
         base = gtsam.noiseModel.Isotropic.Sigma(2, float(o.sigma_px))
-        noise = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(HUBER_K), base) if robust else base
+        noise = (gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(HUBER_K), base)
+                 if robust and not unit_weights else base)
         graph.add(
             gtsam.GenericProjectionFactorCal3DS2(
                 np.asarray(o.uv_px, dtype=float), noise, X(o.cam_id), L(3 * o.node_id + o.led_index), cal,

@@ -61,8 +61,12 @@ def _error(this: gtsam.CustomFactor, values: gtsam.Values, jacobians) -> np.ndar
     return r
 
 
-def smooth_bend_factor(key_i: int, key_j: int, sigma_rad: float, robust_k: float = 5.0) -> gtsam.CustomFactor:
-    """Factor pulling node j's axis towards node i's axis reflected about their chord."""
+def smooth_bend_factor(
+    key_i: int, key_j: int, sigma_rad: float, robust_k: float | None = 5.0
+) -> gtsam.CustomFactor:
+    """Factor pulling node j's axis towards node i's axis reflected about their chord
+    (``robust_k`` None: plain Gaussian, as the Cramér–Rao bound needs)."""
     base = gtsam.noiseModel.Isotropic.Sigma(3, sigma_rad)
-    noise = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(robust_k), base)
+    noise = base if robust_k is None else gtsam.noiseModel.Robust.Create(
+        gtsam.noiseModel.mEstimator.Huber.Create(robust_k), base)
     return gtsam.CustomFactor(noise, [key_i, key_j], _error)

@@ -67,3 +67,53 @@ def plot_chain(
     fig.savefig(tmp, dpi=110)
     plt.close(fig)
     tmp.replace(path)
+
+
+def plot_trials(records: list[dict[str, Any]], summary: dict[str, Any], path: Path) -> None:
+    """Write ``path`` (PNG, atomically) for a `camchain eval` sweep: per trial the robot's
+    error against its stated σ and its Cramér–Rao bound, and its NEES against the χ²(3)
+    band an honest σ stays in."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from scipy.stats import chi2
+
+    done = [r for r in records if not r.get("failed") and r["robot"]["error_m"] is not None]
+    fig, (left, right) = plt.subplots(1, 2, figsize=(12, 5))
+    if done:
+        err = np.array([r["robot"]["error_m"] for r in done])
+        sigma = np.array([r["robot"]["sigma_m"] for r in done])
+        bound = np.array([r["robot"]["bound_m"] if r["robot"]["bound_m"] is not None else np.nan for r in done])
+        left.loglog(sigma, err, "o", color="tab:blue", label="stated 1-σ")
+        left.loglog(bound, err, "^", color="tab:orange", mfc="none", label="Cramér–Rao bound")
+        span = np.nanmin(np.concatenate([err, sigma, bound])), np.nanmax(np.concatenate([err, sigma, bound]))
+        line = np.array([max(span[0], 1e-4) / 2, span[1] * 2])
+        left.loglog(line, line, "k--", lw=1, label="error = σ")
+        left.loglog(line, 3 * line, "k:", lw=1, label="error = 3σ")
+        nees = np.array([r["robot"]["nees"] for r in done], dtype=float)
+        right.semilogy(np.arange(len(done)), np.maximum(nees, 1e-3), "o", color="tab:blue", label="robot NEES")
+        lo, hi = chi2.ppf(0.025, 3), chi2.ppf(0.975, 3)
+        right.axhspan(lo, hi, color="tab:green", alpha=0.15, label="χ²(3) 2.5–97.5 % (one trial)")
+        mlo, mhi = summary["robot"]["nees_bounds_95"]
+        right.axhline(summary["robot"]["mean_nees"], color="tab:blue", lw=1.5, label="mean NEES")
+        right.axhspan(mlo, mhi, color="tab:blue", alpha=0.15, label="95 % band of the mean")
+        right.set_xticks(np.arange(len(done)), [str(r["shape_seed"]) for r in done], rotation=90, fontsize=7)
+    left.set_xlabel("stated σ or bound (m)")
+    left.set_ylabel("robot position error (m)")
+    rob = summary["robot"]
+    rms = "-" if rob["rms_m"] is None else f"{rob['rms_m']:.3f}"
+    left.set_title(f"{summary['trials']} trials: RMS {rms} m, median "
+                   f"{'-' if rob['median_m'] is None else format(rob['median_m'], '.3f')} m")
+    left.grid(alpha=0.3, which="both")
+    left.legend(fontsize=8)
+    right.set_xlabel("shape seed")
+    right.set_ylabel("NEES (3 dof)")
+    right.set_title("is the stated σ honest?")
+    right.grid(alpha=0.3, which="both")
+    right.legend(fontsize=8)
+    fig.tight_layout()
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+    tmp.replace(path)

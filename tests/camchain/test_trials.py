@@ -1,0 +1,50 @@
+"""The statistics of a sweep (camchain.trials) on records whose answers are known."""
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from camchain.trials import format_trials, nees_bounds, summarise_trials
+
+
+def _record(index, error, sigma, nees, bound, verdict="ok", localised=10):
+    return {
+        "index": index, "shape_seed": 100 + index, "seed": 1 + index, "failed": None,
+        "robot": {"error_m": error, "sigma_m": sigma, "nees": nees, "verdict": verdict, "status": "localised",
+                  "bound_m": bound, "bound_pixels_only_m": None if bound is None else 10 * bound},
+        "nodes": {"error_m": [None, None if error is None else error / 2, error], "sigma_m": [None, sigma, sigma],
+                  "nees": [None, nees, nees], "bound_m": [None, bound, bound]},
+        "nodes_localised": localised, "node_count": 10, "links_used": 30, "seconds": 1.0,
+    }
+
+
+def test_nees_bounds_are_the_chi2_band_of_the_mean():
+    lo, hi = nees_bounds(20)
+    assert lo == pytest.approx(chi2.ppf(0.025, 60) / 20)
+    assert hi == pytest.approx(chi2.ppf(0.975, 60) / 20)
+    assert lo < 3 < hi
+    assert all(np.isnan(nees_bounds(0)))
+
+
+def test_summary_of_known_records():
+    records = [_record(0, 0.1, 0.1, 1.0, 0.05), _record(1, 0.3, 0.2, 2.0, 0.15),
+               _record(2, 0.2, 0.2, 6.0, None, localised=5),
+               {"index": 3, "shape_seed": 103, "seed": 4, "failed": "the chain could not be solved", "seconds": 0.1}]
+    s = summarise_trials(records)
+    assert s["trials"] == 4 and s["failed"] == 1
+    rob = s["robot"]
+    assert rob["rms_m"] == pytest.approx(np.sqrt((0.01 + 0.09 + 0.04) / 3))
+    assert rob["median_m"] == pytest.approx(0.2)
+    assert rob["mean_nees"] == pytest.approx(3.0)
+    assert rob["rms_bound_m"] == pytest.approx(np.sqrt((0.05**2 + 0.15**2) / 2))
+    assert rob["bound_count"] == 2
+    assert rob["verdicts"]["ok"] == 3 and rob["verdicts"]["failed"] == 1
+    assert s["nodes"]["share_localised"] == pytest.approx(25 / 30)
+    text = format_trials(records, s)
+    assert "failed: the chain could not be solved" in text and "RMS / bound" in text
+
+
+def test_a_sweep_with_no_robot_placed_reports_without_crashing():
+    s = summarise_trials([_record(0, None, None, None, None, verdict="lost")])
+    assert s["robot"]["rms_m"] is None and s["robot_lost"] == 1
+    assert "lost 1" in format_trials([_record(0, None, None, None, None, verdict="lost")], s)
