@@ -52,3 +52,7 @@ FLEX_MCU_POWER_W = 5e-3  # P_m of eq. 4.19 (ATtiny26)
 # ~15 DN above the noise, so the nearest node (0.9 m) clips over a ~2.5 px core, which
 # the chroma centroid tolerates (the clipped disc is symmetric).
 LED_INTENSITY = 25.0
+# A calibrated node's stated 1-σ per axis (camchain calib node measures LEDs to within
+# 0.5 mm; 0.2 mm is its typical σ). The mount's defaults are 0: the nominal mount taken
+# as exact unless a calibration (or --hardware-error) says how well it is known.
+LED_CALIBRATION_SIGMA_M = 2e-4

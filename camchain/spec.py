@@ -146,6 +146,10 @@ class NodeSpec:
         (the robot carries LEDs only)
     body_radius_m, body_length_m : the enclosure cylinder, coaxial with the tether
     led_intensity : radiant intensity scale (1.0 = the default LED)
+    led_sigma_m, mount_sigma_rad, mount_sigma_m : the stated 1-σ per axis of the LED
+        positions and of the camera mount's rotation and offset: how well this spec is
+        known (a calibration's uncertainty, or the manufacturing tolerance of a nominal
+        spec); the localiser weighs the spec by them (camchain.graph.bundle)
     """
 
     led_positions_in_node: np.ndarray
@@ -154,6 +158,9 @@ class NodeSpec:
     body_radius_m: float = constants.NODE_BODY_RADIUS_M
     body_length_m: float = constants.NODE_BODY_LENGTH_M
     led_intensity: float = constants.LED_INTENSITY
+    led_sigma_m: float = constants.LED_CALIBRATION_SIGMA_M
+    mount_sigma_rad: float = 0.0
+    mount_sigma_m: float = 0.0
 
     def __post_init__(self) -> None:
         leds = np.asarray(self.led_positions_in_node, dtype=float)
@@ -166,6 +173,10 @@ class NodeSpec:
             object.__setattr__(self, "node_from_cam", check_pose(self.node_from_cam, "node_from_cam"))
         if self.body_radius_m <= 0 or self.body_length_m <= 0:
             raise ConfigError("node body radius and length must be positive")
+        for name, value, top in (("LED position σ", self.led_sigma_m, 0.05), ("mount rotation σ", self.mount_sigma_rad,
+                                 0.5), ("mount offset σ", self.mount_sigma_m, 0.05)):
+            if not (np.isfinite(value) and 0 <= value <= top):
+                raise ConfigError(f"{name} must be in [0, {top:g}], got {value!r}")
 
     @property
     def has_camera(self) -> bool:

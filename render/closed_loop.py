@@ -104,6 +104,8 @@ def run_closed_loop(
     surveyed = replace(chain, world_from_base=chain.world_from_base @ shapes[0].node_poses(chain.arc_lengths_m[:1])[0])
     hardware = HardwareError.parse(hardware_error) if isinstance(hardware_error, str) else hardware_error
     config["hardware_error"] = hardware.to_json() if hardware is not None else None
+    if hardware is not None:  # the localiser knows the tolerance its nominal specs hold to
+        surveyed = stated_tolerance(surveyed, hardware)
     world = chain if hardware is None else built_chain(chain, hardware, np.random.default_rng([seed, 12]))
     clamps = None if hardware is None else clamp_errors(chain.node_count, hardware, np.random.default_rng([seed, 13]))
     world = plan.world_chain(world)  # the chain as it is; the localiser believes `surveyed`
@@ -119,6 +121,18 @@ def run_closed_loop(
         output.result["frames"] = per_frame
         output.frame_images = images
     return output
+
+
+def stated_tolerance(chain: ChainSpec, hardware: HardwareError) -> ChainSpec:
+    """The nominal chain with each node's stated σ set to the hardware error's: the
+    localiser is told how far a real node may be from its spec, never by how much this
+    one is."""
+    nodes = tuple(
+        replace(n, led_sigma_m=hardware.led_mm * 1e-3, mount_sigma_rad=float(np.deg2rad(hardware.mount_deg)),
+                mount_sigma_m=hardware.mount_mm * 1e-3)
+        for n in chain.nodes
+    )
+    return replace(chain, nodes=nodes)
 
 
 def _camera(camera_file: str | None, resolution_px: tuple[int, int] | None) -> CameraModel:

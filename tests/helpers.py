@@ -6,11 +6,16 @@ rendered: they test detection and geometry in isolation from the simulator.
 
 from __future__ import annotations
 
+import dataclasses
+
+import gtsam
 import numpy as np
 
 from camchain.camera import CameraModel
 from camchain.frames import Frame
 from camchain.geometry import invert_pose, transform_points
+from camchain.graph.bundle import LedObservation, _calibration
+from camchain.graph.solve import pose3
 from camchain.spec import ChainSpec, LedColour
 
 
@@ -85,3 +90,44 @@ def _hidden(world_from_node, i, j, chain, cam_from_world):  # type: ignore[no-un
             if np.linalg.norm(cam + t * d - centre) < chain.nodes[m].body_radius_m:
                 hidden[k] = True
     return hidden
+
+
+def true_pixels(
+    chain: ChainSpec, poses: np.ndarray, led_offsets: np.ndarray | None = None, *,
+    mounts: dict[int, np.ndarray] | None = None, sigma_px: float = 0.3,
+) -> list[LedObservation]:
+    """Noise-free projections of every LED of the next four nodes in each camera that
+    has it in front and inside the image (gtsam's own camera model, so the model is
+    exact); the LEDs sit ``led_offsets`` ((N, 3, 3), m) off their calibrated place and the
+    cameras on ``mounts`` (node id -> node_from_cam) instead of their spec's."""
+    cal = _calibration(chain.camera)
+    out = []
+    for cam in chain.camera_ids():
+        mount = (mounts or {}).get(cam, chain.nodes[cam].node_from_cam)
+        camera = gtsam.PinholeCameraCal3DS2(pose3(poses[cam] @ mount), cal)
+        for j in range(cam + 1, min(cam + 5, chain.node_count)):
+            for k, p in enumerate(chain.nodes[j].led_positions_in_node):
+                p = p + (led_offsets[j, k] if led_offsets is not None else 0.0)
+                world = poses[j][:3, :3] @ p + poses[j][:3, 3]
+                in_cam = camera.pose().transformTo(world)
+                if in_cam[2] < 0.1:
+                    continue
+                uv = camera.project(world)
+                if 0 <= uv[0] < chain.camera.width and 0 <= uv[1] < chain.camera.height:
+                    out.append(LedObservation(cam, j, k, np.asarray(uv), sigma_px))
+    return out
+
+
+def axial_chain(length_m: float) -> ChainSpec:
+    """Nodes whose middle LED stands 10 cm forward of the ring, on top: the triplet is not
+    face-on, so the pixels alone fix each node's tilt and the problem is nearly linear
+    at this noise (with the face-on ring and pixels only, the robot's tilt is so weak that
+    the spread departs from this local bound along one direction)."""
+    base = ChainSpec(length_m=length_m)
+
+    def axial(node):  # type: ignore[no-untyped-def]
+        leds = node.led_positions_in_node.copy()
+        leds[1] = [leds[1][0] + 0.10, 0.0, 0.045]
+        return dataclasses.replace(node, led_positions_in_node=leds)
+
+    return dataclasses.replace(base, nodes=tuple(axial(n) for n in base.nodes))

@@ -4,10 +4,14 @@ LED seen by every camera in one estimate, not only per-triplet PnP results).
 A relative pose from one triplet leaves its tilt almost unobservable; summarising it as
 a Gaussian between-factor linearised at a near-frontal view throws away what the other
 cameras' views of the same LEDs pin down. Here every LED is a 3D point variable tied
-rigidly (to its calibrated position, σ = LED_POSITION_SIGMA_M) to its node's pose by a
-bearing-range factor, and every detection is a `GenericProjectionFactorCal3DS2` from
-the observing node's pose through its camera mount (body_P_sensor = node_from_cam). The
-between-factor solve (`camchain.graph.solve`) provides the initial values and the link set.
+rigidly (to its calibrated position, with the spec's stated σ, `NodeSpec.led_sigma_m`)
+to its node's pose by a bearing-range factor, and every detection is a
+`GenericProjectionFactorCal3DS2` from the observing node's pose through its camera mount
+(body_P_sensor = node_from_cam). A mount known only to a stated σ
+(`NodeSpec.mount_sigma_rad` / `mount_sigma_m`) is a variable instead, C(i), tied to its
+node by a between-factor with that σ: its error is common to every pixel of that camera
+(a bias, not noise), and only a variable models that. The between-factor solve
+(`camchain.graph.solve`) provides the initial values and the link set.
 """
 
 from __future__ import annotations
@@ -17,8 +21,9 @@ from dataclasses import dataclass
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import L, X
+from gtsam.symbol_shorthand import C, L, X
 
+from camchain import constants
 from camchain.camera import CameraModel
 from camchain.errors import SolveError
 from camchain.geometry import transform_points
@@ -30,7 +35,8 @@ from camchain.graph.tether_prior import smooth_bend_factor
 
 log = logging.getLogger(__name__)
 
-LED_POSITION_SIGMA_M = 2e-4  # calibrated LED position (calib node: within 0.5 mm)
+LED_POSITION_SIGMA_M = constants.LED_CALIBRATION_SIGMA_M  # a calibrated node's default (NodeSpec.led_sigma_m)
+MIN_SIGMA = 1e-6  # floor on a stated calibration σ (m, rad): a zero would make the factor singular
 LINK_OUTLIER_CHI2 = 27.9  # χ²(6) at 99.99 %: a link's three LEDs beyond this are rejected
 
 
@@ -97,8 +103,9 @@ def refine_with_leds(
     return refined, rejected
 
 
-def _optimizer(params_type, optimizer_type, graph, values):  # type: ignore[no-untyped-def]
+def _optimizer(params_type, optimizer_type, graph, values, solver="MULTIFRONTAL_CHOLESKY"):  # type: ignore[no-untyped-def]
     params = params_type()
+    params.setLinearSolverType(solver)
     params.setMaxIterations(400)
     params.setRelativeErrorTol(1e-7)
     params.setAbsoluteErrorTol(1e-12)
@@ -145,7 +152,8 @@ def build_led_graph(
         led_world = transform_points(world_from_node[node_id], p[None])[0]
         values.insertPoint3(L(3 * node_id + k), led_world)
         # Bearing σ = position σ / range, range σ = position σ.
-        rigid = gtsam.noiseModel.Diagonal.Sigmas(np.array([LED_POSITION_SIGMA_M / rng] * 2 + [LED_POSITION_SIGMA_M]))
+        sigma = max(chain.nodes[node_id].led_sigma_m, MIN_SIGMA)
+        rigid = gtsam.noiseModel.Diagonal.Sigmas(np.array([sigma / rng] * 2 + [sigma]))
         graph.add(gtsam.BearingRangeFactor3D(X(node_id), L(3 * node_id + k), gtsam.Unit3(gtsam.Point3(*p)), rng, rigid))
     for link in pose_links:
         if link.from_id in world_from_node and link.to_id in world_from_node:
@@ -160,22 +168,74 @@ def build_led_graph(
                 graph.add(smooth_bend_factor(X(a), X(b), bend_sigma_rad * (b - a), None if unit_weights else 5.0))
     for factor in extra_factors(nodes) if extra_factors is not None else ():
         graph.add(factor)
-    mounts = {}
+    mount_keys = _add_mounts(chain, world_from_node, sorted({o.cam_id for o in obs}), graph, values)
     factor_link = []
     for o in obs:
-        mount = mounts.setdefault(o.cam_id, pose3(chain.nodes[o.cam_id].node_from_cam))
         base = gtsam.noiseModel.Isotropic.Sigma(2, float(o.sigma_px))
         noise = (gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(HUBER_K), base)
                  if robust and not unit_weights else base)
-        graph.add(
-            gtsam.GenericProjectionFactorCal3DS2(
-                np.asarray(o.uv_px, dtype=float), noise, X(o.cam_id), L(3 * o.node_id + o.led_index), cal,
-                False, False, mount,
+        uv, led = np.asarray(o.uv_px, dtype=float), L(3 * o.node_id + o.led_index)
+        if o.cam_id in mount_keys:
+            factor = gtsam.GenericProjectionFactorCal3DS2(uv, noise, C(o.cam_id), led, cal)
+        else:
+            factor = gtsam.GenericProjectionFactorCal3DS2(
+                uv, noise, X(o.cam_id), led, cal, False, False, pose3(chain.nodes[o.cam_id].node_from_cam)
             )
-        )
+        graph.add(factor)
         factor_link.append((graph.size() - 1, (o.cam_id, o.node_id), base))
-    keys = [X(n) for n in nodes] + [L(3 * n + k) for n, k in seen]
+    keys = [X(n) for n in nodes] + [L(3 * n + k) for n, k in seen] + [C(c) for c in sorted(mount_keys)]
     return LedGraph(graph, values, factor_link, keys)
+
+
+def _add_mounts(
+    chain: ChainSpec, world_from_node: dict[int, np.ndarray], cameras: list[int],
+    graph: gtsam.NonlinearFactorGraph, values: gtsam.Values,
+) -> set[int]:
+    """A camera-pose variable C(i) = X(i)·mount for every camera whose mount has a stated
+    σ, held to its node by that σ; returns those cameras (the others use the mount as
+    exact, body_P_sensor)."""
+    out = set()
+    for cam in cameras:
+        spec = chain.nodes[cam]
+        if spec.mount_sigma_rad <= 0 and spec.mount_sigma_m <= 0:
+            continue
+        mount = pose3(spec.node_from_cam)
+        values.insert(C(cam), pose3(world_from_node[cam]).compose(mount))
+        sigmas = np.array([max(spec.mount_sigma_rad, MIN_SIGMA)] * 3 + [max(spec.mount_sigma_m, MIN_SIGMA)] * 3)
+        graph.add(gtsam.BetweenFactorPose3(X(cam), C(cam), mount, gtsam.noiseModel.Diagonal.Sigmas(sigmas)))
+        out.add(cam)
+    return out
+
+
+def _optimise(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, keys: list[int]):  # type: ignore[no-untyped-def]
+    """Powell's dogleg (trust region): on long chains it needs ~6x fewer iterations than
+    Levenberg–Marquardt here (121 nodes: 50 vs 309, same answer to 5 cm). Its Cholesky
+    elimination gives up on an ill-conditioned graph (condition ~1e10: a weakly held
+    camera far down the chain) that is still positive definite; QR factorises it (about
+    2x slower per step). Measured on such a chain: Cholesky dogleg fails, QR dogleg
+    converges in 24 steps (0.2 s), Levenberg–Marquardt crawls to its 400-step limit
+    (4 s) at a higher error. A truly indeterminate graph gets very weak priors at the
+    initial values (σ 10 rad and 100 m) and a last Levenberg–Marquardt try."""
+    for solver in ("MULTIFRONTAL_CHOLESKY", "MULTIFRONTAL_QR"):
+        try:
+            optimizer = _optimizer(gtsam.DoglegParams, gtsam.DoglegOptimizer, graph, values, solver)
+            return optimizer, optimizer.optimize()
+        except RuntimeError:
+            log.debug("dogleg with %s failed on the LED graph", solver)
+    pose_noise = gtsam.noiseModel.Diagonal.Sigmas(np.array([10.0] * 3 + [100.0] * 3))
+    point_noise = gtsam.noiseModel.Isotropic.Sigma(3, 100.0)
+    for key in keys:
+        if gtsam.Symbol(key).chr() == ord("l"):
+            graph.add(gtsam.PriorFactorPoint3(key, values.atPoint3(key), point_noise))
+        else:
+            graph.add(gtsam.PriorFactorPose3(key, values.atPose3(key), pose_noise))
+    try:
+        optimizer = _optimizer(gtsam.LevenbergMarquardtParams, gtsam.LevenbergMarquardtOptimizer, graph, values,
+                               "MULTIFRONTAL_QR")
+        return optimizer, optimizer.optimize()
+    except RuntimeError as exc:
+        first_line = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise SolveError(f"the joint LED refinement failed: {first_line}") from None
 
 
 def _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links, marginals, extra_factors=None):  # type: ignore[no-untyped-def]
@@ -184,20 +244,7 @@ def _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_lin
         bend_sigma_rad=bend_sigma_rad, pose_links=pose_links, extra_factors=extra_factors,
     )
     graph, values, factor_link = built.graph, built.values, built.factor_link
-    # Powell's dogleg (trust region): on long chains it needs ~6x fewer iterations than
-    # Levenberg–Marquardt here (121 nodes: 50 vs 309, same answer to 5 cm). It has no
-    # damping, so a nearly indeterminate graph (a node held by one faint view) falls
-    # back to Levenberg–Marquardt.
-    try:
-        try:
-            optimizer = _optimizer(gtsam.DoglegParams, gtsam.DoglegOptimizer, graph, values)
-            result = optimizer.optimize()
-        except RuntimeError:
-            optimizer = _optimizer(gtsam.LevenbergMarquardtParams, gtsam.LevenbergMarquardtOptimizer, graph, values)
-            result = optimizer.optimize()
-    except RuntimeError as exc:
-        first_line = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise SolveError(f"the joint LED refinement failed: {first_line}") from None
+    optimizer, result = _optimise(graph, values, built.keys)
     marginal_of = marginals_of(graph, result, built.keys) if marginals else None
     refined = ChainEstimate(status=dict(estimate.status), iterations=optimizer.iterations())
     refined.final_error = float(graph.error(result))

@@ -169,7 +169,7 @@ class DenseMarginals:
 
 
 def _is_pose(key: int) -> bool:
-    return gtsam.Symbol(key).chr() == ord("x")
+    return gtsam.Symbol(key).chr() in (ord("x"), ord("c"))  # node poses X, camera poses C
 
 
 def _optimize(graph, values, params):  # type: ignore[no-untyped-def]
