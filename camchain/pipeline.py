@@ -22,6 +22,7 @@ from camchain.frames import Frame
 from camchain.graph.bundle import LedObservation, refine_with_leds
 from camchain.graph.outliers import solve_rejecting_outliers
 from camchain.graph.solve import ChainEstimate, ExtraFactors, Link
+from camchain.graph.tether_prior import CURVATURE_LENGTH_M, CURVATURE_RMS_PER_M, bend_sigma_for_span
 from camchain.graph.visibility import diagnose_unseen
 from camchain.partial_views import PartialViews, find_partial_views
 from camchain.spec import ChainSpec
@@ -44,12 +45,15 @@ class LocaliserConfig:
     joint_leds: bool = True  # refine with one reprojection factor per LED (camchain.graph.bundle)
     sheath_fallback: bool = True  # place the next node from the yellow sheath at corners
     # σ of the tether's smooth-bend prior between consecutive nodes (rad per span; None
-    # = off; camchain.graph.tether_prior). The departure from an even bend over a span s is
-    # about |dκ/ds|·s²/2: 0.5° on the s-curve, 0 on arcs and helices, ~3° where the
-    # curvature changes by 0.1 /m per metre. 1° measured best on the s-curve (robot error
-    # at c = 0.3 /m: 0.04 m vs 0.15 m at 3°; at c = 1 /m: 0.36 m vs 7 m); beyond 5σ the
-    # loss is linear (Huber), so a real kink is not forced straight.
-    bend_sigma_rad: float | None = float(np.deg2rad(1.0))
+    # = off; camchain.graph.tether_prior). "physics" (the default): from the tether's
+    # bending, σ = κ_rms·s²/(6ℓ) for span s (`bend_sigma_for_span`; 0.33° at 1 m with
+    # κ_rms = 0.12 /m and ℓ = 3.5 m); a number: that σ for one span. Across a missing
+    # node the σ grows as the span squared. Beyond 5σ the loss is linear (Huber), so a
+    # real kink is not forced straight. (Until 0.1 the default was a fixed 1°, chosen on
+    # the s-curve: 3× pessimistic on random shapes, mean robot NEES 0.75.)
+    bend_sigma_rad: float | str | None = "physics"
+    curvature_rms_per_m: float = CURVATURE_RMS_PER_M
+    curvature_length_m: float = CURVATURE_LENGTH_M
     reach_slack: float = 0.10  # allowed range: k·spacing·(1 + slack) + 0.2 m
     # The tightest bend the tether takes between nodes (1/m): with it, node k ahead is no
     # nearer than the chord (2/κ)·sin(κ·k·s/2) of an arc of that curvature.
@@ -59,9 +63,23 @@ class LocaliserConfig:
     # drops a node.
     partial_views: bool = True
 
+    def span_bend_sigma_rad(self, spacing_m: float) -> float | None:
+        """The smooth-bend prior's σ for one span of ``spacing_m`` (None: no prior)."""
+        if self.bend_sigma_rad == "physics":
+            return bend_sigma_for_span(spacing_m, self.curvature_rms_per_m, self.curvature_length_m)
+        return None if self.bend_sigma_rad is None else float(self.bend_sigma_rad)
+
     def __post_init__(self) -> None:
-        if self.bend_sigma_rad is not None and not (np.isfinite(self.bend_sigma_rad) and self.bend_sigma_rad > 0):
-            raise ConfigError(f"bend_sigma_rad must be > 0 (or None: no prior), got {self.bend_sigma_rad}")
+        bend = self.bend_sigma_rad
+        if isinstance(bend, str):
+            if bend != "physics":
+                raise ConfigError(f"bend_sigma_rad must be 'physics', a σ > 0 in rad or None (no prior), got {bend!r}")
+        elif bend is not None and not (np.isfinite(bend) and bend > 0):
+            raise ConfigError(f"bend_sigma_rad must be > 0 (or None: no prior), got {bend}")
+        for name in ("curvature_rms_per_m", "curvature_length_m"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ConfigError(f"{name} must be > 0, got {value}")
         if not (np.isfinite(self.reach_slack) and 0 <= self.reach_slack <= 1):
             raise ConfigError(f"reach_slack must be in [0, 1], got {self.reach_slack}")
         if not (np.isfinite(self.max_curvature_per_m) and self.max_curvature_per_m > 0):
@@ -220,7 +238,8 @@ def _solve(
     no_bend_prior: set[tuple[int, int]] | None = None,
 ) -> tuple[ChainEstimate, dict[tuple[int, int], float | str]]:
     return solve_rejecting_outliers(
-        chain, links, robust=cfg.robust, bend_sigma_rad=cfg.bend_sigma_rad, no_bend_prior=no_bend_prior,
+        chain, links, robust=cfg.robust, bend_sigma_rad=cfg.span_bend_sigma_rad(chain.spacing_m),
+        no_bend_prior=no_bend_prior,
         extra_factors=extra,
     )
 
@@ -274,7 +293,7 @@ def _refine(
             status={**estimate.status, **{n: "localised (partial LEDs)" for n in partial.initial_world_from_node}},
         )
     estimate, led_rejected = refine_with_leds(
-        chain, estimate, leds, chain.camera, robust=cfg.robust, bend_sigma_rad=cfg.bend_sigma_rad,
+        chain, estimate, leds, chain.camera, robust=cfg.robust, bend_sigma_rad=cfg.span_bend_sigma_rad(chain.spacing_m),
         pose_links=sheath_links, extra_factors=extra,
     )
     for key in rejected:

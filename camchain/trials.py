@@ -123,3 +123,19 @@ def format_trials(records: list[dict[str, Any]], summary: dict[str, Any]) -> str
     v = rob["verdicts"]
     lines.append(", ".join(f"{k} {n}" for k, n in v.items() if n or k in ("ok", "CONFIDENT WRONG")))
     return "\n".join(lines)
+
+
+MARKDOWN_HEADER = ("| configuration | robot median | RMS | 95 % | mean σ | mean NEES (95 % band) | RMS / bound "
+                   "| nodes NEES | nodes localised |\n|---|---|---|---|---|---|---|---|---|")
+
+
+def markdown_row(summary: dict[str, Any], label: str) -> str:
+    """One row of the README's accuracy table, from a sweep's summary."""
+    rob, nod = summary["robot"], summary["nodes"]
+    lo, hi = rob["nees_bounds_95"]
+    nees = "-" if rob["mean_nees"] is None else f"{rob['mean_nees']:.2f} ({lo:.2f}–{hi:.2f})"
+    ratio = "-" if rob["rms_over_bound"] is None else f"{rob['rms_over_bound']:.2f}"
+    node_nees = "-" if nod["mean_nees"] is None else f"{nod['mean_nees']:.2f}"
+    share = "-" if nod["share_localised"] is None else f"{100 * nod['share_localised']:.1f} %"
+    return (f"| {label} | {_m(rob['median_m'])} m | {_m(rob['rms_m'])} m | {_m(rob['p95_m'])} m | "
+            f"{_m(rob['mean_sigma_m'])} m | {nees} | {ratio} | {node_nees} | {share} |")

@@ -66,7 +66,7 @@ def run_closed_loop(
     resolution_px: tuple[int, int] | None = None,
     camera_file: str | None = None,
     node_spec_files: dict[int, str] | None = None,
-    bend_sigma_deg: float = 1.0,
+    bend_sigma_deg: float | None = None,
     frames: int = 1,
     faults: Sequence[str | Fault] = (),
     shape_seed: int = 0,
@@ -78,7 +78,8 @@ def run_closed_loop(
 
     The top-level record is the last frame's; with frames > 1 ``result["frames"]``
     holds every frame's robot error, status and timings. ``config`` is recorded in
-    result.json as the run's parameters.
+    result.json as the run's parameters. ``bend_sigma_deg``: the smooth-bend prior's σ
+    per span (None: from the tether's physics, `LocaliserConfig`; 0: off).
     """
     camera = _camera(camera_file, resolution_px)
     chain = ChainSpec(length_m=length_m, spacing_m=spacing_m, camera=camera)
@@ -95,7 +96,7 @@ def run_closed_loop(
     config["faults"] = plan.specs
     shapes = _shapes(scenario, length_m, spacing_m, frames, seed, shape_seed)
     rng = np.random.default_rng(seed)
-    localiser = LocaliserConfig(bend_sigma_rad=float(np.deg2rad(bend_sigma_deg)) if bend_sigma_deg > 0 else None)
+    localiser = LocaliserConfig(bend_sigma_rad=bend_sigma_setting(bend_sigma_deg))
     per_frame: list[dict[str, Any]] = []
     images: list[list[Frame]] = []
     output: RunOutput | None = None
@@ -121,6 +122,13 @@ def run_closed_loop(
         output.result["frames"] = per_frame
         output.frame_images = images
     return output
+
+
+def bend_sigma_setting(bend_sigma_deg: float | None) -> float | str | None:
+    """--bend-sigma-deg as `LocaliserConfig.bend_sigma_rad`: None → "physics", 0 → off."""
+    if bend_sigma_deg is None:
+        return "physics"
+    return float(np.deg2rad(bend_sigma_deg)) if bend_sigma_deg > 0 else None
 
 
 def stated_tolerance(chain: ChainSpec, hardware: HardwareError) -> ChainSpec:
@@ -200,8 +208,10 @@ def bound_record(
     if not placed:
         return {"pixels_only_m": [], "with_priors_m": [], "robot_pixels_only_m": None, "robot_with_priors_m": None}
     pixels = cramer_rao_bound(chain, placed, loc.led_observations, chain.camera, pose_links=loc.pose_links)
+    bend = loc.estimate.bend_sigma_rad  # as rescaled by the data (camchain.graph.variance), if it was
     priors = cramer_rao_bound(chain, placed, loc.led_observations, chain.camera, pose_links=loc.pose_links,
-                              bend_sigma_rad=localiser.bend_sigma_rad, extra_factors=extra_factors)
+                              bend_sigma_rad=bend if bend is not None else localiser.span_bend_sigma_rad(chain.spacing_m),
+                              extra_factors=extra_factors)
     robot = chain.node_count - 1
     return {
         "pixels_only_m": [pixels.sigma_m(k) for k in range(chain.node_count)],

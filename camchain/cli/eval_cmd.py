@@ -27,7 +27,7 @@ from camchain.cli.common import (
 from camchain.errors import ConfigError
 from camchain.io.dataset import check_chain_size
 from camchain.io.files import write_json_atomic
-from camchain.trials import SCHEMA, format_trials, summarise_trials
+from camchain.trials import MARKDOWN_HEADER, SCHEMA, format_trials, markdown_row, summarise_trials
 from render.closed_loop import SCENARIOS, WATER_TYPES
 from render.evaluation import FIRST_HELD_OUT_SHAPE_SEED, make_trials, run_trials
 
@@ -78,13 +78,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
                    help="node camera resolution (default 640x480)")
     p.add_argument("--hardware-error", default=None, metavar="SPEC",
                    help="as `camchain run --hardware-error` ('default' = 0.5,0.2,0.5,5,1; default: perfect nodes)")
-    p.add_argument("--bend-sigma-deg", type=non_negative_float, default=1.0, metavar="DEG",
-                   help="σ of the smooth-bend prior per span, degrees (default 1; 0 = off)")
+    p.add_argument("--bend-sigma-deg", type=non_negative_float, default=None, metavar="DEG",
+                   help="σ of the smooth-bend prior per span, degrees (default: from the tether's physics, "
+                        "0.33° at 1 m spacing; 0 = off)")
     p.add_argument("--jobs", type=positive_int, default=os.cpu_count() or 1, metavar="J",
                    help=f"parallel local processes (default: the CPUs, {os.cpu_count() or 1})")
     p.add_argument("--out", metavar="DIR", type=out_path, help="write DIR/eval.json and DIR/eval.png")
     p.add_argument("--force", action="store_true", help="--out may replace an earlier eval in DIR")
     p.add_argument("--json", action="store_true", help="print eval.json to stdout instead of the table")
+    p.add_argument("--markdown", metavar="LABEL",
+                   help="also print the summary as a row of the README's accuracy table, labelled LABEL")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_main)
 
@@ -123,6 +126,9 @@ def _main(args: argparse.Namespace) -> int:
     else:
         print(format_trials(records, summary))
         print(f"{len(records)} trials in {document['seconds']:.0f} s on {args.jobs} process(es)")
+        if args.markdown:
+            print(MARKDOWN_HEADER)
+            print(markdown_row(summary, args.markdown))
     if out_dir is not None:
         _save(Path(out_dir), document, records, summary)
         if not args.json:

@@ -29,8 +29,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
     p = subparsers.add_parser("localise", help="localise an offline image dataset", description=HELP,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("dataset", metavar="DIR", help="dataset folder (with dataset.json)")
-    p.add_argument("--bend-sigma-deg", type=non_negative_float, default=1.0, metavar="DEG",
-                   help="σ of the tether's smooth-bend prior per span, degrees (default 1; 0 = off)")
+    p.add_argument("--bend-sigma-deg", type=non_negative_float, default=None, metavar="DEG",
+                   help="σ of the tether's smooth-bend prior per span, degrees (default: from the tether's "
+                        "physics, 0.33° at 1 m spacing; 0 = off)")
     p.add_argument("--out", metavar="DIR", type=out_path, help="write DIR/result.json")
     p.add_argument("--force", action="store_true", help="--out may replace the run already in DIR")
     p.add_argument("--allow-outside", action="store_true",
@@ -47,7 +48,9 @@ def _main(args: argparse.Namespace) -> int:
                if args.out is not None else None)
     t0 = time.perf_counter()
     data = load_dataset(args.dataset, allow_outside=args.allow_outside)
-    bend = float(np.deg2rad(args.bend_sigma_deg)) if args.bend_sigma_deg > 0 else None
+    bend: float | str | None = "physics"
+    if args.bend_sigma_deg is not None:
+        bend = float(np.deg2rad(args.bend_sigma_deg)) if args.bend_sigma_deg > 0 else None
     loc = localise(data.frames, data.chain, LocaliserConfig(bend_sigma_rad=bend), progress=not args.no_progress)
     config = {"dataset": str(args.dataset), "bend_sigma_deg": args.bend_sigma_deg, "skipped_images": data.problems}
     result = build_result(config, loc, None, {**loc.timings_s, "total": time.perf_counter() - t0})

@@ -95,9 +95,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
     p.add_argument("--camera", metavar="FILE",
                    help="calibrated camera model (OpenCV, ROS camera_info or Kalibr YAML) "
                         "used both to render and to localise; default: RPi camera v2 behind a flat port")
-    p.add_argument("--bend-sigma-deg", type=non_negative_float, default=1.0, metavar="DEG",
-                   help="σ of the tether's smooth-bend prior per node span, degrees "
-                        "(default 1; 0 turns the prior off)")
+    p.add_argument("--bend-sigma-deg", type=non_negative_float, default=None, metavar="DEG",
+                   help="σ of the tether's smooth-bend prior per node span, degrees (default: from the "
+                        "tether's physics, κ_rms·s²/(6ℓ) with κ_rms 0.12 /m and ℓ 3.5 m: 0.33° at 1 m "
+                        "spacing; 0 turns the prior off)")
     p.add_argument("--node-spec", action="append", default=[], metavar="ID=FILE",
                    help="a calibrated node spec (camchain calib node) for node ID; repeatable. "
                         "The simulator builds that node to it and the localiser uses it")

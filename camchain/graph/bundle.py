@@ -17,7 +17,7 @@ node by a between-factor with that σ: its error is common to every pixel of tha
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import gtsam
 import numpy as np
@@ -32,10 +32,17 @@ from camchain.graph.solve import (
 )
 from camchain.spec import ChainSpec
 from camchain.graph.tether_prior import smooth_bend_factor
+from camchain.graph.variance import variance_factor
 
 log = logging.getLogger(__name__)
 
 LED_POSITION_SIGMA_M = constants.LED_CALIBRATION_SIGMA_M  # a calibrated node's default (NodeSpec.led_sigma_m)
+#: How far the data may rescale the smooth-bend prior's physics σ (camchain.graph.variance):
+#: up to 10× looser (a tether hanging in a vessel bends far less evenly than the physics
+#: default), never tighter — where the pixels cannot check the prior (a straight run, each
+#: node seen once) a small χ² is no evidence, and tightening it there was measured to
+#: make an 8 m chain confidently wrong (NEES 20).
+BEND_SCALE_RANGE = (1.0, 10.0)
 MIN_SIGMA = 1e-6  # floor on a stated calibration σ (m, rad): a zero would make the factor singular
 LINK_OUTLIER_CHI2 = 27.9  # χ²(6) at 99.99 %: a link's three LEDs beyond this are rejected
 
@@ -121,6 +128,7 @@ class LedGraph:
     values: gtsam.Values
     factor_link: list[tuple[int, tuple[int, int], gtsam.noiseModel.Base]]
     keys: list[int]
+    bend_factors: list[int] = field(default_factory=list)
 
 
 def build_led_graph(
@@ -146,6 +154,7 @@ def build_led_graph(
     for node in nodes:
         values.insert(X(node), pose3(world_from_node[node]))
     seen = sorted({(o.node_id, o.led_index) for o in obs})
+    bend_factors: list[int] = []
     for node_id, k in seen:
         p = chain.nodes[node_id].led_positions_in_node[k]
         rng = float(np.linalg.norm(p))
@@ -165,7 +174,9 @@ def build_led_graph(
         sheath_spans = {(ln.from_id, ln.to_id) for ln in pose_links}
         for a, b in zip(nodes[:-1], nodes[1:]):
             if (a, b) not in sheath_spans:
-                graph.add(smooth_bend_factor(X(a), X(b), bend_sigma_rad * (b - a), None if unit_weights else 5.0))
+                graph.add(smooth_bend_factor(X(a), X(b), bend_sigma_rad * (b - a) ** 2,  # σ grows as span² (tether_prior)
+                                               None if unit_weights else 5.0))
+                bend_factors.append(graph.size() - 1)
     for factor in extra_factors(nodes) if extra_factors is not None else ():
         graph.add(factor)
     mount_keys = _add_mounts(chain, world_from_node, sorted({o.cam_id for o in obs}), graph, values)
@@ -184,7 +195,7 @@ def build_led_graph(
         graph.add(factor)
         factor_link.append((graph.size() - 1, (o.cam_id, o.node_id), base))
     keys = [X(n) for n in nodes] + [L(3 * n + k) for n, k in seen] + [C(c) for c in sorted(mount_keys)]
-    return LedGraph(graph, values, factor_link, keys)
+    return LedGraph(graph, values, factor_link, keys, bend_factors)
 
 
 def _add_mounts(
@@ -238,15 +249,45 @@ def _optimise(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, keys: lis
         raise SolveError(f"the joint LED refinement failed: {first_line}") from None
 
 
-def _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links, marginals, extra_factors=None):  # type: ignore[no-untyped-def]
+def _rescale_bend(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links, extra_factors, built,  # type: ignore[no-untyped-def]
+                  result, optimizer):
+    """Rescale the smooth-bend prior's σ by its variance-component estimate
+    (camchain.graph.variance) and solve again, until it settles (≤ 3 rounds, within
+    BEND_SCALE_RANGE of the physics σ); returns the σ used and the last solve."""
+    sigma0 = bend_sigma_rad
+    for _ in range(3):
+        chi2, redundancy = variance_factor(built.graph, result, built.keys, built.bend_factors)
+        if redundancy < 3.0:
+            break
+        scale = float(np.clip(np.sqrt(chi2 / redundancy), *BEND_SCALE_RANGE))
+        new_sigma = float(np.clip(bend_sigma_rad * scale, sigma0 * BEND_SCALE_RANGE[0], sigma0 * BEND_SCALE_RANGE[1]))
+        if abs(new_sigma / bend_sigma_rad - 1.0) < 0.1:
+            break
+        bend_sigma_rad = new_sigma
+        start = {n: result.atPose3(X(n)).matrix() for n in nodes}
+        built = build_led_graph(chain, start, obs, camera, robust=robust, bend_sigma_rad=bend_sigma_rad,
+                                pose_links=pose_links, extra_factors=extra_factors)
+        optimizer, result = _optimise(built.graph, built.values, built.keys)
+    log.debug("smooth-bend σ per span: %.3f° (physics %.3f°)", np.degrees(bend_sigma_rad), np.degrees(sigma0))
+    return bend_sigma_rad, built, optimizer, result
+
+
+def _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links, marginals, extra_factors=None,  # type: ignore[no-untyped-def]
+           rescale_bend=True):
     built = build_led_graph(
         chain, {n: estimate.world_from_node[n] for n in nodes}, obs, camera, robust=robust,
         bend_sigma_rad=bend_sigma_rad, pose_links=pose_links, extra_factors=extra_factors,
     )
-    graph, values, factor_link = built.graph, built.values, built.factor_link
-    optimizer, result = _optimise(graph, values, built.keys)
+    optimizer, result = _optimise(built.graph, built.values, built.keys)
+    if marginals and bend_sigma_rad is not None and rescale_bend:
+        bend_sigma_rad, built, optimizer, result = _rescale_bend(
+            chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links, extra_factors, built, result,
+            optimizer,
+        )
+    graph, factor_link = built.graph, built.factor_link
     marginal_of = marginals_of(graph, result, built.keys) if marginals else None
-    refined = ChainEstimate(status=dict(estimate.status), iterations=optimizer.iterations())
+    refined = ChainEstimate(status=dict(estimate.status), iterations=optimizer.iterations(),
+                            bend_sigma_rad=bend_sigma_rad)
     refined.final_error = float(graph.error(result))
     for node in nodes:
         pose = result.atPose3(X(node)).matrix()

@@ -76,6 +76,7 @@ class ChainEstimate:
     rejected_links: set[tuple[int, int]] = field(default_factory=set)
     iterations: int = 0
     final_error: float = 0.0
+    bend_sigma_rad: float | None = None  # the smooth-bend σ per span the final solve used
 
 
 def pose3(matrix: np.ndarray) -> gtsam.Pose3:
@@ -222,7 +223,7 @@ def solve_chain(
         ordered = sorted(reachable)
         for a, b in zip(ordered[:-1], ordered[1:]):
             if (a, b) not in (no_bend_prior or set()):
-                graph.add(smooth_bend_factor(X(a), X(b), bend_sigma_rad * (b - a)))
+                graph.add(smooth_bend_factor(X(a), X(b), bend_sigma_rad * (b - a) ** 2))  # σ grows as span²
     for factor in extra_factors(sorted(reachable)) if extra_factors is not None else ():
         graph.add(factor)
     optimizer, result = _optimize_or_regularise(graph, values, reachable, max_iterations)

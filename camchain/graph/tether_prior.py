@@ -15,6 +15,32 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
+#: The tether's bending, the prior's physics: its RMS curvature where it bends (set by
+#: the vessel's layout: the s-curve has 0.12 /m) and the length over which that curvature
+#: changes (set by the tether's bending stiffness against its tension and drag; a
+#: stiffer or tauter tether changes its bend more slowly). The same figures describe the
+#: simulator's random shapes (Gaussian-smoothed curvature, σ 2.5 m: correlation
+#: length √2·2.5 ≈ 3.5 m) — a stated assumption about the deployment, not a fit.
+CURVATURE_RMS_PER_M = 0.12
+CURVATURE_LENGTH_M = 3.5
+BEND_SIGMA_FLOOR_RAD = float(np.deg2rad(0.05))  # node clamps are not exactly coaxial
+
+
+def bend_sigma_for_span(
+    span_m: float, curvature_rms_per_m: float = CURVATURE_RMS_PER_M, curvature_length_m: float = CURVATURE_LENGTH_M,
+) -> float:
+    """σ (rad, per axis) of the smooth-bend residual over one span of ``span_m``.
+
+    For a span whose curvature changes linearly, κ(s) = κ₀ + κ′s, the tangent turns by
+    θ(s) = κ₀s + κ′s²/2 and the chord's direction is the mean tangent, κ₀s/2 + κ′s²/6;
+    the reflection predicts θ_j = κ₀s + κ′s²/3, so the residual is κ′s²/6. With κ′'s
+    RMS ≈ κ_rms / ℓ (a smooth process of correlation length ℓ), σ = κ_rms·s²/(6ℓ):
+    0.33° for 1 m spans by default (measured on the tuning shapes, seeds 0–39: RMS 0.36°
+    per axis at 1 m, 0.10° at 0.5 m, 1.2° at 2 m — the s² law).
+    """
+    return max(curvature_rms_per_m / curvature_length_m * span_m**2 / 6.0, BEND_SIGMA_FLOOR_RAD)
+
+
 _I3 = np.eye(3)
 _ZERO3 = np.zeros(3)
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from camchain.trials import format_trials, nees_bounds, summarise_trials
+from camchain.trials import MARKDOWN_HEADER, format_trials, markdown_row, nees_bounds, summarise_trials
 
 
 def _record(index, error, sigma, nees, bound, verdict="ok", localised=10):
@@ -42,6 +42,8 @@ def test_summary_of_known_records():
     assert s["nodes"]["share_localised"] == pytest.approx(25 / 30)
     text = format_trials(records, s)
     assert "failed: the chain could not be solved" in text and "RMS / bound" in text
+    row = markdown_row(s, "cameras only")
+    assert row.startswith("| cameras only | 0.200 m |") and row.count("|") == MARKDOWN_HEADER.splitlines()[0].count("|")
 
 
 def test_a_sweep_with_no_robot_placed_reports_without_crashing():
