@@ -48,12 +48,19 @@ def summarise_trials(records: list[dict[str, Any]]) -> dict[str, Any]:
     robot_err = _finite([r["robot"]["error_m"] for r in placed])
     robot_nees = _finite([r["robot"]["nees"] for r in placed])
     bound = _finite([r["robot"]["bound_m"] for r in placed])
+    # The trials whose robot the localiser vouches for: a "flagged" chain says its own σ
+    # is no promise (a link contradicts the solution), so its NEES is reported apart.
+    vouched = [r for r in placed if not str(r["robot"].get("status", "")).startswith("inconsistent")]
+    vouched_nees = _finite([r["robot"]["nees"] for r in vouched])
     robot = {
         **_distribution(robot_err),
         "mean_sigma_m": float(np.mean(_finite([r["robot"]["sigma_m"] for r in placed]))) if placed else None,
         "mean_nees": float(robot_nees.mean()) if robot_nees.size else None,
         "median_nees": float(np.median(robot_nees)) if robot_nees.size else None,
         "nees_bounds_95": list(nees_bounds(robot_nees.size)),
+        "mean_nees_vouched": float(vouched_nees.mean()) if vouched_nees.size else None,
+        "vouched_count": int(vouched_nees.size),
+        "nees_bounds_95_vouched": list(nees_bounds(vouched_nees.size)),
         "rms_bound_m": float(np.sqrt(np.mean(bound**2))) if bound.size else None,
         "rms_bound_pixels_only_m": _rms_or_none(_finite([r["robot"]["bound_pixels_only_m"] for r in placed])),
         "bound_count": int(bound.size),
@@ -65,9 +72,11 @@ def summarise_trials(records: list[dict[str, Any]]) -> dict[str, Any]:
         robot["rms_over_bound"] = None
     node_err = _finite([e for r in done for e in r["nodes"]["error_m"]])
     node_nees = _finite([v for r in done for v in r["nodes"]["nees"]])
+    node_nees_vouched = _finite([v for r in vouched for v in r["nodes"]["nees"]])
     nodes = {
         **_distribution(node_err),
         "mean_nees": float(node_nees.mean()) if node_nees.size else None,
+        "mean_nees_vouched": float(node_nees_vouched.mean()) if node_nees_vouched.size else None,
         "nees_bounds_95": list(nees_bounds(len(done))),
         "share_localised": (sum(r["nodes_localised"] for r in done) / sum(r["node_count"] for r in done)
                             if done else None),
@@ -112,6 +121,11 @@ def format_trials(records: list[dict[str, Any]], summary: dict[str, Any]) -> str
     nees = "-" if rob["mean_nees"] is None else f"{rob['mean_nees']:.2f}"
     lines.append(f"robot: mean stated σ {_m(rob['mean_sigma_m'])} m; mean NEES {nees} (95 % bounds for an honest σ: "
                  f"{lo:.2f}–{hi:.2f})")
+    if rob["vouched_count"] < rob["bound_count"] or rob["vouched_count"] < len(records) - summary["failed"]:
+        vlo, vhi = rob["nees_bounds_95_vouched"]
+        vn = "-" if rob["mean_nees_vouched"] is None else f"{rob['mean_nees_vouched']:.2f}"
+        lines.append(f"robot: mean NEES {vn} over the {rob['vouched_count']} trials the localiser vouches for "
+                     f"(not flagged; bounds {vlo:.2f}–{vhi:.2f})")
     ratio = "-" if rob["rms_over_bound"] is None else f"{rob['rms_over_bound']:.2f}"
     lines.append(f"robot: RMS of the Cramér–Rao bound {_m(rob['rms_bound_m'])} m with the priors in use "
                  f"({_m(rob['rms_bound_pixels_only_m'])} m from the pixels only); RMS / bound {ratio}")
@@ -125,17 +139,19 @@ def format_trials(records: list[dict[str, Any]], summary: dict[str, Any]) -> str
     return "\n".join(lines)
 
 
-MARKDOWN_HEADER = ("| configuration | robot median | RMS | 95 % | mean σ | mean NEES (95 % band) | RMS / bound "
+MARKDOWN_HEADER = ("| configuration | robot median | RMS | 95 % | mean σ | robot NEES (95 % band) | RMS / bound "
                    "| nodes NEES | nodes localised |\n|---|---|---|---|---|---|---|---|---|")
 
 
 def markdown_row(summary: dict[str, Any], label: str) -> str:
     """One row of the README's accuracy table, from a sweep's summary."""
     rob, nod = summary["robot"], summary["nodes"]
-    lo, hi = rob["nees_bounds_95"]
-    nees = "-" if rob["mean_nees"] is None else f"{rob['mean_nees']:.2f} ({lo:.2f}–{hi:.2f})"
+    lo, hi = rob["nees_bounds_95_vouched"]
+    nees = "-" if rob["mean_nees_vouched"] is None else f"{rob['mean_nees_vouched']:.2f} ({lo:.2f}–{hi:.2f})"
+    if rob["vouched_count"] < (rob["bound_count"] or 0):
+        nees += f" over {rob['vouched_count']} vouched for; all: {rob['mean_nees']:.1f}"
     ratio = "-" if rob["rms_over_bound"] is None else f"{rob['rms_over_bound']:.2f}"
-    node_nees = "-" if nod["mean_nees"] is None else f"{nod['mean_nees']:.2f}"
+    node_nees = "-" if nod["mean_nees_vouched"] is None else f"{nod['mean_nees_vouched']:.2f}"
     share = "-" if nod["share_localised"] is None else f"{100 * nod['share_localised']:.1f} %"
     return (f"| {label} | {_m(rob['median_m'])} m | {_m(rob['rms_m'])} m | {_m(rob['p95_m'])} m | "
             f"{_m(rob['mean_sigma_m'])} m | {nees} | {ratio} | {node_nees} | {share} |")
