@@ -16,6 +16,11 @@ NODE_BODY_RADIUS_M = 0.030  # a cylinder about 60 mm across
 NODE_BODY_LENGTH_M = 0.120
 LED_RING_RADIUS_M = 0.028  # LEDs sit on a 28 mm radius on the node's back face
 LED_PROUD_M = 0.002  # LED dome stands 2 mm proud of the back face
+#: Every LED of a node design within this distance of the tether axis, so a node
+#: passes the 150 mm access port with a margin (issue 10); a built or measured node
+#: (manufacturing error) must at least fit the port itself.
+MAX_LED_AXIS_DISTANCE_M = 0.070
+PORT_RADIUS_M = 0.075
 CAMERA_OFFSET_UP_M = 0.020  # camera sits above the tether exit on the front face
 TETHER_RADIUS_M = 0.008  # 16 mm umbilical
 VIEWS_AHEAD = 4  # each camera looks for the LED triplets of the next four nodes

@@ -134,6 +134,84 @@ def default_led_positions(
     )
 
 
+def led_axis_distance_m(led_positions_in_node: np.ndarray) -> np.ndarray:
+    """(3,) distance of each LED from the tether axis (the node's x axis), metres."""
+    leds = np.asarray(led_positions_in_node, dtype=float)
+    return np.hypot(leds[:, 1], leds[:, 2])
+
+
+def check_led_reach(led_positions_in_node: np.ndarray, limit_m: float, what: str) -> None:
+    """`ConfigError` unless every LED lies within ``limit_m`` of the tether axis."""
+    reach = led_axis_distance_m(led_positions_in_node)
+    worst = int(np.argmax(reach))
+    if not reach[worst] <= limit_m + 1e-9:
+        raise ConfigError(
+            f"{what}: LED {worst} is {reach[worst] * 1000:.1f} mm from the tether axis; every LED must be "
+            f"within {limit_m * 1000:g} mm so the node passes the {2 * constants.PORT_RADIUS_M * 1000:g} mm port"
+        )
+
+
+@dataclass(frozen=True)
+class NodeDesign:
+    """A named LED layout: where a node's three LEDs sit (the colours come from the
+    node's id, `code_for_node`).
+
+    Parameters
+    ----------
+    name : the name the CLI and `ChainSpec.design` use
+    led_positions_in_node : (3, 3) float, metres, node frame, in code order (LED 1 is
+        the middle, top one)
+    description : one line for ``--help``
+    """
+
+    name: str
+    led_positions_in_node: np.ndarray
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        leds = np.asarray(self.led_positions_in_node, dtype=float)
+        if leds.shape != (3, 3) or not np.all(np.isfinite(leds)):
+            raise ConfigError(f"node design {self.name!r}: LED positions must be a finite (3, 3) array")
+        check_led_reach(leds, constants.MAX_LED_AXIS_DISTANCE_M, f"node design {self.name!r}")
+        object.__setattr__(self, "led_positions_in_node", leds)
+
+
+def _axial_leds(ring_radius_m: float, top_radius_m: float, forward_m: float) -> np.ndarray:
+    """LEDs 0 and 2 on the back face (ring at 20° and 160°), LED 1 on top, moved
+    ``forward_m`` along the node axis on a standoff, ``top_radius_m`` above the axis.
+
+    Out of the face-on plane a tilt θ moves LED 1's image by ~forward·θ (first order)
+    instead of ~r·θ²/2 (DOMAIN.md, "Observability of a node")."""
+    leds = default_led_positions(ring_radius_m)
+    leds[1] = [leds[1, 0] + forward_m, 0.0, top_radius_m]
+    return leds
+
+
+AXIAL_FORWARD_M = 0.10
+AXIAL_TOP_RADIUS_M = 0.045
+NODE_DESIGNS: dict[str, NodeDesign] = {
+    d.name: d
+    for d in (
+        NodeDesign("ring28", default_led_positions(), "28 mm ring on the back face, face-on (the default)"),
+        NodeDesign("ring70", default_led_positions(0.070),
+                   "70 mm ring on standoffs round the back face, face-on (outside the body's silhouette)"),
+        NodeDesign("axial", _axial_leds(constants.LED_RING_RADIUS_M, AXIAL_TOP_RADIUS_M, AXIAL_FORWARD_M),
+                   "28 mm ring, the top LED 10 cm forward on a standoff, 45 mm off the axis"),
+        NodeDesign("ring70-axial", _axial_leds(0.070, 0.070, AXIAL_FORWARD_M),
+                   "70 mm ring, the top LED 10 cm forward on a standoff, 70 mm off the axis"),
+    )
+}
+DEFAULT_DESIGN = "ring28"
+
+
+def node_design(name: str) -> NodeDesign:
+    """The registered design ``name``, or `ConfigError` listing the designs."""
+    design = NODE_DESIGNS.get(name) if isinstance(name, str) else None
+    if design is None:
+        raise ConfigError(f"unknown node design {name!r}; choose one of {', '.join(NODE_DESIGNS)}")
+    return design
+
+
 @dataclass(frozen=True)
 class NodeSpec:
     """One node's hardware: its LED triplet, its camera pose, its body.
@@ -166,6 +244,8 @@ class NodeSpec:
             object.__setattr__(self, "node_from_cam", check_pose(self.node_from_cam, "node_from_cam"))
         if self.body_radius_m <= 0 or self.body_length_m <= 0:
             raise ConfigError("node body radius and length must be positive")
+        # A node as built or measured may stray off its design, but must fit the port.
+        check_led_reach(leds, constants.PORT_RADIUS_M, "node spec")
 
     @property
     def has_camera(self) -> bool:
@@ -176,10 +256,10 @@ class NodeSpec:
         return "".join(c.letter for c in self.led_colours)
 
 
-def default_node_spec(node_id: int, is_robot: bool = False) -> NodeSpec:
-    """The standard node (or, for the robot, its LED plate without a camera)."""
+def default_node_spec(node_id: int, is_robot: bool = False, design: str = DEFAULT_DESIGN) -> NodeSpec:
+    """The node of the named design (or, for the robot, its LED plate without a camera)."""
     return NodeSpec(
-        led_positions_in_node=default_led_positions(),
+        led_positions_in_node=node_design(design).led_positions_in_node.copy(),
         led_colours=code_for_node(node_id),
         node_from_cam=None if is_robot else default_node_from_cam(),
     )
@@ -200,6 +280,8 @@ class ChainSpec:
     camera : the node cameras' model (all nodes share it unless per-node models are given)
     world_from_base : (4, 4) pose of node 0
     nodes : optional explicit NodeSpec per node (len == node count)
+    design : the `NodeDesign` name the nodes are built to (`NODE_DESIGNS`) when
+        ``nodes`` is not given; the reference a calibrated node is compared with
     """
 
     length_m: float = constants.DEFAULT_TETHER_LENGTH_M
@@ -207,8 +289,10 @@ class ChainSpec:
     camera: CameraModel = field(default_factory=rpi_v2_camera)
     world_from_base: np.ndarray = field(default_factory=lambda: np.eye(4))
     nodes: tuple[NodeSpec, ...] = ()
+    design: str = DEFAULT_DESIGN
 
     def __post_init__(self) -> None:
+        node_design(self.design)  # ConfigError for an unknown name
         if not (np.isfinite(self.length_m) and self.length_m > 0):
             raise ConfigError(f"tether length must be positive, got {self.length_m}")
         if not (np.isfinite(self.spacing_m) and self.spacing_m > 0):
@@ -226,7 +310,7 @@ class ChainSpec:
         object.__setattr__(self, "world_from_base", check_pose(self.world_from_base, "world_from_base"))
         count = len(self.arc_lengths_m)
         if not self.nodes:
-            nodes = tuple(default_node_spec(k, is_robot=(k == count - 1)) for k in range(count))
+            nodes = tuple(default_node_spec(k, is_robot=(k == count - 1), design=self.design) for k in range(count))
             object.__setattr__(self, "nodes", nodes)
         elif len(self.nodes) != count:
             raise ConfigError(f"{len(self.nodes)} node specs given for {count} nodes")

@@ -24,7 +24,7 @@ from camchain.frames import ChainTruth, Frame
 from camchain.io.camera_yaml import load_camera_model
 from camchain.io.node_yaml import chain_with_node_specs
 from camchain.pipeline import Localisation, LocaliserConfig, localise
-from camchain.spec import ChainSpec
+from camchain.spec import DEFAULT_DESIGN, ChainSpec
 from render.faults import Fault, FaultPlan, plan_faults
 from render.hardware import HardwareError, built_chain, clamp_errors
 from render.shapes import TetherShape, make_shape
@@ -70,6 +70,7 @@ def run_closed_loop(
     faults: Sequence[str | Fault] = (),
     shape_seed: int = 0,
     hardware_error: HardwareError | str | None = None,
+    node_design: str = DEFAULT_DESIGN,
     progress: bool = True,
     config: dict[str, Any] | None = None,
 ) -> RunOutput:
@@ -77,10 +78,11 @@ def run_closed_loop(
 
     The top-level record is the last frame's; with frames > 1 ``result["frames"]``
     holds every frame's robot error, status and timings. ``config`` is recorded in
-    result.json as the run's parameters.
+    result.json as the run's parameters. ``node_design`` (`camchain.NODE_DESIGNS`) is
+    the LED layout the nodes are built to, in the simulator and in the localiser's spec.
     """
     camera = _camera(camera_file, resolution_px)
-    chain = ChainSpec(length_m=length_m, spacing_m=spacing_m, camera=camera)
+    chain = ChainSpec(length_m=length_m, spacing_m=spacing_m, camera=camera, design=node_design)
     if node_spec_files:
         chain = chain_with_node_specs(chain, node_spec_files)
     plan = plan_faults(list(faults), chain.node_count)
@@ -92,6 +94,7 @@ def run_closed_loop(
         "dist_k1_k2_p1_p2_k3": [float(v) for v in camera.dist[:5]],
     }
     config["faults"] = plan.specs
+    config["node_design"] = chain.design
     shapes = _shapes(scenario, length_m, spacing_m, frames, seed, shape_seed)
     rng = np.random.default_rng(seed)
     localiser = LocaliserConfig(bend_sigma_rad=float(np.deg2rad(bend_sigma_deg)) if bend_sigma_deg > 0 else None)

@@ -186,8 +186,9 @@ def _node_body_mesh(node: NodeSpec, is_robot: bool):  # type: ignore[no-untyped-
     import trimesh
 
     if is_robot:
-        # The box sits behind the LED plate: its back face carries the LEDs (2 mm proud).
-        back_x = float(node.led_positions_in_node[:, 0].min()) + constants.LED_PROUD_M
+        # The box sits in front of the LED plate: its back face carries the LEDs (2 mm
+        # proud); LEDs set further back (a non-planar design) stand on standoffs behind it.
+        back_x = float(node.led_positions_in_node[:, 0].max()) + constants.LED_PROUD_M
         length, width, height = ROBOT_BOX_M
         box = trimesh.creation.box((length, width, height))
         box.apply_translation([back_x + length / 2.0, 0.0, 0.0])

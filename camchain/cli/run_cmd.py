@@ -26,6 +26,7 @@ from camchain.errors import ConfigError
 from camchain.evaluate import format_table
 from camchain.io.dataset import MAX_NODES, MAX_TETHER_LENGTH_M, check_chain_size
 from camchain.io.results import save_run
+from camchain.spec import DEFAULT_DESIGN, NODE_DESIGNS
 from render.closed_loop import SCENARIOS, WATER_TYPES, run_closed_loop
 from render.faults import FAULT_HELP
 
@@ -95,6 +96,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
     p.add_argument("--camera", metavar="FILE",
                    help="calibrated camera model (OpenCV, ROS camera_info or Kalibr YAML) "
                         "used both to render and to localise; default: RPi camera v2 behind a flat port")
+    p.add_argument("--node-design", choices=list(NODE_DESIGNS), default=DEFAULT_DESIGN, metavar="NAME",
+                   help="the nodes' LED layout, in the simulator and the localiser (default %(default)s): "
+                        + "; ".join(f"{d.name}: {d.description}" for d in NODE_DESIGNS.values()))
     p.add_argument("--bend-sigma-deg", type=non_negative_float, default=1.0, metavar="DEG",
                    help="σ of the tether's smooth-bend prior per node span, degrees "
                         "(default 1; 0 turns the prior off)")
@@ -175,7 +179,7 @@ def _main(args: argparse.Namespace) -> int:
     output = run_closed_loop(
         turbidity_per_m=args.turbidity, water_type=args.water, scenario=args.scenario,
         length_m=args.length, spacing_m=args.spacing, seed=args.seed, shape_seed=args.shape_seed,
-        hardware_error=args.hardware_error,
+        hardware_error=args.hardware_error, node_design=args.node_design,
         resolution_px=args.resolution, camera_file=args.camera,
         node_spec_files=parse_node_specs(args.node_spec), bend_sigma_deg=args.bend_sigma_deg,
         frames=config["frames"], faults=args.fault,

@@ -44,7 +44,7 @@ from camchain.camera import CameraModel
 from camchain.errors import CamchainError, ConfigError
 from camchain.frames import Frame
 from camchain.io.files import MAX_TEXT_FILE_BYTES, read_bounded, read_text_bounded
-from camchain.spec import ChainSpec, NodeSpec
+from camchain.spec import DEFAULT_DESIGN, ChainSpec, NodeSpec
 
 log = logging.getLogger(__name__)
 
@@ -79,6 +79,7 @@ def dataset_record(chain: ChainSpec, camera_file: str = "camera.yaml", images: s
         "camera": camera_file,
         "world_from_base": [[float(v) for v in row] for row in chain.world_from_base],
         "images": images,
+        "node_design": chain.design,
     }
     if node_specs:
         record["node_specs"] = {str(k): v for k, v in sorted(node_specs.items())}
@@ -207,7 +208,8 @@ def load_dataset(path: str | Path, *, allow_outside: bool = False) -> Dataset:
         raise ConfigError(f"{str(meta_path)!r}: {exc}") from None
     camera = load_camera_model(camera_file)
     try:
-        chain = ChainSpec(length_m=length, spacing_m=spacing, camera=camera, world_from_base=base)
+        design = meta.get("node_design", DEFAULT_DESIGN)
+        chain = ChainSpec(length_m=length, spacing_m=spacing, camera=camera, world_from_base=base, design=design)
         files = _node_spec_files(root, meta.get("node_specs"), chain.node_count, allow_outside)
     except ConfigError as exc:
         raise ConfigError(f"{str(meta_path)!r}: {exc}") from None
@@ -241,7 +243,8 @@ def _with_node_specs(chain: ChainSpec, files: dict[int, Path]) -> ChainSpec:
     nodes: list[NodeSpec] = list(chain.nodes)
     for node, file in files.items():
         nodes[node] = load_node_spec(file)
-    return ChainSpec(chain.length_m, chain.spacing_m, chain.camera, chain.world_from_base, tuple(nodes))
+    return ChainSpec(chain.length_m, chain.spacing_m, chain.camera, chain.world_from_base, tuple(nodes),
+                     chain.design)
 
 
 # --- images ------------------------------------------------------------------------------

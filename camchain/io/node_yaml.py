@@ -172,4 +172,5 @@ def chain_with_node_specs(chain: ChainSpec, files: dict[int, str | os.PathLike[s
         if node_id == len(nodes) - 1 and spec.has_camera:
             log.info("node %d is the robot: its camera in %s is ignored", node_id, path)
         nodes[node_id] = spec
-    return ChainSpec(chain.length_m, chain.spacing_m, chain.camera, chain.world_from_base, tuple(nodes))
+    return ChainSpec(chain.length_m, chain.spacing_m, chain.camera, chain.world_from_base, tuple(nodes),
+                     chain.design)

@@ -61,7 +61,7 @@ def write_node_specs(out_dir: Path, chain: ChainSpec, folder: str = "node_specs"
     (``out_dir/node_specs/node_NNN.yaml``); returns node id -> file, relative to ``out_dir``."""
     written: dict[int, str] = {}
     for node_id, spec in enumerate(chain.nodes):
-        design = default_node_spec(node_id, is_robot=(node_id == chain.robot_id))
+        design = default_node_spec(node_id, is_robot=(node_id == chain.robot_id), design=chain.design)
         if same_node_spec(spec, design):
             continue
         (out_dir / folder).mkdir(exist_ok=True)
