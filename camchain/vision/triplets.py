@@ -86,8 +86,13 @@ def _cross(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def _led_side_m(chain: ChainSpec, node_id: int) -> float:
-    leds = chain.nodes[node_id].led_positions_in_node
-    return float(np.mean([np.linalg.norm(leds[a] - leds[b]) for a, b in ((0, 1), (1, 2), (2, 0))]))
+    """Mean side of the LED triangle as seen along the node's axis (its (y, z) shadow).
+
+    What sets the triangle's size in the image of a camera behind the node: an LED set
+    forward along the axis adds to its 3D sides, not to its image (for a face-on
+    layout the two are the same)."""
+    leds_yz = chain.nodes[node_id].led_positions_in_node[:, 1:]
+    return float(np.mean([np.linalg.norm(leds_yz[a] - leds_yz[b]) for a, b in ((0, 1), (1, 2), (2, 0))]))
 
 
 def triplet_candidates(
