@@ -128,9 +128,11 @@ def solve_candidates(
     failures: dict[int, str] = {}
     for trip in candidates:
         reach, nearest = range_bounds_m(chain, trip.node_id - cam_id, reach_slack, max_curvature_per_m)
+        seen = chain.nodes[trip.node_id]
         solution, why = solve_triplet(
-            chain.nodes[trip.node_id].led_positions_in_node,
-            trip.uv_px, trip.sigma_px, frame.camera, node_from_cam, reach, nearest,
+            seen.led_positions_in_node, trip.uv_px, trip.sigma_px, frame.camera, node_from_cam, reach, nearest,
+            # The robot's body is not the node cylinder its spec describes: no test.
+            body_m=(seen.body_radius_m, seen.body_length_m) if seen.has_camera else None,
         )
         if solution is None:
             failures.setdefault(trip.node_id, why)

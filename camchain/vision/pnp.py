@@ -197,6 +197,47 @@ def pose_covariance(
     return 0.5 * (cov + cov.T)
 
 
+#: A sight line must pass this far inside the node's body to count as blocked by it,
+#: so centroid noise on a grazing view does not reject the true solution.
+SELF_OCCLUSION_MARGIN_M = 0.003
+
+
+def hidden_by_own_body(
+    cam_from_node: np.ndarray, leds_in_node: np.ndarray, body_radius_m: float, body_length_m: float
+) -> bool:
+    """True when the node's own body (a cylinder about its x axis) stands between the
+    camera and one of its LEDs in this pose: a P3P solution that hides an LED the
+    camera saw is not physical (an LED on a standoff forward of the body is seen only
+    from where the body leaves it in view).
+
+    The segment p + t·(c − p), t in (0, 1], from LED p to the camera c (node frame)
+    meets the infinite cylinder y² + z² < r² for t in [t1, t2] (a quadratic) and the
+    slab |x| < L/2 for t in [tx1, tx2]; it is blocked when the three intervals overlap.
+    """
+    rotation, t = cam_from_node[:3, :3], cam_from_node[:3, 3]
+    cam_in_node = -rotation.T @ t
+    radius = body_radius_m - SELF_OCCLUSION_MARGIN_M
+    half = body_length_m / 2.0 - SELF_OCCLUSION_MARGIN_M
+    for p in np.asarray(leds_in_node, dtype=float):
+        d = cam_in_node - p
+        a = d[1] ** 2 + d[2] ** 2
+        b = 2.0 * (p[1] * d[1] + p[2] * d[2])
+        c = p[1] ** 2 + p[2] ** 2 - radius**2
+        disc = b * b - 4.0 * a * c
+        if a <= 0.0 or disc <= 0.0:
+            continue  # the sight line runs along the axis or misses the cylinder
+        t1, t2 = (-b - np.sqrt(disc)) / (2 * a), (-b + np.sqrt(disc)) / (2 * a)
+        if abs(d[0]) > 1e-12:
+            tx = sorted(((-half - p[0]) / d[0], (half - p[0]) / d[0]))
+        elif abs(p[0]) < half:
+            tx = [-np.inf, np.inf]
+        else:
+            continue
+        if max(t1, tx[0], 1e-9) < min(t2, tx[1], 1.0):
+            return True
+    return False
+
+
 def smooth_bend_axis(node_i_from_node_j_translation: np.ndarray) -> np.ndarray:
     """Predicted x axis of node j in node i's frame: x_i reflected about the chord."""
     chord = node_i_from_node_j_translation / np.linalg.norm(node_i_from_node_j_translation)
@@ -212,10 +253,13 @@ def solve_triplet(
     node_from_cam: np.ndarray,
     max_range_m: float,
     min_range_m: float = 0.0,
+    body_m: tuple[float, float] | None = None,
 ) -> tuple[PnpSolution | None, str]:
     """Choose and return the pose of a triplet, or (None, reason).
 
     ``min_range_m``/``max_range_m`` bound the distance between the two node centres.
+    ``body_m``: (radius, length) of the seen node's body, to reject solutions in which
+    it would hide one of its own LEDs (`hidden_by_own_body`); None skips the test.
     Invalid arguments (shapes, σ, LED positions, range bounds) raise `ConfigError`;
     pixels P3P cannot use give (None, "rejected: no P3P solution (why)").
     """
@@ -234,9 +278,13 @@ def solve_triplet(
         points_in_cam = transform_points(cam_from_node, leds_in_node)
         if np.any(points_in_cam[:, 2] <= 0):
             continue
-        normal_in_cam = -cam_from_node[:3, 0]  # LEDs face the node's −x (the base)
+        # Every LED faces the node's −x (the base) whatever the layout, and emits
+        # nothing behind it: the camera must lie within MAX_FACING_ANGLE_RAD of −x.
+        normal_in_cam = -cam_from_node[:3, 0]
         to_camera = -cam_from_node[:3, 3] / np.linalg.norm(cam_from_node[:3, 3])
         if np.arccos(np.clip(normal_in_cam @ to_camera, -1, 1)) > MAX_FACING_ANGLE_RAD:
+            continue
+        if body_m is not None and hidden_by_own_body(cam_from_node, leds_in_node, *body_m):
             continue
         node_i_from_node_j = node_from_cam @ cam_from_node
         if not min_range_m <= np.linalg.norm(node_i_from_node_j[:3, 3]) <= max_range_m:

@@ -20,7 +20,8 @@ from camchain import constants
 from camchain.camera import CameraModel
 from camchain.errors import ConfigError, DetectionError
 from camchain.vision.detect import FrameDetections, LedBlob
-from camchain.spec import ChainSpec, LedColour
+from camchain.vision.pnp import MAX_FACING_ANGLE_RAD
+from camchain.spec import ChainSpec, LedColour, led_axis_distance_m
 
 
 INSIDE_BLOB_RELATIVE_PEAK = 0.33
@@ -81,6 +82,25 @@ def image_order_sign(chain: ChainSpec, node_id: int) -> float:
     return float(np.sign(_cross(uv[1] - uv[0], uv[2] - uv[0])))
 
 
+def image_order_signs(chain: ChainSpec, node_id: int) -> tuple[float, ...]:
+    """Every sign the image cross product of the LEDs (in code order) can take in a
+    plausible view: ``(image_order_sign,)`` when it cannot flip, else both.
+
+    A planar triangle's image orientation flips only when the camera crosses the
+    triangle's plane. The camera sees the LEDs from within ``MAX_FACING_ANGLE_RAD`` of
+    the node's −x (they face the base), so the order is fixed iff the triangle's normal
+    is within 90° − that angle of the node axis: true for a face-on ring, false when
+    one LED is set forward along the axis (then P3P and the chain decide).
+    """
+    leds = chain.nodes[node_id].led_positions_in_node
+    normal = np.cross(leds[1] - leds[0], leds[2] - leds[0])
+    cos_axis = abs(normal[0]) / np.linalg.norm(normal)
+    nominal = image_order_sign(chain, node_id)
+    if np.arccos(np.clip(cos_axis, -1.0, 1.0)) <= np.pi / 2 - MAX_FACING_ANGLE_RAD:
+        return (nominal,)
+    return (nominal, -nominal)
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> float:
     return float(a[0] * b[1] - a[1] * b[0])
 
@@ -132,7 +152,8 @@ def triplet_candidates(
         for shift in range(3):
             key = letters[shift:] + letters[:shift]
             wanted.setdefault(key, []).append((node_id, shift))
-    sign_cache = {n: image_order_sign(chain, n) for n in ahead}
+    sign_cache = {n: image_order_signs(chain, n) for n in ahead}
+    covered = {n: _triangle_on_body(chain, n) for n in ahead}
     side_cache = {n: _led_side_m(chain, n) for n in ahead}
     n = len(coloured)
     order = np.argsort(((xy[:, None, :] - xy[None, :, :]) ** 2).sum(-1), axis=1)[:, 1 : cfg.neighbours + 1]
@@ -149,11 +170,12 @@ def triplet_candidates(
             sides = np.linalg.norm(pts - np.roll(pts, -1, axis=0), axis=1)
             if sides.min() <= 1e-6 or sides.max() / sides.min() > cfg.max_side_ratio:
                 continue
-            if _blob_inside(pts, xy, tri, peaks_all):
-                continue
+            inside = _blob_inside(pts, xy, tri, peaks_all)
             cross = _cross(pts[1] - pts[0], pts[2] - pts[0])
-            for node_id, shift in _match_codes(tri, cross, coloured, blobs, wanted, sign_cache):
-                leds_in_image = _ordered(tri, cross, sign_cache[node_id], shift)
+            for node_id, shift, sign in _match_codes(tri, cross, coloured, blobs, wanted, sign_cache):
+                if inside and covered[node_id]:
+                    continue
+                leds_in_image = _ordered(tri, cross, sign, shift)
                 range_guess = camera.fx * side_cache[node_id] / float(np.median(sides))
                 k = node_id - camera_node_id
                 if range_guess > k * chain.spacing_m * (1 + cfg.range_slack) + cfg.range_margin_m:
@@ -200,6 +222,15 @@ def _positive_number(value: object) -> bool:
     return isinstance(value, (int, float, np.number)) and bool(np.isfinite(value)) and value > 0  # type: ignore[operator]
 
 
+def _triangle_on_body(chain: ChainSpec, node_id: int) -> bool:
+    """True when the node's LED triangle, seen along its axis, lies on its own body's
+    disc (a triangle lies in a disc iff its corners do): then nothing else can show
+    inside it (`_blob_inside`). LEDs on standoffs outside the body frame the water
+    behind, where the nodes farther ahead do show."""
+    spec = chain.nodes[node_id]
+    return bool(np.all(led_axis_distance_m(spec.led_positions_in_node) <= spec.body_radius_m))
+
+
 def _blob_inside(pts: np.ndarray, xy: np.ndarray, tri: np.ndarray, peaks: np.ndarray) -> bool:
     """True when another blob, not much fainter than the triangle's, lies inside it.
 
@@ -221,14 +252,16 @@ def _blob_inside(pts: np.ndarray, xy: np.ndarray, tri: np.ndarray, peaks: np.nda
 
 
 def _match_codes(tri, cross, coloured, blobs, wanted, sign_cache):  # type: ignore[no-untyped-def]
-    """(node_id, shift) pairs whose code the triangle's colours spell in image order."""
+    """(node_id, shift, sign) whose code the triangle's colours spell in image order,
+    for each image order sign the node's layout allows (`image_order_signs`)."""
     matches = []
-    for node_id, sign in sign_cache.items():
-        ordered = tri if np.sign(cross) == sign else tri[[0, 2, 1]]
-        letters = "".join(blobs[coloured[i]].colour.letter for i in ordered)
-        for wanted_node, shift in wanted.get(letters, []):
-            if wanted_node == node_id:
-                matches.append((node_id, shift))
+    for node_id, signs in sign_cache.items():
+        for sign in signs:
+            ordered = tri if np.sign(cross) == sign else tri[[0, 2, 1]]
+            letters = "".join(blobs[coloured[i]].colour.letter for i in ordered)
+            for wanted_node, shift in wanted.get(letters, []):
+                if wanted_node == node_id:
+                    matches.append((node_id, shift, sign))
     return matches
 
 
