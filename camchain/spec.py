@@ -176,13 +176,27 @@ class NodeDesign:
         object.__setattr__(self, "led_positions_in_node", leds)
 
 
-def _axial_leds(ring_radius_m: float, top_radius_m: float, forward_m: float) -> np.ndarray:
+def _wide_ring(radius_m: float) -> np.ndarray:
+    """An equilateral triangle on a ring of ``radius_m`` on the back face, LED 1 on top
+    and LEDs 0, 2 at −30° and 210°.
+
+    Not the 20°/160° of the 28 mm ring: at 70 mm those LEDs sit 24 mm up, level with the
+    camera (20 mm up), so on a straight run the side LEDs of every node ahead line up on
+    the horizon and merge. 35 mm below the axis they stand apart (by ~55 mm / k at k
+    spans), still 60 mm to the side of the tether, which runs up the image's middle."""
+    leds = default_led_positions(radius_m)
+    for k, angle in ((0, -np.pi / 6), (2, 7 * np.pi / 6)):
+        leds[k, 1:] = radius_m * np.cos(angle), radius_m * np.sin(angle)
+    return leds
+
+
+def _axial_leds(ring_radius_m: float, top_radius_m: float, forward_m: float, wide: bool = False) -> np.ndarray:
     """LEDs 0 and 2 on the back face (ring at 20° and 160°), LED 1 on top, moved
     ``forward_m`` along the node axis on a standoff, ``top_radius_m`` above the axis.
 
     Out of the face-on plane a tilt θ moves LED 1's image by ~forward·θ (first order)
     instead of ~r·θ²/2 (DOMAIN.md, "Observability of a node")."""
-    leds = default_led_positions(ring_radius_m)
+    leds = _wide_ring(ring_radius_m) if wide else default_led_positions(ring_radius_m)
     leds[1] = [leds[1, 0] + forward_m, 0.0, top_radius_m]
     return leds
 
@@ -193,12 +207,12 @@ NODE_DESIGNS: dict[str, NodeDesign] = {
     d.name: d
     for d in (
         NodeDesign("ring28", default_led_positions(), "28 mm ring on the back face, face-on (the default)"),
-        NodeDesign("ring70", default_led_positions(0.070),
-                   "70 mm ring on standoffs round the back face, face-on (outside the body's silhouette)"),
+        NodeDesign("ring70", _wide_ring(0.070),
+                   "70 mm ring on standoffs round the back face, face-on, outside the body's silhouette"),
         NodeDesign("axial", _axial_leds(constants.LED_RING_RADIUS_M, AXIAL_TOP_RADIUS_M, AXIAL_FORWARD_M),
                    "28 mm ring, the top LED 10 cm forward on a standoff, 45 mm off the axis"),
-        NodeDesign("ring70-axial", _axial_leds(0.070, 0.070, AXIAL_FORWARD_M),
-                   "70 mm ring, the top LED 10 cm forward on a standoff, 70 mm off the axis"),
+        NodeDesign("ring70-axial", _axial_leds(0.070, 0.070, AXIAL_FORWARD_M, wide=True),
+                   "ring70 with its top LED 10 cm forward on a standoff"),
     )
 }
 DEFAULT_DESIGN = "ring28"

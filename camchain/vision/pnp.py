@@ -110,6 +110,69 @@ def _reprojects(cam_from_node: np.ndarray, leds: np.ndarray, pixels: np.ndarray,
     return bool(residual <= MAX_P3P_RESIDUAL_PX)
 
 
+#: Pixel jitter (in units of the centroid σ) that brings back a pair of P3P roots the
+#: noise made complex, and the polish that fits them to the measured pixels.
+ROOT_RECOVERY_JITTER_SIGMAS = 2.0
+POLISH_ITERATIONS = 30
+#: Near a double root the reprojection error has a flat valley along the tilt; roots
+#: this close are one hypothesis (the tilt σ of such a view is several degrees).
+SAME_SOLUTION_RAD, SAME_SOLUTION_M = np.deg2rad(2.0), 0.01
+
+
+def near_double_roots(
+    leds_in_node: np.ndarray, pixels_uv: np.ndarray, camera: CameraModel, sigma_px: np.ndarray,
+    found: list[np.ndarray],
+) -> list[np.ndarray]:
+    """Poses P3P loses to noise near a double root, fitted to the pixels.
+
+    Seen nearly face-on, two of P3P's roots lie close together (the tilt ambiguity,
+    DOMAIN.md); centroid noise of a fraction of a pixel can make that pair complex and
+    the solver returns neither, the true pose among them. Moving each pixel by
+    ±`ROOT_RECOVERY_JITTER_SIGMAS`·σ brings the pair back; each such root is then
+    polished by Gauss–Newton on the measured pixels and kept when it reprojects them
+    within 3σ (RMS) and is not one of ``found``.
+    """
+    leds, pixels = np.asarray(leds_in_node, float), np.asarray(pixels_uv, float)
+    extra: list[np.ndarray] = []
+    for k in range(3):
+        for axis in range(2):
+            for sign in (-1.0, 1.0):
+                jittered = pixels.copy()
+                jittered[k, axis] += sign * ROOT_RECOVERY_JITTER_SIGMAS * sigma_px[k]
+                for seed in p3p_solutions(leds, jittered, camera):
+                    pose = _polish(seed, leds, pixels, camera)
+                    if pose is None or _contains(found + extra, pose):
+                        continue
+                    residual = camera.project(transform_points(pose, leds)) - pixels
+                    if np.sqrt(np.mean(np.sum(residual**2, axis=1) / sigma_px**2)) <= 3.0:
+                        extra.append(pose)
+    return extra
+
+
+def _polish(pose: np.ndarray, leds: np.ndarray, pixels: np.ndarray, camera: CameraModel) -> np.ndarray | None:
+    """Damped Gauss–Newton on the reprojection error, right perturbation pose·Exp(ξ)
+    (first order), ξ = (ω, v); None when it leaves the space in front of the camera."""
+    for _ in range(POLISH_ITERATIONS):
+        points = transform_points(pose, leds)
+        if np.any(points[:, 2] <= 1e-3) or not np.all(np.isfinite(pose)):
+            return None
+        residual = (camera.project(points) - pixels).ravel()
+        jac = reprojection_jacobian(pose, leds, camera)
+        step = np.linalg.solve(jac.T @ jac + 1e-9 * np.eye(6), -jac.T @ residual)
+        pose = pose @ make_pose(cv2.Rodrigues(step[:3])[0], step[3:])
+        if np.linalg.norm(step) < 1e-10:
+            break
+    return pose
+
+
+def _contains(poses: list[np.ndarray], pose: np.ndarray) -> bool:
+    for other in poses:
+        rot = np.linalg.norm(cv2.Rodrigues(other[:3, :3].T @ pose[:3, :3])[0])
+        if rot < SAME_SOLUTION_RAD and np.linalg.norm(other[:3, 3] - pose[:3, 3]) < SAME_SOLUTION_M:
+            return True
+    return False
+
+
 def p3p_degeneracy(leds_in_node: np.ndarray, pixels_uv: np.ndarray, camera: CameraModel) -> str:
     """Why P3P has no solution for these (3, 2) pixels, or "" when it may have one:
     non-finite pixels, pixels far outside the image (where the distortion model has no
@@ -271,6 +334,7 @@ def solve_triplet(
     if degenerate:
         return None, f"rejected: no P3P solution ({degenerate})"
     solutions = p3p_solutions(leds_in_node, pixels_uv, camera)
+    solutions += near_double_roots(leds_in_node, pixels_uv, camera, np.asarray(sigma_px, float), solutions)
     if not solutions:
         return None, "rejected: no P3P solution"
     scored = []

@@ -156,7 +156,11 @@ def triplet_candidates(
     covered = {n: _triangle_on_body(chain, n) for n in ahead}
     side_cache = {n: _led_side_m(chain, n) for n in ahead}
     n = len(coloured)
-    order = np.argsort(((xy[:, None, :] - xy[None, :, :]) ** 2).sum(-1), axis=1)[:, 1 : cfg.neighbours + 1]
+    # A node's LEDs are among each other's nearest blobs when its body fills the
+    # triangle; LEDs on standoffs frame the water where the other nodes ahead show (up
+    # to three LEDs each), so look that much farther.
+    neighbours = cfg.neighbours + (0 if all(covered.values()) else 3 * (constants.VIEWS_AHEAD - 1))
+    order = np.argsort(((xy[:, None, :] - xy[None, :, :]) ** 2).sum(-1), axis=1)[:, 1 : neighbours + 1]
     seen: set[tuple[int, int, int]] = set()
     candidates: list[Triplet] = []
     for a in range(n):
