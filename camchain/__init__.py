@@ -6,7 +6,8 @@ only; they keep working across releases):
 Data model
     `CameraModel`, `rpi_v2_camera` — pinhole + OpenCV distortion camera (project,
     unproject, Jacobian); `NodeSpec`, `ChainSpec`, `LedColour`, `default_node_spec` —
-    the nodes and the chain; `Frame` — one node camera's image; `ChainTruth` — a
+    the nodes and the chain; `NodeDesign`, `NODE_DESIGNS`, `node_design` — the named
+    LED layouts (``ChainSpec(design=...)``, ``camchain run --node-design``); `Frame` — one node camera's image; `ChainTruth` — a
     simulator's ground truth (scoring only).
 Localise
     `localise(frames, chain, config)` → `Localisation` (its ``estimate`` is a
@@ -44,13 +45,13 @@ from camchain.io.camera_yaml import load_camera_model, save_camera_model
 from camchain.io.dataset import Dataset, load_dataset
 from camchain.io.node_yaml import load_node_spec, save_node_spec
 from camchain.pipeline import Localisation, LocaliserConfig, localise
-from camchain.spec import ChainSpec, LedColour, NodeSpec, default_node_spec
+from camchain.spec import NODE_DESIGNS, ChainSpec, LedColour, NodeDesign, NodeSpec, default_node_spec, node_design
 
 __version__ = "0.1.0"
 __all__ = [
     "CalibrationError", "CamchainError", "CameraModel", "ChainEstimate", "ChainSpec", "ChainTruth",
     "ConfigError", "Dataset", "DetectionError", "FlexError", "Frame", "LedColour", "Localisation",
-    "LocaliserConfig", "NodeSpec", "RenderError", "SolveError", "TetherModelError", "__version__",
+    "LocaliserConfig", "NODE_DESIGNS", "NodeDesign", "NodeSpec", "RenderError", "SolveError", "TetherModelError", "__version__",
     "build_result", "default_node_spec", "format_table", "load_camera_model", "load_dataset",
-    "load_node_spec", "localise", "rpi_v2_camera", "save_camera_model", "save_node_spec", "score_nodes",
+    "load_node_spec", "localise", "node_design", "rpi_v2_camera", "save_camera_model", "save_node_spec", "score_nodes",
 ]
