@@ -113,7 +113,7 @@ def _reprojects(cam_from_node: np.ndarray, leds: np.ndarray, pixels: np.ndarray,
 #: Pixel jitter (in units of the centroid σ) that brings back a pair of P3P roots the
 #: noise made complex, and the polish that fits them to the measured pixels.
 ROOT_RECOVERY_JITTER_SIGMAS = 2.0
-POLISH_ITERATIONS = 30
+POLISH_ITERATIONS = 10
 #: Near a double root the reprojection error has a flat valley along the tilt; roots
 #: this close are one hypothesis (the tilt σ of such a view is several degrees).
 SAME_SOLUTION_RAD, SAME_SOLUTION_M = np.deg2rad(2.0), 0.01
@@ -132,14 +132,22 @@ def near_double_roots(
     polished by Gauss–Newton on the measured pixels and kept when it reprojects them
     within 3σ (RMS) and is not one of ``found``.
     """
-    leds, pixels = np.asarray(leds_in_node, float), np.asarray(pixels_uv, float)
+    leds = np.ascontiguousarray(leds_in_node, dtype=float)
+    pixels = np.ascontiguousarray(pixels_uv, dtype=float)
     extra: list[np.ndarray] = []
+    if len(found) >= 4:
+        return extra  # every root is real: none was lost
     for k in range(3):
         for axis in range(2):
             for sign in (-1.0, 1.0):
                 jittered = pixels.copy()
                 jittered[k, axis] += sign * ROOT_RECOVERY_JITTER_SIGMAS * sigma_px[k]
-                for seed in p3p_solutions(leds, jittered, camera):
+                n, rvecs, tvecs = cv2.solveP3P(leds, jittered.reshape(-1, 1, 2), camera.K, camera.dist,
+                                               flags=cv2.SOLVEPNP_P3P)
+                for r, t in zip(rvecs[:n], tvecs[:n]):
+                    seed = make_pose(cv2.Rodrigues(r)[0], t.ravel())
+                    if not np.all(np.isfinite(seed)) or _contains(found + extra, seed):
+                        continue  # a root the measured pixels have too
                     pose = _polish(seed, leds, pixels, camera)
                     if pose is None or _contains(found + extra, pose):
                         continue
