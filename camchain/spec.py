@@ -29,6 +29,18 @@ among the next four and fix which detected blob is which LED.
 
     id % 4 == 0: G G B      id % 4 == 2: G G R
     id % 4 == 1: G B B      id % 4 == 3: G R B
+
+Node designs
+------------
+The layout above is the design ``ring28`` (the default). `NODE_DESIGNS` names others
+(``ChainSpec(design=...)``, ``camchain run --node-design``): ``ring70`` (LEDs on
+standoffs on a 70 mm ring, outside the body's silhouette, so a node behind the next
+one peeks past it), ``axial`` and ``ring70-axial`` (the top LED 10 cm forward, so the
+triplet is not face-on and a tilt moves it to first order). Every LED of a design lies
+within 70 mm of the tether axis (the 150 mm port). The colour multisets of the four
+codes all differ, so the colours alone name the node; the cyclic order only says which
+of two same-coloured LEDs is which, and for a triplet that is not face-on the
+localiser tries both orders (`camchain.vision.triplets.image_order_signs`).
 """
 
 from __future__ import annotations

@@ -7,6 +7,11 @@ no other blob inside it, a size that puts it at a range the tether allows
 (range ≤ k·spacing·(1 + slack) for the k-th node ahead: a chord is never longer than
 its arc), and colours, read in image cyclic order, that spell the code of one of the
 next four nodes (see `camchain.spec`). The cyclic order fixes the correspondence.
+
+What depends on the node design is derived from the spec's LED positions: the image
+order (fixed for a face-on triangle, either for one seen from both sides of its
+plane), the triangle's size (its shadow along the node axis), and whether nothing can
+show inside the triangle (only when the node's body covers it).
 """
 
 from __future__ import annotations
@@ -146,15 +151,7 @@ def triplet_candidates(
     rays = camera.unproject(uv_all)
     xy = rays[:, :2] * camera.fx  # pinhole pixels, scale of fx
     peaks_all = np.array([blobs[i].peak_dn for i in coloured])
-    wanted: dict[str, list[tuple[int, int]]] = {}
-    for node_id in ahead:
-        letters = chain.nodes[node_id].code_letters
-        for shift in range(3):
-            key = letters[shift:] + letters[:shift]
-            wanted.setdefault(key, []).append((node_id, shift))
-    sign_cache = {n: image_order_signs(chain, n) for n in ahead}
-    covered = {n: _triangle_on_body(chain, n) for n in ahead}
-    side_cache = {n: _led_side_m(chain, n) for n in ahead}
+    wanted, sign_cache, side_cache, covered = _node_tables(chain, ahead)
     n = len(coloured)
     # A node's LEDs are among each other's nearest blobs when its body fills the
     # triangle; LEDs on standoffs frame the water where the other nodes ahead show (up
@@ -202,6 +199,21 @@ def triplet_candidates(
                     )
                 )
     return candidates
+
+
+def _node_tables(chain: ChainSpec, ahead: list[int]):  # type: ignore[no-untyped-def]
+    """Per node ahead, from its spec: the code rotations wanted (letters -> [(node,
+    shift)]), its image order signs, its triangle's side along its axis, and whether its
+    body covers the triangle."""
+    wanted: dict[str, list[tuple[int, int]]] = {}
+    for node_id in ahead:
+        letters = chain.nodes[node_id].code_letters
+        for shift in range(3):
+            wanted.setdefault(letters[shift:] + letters[:shift], []).append((node_id, shift))
+    signs = {n: image_order_signs(chain, n) for n in ahead}
+    sides = {n: _led_side_m(chain, n) for n in ahead}
+    covered = {n: _triangle_on_body(chain, n) for n in ahead}
+    return wanted, signs, sides, covered
 
 
 def _check_blobs(detections: FrameDetections, camera: CameraModel) -> None:
