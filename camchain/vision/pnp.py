@@ -34,6 +34,12 @@ PRIOR_SIGMA_TRANS_M = 2.0
 # between two nodes a few metres apart (κ ≤ 0.3 /m over 4 m is 1.2 rad in all, shared
 # between both ends); beyond it the triplet's correspondence is wrong.
 MAX_PRIOR_COST_RAD = np.deg2rad(45.0)
+# Where the view fixes the node's tilt (LEDs off the face-on plane: σ_tilt ≈ 0.2–0.4°),
+# a solution's axis misses the smooth-bend prediction only by the bend's own asymmetry
+# (measured ≤ 0.055 rad per span on random shapes 7 and 100; twice that allowed) plus 3 σ_tilt; a
+# triplet whose blobs came from several nodes missed it by 0.5–0.8 rad. A face-on view
+# (σ_tilt of degrees) keeps the 45° gate.
+MAX_BEND_ASYMMETRY_PER_SPAN_RAD = 0.11
 # Centroid noise outside this range is not a measurement (the detector's floor is 0.05
 # px): 1/σ² would overflow to an infinitely confident link, or underflow to none.
 SIGMA_PX_RANGE = (1e-6, 1e6)
@@ -316,6 +322,16 @@ def smooth_bend_axis(node_i_from_node_j_translation: np.ndarray) -> np.ndarray:
     return 2.0 * np.dot(chord, x_i) * chord - x_i
 
 
+def _bend_gate_rad(cam_from_node: np.ndarray, leds: np.ndarray, camera: CameraModel, sigma_px: np.ndarray,
+                   spans: int | None) -> float:
+    """The largest smooth-bend prior cost a plausible solution may have."""
+    if spans is None:
+        return float(MAX_PRIOR_COST_RAD)
+    cov = pose_covariance(cam_from_node, leds, camera, sigma_px)
+    sigma_tilt = float(np.sqrt(max(cov[1, 1], cov[2, 2])))  # about node j's y and z
+    return float(min(MAX_PRIOR_COST_RAD, MAX_BEND_ASYMMETRY_PER_SPAN_RAD * spans + 3.0 * sigma_tilt))
+
+
 def solve_triplet(
     leds_in_node: np.ndarray,
     pixels_uv: np.ndarray,
@@ -325,12 +341,15 @@ def solve_triplet(
     max_range_m: float,
     min_range_m: float = 0.0,
     body_m: tuple[float, float] | None = None,
+    spans: int | None = None,
 ) -> tuple[PnpSolution | None, str]:
     """Choose and return the pose of a triplet, or (None, reason).
 
     ``min_range_m``/``max_range_m`` bound the distance between the two node centres.
     ``body_m``: (radius, length) of the seen node's body, to reject solutions in which
     it would hide one of its own LEDs (`hidden_by_own_body`); None skips the test.
+    ``spans``: how many node spacings apart the two nodes are, to tighten the bend gate
+    where the view fixes the tilt (`MAX_BEND_ASYMMETRY_PER_SPAN_RAD`); None keeps 45°.
     Invalid arguments (shapes, σ, LED positions, range bounds) raise `ConfigError`;
     pixels P3P cannot use give (None, "rejected: no P3P solution (why)").
     """
@@ -363,7 +382,7 @@ def solve_triplet(
             continue
         predicted = smooth_bend_axis(node_i_from_node_j[:3, 3])
         cost = float(np.arccos(np.clip(node_i_from_node_j[:3, 0] @ predicted, -1, 1)))
-        if cost > MAX_PRIOR_COST_RAD:
+        if cost > _bend_gate_rad(cam_from_node, leds_in_node, camera, sigma_px, spans):
             continue
         scored.append((cost, cam_from_node, node_i_from_node_j))
     if not scored:

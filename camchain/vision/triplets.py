@@ -182,11 +182,12 @@ def triplet_candidates(
                 if range_guess > k * chain.spacing_m * (1 + cfg.range_slack) + cfg.range_margin_m:
                     continue
                 idx = tuple(coloured[i] for i in leds_in_image)
-                # The three LEDs share a range, so their brightness is alike; a faint
+                # The three LEDs share a range, so their brightness is alike (flux, not
+                # peak: the nearest LEDs clip, their flux still grows); a faint
                 # speck beside two bright LEDs is more likely a fringe than the third.
-                peaks = np.array([blobs[i].peak_dn for i in idx])
+                flux = np.array([max(blobs[i].flux_rgb[blobs[i].colour.channel], 1e-3) for i in idx])
                 shape_score = float(sides.max() / sides.min() - 1.0) + cfg.brightness_weight * float(
-                    np.abs(np.log(peaks / peaks.max())).sum()
+                    np.abs(np.log(flux / flux.max())).sum()
                 )
                 candidates.append(
                     Triplet(
