@@ -107,3 +107,25 @@ def test_a_noisy_face_on_view_keeps_its_true_pose():
         sol, why = solve_triplet(leds, pixels, sigma, CAM, node_from_cam, 1.3, 0.5, body_m=(0.03, 0.12))
         assert sol is not None, why
     assert lost >= 5  # the defect is real: P3P alone misses the true pose by 7–10° here
+
+
+def test_a_dataset_keeps_its_design(tmp_path):
+    import json
+
+    from camchain.io.camera_yaml import save_camera_model
+    from camchain.io.dataset import dataset_record, load_dataset
+
+    chain = ChainSpec(length_m=3.0, design="ring70-axial")
+    save_camera_model(chain.camera, tmp_path / "camera.yaml", fmt="ros")
+    (tmp_path / "images").mkdir()
+    import cv2
+
+    cv2.imwrite(str(tmp_path / "images" / "node_000.png"), np.zeros((chain.camera.height, chain.camera.width, 3), np.uint8))
+    (tmp_path / "dataset.json").write_text(json.dumps(dataset_record(chain)))
+    loaded = load_dataset(tmp_path).chain
+    assert loaded.design == "ring70-axial"
+    assert all(np.array_equal(a.led_positions_in_node, b.led_positions_in_node)
+               for a, b in zip(loaded.nodes, chain.nodes))
+    (tmp_path / "dataset.json").write_text(json.dumps({**dataset_record(chain), "node_design": "ring99"}))
+    with pytest.raises(ConfigError, match="unknown node design"):
+        load_dataset(tmp_path)
