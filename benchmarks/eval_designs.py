@@ -1,6 +1,6 @@
 """Robot error, stated σ and links used for every node design (issue 10, item 8).
 
-    python3 benchmarks/eval_designs.py [--designs ring28,axial] [--shapes 100-102] [--markdown]
+    python3 benchmarks/eval_designs.py [--designs ring28,axial] [--shapes 100-102] [--no-s-curve] [--markdown]
 
 Each design is rendered and localised with the same spec (`camchain run --node-design D`)
 on the default s-curve and on the held-out random shapes given (c = 0.3 /m, seed 1).
@@ -24,10 +24,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--designs", default=",".join(NODE_DESIGNS), help="comma-separated design names")
     parser.add_argument("--shapes", default="100-102", help="random shape seeds, A-B")
+    parser.add_argument("--no-s-curve", action="store_true", help="random shapes only")
     parser.add_argument("--markdown", action="store_true")
     args = parser.parse_args()
     logging.basicConfig(level=logging.ERROR)
-    cases = [("s-curve", 0)] + [("random", k) for k in _range(args.shapes)]
+    cases = [] if args.no_s_curve else [("s-curve", 0)]
+    cases += [("random", k) for k in _range(args.shapes)]
     print("| design | shape | robot error m | stated σ m | NEES | links used |" if args.markdown else
           "design        shape        error m   σ m     NEES   links")
     if args.markdown:

@@ -123,28 +123,48 @@ def solve_candidates(
     failed the physical prior, the reason.
     """
     node_from_cam = chain.nodes[cam_id].node_from_cam
-    plausible: list[Triplet] = []
-    solved: dict[tuple[int, tuple[int, int, int]], PnpSolution] = {}
-    failures: dict[int, str] = {}
-    for trip in candidates:
+
+    def solve(trip: Triplet, recover: bool) -> tuple[PnpSolution | None, str]:
         reach, nearest = range_bounds_m(chain, trip.node_id - cam_id, reach_slack, max_curvature_per_m)
         seen = chain.nodes[trip.node_id]
-        solution, why = solve_triplet(
+        return solve_triplet(
             seen.led_positions_in_node, trip.uv_px, trip.sigma_px, frame.camera, node_from_cam, reach, nearest,
             # The robot's body is not the node cylinder its spec describes: no test.
             body_m=(seen.body_radius_m, seen.body_length_m) if seen.has_camera else None,
-            spans=trip.node_id - cam_id,
+            spans=trip.node_id - cam_id, recover_roots=recover,
         )
+
+    solved: dict[tuple[int, tuple[int, int, int]], PnpSolution] = {}
+    failures: dict[int, str] = {}
+    for trip in candidates:
+        solution, why = solve(trip, recover=False)
         if solution is None:
             failures.setdefault(trip.node_id, why)
-            continue
-        solved[(trip.node_id, trip.blob_index)] = solution
-        plausible.append(
-            Triplet(trip.node_id, trip.blob_index, trip.uv_px, trip.sigma_px, trip.range_guess_m,
-                    trip.score + solution.prior_cost_rad)
-        )
-    chosen, _ = select_triplets(plausible)
+        else:
+            solved[(trip.node_id, trip.blob_index)] = solution
+    # Recovering the P3P roots noise made complex costs ~10 P3P solves: spend it on the
+    # triplet chosen for each node, and on the best-shaped one of a node none passed.
+    chosen = _choose(candidates, solved)
+    retry = {(t.node_id, t.blob_index) for t in chosen}
+    for trip in sorted(candidates, key=lambda t: t.score):
+        if trip.node_id not in {t.node_id for t in chosen} and trip.node_id not in {k[0] for k in retry}:
+            retry.add((trip.node_id, trip.blob_index))
+    for trip in candidates:
+        if (trip.node_id, trip.blob_index) in retry:
+            solution, why = solve(trip, recover=True)
+            if solution is not None:
+                solved[(trip.node_id, trip.blob_index)] = solution
+    chosen = _choose(candidates, solved)
     solutions = {t.node_id: solved[(t.node_id, t.blob_index)] for t in chosen}
     notes = {j: why for j, why in failures.items() if j not in solutions}
     return chosen, solutions, notes
 
+
+def _choose(candidates: list[Triplet], solved: dict[tuple[int, tuple[int, int, int]], PnpSolution]) -> list[Triplet]:
+    """One triplet per node among the solved candidates, by shape + prior cost."""
+    plausible = [
+        Triplet(t.node_id, t.blob_index, t.uv_px, t.sigma_px, t.range_guess_m,
+                t.score + solved[(t.node_id, t.blob_index)].prior_cost_rad)
+        for t in candidates if (t.node_id, t.blob_index) in solved
+    ]
+    return select_triplets(plausible)[0]

@@ -119,10 +119,13 @@ def _reprojects(cam_from_node: np.ndarray, leds: np.ndarray, pixels: np.ndarray,
 #: Pixel jitter (in units of the centroid σ) that brings back a pair of P3P roots the
 #: noise made complex, and the polish that fits them to the measured pixels.
 ROOT_RECOVERY_JITTER_SIGMAS = 2.0
-POLISH_ITERATIONS = 10
+POLISH_ITERATIONS = 8
 #: Near a double root the reprojection error has a flat valley along the tilt; roots
 #: this close are one hypothesis (the tilt σ of such a view is several degrees).
 SAME_SOLUTION_RAD, SAME_SOLUTION_M = np.deg2rad(2.0), 0.01
+#: A jittered root this close to one already recovered polishes to the same pose
+#: (roots move fast with the jitter near a double root): not polished again.
+SEED_CLUSTER = (np.deg2rad(6.0), 0.03)
 
 
 def near_double_roots(
@@ -143,6 +146,7 @@ def near_double_roots(
     extra: list[np.ndarray] = []
     if len(found) >= 4:
         return extra  # every root is real: none was lost
+    seeds: list[np.ndarray] = []  # one per cluster of the jittered problems' roots
     for k in range(3):
         for axis in range(2):
             for sign in (-1.0, 1.0):
@@ -152,14 +156,17 @@ def near_double_roots(
                                                flags=cv2.SOLVEPNP_P3P)
                 for r, t in zip(rvecs[:n], tvecs[:n]):
                     seed = make_pose(cv2.Rodrigues(r)[0], t.ravel())
-                    if not np.all(np.isfinite(seed)) or _contains(found + extra, seed):
-                        continue  # a root the measured pixels have too
-                    pose = _polish(seed, leds, pixels, camera)
-                    if pose is None or _contains(found + extra, pose):
-                        continue
-                    residual = camera.project(transform_points(pose, leds)) - pixels
-                    if np.sqrt(np.mean(np.sum(residual**2, axis=1) / sigma_px**2)) <= 3.0:
-                        extra.append(pose)
+                    if np.all(np.isfinite(seed)) and not _contains(found + seeds, seed):
+                        seeds.append(seed)  # not a root the measured pixels have too
+    for seed in seeds:
+        if _contains(extra, seed, SEED_CLUSTER):
+            continue  # next to a root already recovered: it polishes to the same pose
+        pose = _polish(seed, leds, pixels, camera)
+        if pose is None or _contains(found + extra, pose):
+            continue
+        residual = camera.project(transform_points(pose, leds)) - pixels
+        if np.sqrt(np.mean(np.sum(residual**2, axis=1) / sigma_px**2)) <= 3.0:
+            extra.append(pose)
     return extra
 
 
@@ -174,15 +181,16 @@ def _polish(pose: np.ndarray, leds: np.ndarray, pixels: np.ndarray, camera: Came
         jac = reprojection_jacobian(pose, leds, camera)
         step = np.linalg.solve(jac.T @ jac + 1e-9 * np.eye(6), -jac.T @ residual)
         pose = pose @ make_pose(cv2.Rodrigues(step[:3])[0], step[3:])
-        if np.linalg.norm(step) < 1e-10:
+        if np.linalg.norm(step) < 1e-8:
             break
     return pose
 
 
-def _contains(poses: list[np.ndarray], pose: np.ndarray) -> bool:
+def _contains(poses: list[np.ndarray], pose: np.ndarray, within: tuple[float, float] | None = None) -> bool:
+    max_rad, max_m = within or (SAME_SOLUTION_RAD, SAME_SOLUTION_M)
     for other in poses:
         rot = np.linalg.norm(cv2.Rodrigues(other[:3, :3].T @ pose[:3, :3])[0])
-        if rot < SAME_SOLUTION_RAD and np.linalg.norm(other[:3, 3] - pose[:3, 3]) < SAME_SOLUTION_M:
+        if rot < max_rad and np.linalg.norm(other[:3, 3] - pose[:3, 3]) < max_m:
             return True
     return False
 
@@ -244,14 +252,16 @@ def reprojection_jacobian(
     d(point_in_node)/dξ = [−[p]×, I]; chained through R and the projection Jacobian.
     """
     rotation = cam_from_node[:3, :3]
-    points_in_cam = transform_points(cam_from_node, leds_in_node)
+    leds = np.asarray(leds_in_node, dtype=float)
+    points_in_cam = transform_points(cam_from_node, leds)
     d_uv_d_pc = camera.project_jacobian(points_in_cam)  # (K, 2, 3)
-    rows = []
-    for k, p in enumerate(leds_in_node):
-        skew = np.array([[0, -p[2], p[1]], [p[2], 0, -p[0]], [-p[1], p[0], 0]])
-        d_pn = np.hstack([-skew, np.eye(3)])  # (3, 6)
-        rows.append(d_uv_d_pc[k] @ rotation @ d_pn)
-    return np.vstack(rows)
+    d_pn = np.zeros((len(leds), 3, 6))  # [−[p]×, I] per LED
+    x, y, z = leds[:, 0], leds[:, 1], leds[:, 2]
+    d_pn[:, 0, 1], d_pn[:, 0, 2] = z, -y
+    d_pn[:, 1, 0], d_pn[:, 1, 2] = -z, x
+    d_pn[:, 2, 0], d_pn[:, 2, 1] = y, -x
+    d_pn[:, :, 3:] = np.eye(3)
+    return np.einsum("kab,bc,kcd->kad", d_uv_d_pc, rotation, d_pn).reshape(-1, 6)
 
 
 def pose_covariance(
@@ -327,9 +337,13 @@ def _bend_gate_rad(cam_from_node: np.ndarray, leds: np.ndarray, camera: CameraMo
     """The largest smooth-bend prior cost a plausible solution may have."""
     if spans is None:
         return float(MAX_PRIOR_COST_RAD)
+    return float(min(MAX_PRIOR_COST_RAD, MAX_BEND_ASYMMETRY_PER_SPAN_RAD * spans + 3.0 * _tilt_sigma_rad(
+        cam_from_node, leds, camera, sigma_px)))
+
+
+def _tilt_sigma_rad(cam_from_node: np.ndarray, leds: np.ndarray, camera: CameraModel, sigma_px: np.ndarray) -> float:
     cov = pose_covariance(cam_from_node, leds, camera, sigma_px)
-    sigma_tilt = float(np.sqrt(max(cov[1, 1], cov[2, 2])))  # about node j's y and z
-    return float(min(MAX_PRIOR_COST_RAD, MAX_BEND_ASYMMETRY_PER_SPAN_RAD * spans + 3.0 * sigma_tilt))
+    return float(np.sqrt(max(cov[1, 1], cov[2, 2])))  # about node j's y and z
 
 
 def solve_triplet(
@@ -342,6 +356,7 @@ def solve_triplet(
     min_range_m: float = 0.0,
     body_m: tuple[float, float] | None = None,
     spans: int | None = None,
+    recover_roots: bool = True,
 ) -> tuple[PnpSolution | None, str]:
     """Choose and return the pose of a triplet, or (None, reason).
 
@@ -350,6 +365,7 @@ def solve_triplet(
     it would hide one of its own LEDs (`hidden_by_own_body`); None skips the test.
     ``spans``: how many node spacings apart the two nodes are, to tighten the bend gate
     where the view fixes the tilt (`MAX_BEND_ASYMMETRY_PER_SPAN_RAD`); None keeps 45°.
+    ``recover_roots``: also try the roots noise made complex (`near_double_roots`).
     Invalid arguments (shapes, σ, LED positions, range bounds) raise `ConfigError`;
     pixels P3P cannot use give (None, "rejected: no P3P solution (why)").
     """
@@ -361,7 +377,8 @@ def solve_triplet(
     if degenerate:
         return None, f"rejected: no P3P solution ({degenerate})"
     solutions = p3p_solutions(leds_in_node, pixels_uv, camera)
-    solutions += near_double_roots(leds_in_node, pixels_uv, camera, np.asarray(sigma_px, float), solutions)
+    if recover_roots:
+        solutions += near_double_roots(leds_in_node, pixels_uv, camera, np.asarray(sigma_px, float), solutions)
     if not solutions:
         return None, "rejected: no P3P solution"
     scored = []
@@ -382,7 +399,8 @@ def solve_triplet(
             continue
         predicted = smooth_bend_axis(node_i_from_node_j[:3, 3])
         cost = float(np.arccos(np.clip(node_i_from_node_j[:3, 0] @ predicted, -1, 1)))
-        if cost > _bend_gate_rad(cam_from_node, leds_in_node, camera, sigma_px, spans):
+        if cost > MAX_PRIOR_COST_RAD or (spans is not None and cost > MAX_BEND_ASYMMETRY_PER_SPAN_RAD * spans
+                                         and cost > _bend_gate_rad(cam_from_node, leds_in_node, camera, sigma_px, spans)):
             continue
         scored.append((cost, cam_from_node, node_i_from_node_j))
     if not scored:
