@@ -209,8 +209,17 @@ def bound_record(
     pixels only, and with the priors (and aiding) the localiser used. None where a node
     is not placed or the information does not determine it."""
     placed = {k: truth.world_from_node[k] for k in loc.estimate.world_from_node}
+    empty = {"pixels_only_m": [], "with_priors_m": [], "robot_pixels_only_m": None, "robot_with_priors_m": None}
     if not placed:
-        return {"pixels_only_m": [], "with_priors_m": [], "robot_pixels_only_m": None, "robot_with_priors_m": None}
+        return empty
+    try:
+        return _bounds(loc, placed, chain, localiser, extra_factors)
+    except (RuntimeError, np.linalg.LinAlgError) as exc:  # scoring only: never lose the run for it
+        log.warning("no Cramér–Rao bound for this run: %s", str(exc).strip().splitlines()[0] if str(exc).strip() else exc)
+        return {**empty, "reason": "the bound's information matrix could not be factorised"}
+
+
+def _bounds(loc, placed, chain, localiser, extra_factors):  # type: ignore[no-untyped-def]
     pixels = cramer_rao_bound(chain, placed, loc.led_observations, chain.camera, pose_links=loc.pose_links)
     bend = loc.estimate.bend_sigma_rad  # as rescaled by the data (camchain.graph.variance), if it was
     priors = cramer_rao_bound(chain, placed, loc.led_observations, chain.camera, pose_links=loc.pose_links,

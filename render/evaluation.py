@@ -3,7 +3,9 @@ processes, each reduced to a small record (`camchain eval`).
 
 Every trial has explicit seeds (its shape seed and its noise seed), so a record does not
 depend on where or in what order it ran. A trial that fails (a `CamchainError`: e.g.
-the chain cannot be solved) is recorded with its reason; the sweep goes on.
+the chain cannot be solved) is recorded with its reason, and so is one that hits a bug
+(any other exception, logged with its traceback, recorded as "bug: ..."); the sweep
+goes on.
 """
 
 from __future__ import annotations
@@ -95,6 +97,11 @@ def run_trial(trial: Trial) -> dict[str, Any]:
         log.warning("trial %d (shape %d, seed %d) failed: %s", trial.index, trial.shape_seed, trial.seed, exc)
         return {"index": trial.index, "shape_seed": trial.shape_seed, "seed": trial.seed, "failed": str(exc),
                 "seconds": time.perf_counter() - t0}
+    except Exception as exc:  # noqa: BLE001 - a bug in one trial must not lose the sweep's others
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        log.exception("trial %d (shape %d, seed %d) hit a bug", trial.index, trial.shape_seed, trial.seed)
+        return {"index": trial.index, "shape_seed": trial.shape_seed, "seed": trial.seed,
+                "failed": f"bug: {type(exc).__name__}: {first}", "seconds": time.perf_counter() - t0}
     return trial_record(trial, output, time.perf_counter() - t0)
 
 
