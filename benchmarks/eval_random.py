@@ -3,7 +3,7 @@ error, stated σ, NEES and verdict per shape, and the summary — median, RMS an
 percentile of the error, mean σ, mean NEES with its 95 % χ² bounds.
 
     python3 benchmarks/eval_random.py [--shapes 100-119] [--seed 1] [--turbidity 0.3]
-        [--length 30] [--jobs 2] [--hardware-error default]
+        [--length 30] [--jobs 2] [--hardware-error default] [--aiding accel,depth]
 
 Shape seeds 100 and up were never looked at while the localiser was built; keep it so.
 """
@@ -28,10 +28,10 @@ def seeds(text: str) -> list[int]:
     return [int(s) for s in text.split(",")]
 
 
-def one(args: tuple[int, int, float, float, str | None]) -> dict:
-    shape_seed, seed, turbidity, length, hardware = args
+def one(args: tuple[int, int, float, float, str | None, str | None]) -> dict:
+    shape_seed, seed, turbidity, length, hardware, aiding = args
     out = run_closed_loop(scenario="random", shape_seed=shape_seed, seed=seed, turbidity_per_m=turbidity,
-                          length_m=length, hardware_error=hardware, progress=False)
+                          length_m=length, hardware_error=hardware, progress=False, aiding=aiding)
     r = out.result["robot"]
     return {"shape": shape_seed, "error_m": r["error_m"], "sigma_m": r["sigma_m"], "nees": r["nees"],
             "verdict": r["verdict"], "links": sum(ln["used"] for ln in out.result["links"])}
@@ -45,13 +45,15 @@ def main() -> None:
     p.add_argument("--length", type=float, default=30.0)
     p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
     p.add_argument("--hardware-error", default=None, help="as camchain run's (e.g. default); default: perfect")
+    p.add_argument("--aiding", default=None, help="as camchain run's (e.g. accel,depth or all); default: cameras only")
     args = p.parse_args()
-    jobs = [(s, args.seed, args.turbidity, args.length, args.hardware_error) for s in seeds(args.shapes)]
+    jobs = [(s, args.seed, args.turbidity, args.length, args.hardware_error, args.aiding) for s in seeds(args.shapes)]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         rows = list(pool.map(one, jobs))
     print(f"{len(rows)} random shapes in {time.perf_counter() - t0:.0f} s, {args.length:g} m, "
-          f"c = {args.turbidity} /m, noise seed {args.seed}, hardware error {args.hardware_error or 'none'}")
+          f"c = {args.turbidity} /m, noise seed {args.seed}, hardware error {args.hardware_error or 'none'}, "
+          f"aiding {args.aiding or 'none'}")
     print(f"{'shape':>5} {'error m':>8} {'σ m':>7} {'NEES':>8} {'links':>5}  verdict")
     for r in rows:
         err = f"{r['error_m']:8.3f}" if r["error_m"] is not None else f"{'-':>8}"

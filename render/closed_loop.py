@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from camchain import constants
+from camchain.aiding import SENSOR_MODEL, AidingKind, aiding_factors, parse_aiding
 from camchain.camera import CameraModel, rpi_v2_camera
 from camchain.errors import FlexError
 from camchain.evaluate import build_result
@@ -27,6 +28,7 @@ from camchain.pipeline import Localisation, LocaliserConfig, localise
 from camchain.spec import ChainSpec
 from render.faults import Fault, FaultPlan, plan_faults
 from render.hardware import HardwareError, built_chain, clamp_errors
+from render.sensors import SensorBiases, draw_biases, simulate_readings
 from render.shapes import TetherShape, make_shape
 from render.simulate import SimulatedChain, simulate_chain
 from render.water import WaterModel
@@ -72,12 +74,15 @@ def run_closed_loop(
     hardware_error: HardwareError | str | None = None,
     progress: bool = True,
     config: dict[str, Any] | None = None,
+    aiding: str | Sequence[str] | None = None,
 ) -> RunOutput:
     """Render → detect → PnP → solve → score, for one simulated chain per frame.
 
     The top-level record is the last frame's; with frames > 1 ``result["frames"]``
     holds every frame's robot error, status and timings. ``config`` is recorded in
-    result.json as the run's parameters.
+    result.json as the run's parameters. ``aiding`` ("accel,depth,heading,chord", a
+    sequence of those names, or None: cameras only) simulates those sensors
+    (`render.sensors`) and gives the localiser their readings as factors.
     """
     camera = _camera(camera_file, resolution_px)
     chain = ChainSpec(length_m=length_m, spacing_m=spacing_m, camera=camera)
@@ -106,8 +111,12 @@ def run_closed_loop(
     world = chain if hardware is None else built_chain(chain, hardware, np.random.default_rng([seed, 12]))
     clamps = None if hardware is None else clamp_errors(chain.node_count, hardware, np.random.default_rng([seed, 13]))
     world = plan.world_chain(world)  # the chain as it is; the localiser believes `surveyed`
+    kinds = parse_aiding(aiding)
+    config["aiding"] = {"sensors": [k.value for k in kinds], "sigma": SENSOR_MODEL.to_json(kinds)}
+    sensors = (kinds, draw_biases(chain.node_count, np.random.default_rng([seed, 14]))) if kinds else None
     for index, shape in enumerate(shapes):
-        output = _one_frame(world, surveyed, shape, water, rng, localiser, config, seed, progress, plan, index, clamps)
+        output = _one_frame(world, surveyed, shape, water, rng, localiser, config, seed, progress, plan, index, clamps,
+                            sensors)
         per_frame.append(_frame_summary(index, output.result))
         images.append(output.frames)
         if len(shapes) > 1:
@@ -156,13 +165,18 @@ def _one_frame(
     plan: FaultPlan,
     index: int,
     clamps: tuple[np.ndarray, np.ndarray] | None = None,
+    sensors: tuple[tuple[AidingKind, ...], SensorBiases] | None = None,
 ) -> RunOutput:
     """Render the world's ``chain`` (with its faults), localise it with what the
     localiser believes (``surveyed``: the calibrated specs and the surveyed base pose),
     score it."""
     sim = simulate_chain(chain, shape, water, rng, progress=progress, faults=plan, fault_seed=seed, clamp_errors=clamps)
     frames = plan.apply_to_frames(sim.frames, np.random.default_rng([seed, 8, index]))
-    loc = localise(frames, surveyed, localiser, progress=progress)
+    extra = None
+    if sensors is not None:  # the readings only: the localiser never sees the truth
+        readings = simulate_readings(sim.truth, sensors[0], sensors[1], np.random.default_rng([seed, 15, index]))
+        extra = aiding_factors(readings, surveyed, sensors[0])
+    loc = localise(frames, surveyed, localiser, progress=progress, extra_factors=extra)
     timings = {"render": float(sim.timings_s.get("render", 0.0)), **loc.timings_s}
     extra: dict[str, Any] = {}
     flex = flex_comparison(shape, seed)

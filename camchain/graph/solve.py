@@ -223,8 +223,18 @@ def solve_chain(
         for a, b in zip(ordered[:-1], ordered[1:]):
             if (a, b) not in (no_bend_prior or set()):
                 graph.add(smooth_bend_factor(X(a), X(b), bend_sigma_rad * (b - a)))
-    for factor in extra_factors(sorted(reachable)) if extra_factors is not None else ():
-        graph.add(factor)
+    extras = list(extra_factors(sorted(reachable))) if extra_factors is not None else []
+    if extras:
+        # Warm start: solve the cameras' graph first, then add the aiding factors. From
+        # a start composed of raw links (tilt poorly known), stiff gravity factors level
+        # the nodes before the links have agreed, the robust loss lets a weakly viewed
+        # stretch go, and LM runs off (seen on the corner scenario).
+        cameras_only = gtsam.NonlinearFactorGraph()
+        for i in range(graph.size()):
+            cameras_only.add(graph.at(i))  # the same factors (CustomFactor cannot clone)
+        _, values = _optimize_or_regularise(cameras_only, values, reachable, max_iterations)
+        for factor in extras:
+            graph.add(factor)
     optimizer, result = _optimize_or_regularise(graph, values, reachable, max_iterations)
     _read_solution(estimate, graph, result, reachable, graph_links, marginals)
     estimate.iterations = optimizer.iterations()

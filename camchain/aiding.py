@@ -1,0 +1,180 @@
+"""Aiding sensors beyond the cameras: what each reads, how well, and its factors.
+
+``camchain run --aiding accel,depth,heading,chord`` (default: none, cameras only). The
+localiser gets `AidingReadings` (no truth) and knows each sensor's stated 1-σ, the
+quadrature sum of its noise and the spread of its per-node bias (it does not know the
+bias itself). The simulator (`render.sensors`) draws the readings with the noise and
+bias figures below.
+
+Sensor figures (1-σ; our choices, each for a part one would buy):
+- accel: a MEMS accelerometer per node (e.g. ADXL355 / BMI088 class), tilt from the
+  static gravity direction. Noise 0.2° per axis (the averaged reading's white noise
+  is < 0.01°; the rest is the tether's sway while the frame is taken); per-node bias
+  0.25° per axis (≈ 4.4 mg residual offset and sensor-to-node misalignment after a
+  six-position calibration, with temperature drift). Stated 0.32°.
+- depth: a pressure sensor per node and on the robot (MS5837-30BA class: 0.2 mbar ≈
+  2 mm resolution). Depth below the surveyed base, Δz = Δp/(ρ·g), ρ = 1000 kg/m³
+  (the vessel holds fresh water; temperature and boron change ρ by < 0.5 %), g =
+  9.81 m/s². Noise 3 mm (resolution, surface waves, flow); per-node bias 10 mm (offset
+  left after zeroing all sensors together before deployment, and drift); scale 0.5 %
+  of the depth difference (the unknown ρ). Stated ≈ 1.04 cm plus the scale term.
+- heading: the robot's own gyro heading, aligned with the base at deployment
+  (a magnetometer is useless in a steel vessel). Noise 0.2°; drift since alignment,
+  drawn once per run, 1.5° (a tactical-grade MEMS gyro, ~ 3°/h bias instability
+  for half an hour). Stated 1.51°.
+- chord: no sensor, physics: the tether between two nodes is not longer than their
+  arc length, so their distance is ≤ it. Softness 7 mm: two clamps placed to 5 mm
+  each (√2·5 mm) and < 1 mm of stretch per metre.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import X
+
+from camchain.errors import ConfigError, parse_choice
+from camchain.graph.aiding import chord_factor, depth_factor, gravity_factor, heading_factor
+from camchain.graph.solve import ExtraFactors
+from camchain.spec import ChainSpec
+
+
+class AidingKind(str, enum.Enum):
+    ACCEL = "accel"
+    DEPTH = "depth"
+    HEADING = "heading"
+    CHORD = "chord"
+
+
+def parse_aiding(text: str | Iterable[str | AidingKind] | None) -> tuple[AidingKind, ...]:
+    """"accel,depth" (or a sequence of names) -> the kinds, in the canonical order;
+    "", "none" or None -> (); "all" -> every kind. Unknown names: `ConfigError`."""
+    if text is None:
+        return ()
+    names = [n.strip() for n in text.split(",")] if isinstance(text, str) else list(text)
+    names = [n for n in names if not (isinstance(n, str) and n.lower() in ("", "none"))]
+    if any(isinstance(n, str) and n.lower() == "all" for n in names):
+        return tuple(AidingKind)
+    kinds = {parse_choice(AidingKind, n, "aiding sensor", normalise=lambda v: str(v).lower()) for n in names}
+    return tuple(k for k in AidingKind if k in kinds)
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """Each sensor's noise and per-node (per-run for heading) bias, 1-σ, SI units."""
+
+    accel_noise_rad: float = math.radians(0.2)
+    accel_bias_rad: float = math.radians(0.25)
+    depth_noise_m: float = 0.003
+    depth_bias_m: float = 0.010
+    depth_scale: float = 0.005  # relative error of ρ·g: Δz_read = Δz·(1 + ε)
+    heading_noise_rad: float = math.radians(0.2)
+    heading_bias_rad: float = math.radians(1.5)
+    chord_sigma_m: float = 0.007
+
+    def __post_init__(self) -> None:
+        for name in ("accel_noise_rad", "accel_bias_rad", "depth_noise_m", "depth_bias_m", "depth_scale",
+                     "heading_noise_rad", "heading_bias_rad"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ConfigError(f"sensor model: {name} must be ≥ 0, got {value!r}")
+        if not (np.isfinite(self.chord_sigma_m) and self.chord_sigma_m > 0):
+            raise ConfigError(f"sensor model: chord_sigma_m must be > 0, got {self.chord_sigma_m!r}")
+
+    @property
+    def accel_sigma_rad(self) -> float:
+        return math.hypot(self.accel_noise_rad, self.accel_bias_rad)
+
+    def depth_sigma_m(self, depth_below_base_m: float) -> float:
+        return math.sqrt(self.depth_noise_m**2 + self.depth_bias_m**2 + (self.depth_scale * depth_below_base_m) ** 2)
+
+    @property
+    def heading_sigma_rad(self) -> float:
+        return math.hypot(self.heading_noise_rad, self.heading_bias_rad)
+
+    def to_json(self, kinds: Sequence[AidingKind]) -> dict[str, dict[str, float]]:
+        """The stated σ of each kind used (degrees and millimetres, as named)."""
+        out: dict[str, dict[str, float]] = {}
+        if AidingKind.ACCEL in kinds:
+            out["accel"] = {"noise_deg": math.degrees(self.accel_noise_rad), "bias_deg": math.degrees(self.accel_bias_rad),
+                            "stated_sigma_deg": math.degrees(self.accel_sigma_rad)}
+        if AidingKind.DEPTH in kinds:
+            out["depth"] = {"noise_mm": self.depth_noise_m * 1e3, "bias_mm": self.depth_bias_m * 1e3,
+                            "scale_percent": self.depth_scale * 100, "stated_sigma_mm_at_0m": self.depth_sigma_m(0) * 1e3}
+        if AidingKind.HEADING in kinds:
+            out["heading"] = {"noise_deg": math.degrees(self.heading_noise_rad),
+                              "bias_deg": math.degrees(self.heading_bias_rad),
+                              "stated_sigma_deg": math.degrees(self.heading_sigma_rad)}
+        if AidingKind.CHORD in kinds:
+            out["chord"] = {"stated_sigma_mm": self.chord_sigma_m * 1e3}
+        return out
+
+
+SENSOR_MODEL = SensorModel()
+
+
+@dataclass(frozen=True)
+class AidingReadings:
+    """One frame's aiding readings (what the sensors say; no truth).
+
+    up_in_node : node id -> (3,) unit world-up direction in the node frame (accelerometer)
+    depth_below_base_m : node id -> depth of the node below the base, m (z_base − z)
+    robot_heading_rad : the robot's yaw ψ = atan2(R₁₀, R₀₀) in the world frame, or None
+    """
+
+    up_in_node: dict[int, np.ndarray] = field(default_factory=dict)
+    depth_below_base_m: dict[int, float] = field(default_factory=dict)
+    robot_heading_rad: float | None = None
+
+    def __post_init__(self) -> None:
+        for node, up in self.up_in_node.items():
+            vec = np.asarray(up, dtype=float)
+            if vec.shape != (3,) or not np.all(np.isfinite(vec)) or np.linalg.norm(vec) < 1e-9:
+                raise ConfigError(f"accelerometer reading of node {node} must be a finite non-zero (3,), got {up!r}")
+        for node, depth in self.depth_below_base_m.items():
+            if not np.isfinite(depth):
+                raise ConfigError(f"depth reading of node {node} must be finite, got {depth!r}")
+        if self.robot_heading_rad is not None and not np.isfinite(self.robot_heading_rad):
+            raise ConfigError(f"robot heading must be finite, got {self.robot_heading_rad!r}")
+
+
+def aiding_factors(
+    readings: AidingReadings,
+    chain: ChainSpec,
+    kinds: Sequence[AidingKind | str],
+    model: SensorModel = SENSOR_MODEL,
+) -> ExtraFactors:
+    """The `ExtraFactors` hook for `camchain.localise`: for the nodes in the graph, a
+    gravity factor per accelerometer reading, a depth factor per pressure reading, a
+    heading factor on the robot, and a chord hinge between consecutive nodes, each
+    only if its kind is in ``kinds``."""
+    chosen = set(parse_aiding(list(kinds)))
+    z_base = float(chain.world_from_base[2, 3])
+    arc = chain.arc_lengths_m
+    if AidingKind.HEADING in chosen and readings.robot_heading_rad is None:
+        raise ConfigError("heading aiding asked for but there is no robot heading reading")
+
+    def factors(node_ids: Sequence[int]) -> Iterable[gtsam.NonlinearFactor]:
+        ids = sorted(set(int(n) for n in node_ids))
+        out: list[gtsam.NonlinearFactor] = []
+        for node in ids:
+            if node == 0:
+                continue  # the base is surveyed
+            if AidingKind.ACCEL in chosen and node in readings.up_in_node:
+                out.append(gravity_factor(X(node), readings.up_in_node[node], model.accel_sigma_rad))
+            if AidingKind.DEPTH in chosen and node in readings.depth_below_base_m:
+                depth = readings.depth_below_base_m[node]
+                out.append(depth_factor(X(node), z_base - depth, model.depth_sigma_m(depth)))
+        if AidingKind.HEADING in chosen and chain.robot_id in ids and readings.robot_heading_rad is not None:
+            out.append(heading_factor(X(chain.robot_id), readings.robot_heading_rad, model.heading_sigma_rad))
+        if AidingKind.CHORD in chosen:
+            for a, b in zip(ids[:-1], ids[1:]):
+                out.append(chord_factor(X(a), X(b), float(arc[b] - arc[a]), model.chord_sigma_m))
+        return out
+
+    return factors
