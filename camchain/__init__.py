@@ -11,6 +11,10 @@ Data model
 Localise
     `localise(frames, chain, config)` → `Localisation` (its ``estimate`` is a
     `ChainEstimate`: poses and covariances); `LocaliserConfig`.
+Aiding sensors
+    `AidingReadings` (accelerometer, depth, heading readings), `AidingKind`,
+    `SensorModel`, `parse_aiding`, `aiding_factors(readings, chain, kinds)` → the
+    ``extra_factors`` hook of `localise`.
 Files
     `load_dataset` / `Dataset` (offline datasets, schema camchain.dataset/1),
     `load_camera_model` / `save_camera_model` (OpenCV, ROS, Kalibr YAML),
@@ -26,6 +30,7 @@ formats), `camchain.flex` (the thesis's flex-sensor comparator), `camchain.cli`.
 The core never imports the simulator (`render`) or the calibration tool (`calib`).
 """
 
+from camchain.aiding import AidingKind, AidingReadings, SensorModel, aiding_factors, parse_aiding
 from camchain.camera import CameraModel, rpi_v2_camera
 from camchain.errors import (
     CalibrationError,
@@ -48,6 +53,7 @@ from camchain.spec import ChainSpec, LedColour, NodeSpec, default_node_spec
 
 __version__ = "0.1.0"
 __all__ = [
+    "AidingKind", "AidingReadings", "SensorModel", "aiding_factors", "parse_aiding",
     "CalibrationError", "CamchainError", "CameraModel", "ChainEstimate", "ChainSpec", "ChainTruth",
     "ConfigError", "Dataset", "DetectionError", "FlexError", "Frame", "LedColour", "Localisation",
     "LocaliserConfig", "NodeSpec", "RenderError", "SolveError", "TetherModelError", "__version__",

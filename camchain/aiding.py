@@ -117,6 +117,20 @@ class SensorModel:
 
 SENSOR_MODEL = SensorModel()
 
+AIDING_HELP = (
+    "aiding sensors besides the cameras, comma-separated (default: none, cameras only; 'all' = every one). "
+    f"accel: a MEMS accelerometer per node gives its tilt (noise {math.degrees(SENSOR_MODEL.accel_noise_rad):.2g}°, "
+    f"per-node bias {math.degrees(SENSOR_MODEL.accel_bias_rad):.2g}°: stated σ "
+    f"{math.degrees(SENSOR_MODEL.accel_sigma_rad):.2g}° per axis); "
+    f"depth: a pressure sensor per node and on the robot gives its depth below the base (noise "
+    f"{SENSOR_MODEL.depth_noise_m * 1e3:.0f} mm, per-node bias {SENSOR_MODEL.depth_bias_m * 1e3:.0f} mm, "
+    f"water density known to {SENSOR_MODEL.depth_scale * 100:.1f} %%); "
+    f"heading: the robot's gyro heading, drifted since alignment at the base (noise "
+    f"{math.degrees(SENSOR_MODEL.heading_noise_rad):.2g}°, drift {math.degrees(SENSOR_MODEL.heading_bias_rad):.2g}°); "
+    f"chord: no sensor, the tether: consecutive nodes are at most their arc length apart (a hinge, softness "
+    f"{SENSOR_MODEL.chord_sigma_m * 1e3:.0f} mm)"
+)
+
 
 @dataclass(frozen=True)
 class AidingReadings:

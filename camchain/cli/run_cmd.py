@@ -12,6 +12,7 @@ import time
 from typing import Any
 
 from camchain import constants
+from camchain.aiding import AIDING_HELP, parse_aiding
 from camchain.cli.common import (
     bounded_int,
     non_negative_float,
@@ -87,6 +88,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
                    help="build each simulated node off its spec by these 1-σ errors (LEDs and mount per axis, "
                         "clamp along and roll about the tether; 'default' = 0.5,0.2,0.5,5,1; default: perfect "
                         "nodes); the localiser keeps the nominal specs")
+    p.add_argument("--aiding", default=None, metavar="SENSOR[,SENSOR...]",
+                   help=AIDING_HELP)
     p.add_argument("--shape-seed", type=non_negative_int, default=0, metavar="N",
                    help="which random tether shape, for --scenario random (an integer >= 0, default 0): "
                         "smooth random 3D curvature and torsion, straight stretches, a sag")
@@ -169,6 +172,7 @@ def _camera_size(camera_file: str | None) -> tuple[int, int] | None:
 
 def _main(args: argparse.Namespace) -> int:
     config = build_config(args)
+    aiding = parse_aiding(args.aiding)  # a bad sensor name fails before any rendering
     check_run_size(args, config["frames"])
     out_dir = prepare_out_dir(args.out, force=args.force) if args.out is not None else None
     t0 = time.perf_counter()
@@ -179,7 +183,7 @@ def _main(args: argparse.Namespace) -> int:
         resolution_px=args.resolution, camera_file=args.camera,
         node_spec_files=parse_node_specs(args.node_spec), bend_sigma_deg=args.bend_sigma_deg,
         frames=config["frames"], faults=args.fault,
-        progress=not args.no_progress, config=config,
+        progress=not args.no_progress, config=config, aiding=[k.value for k in aiding],
     )
     output.result["timings_s"]["total"] = time.perf_counter() - t0
     _print(args, output)
@@ -204,6 +208,9 @@ def _print(args: argparse.Namespace, output: Any) -> None:
         print(json.dumps(output.result, indent=2))
     else:
         print(format_table(output.result))
+        aiding = output.result["config"].get("aiding") or {}
+        if aiding.get("sensors"):
+            print(f"aiding: {', '.join(aiding['sensors'])} (stated σ: see result.json config.aiding; --help)")
         for frame in output.result.get("frames", []):
             err = frame["robot"]["error_m"]
             robot = frame["robot"]
