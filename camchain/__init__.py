@@ -30,7 +30,7 @@ formats), `camchain.flex` (the thesis's flex-sensor comparator), `camchain.cli`.
 The core never imports the simulator (`render`) or the calibration tool (`calib`).
 """
 
-from camchain.aiding import AidingKind, AidingReadings, SensorModel, aiding_factors, parse_aiding
+from camchain.aiding import AidingKind, AidingReadings, SensorModel, parse_aiding
 from camchain.camera import CameraModel, rpi_v2_camera
 from camchain.errors import (
     CalibrationError,
@@ -44,6 +44,7 @@ from camchain.errors import (
 )
 from camchain.evaluate import build_result, format_table, score_nodes
 from camchain.frames import ChainTruth, Frame
+from camchain.graph.aiding import aiding_factors
 from camchain.graph.solve import ChainEstimate
 from camchain.io.camera_yaml import load_camera_model, save_camera_model
 from camchain.io.dataset import Dataset, load_dataset

@@ -1,10 +1,10 @@
-"""Aiding sensors beyond the cameras: what each reads, how well, and its factors.
+"""Aiding sensors beyond the cameras (data model): what each reads and how well.
 
 ``camchain run --aiding accel,depth,heading,chord`` (default: none, cameras only). The
 localiser gets `AidingReadings` (no truth) and knows each sensor's stated 1-σ, the
 quadrature sum of its noise and the spread of its per-node bias (it does not know the
 bias itself). The simulator (`render.sensors`) draws the readings with the noise and
-bias figures below.
+bias figures below; `camchain.graph.aiding.aiding_factors` turns them into factors.
 
 Sensor figures (1-σ; our choices, each for a part one would buy):
 - accel: a MEMS accelerometer per node (e.g. ADXL355 / BMI088 class), tilt from the
@@ -34,14 +34,9 @@ import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
-import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import X
 
 from camchain.errors import ConfigError, parse_choice
-from camchain.graph.aiding import chord_factor, depth_factor, gravity_factor, heading_factor
-from camchain.graph.solve import ExtraFactors
-from camchain.spec import ChainSpec
 
 
 class AidingKind(str, enum.Enum):
@@ -155,40 +150,3 @@ class AidingReadings:
                 raise ConfigError(f"depth reading of node {node} must be finite, got {depth!r}")
         if self.robot_heading_rad is not None and not np.isfinite(self.robot_heading_rad):
             raise ConfigError(f"robot heading must be finite, got {self.robot_heading_rad!r}")
-
-
-def aiding_factors(
-    readings: AidingReadings,
-    chain: ChainSpec,
-    kinds: Sequence[AidingKind | str],
-    model: SensorModel = SENSOR_MODEL,
-) -> ExtraFactors:
-    """The `ExtraFactors` hook for `camchain.localise`: for the nodes in the graph, a
-    gravity factor per accelerometer reading, a depth factor per pressure reading, a
-    heading factor on the robot, and a chord hinge between consecutive nodes, each
-    only if its kind is in ``kinds``."""
-    chosen = set(parse_aiding(list(kinds)))
-    z_base = float(chain.world_from_base[2, 3])
-    arc = chain.arc_lengths_m
-    if AidingKind.HEADING in chosen and readings.robot_heading_rad is None:
-        raise ConfigError("heading aiding asked for but there is no robot heading reading")
-
-    def factors(node_ids: Sequence[int]) -> Iterable[gtsam.NonlinearFactor]:
-        ids = sorted(set(int(n) for n in node_ids))
-        out: list[gtsam.NonlinearFactor] = []
-        for node in ids:
-            if node == 0:
-                continue  # the base is surveyed
-            if AidingKind.ACCEL in chosen and node in readings.up_in_node:
-                out.append(gravity_factor(X(node), readings.up_in_node[node], model.accel_sigma_rad))
-            if AidingKind.DEPTH in chosen and node in readings.depth_below_base_m:
-                depth = readings.depth_below_base_m[node]
-                out.append(depth_factor(X(node), z_base - depth, model.depth_sigma_m(depth)))
-        if AidingKind.HEADING in chosen and chain.robot_id in ids and readings.robot_heading_rad is not None:
-            out.append(heading_factor(X(chain.robot_id), readings.robot_heading_rad, model.heading_sigma_rad))
-        if AidingKind.CHORD in chosen:
-            for a, b in zip(ids[:-1], ids[1:]):
-                out.append(chord_factor(X(a), X(b), float(arc[b] - arc[a]), model.chord_sigma_m))
-        return out
-
-    return factors

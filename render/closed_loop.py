@@ -16,12 +16,13 @@ from typing import Any
 import numpy as np
 
 from camchain import constants
-from camchain.aiding import SENSOR_MODEL, AidingKind, aiding_factors, parse_aiding
+from camchain.aiding import SENSOR_MODEL, AidingKind, parse_aiding
 from camchain.camera import CameraModel, rpi_v2_camera
 from camchain.errors import FlexError
 from camchain.evaluate import build_result
 from camchain.flex.comparison import flex_monte_carlo
 from camchain.frames import ChainTruth, Frame
+from camchain.graph.aiding import aiding_factors
 from camchain.io.camera_yaml import load_camera_model
 from camchain.io.node_yaml import chain_with_node_specs
 from camchain.pipeline import Localisation, LocaliserConfig, localise

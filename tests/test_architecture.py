@@ -12,7 +12,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("camchain", "render", "calib")
-DATA_MODEL = {f"camchain.{m}" for m in ("camera", "spec", "frames", "geometry", "constants", "errors")}
+DATA_MODEL = {f"camchain.{m}" for m in ("camera", "spec", "frames", "geometry", "constants", "errors", "aiding")}
 STAGES = ("camchain.vision", "camchain.graph", "camchain.io", "camchain.flex")
 PUBLIC = {"camchain", "camchain.vision", "camchain.graph", "camchain.io", "camchain.flex",
           "render", "render.dynamics", "calib"}

@@ -16,16 +16,24 @@ with respect to gtsam's right perturbation of Pose3, tangent (rotation, translat
   (L the arc length between the nodes: a chord is never longer than its arc); zero
   error and zero Jacobian while slack, linear beyond (an exact penalty for the
   inequality, Nocedal & Wright, Numerical Optimization, 2nd ed., §17.2).
+
+`aiding_factors` turns `camchain.aiding.AidingReadings` into the ``extra_factors``
+hook of `camchain.localise`.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 
 import gtsam
 import numpy as np
+from gtsam.symbol_shorthand import X
 
+from camchain.aiding import SENSOR_MODEL, AidingKind, AidingReadings, SensorModel, parse_aiding
 from camchain.errors import ConfigError
+from camchain.graph.solve import ExtraFactors
+from camchain.spec import ChainSpec
 
 WORLD_UP = np.array([0.0, 0.0, 1.0])
 
@@ -147,3 +155,40 @@ def chord_factor(key_a: int, key_b: int, span_m: float, sigma_m: float) -> gtsam
         return err
 
     return gtsam.CustomFactor(noise, [key_a, key_b], error)
+
+
+def aiding_factors(
+    readings: AidingReadings,
+    chain: ChainSpec,
+    kinds: Sequence[AidingKind | str],
+    model: SensorModel = SENSOR_MODEL,
+) -> ExtraFactors:
+    """The `ExtraFactors` hook for `camchain.localise`: for the nodes in the graph, a
+    gravity factor per accelerometer reading, a depth factor per pressure reading, a
+    heading factor on the robot, and a chord hinge between consecutive nodes, each
+    only if its kind is in ``kinds``."""
+    chosen = set(parse_aiding(list(kinds)))
+    z_base = float(chain.world_from_base[2, 3])
+    arc = chain.arc_lengths_m
+    if AidingKind.HEADING in chosen and readings.robot_heading_rad is None:
+        raise ConfigError("heading aiding asked for but there is no robot heading reading")
+
+    def factors(node_ids: Sequence[int]) -> Iterable[gtsam.NonlinearFactor]:
+        ids = sorted(set(int(n) for n in node_ids))
+        out: list[gtsam.NonlinearFactor] = []
+        for node in ids:
+            if node == 0:
+                continue  # the base is surveyed
+            if AidingKind.ACCEL in chosen and node in readings.up_in_node:
+                out.append(gravity_factor(X(node), readings.up_in_node[node], model.accel_sigma_rad))
+            if AidingKind.DEPTH in chosen and node in readings.depth_below_base_m:
+                depth = readings.depth_below_base_m[node]
+                out.append(depth_factor(X(node), z_base - depth, model.depth_sigma_m(depth)))
+        if AidingKind.HEADING in chosen and chain.robot_id in ids and readings.robot_heading_rad is not None:
+            out.append(heading_factor(X(chain.robot_id), readings.robot_heading_rad, model.heading_sigma_rad))
+        if AidingKind.CHORD in chosen:
+            for a, b in zip(ids[:-1], ids[1:]):
+                out.append(chord_factor(X(a), X(b), float(arc[b] - arc[a]), model.chord_sigma_m))
+        return out
+
+    return factors

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from gtsam.symbol_shorthand import X
 
-from camchain.aiding import AidingKind, AidingReadings, SensorModel, aiding_factors, parse_aiding
+from camchain.aiding import AidingKind, AidingReadings, SensorModel, parse_aiding
+from camchain.graph.aiding import aiding_factors
 from camchain.errors import ConfigError
 from camchain.spec import ChainSpec
 
