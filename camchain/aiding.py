@@ -33,6 +33,7 @@ import enum
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -150,3 +151,42 @@ class AidingReadings:
                 raise ConfigError(f"depth reading of node {node} must be finite, got {depth!r}")
         if self.robot_heading_rad is not None and not np.isfinite(self.robot_heading_rad):
             raise ConfigError(f"robot heading must be finite, got {self.robot_heading_rad!r}")
+
+
+def readings_to_json(readings: AidingReadings) -> dict[str, Any]:
+    """The readings as plain JSON (node ids as strings), for dataset.json."""
+    return {
+        "up_in_node": {str(k): [float(v) for v in up] for k, up in sorted(readings.up_in_node.items())},
+        "depth_below_base_m": {str(k): float(d) for k, d in sorted(readings.depth_below_base_m.items())},
+        "robot_heading_rad": None if readings.robot_heading_rad is None else float(readings.robot_heading_rad),
+    }
+
+
+def readings_from_json(record: Any, node_count: int) -> AidingReadings:
+    """`readings_to_json`'s output back, checked: node ids 1..node_count−1, finite
+    numbers of the right shape; `ConfigError` naming what is wrong."""
+    if not isinstance(record, dict):
+        raise ConfigError(f"aiding readings must be a mapping, got {type(record).__name__}")
+    unknown = set(record) - {"up_in_node", "depth_below_base_m", "robot_heading_rad"}
+    if unknown:
+        raise ConfigError(f"aiding readings: unknown field(s) {sorted(unknown)}")
+
+    def by_node(name: str) -> dict[int, Any]:
+        items = record.get(name) or {}
+        if not isinstance(items, dict):
+            raise ConfigError(f"aiding readings: {name} must map node ids to readings")
+        out: dict[int, Any] = {}
+        for key, value in items.items():
+            if not (isinstance(key, str) and key.isdigit() and 0 < int(key) < node_count):
+                raise ConfigError(f"aiding readings: {name} has node {key!r}, not one of 1..{node_count - 1}")
+            out[int(key)] = value
+        return out
+
+    try:
+        ups = {k: np.asarray(v, dtype=float) for k, v in by_node("up_in_node").items()}
+        depths = {k: float(v) for k, v in by_node("depth_below_base_m").items()}
+        heading = record.get("robot_heading_rad")
+        heading = None if heading is None else float(heading)
+    except (TypeError, ValueError):
+        raise ConfigError("aiding readings: not numbers") from None
+    return AidingReadings(up_in_node=ups, depth_below_base_m=depths, robot_heading_rad=heading)

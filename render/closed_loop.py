@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from camchain import constants
-from camchain.aiding import SENSOR_MODEL, AidingKind, parse_aiding
+from camchain.aiding import SENSOR_MODEL, AidingKind, AidingReadings, parse_aiding
 from camchain.camera import CameraModel, rpi_v2_camera
 from camchain.errors import FlexError
 from camchain.evaluate import build_result
@@ -46,6 +46,7 @@ class RunOutput:
 
     result : the result.json record (schema camchain.result/1)
     chain : the `ChainSpec` the localiser was given (with the known base pose)
+    aiding : the aiding sensors' readings it was given (last frame), or None
     """
 
     result: dict[str, Any]
@@ -55,6 +56,7 @@ class RunOutput:
     shape: TetherShape
     frame_images: list[list[Frame]] | None = None
     chain: ChainSpec | None = None
+    aiding: AidingReadings | None = None
 
 
 def run_closed_loop(
@@ -173,7 +175,7 @@ def _one_frame(
     score it."""
     sim = simulate_chain(chain, shape, water, rng, progress=progress, faults=plan, fault_seed=seed, clamp_errors=clamps)
     frames = plan.apply_to_frames(sim.frames, np.random.default_rng([seed, 8, index]))
-    extra = None
+    extra, readings = None, None
     if sensors is not None:  # the readings only: the localiser never sees the truth
         readings = simulate_readings(sim.truth, sensors[0], sensors[1], np.random.default_rng([seed, 15, index]))
         extra = aiding_factors(readings, surveyed, sensors[0])
@@ -185,7 +187,7 @@ def _one_frame(
         extra["flex"] = flex
     result = build_result(config, loc, sim.truth, timings, truth_reasons=dict(sim.link_truth),
                           extra=extra, truth_leds_visible=leds_visible(sim))
-    return RunOutput(result, loc, frames, sim.truth, shape, chain=surveyed)
+    return RunOutput(result, loc, frames, sim.truth, shape, chain=surveyed, aiding=readings)
 
 
 def _frame_summary(index: int, result: dict[str, Any]) -> dict[str, Any]:

@@ -6,9 +6,12 @@ import argparse
 import json
 import time
 
+from camchain.aiding import AIDING_HELP, SENSOR_MODEL, parse_aiding
 from camchain.cli.common import non_negative_float, out_path, prepare_out_dir, staged_output, write_json_atomic
 from camchain.io.dataset import load_dataset
+from camchain.errors import ConfigError
 from camchain.evaluate import build_result, format_table
+from camchain.graph.aiding import aiding_factors
 from camchain.pipeline import LocaliserConfig, localise
 
 HELP = """\
@@ -31,6 +34,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
     p.add_argument("dataset", metavar="DIR", help="dataset folder (with dataset.json)")
     p.add_argument("--bend-sigma-deg", type=non_negative_float, default=1.0, metavar="DEG",
                    help="σ of the tether's smooth-bend prior per span, degrees (default 1; 0 = off)")
+    p.add_argument("--aiding", default=None, metavar="SENSOR[,SENSOR...]",
+                   help="use these aiding sensors' readings from dataset.json's 'aiding' (written by "
+                        "camchain run --aiding); " + AIDING_HELP)
     p.add_argument("--out", metavar="DIR", type=out_path, help="write DIR/result.json")
     p.add_argument("--force", action="store_true", help="--out may replace the run already in DIR")
     p.add_argument("--allow-outside", action="store_true",
@@ -43,13 +49,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
 def _main(args: argparse.Namespace) -> int:
     import numpy as np
 
+    kinds = parse_aiding(args.aiding)
     out_dir = (prepare_out_dir(args.out, force=args.force, protect=args.dataset)
                if args.out is not None else None)
     t0 = time.perf_counter()
     data = load_dataset(args.dataset, allow_outside=args.allow_outside)
     bend = float(np.deg2rad(args.bend_sigma_deg)) if args.bend_sigma_deg > 0 else None
-    loc = localise(data.frames, data.chain, LocaliserConfig(bend_sigma_rad=bend), progress=not args.no_progress)
-    config = {"dataset": str(args.dataset), "bend_sigma_deg": args.bend_sigma_deg, "skipped_images": data.problems}
+    extra = None
+    if kinds:
+        if data.aiding is None:
+            raise ConfigError(f"--aiding {args.aiding}: {args.dataset}/dataset.json has no aiding readings")
+        extra = aiding_factors(data.aiding, data.chain, kinds)
+    loc = localise(data.frames, data.chain, LocaliserConfig(bend_sigma_rad=bend), progress=not args.no_progress,
+                   extra_factors=extra)
+    config = {"dataset": str(args.dataset), "bend_sigma_deg": args.bend_sigma_deg, "skipped_images": data.problems,
+              "aiding": {"sensors": [k.value for k in kinds], "sigma": SENSOR_MODEL.to_json(kinds)}}
     result = build_result(config, loc, None, {**loc.timings_s, "total": time.perf_counter() - t0})
     if args.json:
         print(json.dumps(result, indent=2))

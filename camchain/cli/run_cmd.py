@@ -193,7 +193,7 @@ def _main(args: argparse.Namespace) -> int:
                 stage, result=output.result, frames=output.frames, chain=output.chain,
                 frame_sequence=output.frame_images, tether_points_m=output.shape.points_m,
                 pillars=getattr(output.shape, "pillars", ()),
-                position_cov_world=output.localisation.estimate.position_cov_world,
+                position_cov_world=output.localisation.estimate.position_cov_world, aiding=output.aiding,
             )
         if not args.json:
             print(f"wrote {out_dir / 'result.json'} and the run's images, trajectories and plot in {out_dir}")

@@ -7,13 +7,17 @@ Layout (``camchain.dataset/1``)::
                              "spacing_m": 1.0, "camera": "camera.yaml",
                              "world_from_base": [[...4x4...]],          (optional)
                              "node_specs": {"3": "node_specs/node_003.yaml", ...},  (optional)
-                             "images": "images"}                        (optional)
+                             "images": "images",                        (optional)
+                             "aiding": {"up_in_node": {"1": [x, y, z], ...},
+                                        "depth_below_base_m": {"1": d, ...},
+                                        "robot_heading_rad": ψ}}         (optional)
     DIR/camera.yaml         the node cameras' model: OpenCV, ROS camera_info or Kalibr
     DIR/node_specs/         calibrated node specs (camchain calib node), for the nodes
                             that are not built to the design
     DIR/images/node_NNN.png one 8-bit colour image per node camera (NNN = node id)
 
-Paths are relative to DIR. A missing or unreadable image is reported, not fatal: the
+``aiding`` holds the aiding sensors' readings (`camchain.aiding.AidingReadings`; used
+by ``camchain localise --aiding``). Paths are relative to DIR. A missing or unreadable image is reported, not fatal: the
 localiser skips that camera. `camchain run --out DIR` writes this layout, so a
 simulated run is also a dataset.
 
@@ -40,6 +44,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from camchain.aiding import AidingReadings, readings_from_json, readings_to_json
 from camchain.camera import CameraModel
 from camchain.errors import CamchainError, ConfigError
 from camchain.frames import Frame
@@ -61,15 +66,18 @@ JPEG_SOF_MARKERS = frozenset(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
 
 @dataclass
 class Dataset:
-    """A chain and its frames; ``problems`` lists images that could not be used."""
+    """A chain and its frames; ``problems`` lists images that could not be used;
+    ``aiding`` the aiding sensors' readings, if the dataset has them."""
 
     chain: ChainSpec
     frames: list[Frame]
     problems: dict[str, str] = field(default_factory=dict)
+    aiding: AidingReadings | None = None
 
 
 def dataset_record(chain: ChainSpec, camera_file: str = "camera.yaml", images: str = "images",
-                   node_specs: dict[int, str] | None = None) -> dict[str, Any]:
+                   node_specs: dict[int, str] | None = None,
+                   aiding: AidingReadings | None = None) -> dict[str, Any]:
     """The dataset.json record describing ``chain`` (camera stored in ``camera_file``;
     ``node_specs``: node id -> spec file, for the nodes not built to the design)."""
     record: dict[str, Any] = {
@@ -82,6 +90,8 @@ def dataset_record(chain: ChainSpec, camera_file: str = "camera.yaml", images: s
     }
     if node_specs:
         record["node_specs"] = {str(k): v for k, v in sorted(node_specs.items())}
+    if aiding is not None:
+        record["aiding"] = readings_to_json(aiding)
     return record
 
 
@@ -209,11 +219,12 @@ def load_dataset(path: str | Path, *, allow_outside: bool = False) -> Dataset:
     try:
         chain = ChainSpec(length_m=length, spacing_m=spacing, camera=camera, world_from_base=base)
         files = _node_spec_files(root, meta.get("node_specs"), chain.node_count, allow_outside)
+        aiding = readings_from_json(meta["aiding"], chain.node_count) if meta.get("aiding") is not None else None
     except ConfigError as exc:
         raise ConfigError(f"{str(meta_path)!r}: {exc}") from None
     chain = _with_node_specs(chain, files)
     frames, problems = read_frames(images, chain, camera, root=root, allow_outside=allow_outside)
-    return Dataset(chain, frames, problems)
+    return Dataset(chain, frames, problems, aiding)
 
 
 def _node_spec_files(root: Path, specs: Any, node_count: int, allow_outside: bool) -> dict[int, Path]:

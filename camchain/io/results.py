@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from camchain.aiding import AidingReadings
 from camchain.frames import Frame
 from camchain.io.camera_yaml import save_camera_model
 from camchain.io.dataset import dataset_record
@@ -81,6 +82,7 @@ def save_run(
     tether_points_m: np.ndarray | None = None,
     pillars: Sequence[Any] = (),
     position_cov_world: dict[int, np.ndarray] | None = None,
+    aiding: AidingReadings | None = None,
 ) -> None:
     """Write the run folder (a dataset too: calibrated node specs go to ``node_specs/``).
 
@@ -88,6 +90,7 @@ def save_run(
     frame_sequence : every frame set of a sequence (``images/frame_KKK/``), or None
     tether_points_m : (N, 3) the true tether, for the picture only
     position_cov_world : node id -> (3, 3) position covariance, m², for the ellipses
+    aiding : the (last) frame's aiding readings, kept in dataset.json, or None
     """
     images = out_dir / "images"
     images.mkdir(exist_ok=True)
@@ -100,7 +103,8 @@ def save_run(
     save_camera_model(frames[0].camera, out_dir / "camera.yaml", fmt="ros")
     last = f"images/frame_{len(frame_sequence) - 1:03d}" if frame_sequence else "images"
     node_specs = write_node_specs(out_dir, chain)
-    write_json_atomic(out_dir / "dataset.json", dataset_record(chain, images=last, node_specs=node_specs))
+    write_json_atomic(out_dir / "dataset.json", dataset_record(chain, images=last, node_specs=node_specs,
+                                                                   aiding=aiding))
     write_atomic(out_dir / "estimate.tum", tum_text(result, "estimate"))
     write_atomic(out_dir / "truth.tum", tum_text(result, "truth"))
     try:
