@@ -14,7 +14,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from camchain.aiding import SENSOR_MODEL, AidingKind, AidingReadings, SensorModel, parse_aiding
+from camchain.aiding import (
+    SENSOR_MODEL,
+    AidingKind,
+    AidingReadings,
+    SensorModel,
+    parse_aiding,
+)
 from camchain.frames import ChainTruth
 from camchain.graph.aiding import WORLD_UP, yaw_of
 

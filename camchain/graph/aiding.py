@@ -30,7 +30,13 @@ import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import X
 
-from camchain.aiding import SENSOR_MODEL, AidingKind, AidingReadings, SensorModel, parse_aiding
+from camchain.aiding import (
+    SENSOR_MODEL,
+    AidingKind,
+    AidingReadings,
+    SensorModel,
+    parse_aiding,
+)
 from camchain.errors import ConfigError
 from camchain.graph.solve import ExtraFactors
 from camchain.spec import ChainSpec
@@ -174,7 +180,7 @@ def aiding_factors(
         raise ConfigError("heading aiding asked for but there is no robot heading reading")
 
     def factors(node_ids: Sequence[int]) -> Iterable[gtsam.NonlinearFactor]:
-        ids = sorted(set(int(n) for n in node_ids))
+        ids = sorted({int(n) for n in node_ids})
         out: list[gtsam.NonlinearFactor] = []
         for node in ids:
             if node == 0:

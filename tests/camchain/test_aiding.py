@@ -10,8 +10,8 @@ import pytest
 from gtsam.symbol_shorthand import X
 
 from camchain.aiding import AidingKind, AidingReadings, SensorModel, parse_aiding
-from camchain.graph.aiding import aiding_factors
 from camchain.errors import ConfigError
+from camchain.graph.aiding import aiding_factors
 from camchain.spec import ChainSpec
 
 

@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import render.closed_loop as closed_loop
 from camchain.aiding import SENSOR_MODEL, AidingReadings
 from camchain.frames import ChainTruth
 from camchain.geometry import make_pose, rotation_from_rotvec
 from camchain.graph.aiding import WORLD_UP, wrap_angle, yaw_of
+from render import closed_loop
 from render.sensors import draw_biases, simulate_readings
 
 
