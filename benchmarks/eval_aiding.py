@@ -27,6 +27,15 @@ from render import run_closed_loop
 
 def one(job: tuple[str, int, str, str, int]) -> dict:
     scenario, shape_seed, hardware, aiding, seed = job
+    try:
+        return _one(job)
+    except Exception as exc:  # a crash is a result too (reported as "crashed"), not the end of the sweep
+        return {"scenario": scenario, "shape": shape_seed, "hardware": hardware, "aiding": aiding, "seed": seed,
+                "error_m": None, "sigma_m": None, "nees": None, "verdict": f"crashed: {type(exc).__name__}"}
+
+
+def _one(job: tuple[str, int, str, str, int]) -> dict:
+    scenario, shape_seed, hardware, aiding, seed = job
     out = run_closed_loop(scenario=scenario, shape_seed=shape_seed, seed=seed, progress=False,
                           hardware_error=None if hardware == "none" else hardware,
                           aiding=None if aiding == "none" else aiding)

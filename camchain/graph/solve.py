@@ -109,9 +109,21 @@ def marginals_of(graph: gtsam.NonlinearFactorGraph, result: gtsam.Values, keys: 
     """key -> marginal covariance: gtsam's Cholesky marginals, or the dense fallback."""
     try:
         marginals = gtsam.Marginals(graph, result)
-        return lambda key: np.asarray(marginals.marginalCovariance(key))
     except RuntimeError:
         return DenseMarginals(graph, result, keys).marginal
+    dense: list[DenseMarginals] = []
+
+    def marginal(key: int) -> np.ndarray:
+        # gtsam may also give up on one key only (seen with aiding factors on a nearly
+        # indeterminate end node): then the dense fallback for every later key too.
+        if not dense:
+            try:
+                return np.asarray(marginals.marginalCovariance(key))
+            except RuntimeError:
+                dense.append(DenseMarginals(graph, result, keys))
+        return dense[0].marginal(key)
+
+    return marginal
 
 
 def worst_per_neighbourhood(chi2_by_link: dict[tuple[int, int], float]) -> list[tuple[int, int]]:
