@@ -21,6 +21,7 @@ from camchain.camera import CameraModel, rpi_v2_camera
 from camchain.errors import FlexError
 from camchain.evaluate import build_result
 from camchain.flex.comparison import flex_monte_carlo
+from camchain.graph.bound import cramer_rao_bound
 from camchain.frames import ChainTruth, Frame
 from camchain.graph.aiding import aiding_factors
 from camchain.io.camera_yaml import load_camera_model
@@ -70,7 +71,7 @@ def run_closed_loop(
     resolution_px: tuple[int, int] | None = None,
     camera_file: str | None = None,
     node_spec_files: dict[int, str] | None = None,
-    bend_sigma_deg: float = 1.0,
+    bend_sigma_deg: float | None = None,
     frames: int = 1,
     faults: Sequence[str | Fault] = (),
     shape_seed: int = 0,
@@ -86,6 +87,8 @@ def run_closed_loop(
     result.json as the run's parameters. ``aiding`` ("accel,depth,heading,chord", a
     sequence of those names, or None: cameras only) simulates those sensors
     (`render.sensors`) and gives the localiser their readings as factors.
+    ``bend_sigma_deg``: the smooth-bend prior's σ
+    per span (None: from the tether's physics, `LocaliserConfig`; 0: off).
     """
     camera = _camera(camera_file, resolution_px)
     chain = ChainSpec(length_m=length_m, spacing_m=spacing_m, camera=camera)
@@ -102,7 +105,7 @@ def run_closed_loop(
     config["faults"] = plan.specs
     shapes = _shapes(scenario, length_m, spacing_m, frames, seed, shape_seed)
     rng = np.random.default_rng(seed)
-    localiser = LocaliserConfig(bend_sigma_rad=float(np.deg2rad(bend_sigma_deg)) if bend_sigma_deg > 0 else None)
+    localiser = LocaliserConfig(bend_sigma_rad=bend_sigma_setting(bend_sigma_deg))
     per_frame: list[dict[str, Any]] = []
     images: list[list[Frame]] = []
     output: RunOutput | None = None
@@ -111,6 +114,8 @@ def run_closed_loop(
     surveyed = replace(chain, world_from_base=chain.world_from_base @ shapes[0].node_poses(chain.arc_lengths_m[:1])[0])
     hardware = HardwareError.parse(hardware_error) if isinstance(hardware_error, str) else hardware_error
     config["hardware_error"] = hardware.to_json() if hardware is not None else None
+    if hardware is not None:  # the localiser knows the tolerance its nominal specs hold to
+        surveyed = stated_tolerance(surveyed, hardware)
     world = chain if hardware is None else built_chain(chain, hardware, np.random.default_rng([seed, 12]))
     clamps = None if hardware is None else clamp_errors(chain.node_count, hardware, np.random.default_rng([seed, 13]))
     world = plan.world_chain(world)  # the chain as it is; the localiser believes `surveyed`
@@ -130,6 +135,25 @@ def run_closed_loop(
         output.result["frames"] = per_frame
         output.frame_images = images
     return output
+
+
+def bend_sigma_setting(bend_sigma_deg: float | None) -> float | str | None:
+    """--bend-sigma-deg as `LocaliserConfig.bend_sigma_rad`: None → "physics", 0 → off."""
+    if bend_sigma_deg is None:
+        return "physics"
+    return float(np.deg2rad(bend_sigma_deg)) if bend_sigma_deg > 0 else None
+
+
+def stated_tolerance(chain: ChainSpec, hardware: HardwareError) -> ChainSpec:
+    """The nominal chain with each node's stated σ set to the hardware error's: the
+    localiser is told how far a real node may be from its spec, never by how much this
+    one is."""
+    nodes = tuple(
+        replace(n, led_sigma_m=hardware.led_mm * 1e-3, mount_sigma_rad=float(np.deg2rad(hardware.mount_deg)),
+                mount_sigma_m=hardware.mount_mm * 1e-3)
+        for n in chain.nodes
+    )
+    return replace(chain, nodes=nodes)
 
 
 def _camera(camera_file: str | None, resolution_px: tuple[int, int] | None) -> CameraModel:
@@ -175,19 +199,44 @@ def _one_frame(
     score it."""
     sim = simulate_chain(chain, shape, water, rng, progress=progress, faults=plan, fault_seed=seed, clamp_errors=clamps)
     frames = plan.apply_to_frames(sim.frames, np.random.default_rng([seed, 8, index]))
-    extra, readings = None, None
+    aiding_hook, readings = None, None
     if sensors is not None:  # the readings only: the localiser never sees the truth
         readings = simulate_readings(sim.truth, sensors[0], sensors[1], np.random.default_rng([seed, 15, index]))
-        extra = aiding_factors(readings, surveyed, sensors[0])
-    loc = localise(frames, surveyed, localiser, progress=progress, extra_factors=extra)
+        aiding_hook = aiding_factors(readings, surveyed, sensors[0])
+    loc = localise(frames, surveyed, localiser, progress=progress, extra_factors=aiding_hook)
     timings = {"render": float(sim.timings_s.get("render", 0.0)), **loc.timings_s}
     extra: dict[str, Any] = {}
     flex = flex_comparison(shape, seed)
     if flex is not None:
         extra["flex"] = flex
+    extra["bound"] = bound_record(loc, sim.truth, surveyed, localiser, extra_factors=aiding_hook)
     result = build_result(config, loc, sim.truth, timings, truth_reasons=dict(sim.link_truth),
                           extra=extra, truth_leds_visible=leds_visible(sim))
     return RunOutput(result, loc, frames, sim.truth, shape, chain=surveyed, aiding=readings)
+
+
+def bound_record(
+    loc: Localisation, truth: ChainTruth, chain: ChainSpec, localiser: LocaliserConfig, extra_factors=None,  # type: ignore[no-untyped-def]
+) -> dict[str, Any]:
+    """result["bound"]: the Cramér–Rao bound (camchain.graph.bound) of the robot and of
+    every node the localiser placed, √trace of the position covariance in m: from the
+    pixels only, and with the priors (and aiding) the localiser used. None where a node
+    is not placed or the information does not determine it."""
+    placed = {k: truth.world_from_node[k] for k in loc.estimate.world_from_node}
+    if not placed:
+        return {"pixels_only_m": [], "with_priors_m": [], "robot_pixels_only_m": None, "robot_with_priors_m": None}
+    pixels = cramer_rao_bound(chain, placed, loc.led_observations, chain.camera, pose_links=loc.pose_links)
+    bend = loc.estimate.bend_sigma_rad  # as rescaled by the data (camchain.graph.variance), if it was
+    priors = cramer_rao_bound(chain, placed, loc.led_observations, chain.camera, pose_links=loc.pose_links,
+                              bend_sigma_rad=bend if bend is not None else localiser.span_bend_sigma_rad(chain.spacing_m),
+                              extra_factors=extra_factors)
+    robot = chain.node_count - 1
+    return {
+        "pixels_only_m": [pixels.sigma_m(k) for k in range(chain.node_count)],
+        "with_priors_m": [priors.sigma_m(k) for k in range(chain.node_count)],
+        "robot_pixels_only_m": pixels.sigma_m(robot),
+        "robot_with_priors_m": priors.sigma_m(robot),
+    }
 
 
 def _frame_summary(index: int, result: dict[str, Any]) -> dict[str, Any]:
@@ -195,6 +244,7 @@ def _frame_summary(index: int, result: dict[str, Any]) -> dict[str, Any]:
     return {
         "index": index,
         "robot": result["robot"],
+        "robot_bound_m": result["bound"]["robot_with_priors_m"],
         "nodes_localised": sum(1 for n in result["nodes"] if n["estimate"] is not None),
         "links_used": sum(1 for ln in result["links"] if ln["used"]),
         "flex_error_m": (result.get("flex") or {}).get("error_m"),

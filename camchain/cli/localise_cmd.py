@@ -32,8 +32,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
     p = subparsers.add_parser("localise", help="localise an offline image dataset", description=HELP,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("dataset", metavar="DIR", help="dataset folder (with dataset.json)")
-    p.add_argument("--bend-sigma-deg", type=non_negative_float, default=1.0, metavar="DEG",
-                   help="σ of the tether's smooth-bend prior per span, degrees (default 1; 0 = off)")
+    p.add_argument("--bend-sigma-deg", type=non_negative_float, default=None, metavar="DEG",
+                   help="σ of the tether's smooth-bend prior per span, degrees (default: from the tether's "
+                        "physics, 0.33° at 1 m spacing; 0 = off)")
     p.add_argument("--aiding", default=None, metavar="SENSOR[,SENSOR...]",
                    help="use these aiding sensors' readings from dataset.json's 'aiding' (written by "
                         "camchain run --aiding); " + AIDING_HELP)
@@ -54,7 +55,9 @@ def _main(args: argparse.Namespace) -> int:
                if args.out is not None else None)
     t0 = time.perf_counter()
     data = load_dataset(args.dataset, allow_outside=args.allow_outside)
-    bend = float(np.deg2rad(args.bend_sigma_deg)) if args.bend_sigma_deg > 0 else None
+    bend: float | str | None = "physics"
+    if args.bend_sigma_deg is not None:
+        bend = float(np.deg2rad(args.bend_sigma_deg)) if args.bend_sigma_deg > 0 else None
     extra = None
     if kinds:
         if data.aiding is None:
