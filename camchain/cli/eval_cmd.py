@@ -26,6 +26,7 @@ from camchain.cli.common import (
     saving,
 )
 from camchain.errors import ConfigError
+from camchain.spec import DEFAULT_DESIGN, NODE_DESIGNS
 from camchain.io.dataset import check_chain_size
 from camchain.io.files import write_json_atomic
 from camchain.trials import MARKDOWN_HEADER, SCHEMA, format_trials, markdown_row, summarise_trials
@@ -79,6 +80,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
                    help="node camera resolution (default 640x480)")
     p.add_argument("--hardware-error", default=None, metavar="SPEC",
                    help="as `camchain run --hardware-error` ('default' = 0.5,0.2,0.5,5,1; default: perfect nodes)")
+    p.add_argument("--node-design", choices=list(NODE_DESIGNS), default=DEFAULT_DESIGN, metavar="NAME",
+                   help="the nodes' LED layout (default %(default)s; one of " + ", ".join(NODE_DESIGNS) + ")")
     p.add_argument("--bend-sigma-deg", type=non_negative_float, default=None, metavar="DEG",
                    help="σ of the smooth-bend prior per span, degrees (default: from the tether's physics, "
                         "0.33° at 1 m spacing; 0 = off)")
@@ -102,6 +105,7 @@ def run_options(args: argparse.Namespace) -> dict[str, Any]:
         "length_m": args.length, "spacing_m": args.spacing, "resolution_px": args.resolution,
         "hardware_error": args.hardware_error, "bend_sigma_deg": args.bend_sigma_deg,
         "aiding": [k.value for k in parse_aiding(args.aiding)],
+        "node_design": args.node_design,
     }
 
 

@@ -34,6 +34,12 @@ PRIOR_SIGMA_TRANS_M = 2.0
 # between two nodes a few metres apart (κ ≤ 0.3 /m over 4 m is 1.2 rad in all, shared
 # between both ends); beyond it the triplet's correspondence is wrong.
 MAX_PRIOR_COST_RAD = np.deg2rad(45.0)
+# Where the view fixes the node's tilt (LEDs off the face-on plane: σ_tilt ≈ 0.2–0.4°),
+# a solution's axis misses the smooth-bend prediction only by the bend's own asymmetry
+# (measured ≤ 0.055 rad per span on random shapes 7 and 100; twice that allowed) plus 3 σ_tilt; a
+# triplet whose blobs came from several nodes missed it by 0.5–0.8 rad. A face-on view
+# (σ_tilt of degrees) keeps the 45° gate.
+MAX_BEND_ASYMMETRY_PER_SPAN_RAD = 0.11
 # Centroid noise outside this range is not a measurement (the detector's floor is 0.05
 # px): 1/σ² would overflow to an infinitely confident link, or underflow to none.
 SIGMA_PX_RANGE = (1e-6, 1e6)
@@ -110,6 +116,85 @@ def _reprojects(cam_from_node: np.ndarray, leds: np.ndarray, pixels: np.ndarray,
     return bool(residual <= MAX_P3P_RESIDUAL_PX)
 
 
+#: Pixel jitter (in units of the centroid σ) that brings back a pair of P3P roots the
+#: noise made complex, and the polish that fits them to the measured pixels.
+ROOT_RECOVERY_JITTER_SIGMAS = 2.0
+POLISH_ITERATIONS = 8
+#: Near a double root the reprojection error has a flat valley along the tilt; roots
+#: this close are one hypothesis (the tilt σ of such a view is several degrees).
+SAME_SOLUTION_RAD, SAME_SOLUTION_M = np.deg2rad(2.0), 0.01
+#: A jittered root this close to one already recovered polishes to the same pose
+#: (roots move fast with the jitter near a double root): not polished again.
+SEED_CLUSTER = (np.deg2rad(6.0), 0.03)
+
+
+def near_double_roots(
+    leds_in_node: np.ndarray, pixels_uv: np.ndarray, camera: CameraModel, sigma_px: np.ndarray,
+    found: list[np.ndarray],
+) -> list[np.ndarray]:
+    """Poses P3P loses to noise near a double root, fitted to the pixels.
+
+    Seen nearly face-on, two of P3P's roots lie close together (the tilt ambiguity,
+    DOMAIN.md); centroid noise of a fraction of a pixel can make that pair complex and
+    the solver returns neither, the true pose among them. Moving each pixel by
+    ±`ROOT_RECOVERY_JITTER_SIGMAS`·σ brings the pair back; each such root is then
+    polished by Gauss–Newton on the measured pixels and kept when it reprojects them
+    within 3σ (RMS) and is not one of ``found``.
+    """
+    leds = np.ascontiguousarray(leds_in_node, dtype=float)
+    pixels = np.ascontiguousarray(pixels_uv, dtype=float)
+    extra: list[np.ndarray] = []
+    if len(found) >= 4:
+        return extra  # every root is real: none was lost
+    seeds: list[np.ndarray] = []  # one per cluster of the jittered problems' roots
+    for k in range(3):
+        for axis in range(2):
+            for sign in (-1.0, 1.0):
+                jittered = pixels.copy()
+                jittered[k, axis] += sign * ROOT_RECOVERY_JITTER_SIGMAS * sigma_px[k]
+                n, rvecs, tvecs = cv2.solveP3P(leds, jittered.reshape(-1, 1, 2), camera.K, camera.dist,
+                                               flags=cv2.SOLVEPNP_P3P)
+                for r, t in zip(rvecs[:n], tvecs[:n]):
+                    seed = make_pose(cv2.Rodrigues(r)[0], t.ravel())
+                    if np.all(np.isfinite(seed)) and not _contains(found + seeds, seed):
+                        seeds.append(seed)  # not a root the measured pixels have too
+    for seed in seeds:
+        if _contains(extra, seed, SEED_CLUSTER):
+            continue  # next to a root already recovered: it polishes to the same pose
+        pose = _polish(seed, leds, pixels, camera)
+        if pose is None or _contains(found + extra, pose):
+            continue
+        residual = camera.project(transform_points(pose, leds)) - pixels
+        if np.sqrt(np.mean(np.sum(residual**2, axis=1) / sigma_px**2)) <= 3.0:
+            extra.append(pose)
+    return extra
+
+
+def _polish(pose: np.ndarray, leds: np.ndarray, pixels: np.ndarray, camera: CameraModel) -> np.ndarray | None:
+    """Damped Gauss–Newton on the reprojection error, right perturbation pose·Exp(ξ)
+    (first order), ξ = (ω, v); None when it leaves the space in front of the camera."""
+    for _ in range(POLISH_ITERATIONS):
+        points = transform_points(pose, leds)
+        if np.any(points[:, 2] <= 1e-3) or not np.all(np.isfinite(pose)):
+            return None
+        residual = (camera.project(points) - pixels).ravel()
+        jac = reprojection_jacobian(pose, leds, camera)
+        step = np.linalg.solve(jac.T @ jac + 1e-9 * np.eye(6), -jac.T @ residual)
+        pose = pose @ make_pose(cv2.Rodrigues(step[:3])[0], step[3:])
+        if np.linalg.norm(step) < 1e-8:
+            break
+    return pose
+
+
+def _contains(poses: list[np.ndarray], pose: np.ndarray, within: tuple[float, float] | None = None) -> bool:
+    max_rad, max_m = within or (SAME_SOLUTION_RAD, SAME_SOLUTION_M)
+    for other in poses:
+        rot = np.linalg.norm(cv2.Rodrigues(other[:3, :3].T @ pose[:3, :3])[0])
+        if rot < max_rad and np.linalg.norm(other[:3, 3] - pose[:3, 3]) < max_m:
+            return True
+    return False
+
+
 def p3p_degeneracy(leds_in_node: np.ndarray, pixels_uv: np.ndarray, camera: CameraModel) -> str:
     """Why P3P has no solution for these (3, 2) pixels, or "" when it may have one:
     non-finite pixels, pixels far outside the image (where the distortion model has no
@@ -167,14 +252,16 @@ def reprojection_jacobian(
     d(point_in_node)/dξ = [−[p]×, I]; chained through R and the projection Jacobian.
     """
     rotation = cam_from_node[:3, :3]
-    points_in_cam = transform_points(cam_from_node, leds_in_node)
+    leds = np.asarray(leds_in_node, dtype=float)
+    points_in_cam = transform_points(cam_from_node, leds)
     d_uv_d_pc = camera.project_jacobian(points_in_cam)  # (K, 2, 3)
-    rows = []
-    for k, p in enumerate(leds_in_node):
-        skew = np.array([[0, -p[2], p[1]], [p[2], 0, -p[0]], [-p[1], p[0], 0]])
-        d_pn = np.hstack([-skew, np.eye(3)])  # (3, 6)
-        rows.append(d_uv_d_pc[k] @ rotation @ d_pn)
-    return np.vstack(rows)
+    d_pn = np.zeros((len(leds), 3, 6))  # [−[p]×, I] per LED
+    x, y, z = leds[:, 0], leds[:, 1], leds[:, 2]
+    d_pn[:, 0, 1], d_pn[:, 0, 2] = z, -y
+    d_pn[:, 1, 0], d_pn[:, 1, 2] = -z, x
+    d_pn[:, 2, 0], d_pn[:, 2, 1] = y, -x
+    d_pn[:, :, 3:] = np.eye(3)
+    return np.einsum("kab,bc,kcd->kad", d_uv_d_pc, rotation, d_pn).reshape(-1, 6)
 
 
 def pose_covariance(
@@ -197,11 +284,66 @@ def pose_covariance(
     return 0.5 * (cov + cov.T)
 
 
+#: A sight line must pass this far inside the node's body to count as blocked by it,
+#: so centroid noise on a grazing view does not reject the true solution.
+SELF_OCCLUSION_MARGIN_M = 0.003
+
+
+def hidden_by_own_body(
+    cam_from_node: np.ndarray, leds_in_node: np.ndarray, body_radius_m: float, body_length_m: float
+) -> bool:
+    """True when the node's own body (a cylinder about its x axis) stands between the
+    camera and one of its LEDs in this pose: a P3P solution that hides an LED the
+    camera saw is not physical (an LED on a standoff forward of the body is seen only
+    from where the body leaves it in view).
+
+    The segment p + t·(c − p), t in (0, 1], from LED p to the camera c (node frame)
+    meets the infinite cylinder y² + z² < r² for t in [t1, t2] (a quadratic) and the
+    slab |x| < L/2 for t in [tx1, tx2]; it is blocked when the three intervals overlap.
+    """
+    rotation, t = cam_from_node[:3, :3], cam_from_node[:3, 3]
+    cam_in_node = -rotation.T @ t
+    radius = body_radius_m - SELF_OCCLUSION_MARGIN_M
+    half = body_length_m / 2.0 - SELF_OCCLUSION_MARGIN_M
+    for p in np.asarray(leds_in_node, dtype=float):
+        d = cam_in_node - p
+        a = d[1] ** 2 + d[2] ** 2
+        b = 2.0 * (p[1] * d[1] + p[2] * d[2])
+        c = p[1] ** 2 + p[2] ** 2 - radius**2
+        disc = b * b - 4.0 * a * c
+        if a <= 0.0 or disc <= 0.0:
+            continue  # the sight line runs along the axis or misses the cylinder
+        t1, t2 = (-b - np.sqrt(disc)) / (2 * a), (-b + np.sqrt(disc)) / (2 * a)
+        if abs(d[0]) > 1e-12:
+            tx = sorted(((-half - p[0]) / d[0], (half - p[0]) / d[0]))
+        elif abs(p[0]) < half:
+            tx = [-np.inf, np.inf]
+        else:
+            continue
+        if max(t1, tx[0], 1e-9) < min(t2, tx[1], 1.0):
+            return True
+    return False
+
+
 def smooth_bend_axis(node_i_from_node_j_translation: np.ndarray) -> np.ndarray:
     """Predicted x axis of node j in node i's frame: x_i reflected about the chord."""
     chord = node_i_from_node_j_translation / np.linalg.norm(node_i_from_node_j_translation)
     x_i = np.array([1.0, 0.0, 0.0])
     return 2.0 * np.dot(chord, x_i) * chord - x_i
+
+
+def _bend_gate_rad(cam_from_node: np.ndarray, leds: np.ndarray, camera: CameraModel, sigma_px: np.ndarray,
+                   spans: int | None) -> float:
+    """The largest smooth-bend prior cost a plausible solution may have."""
+    if spans is None:
+        return float(MAX_PRIOR_COST_RAD)
+    return float(min(MAX_PRIOR_COST_RAD, MAX_BEND_ASYMMETRY_PER_SPAN_RAD * spans + 3.0 * _tilt_sigma_rad(
+        cam_from_node, leds, camera, sigma_px)))
+
+
+def _tilt_sigma_rad(cam_from_node: np.ndarray, leds: np.ndarray, camera: CameraModel, sigma_px: np.ndarray) -> float:
+    cov = pose_covariance(cam_from_node, leds, camera, sigma_px)
+    return float(np.sqrt(max(cov[1, 1], cov[2, 2])))  # about node j's y and z
 
 
 def solve_triplet(
@@ -212,10 +354,18 @@ def solve_triplet(
     node_from_cam: np.ndarray,
     max_range_m: float,
     min_range_m: float = 0.0,
+    body_m: tuple[float, float] | None = None,
+    spans: int | None = None,
+    recover_roots: bool = True,
 ) -> tuple[PnpSolution | None, str]:
     """Choose and return the pose of a triplet, or (None, reason).
 
     ``min_range_m``/``max_range_m`` bound the distance between the two node centres.
+    ``body_m``: (radius, length) of the seen node's body, to reject solutions in which
+    it would hide one of its own LEDs (`hidden_by_own_body`); None skips the test.
+    ``spans``: how many node spacings apart the two nodes are, to tighten the bend gate
+    where the view fixes the tilt (`MAX_BEND_ASYMMETRY_PER_SPAN_RAD`); None keeps 45°.
+    ``recover_roots``: also try the roots noise made complex (`near_double_roots`).
     Invalid arguments (shapes, σ, LED positions, range bounds) raise `ConfigError`;
     pixels P3P cannot use give (None, "rejected: no P3P solution (why)").
     """
@@ -227,6 +377,8 @@ def solve_triplet(
     if degenerate:
         return None, f"rejected: no P3P solution ({degenerate})"
     solutions = p3p_solutions(leds_in_node, pixels_uv, camera)
+    if recover_roots:
+        solutions += near_double_roots(leds_in_node, pixels_uv, camera, np.asarray(sigma_px, float), solutions)
     if not solutions:
         return None, "rejected: no P3P solution"
     scored = []
@@ -234,16 +386,21 @@ def solve_triplet(
         points_in_cam = transform_points(cam_from_node, leds_in_node)
         if np.any(points_in_cam[:, 2] <= 0):
             continue
-        normal_in_cam = -cam_from_node[:3, 0]  # LEDs face the node's −x (the base)
+        # Every LED faces the node's −x (the base) whatever the layout, and emits
+        # nothing behind it: the camera must lie within MAX_FACING_ANGLE_RAD of −x.
+        normal_in_cam = -cam_from_node[:3, 0]
         to_camera = -cam_from_node[:3, 3] / np.linalg.norm(cam_from_node[:3, 3])
         if np.arccos(np.clip(normal_in_cam @ to_camera, -1, 1)) > MAX_FACING_ANGLE_RAD:
+            continue
+        if body_m is not None and hidden_by_own_body(cam_from_node, leds_in_node, *body_m):
             continue
         node_i_from_node_j = node_from_cam @ cam_from_node
         if not min_range_m <= np.linalg.norm(node_i_from_node_j[:3, 3]) <= max_range_m:
             continue
         predicted = smooth_bend_axis(node_i_from_node_j[:3, 3])
         cost = float(np.arccos(np.clip(node_i_from_node_j[:3, 0] @ predicted, -1, 1)))
-        if cost > MAX_PRIOR_COST_RAD:
+        if cost > MAX_PRIOR_COST_RAD or (spans is not None and cost > MAX_BEND_ASYMMETRY_PER_SPAN_RAD * spans
+                                         and cost > _bend_gate_rad(cam_from_node, leds_in_node, camera, sigma_px, spans)):
             continue
         scored.append((cost, cam_from_node, node_i_from_node_j))
     if not scored:
