@@ -13,6 +13,10 @@ Localise
     `localise(frames, chain, config, extra_factors=...)` → `Localisation` (its
     ``estimate`` is a `ChainEstimate`: poses and covariances); `LocaliserConfig`;
     `ExtraFactors` (your own gtsam factors, e.g. aiding sensors, in every solve).
+Aiding sensors
+    `AidingReadings` (accelerometer, depth, heading readings), `AidingKind`,
+    `SensorModel`, `parse_aiding`, `aiding_factors(readings, chain, kinds)` → an
+    ``extra_factors`` hook of `localise`.
 Files
     `load_dataset` / `Dataset` (offline datasets, schema camchain.dataset/1),
     `load_camera_model` / `save_camera_model` (OpenCV, ROS, Kalibr YAML),
@@ -31,6 +35,7 @@ formats), `camchain.flex` (the thesis's flex-sensor comparator), `camchain.cli`.
 The core never imports the simulator (`render`) or the calibration tool (`calib`).
 """
 
+from camchain.aiding import AidingKind, AidingReadings, SensorModel, parse_aiding
 from camchain.camera import CameraModel, rpi_v2_camera
 from camchain.errors import (
     CalibrationError,
@@ -44,6 +49,7 @@ from camchain.errors import (
 )
 from camchain.evaluate import build_result, format_table, score_nodes
 from camchain.frames import ChainTruth, Frame
+from camchain.graph.aiding import aiding_factors
 from camchain.graph.bound import ChainBound, cramer_rao_bound
 from camchain.graph.solve import ChainEstimate, ExtraFactors
 from camchain.io.camera_yaml import load_camera_model, save_camera_model
@@ -55,6 +61,7 @@ from camchain.trials import format_trials, summarise_trials
 
 __version__ = "0.1.0"
 __all__ = [
+    "AidingKind", "AidingReadings", "SensorModel", "aiding_factors", "parse_aiding",
     "CalibrationError", "CamchainError", "CameraModel", "ChainBound", "ChainEstimate", "ExtraFactors",
     "cramer_rao_bound", "format_trials", "summarise_trials", "ChainSpec", "ChainTruth",
     "ConfigError", "Dataset", "DetectionError", "FlexError", "Frame", "LedColour", "Localisation",

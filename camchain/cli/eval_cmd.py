@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from camchain import constants
+from camchain.aiding import parse_aiding
 from camchain.cli.common import (
     bounded_int,
     non_negative_float,
@@ -84,6 +85,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
     p.add_argument("--bend-sigma-deg", type=non_negative_float, default=None, metavar="DEG",
                    help="σ of the smooth-bend prior per span, degrees (default: from the tether's physics, "
                         "0.33° at 1 m spacing; 0 = off)")
+    p.add_argument("--aiding", default=None, metavar="SENSOR[,SENSOR...]",
+                   help="as `camchain run --aiding` (accel, depth, heading, chord, all; default: cameras only)")
     p.add_argument("--jobs", type=positive_int, default=os.cpu_count() or 1, metavar="J",
                    help=f"parallel local processes (default: the CPUs, {os.cpu_count() or 1})")
     p.add_argument("--out", metavar="DIR", type=out_path, help="write DIR/eval.json and DIR/eval.png")
@@ -101,6 +104,7 @@ def run_options(args: argparse.Namespace) -> dict[str, Any]:
         "scenario": args.scenario, "turbidity_per_m": args.turbidity, "water_type": args.water,
         "length_m": args.length, "spacing_m": args.spacing, "resolution_px": args.resolution,
         "hardware_error": args.hardware_error, "bend_sigma_deg": args.bend_sigma_deg,
+        "aiding": [k.value for k in parse_aiding(args.aiding)],
         "node_design": args.node_design,
     }
 
