@@ -381,7 +381,7 @@ def solve_triplet(
         solutions += near_double_roots(leds_in_node, pixels_uv, camera, np.asarray(sigma_px, float), solutions)
     if not solutions:
         return None, "rejected: no P3P solution"
-    scored = []
+    scored, beyond = [], []
     for cam_from_node in solutions:
         points_in_cam = transform_points(cam_from_node, leds_in_node)
         if np.any(points_in_cam[:, 2] <= 0):
@@ -399,10 +399,15 @@ def solve_triplet(
             continue
         predicted = smooth_bend_axis(node_i_from_node_j[:3, 3])
         cost = float(np.arccos(np.clip(node_i_from_node_j[:3, 0] @ predicted, -1, 1)))
-        if cost > MAX_PRIOR_COST_RAD or (spans is not None and cost > MAX_BEND_ASYMMETRY_PER_SPAN_RAD * spans
-                                         and cost > _bend_gate_rad(cam_from_node, leds_in_node, camera, sigma_px, spans)):
+        if cost > MAX_PRIOR_COST_RAD:
             continue
-        scored.append((cost, cam_from_node, node_i_from_node_j))
+        loose = spans is not None and cost > MAX_BEND_ASYMMETRY_PER_SPAN_RAD * spans and cost > _bend_gate_rad(
+            cam_from_node, leds_in_node, camera, sigma_px, spans)
+        (beyond if loose else scored).append((cost, cam_from_node, node_i_from_node_j))
+    # The tight gate chooses among solutions; it never rejects the last one the 45° gate
+    # lets through (it did, wrongly, on held-out shapes 104 and 114: the face-on ring's
+    # tilt σ from the linearisation is optimistic near the double root).
+    scored = scored or beyond
     if not scored:
         return None, "rejected: no P3P solution faces the camera, within reach, with a plausible bend"
     scored.sort(key=lambda s: s[0])
