@@ -59,6 +59,7 @@ def summarise_trials(records: list[dict[str, Any]]) -> dict[str, Any]:
         "median_nees": float(np.median(robot_nees)) if robot_nees.size else None,
         "nees_bounds_95": list(nees_bounds(robot_nees.size)),
         "mean_nees_vouched": float(vouched_nees.mean()) if vouched_nees.size else None,
+        "rms_vouched_m": _rms_or_none(_finite([r["robot"]["error_m"] for r in vouched])),
         "vouched_count": int(vouched_nees.size),
         "nees_bounds_95_vouched": list(nees_bounds(vouched_nees.size)),
         "rms_bound_m": float(np.sqrt(np.mean(bound**2))) if bound.size else None,
@@ -124,8 +125,8 @@ def format_trials(records: list[dict[str, Any]], summary: dict[str, Any]) -> str
     if rob["vouched_count"] < rob["bound_count"] or rob["vouched_count"] < len(records) - summary["failed"]:
         vlo, vhi = rob["nees_bounds_95_vouched"]
         vn = "-" if rob["mean_nees_vouched"] is None else f"{rob['mean_nees_vouched']:.2f}"
-        lines.append(f"robot: mean NEES {vn} over the {rob['vouched_count']} trials the localiser vouches for "
-                     f"(not flagged; bounds {vlo:.2f}–{vhi:.2f})")
+        lines.append(f"robot: mean NEES {vn} and RMS error {_m(rob['rms_vouched_m'])} m over the {rob['vouched_count']} "
+                     f"trials the localiser vouches for (not flagged; NEES bounds {vlo:.2f}–{vhi:.2f})")
     ratio = "-" if rob["rms_over_bound"] is None else f"{rob['rms_over_bound']:.2f}"
     lines.append(f"robot: RMS of the Cramér–Rao bound {_m(rob['rms_bound_m'])} m with the priors in use "
                  f"({_m(rob['rms_bound_pixels_only_m'])} m from the pixels only); RMS / bound {ratio}")
@@ -140,7 +141,8 @@ def format_trials(records: list[dict[str, Any]], summary: dict[str, Any]) -> str
 
 
 MARKDOWN_HEADER = ("| configuration | robot median | RMS | 95 % | mean σ | robot NEES (95 % band) | RMS / bound "
-                   "| nodes NEES | nodes localised |\n|---|---|---|---|---|---|---|---|---|")
+                   "| nodes NEES | nodes localised | ok / flagged / confident wrong / lost |\n"
+                   "|---|---|---|---|---|---|---|---|---|---|")
 
 
 def markdown_row(summary: dict[str, Any], label: str) -> str:
@@ -153,5 +155,10 @@ def markdown_row(summary: dict[str, Any], label: str) -> str:
     ratio = "-" if rob["rms_over_bound"] is None else f"{rob['rms_over_bound']:.2f}"
     node_nees = "-" if nod["mean_nees_vouched"] is None else f"{nod['mean_nees_vouched']:.2f}"
     share = "-" if nod["share_localised"] is None else f"{100 * nod['share_localised']:.1f} %"
-    return (f"| {label} | {_m(rob['median_m'])} m | {_m(rob['rms_m'])} m | {_m(rob['p95_m'])} m | "
-            f"{_m(rob['mean_sigma_m'])} m | {nees} | {ratio} | {node_nees} | {share} |")
+    v = rob["verdicts"]
+    verdicts = f"{v['ok']} / {v['flagged']} / {v['CONFIDENT WRONG']} / {v['lost'] + v['failed']}"
+    rms = f"{_m(rob['rms_m'])} m"
+    if rob["vouched_count"] < (rob["bound_count"] or 0):
+        rms += f" ({_m(rob['rms_vouched_m'])} m vouched for)"
+    return (f"| {label} | {_m(rob['median_m'])} m | {rms} | {_m(rob['p95_m'])} m | "
+            f"{_m(rob['mean_sigma_m'])} m | {nees} | {ratio} | {node_nees} | {share} | {verdicts} |")
