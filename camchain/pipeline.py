@@ -164,6 +164,7 @@ def localise(
     timings["solve"] += time.perf_counter() - t0
     _finish_reports(chain, estimate, sheath_links, reports, observations, by_node)
     flag_inconsistent(estimate, reports)
+    flag_beyond_reach(chain, estimate)
     detections = {cam_id: obs.detections for cam_id, obs in observations.items()}
     triplets = {cam_id: obs.triplets for cam_id, obs in observations.items()}
     return Localisation(estimate, list(reports.values()), detections, triplets, failed, timings, leds_used,
@@ -384,6 +385,31 @@ def flag_inconsistent(estimate: ChainEstimate, reports: dict[tuple[int, int], Li
     for node in estimate.world_from_node:
         if node >= j:
             estimate.status[node] = f"inconsistent (link {i}→{j} contradicts the chain, χ² = {chi2:.0f})"
+
+
+#: Slack on the tether's reach (m): a node may not be estimated farther from the base than
+#: its arc length along the tether plus this (the base's clamp and the nodes' bodies).
+REACH_SLACK_M = 0.5
+
+
+def flag_beyond_reach(chain: ChainSpec, estimate: ChainEstimate) -> None:
+    """Mark every node from the first one estimated farther from the base than the tether
+    could reach (its straight-line distance exceeds its arc length) as "inconsistent":
+    physically impossible, so nothing from there on can be vouched for."""
+    base = estimate.world_from_node.get(0)
+    if base is None:
+        return
+    arcs = chain.arc_lengths_m
+    for node in sorted(estimate.world_from_node):
+        distance = float(np.linalg.norm(estimate.world_from_node[node][:3, 3] - base[:3, 3]))
+        if distance > arcs[node] + REACH_SLACK_M:
+            log.warning("node %d is estimated %.1f m from the base, beyond its %.1f m of tether: nodes %d.. "
+                        "flagged inconsistent", node, distance, arcs[node], node)
+            for later in estimate.world_from_node:
+                if later >= node and not estimate.status[later].startswith("inconsistent"):
+                    estimate.status[later] = (f"inconsistent (node {node} estimated {distance:.1f} m from the base, "
+                                              f"beyond its {arcs[node]:.1f} m of tether)")
+            return
 
 
 def _sheath_link(

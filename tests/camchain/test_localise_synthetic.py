@@ -32,3 +32,22 @@ def test_missing_frame_does_not_break_the_chain():
     assert loc.failed_frames == {2: "no frame"}
     assert loc.estimate.status[chain.robot_id] == "localised"
     assert all(r.reason == "no frame from this camera" for r in loc.links if r.from_id == 2)
+
+
+def test_a_node_beyond_the_tethers_reach_is_not_vouched_for():
+    from camchain.graph.solve import ChainEstimate
+    from camchain.pipeline import flag_beyond_reach
+
+    chain = ChainSpec(length_m=4.0)
+    poses = {k: np.eye(4) for k in range(chain.node_count)}
+    for k in poses:
+        poses[k][0, 3] = float(chain.arc_lengths_m[k])  # a straight tether: exactly its reach
+    est = ChainEstimate(world_from_node=dict(poses), status={k: "localised" for k in poses})
+    flag_beyond_reach(chain, est)
+    assert all(v == "localised" for v in est.status.values())
+    far = np.eye(4)
+    far[0, 3] = 40.0  # node 3 at 40 m on a 4 m tether
+    est.world_from_node[3] = far
+    flag_beyond_reach(chain, est)
+    assert est.status[2] == "localised"
+    assert est.status[3].startswith("inconsistent (node 3 estimated 40.0 m") and est.status[4].startswith("inconsistent")
