@@ -60,9 +60,10 @@ def summarise_trials(records: list[dict[str, Any]]) -> dict[str, Any]:
         "nees_bounds_95": list(nees_bounds(robot_nees.size)),
         "mean_nees_vouched": float(vouched_nees.mean()) if vouched_nees.size else None,
         "rms_vouched_m": _rms_or_none(_finite([r["robot"]["error_m"] for r in vouched])),
-        "vouched_count": int(vouched_nees.size),
+        "placed_count": len(placed),
+        "vouched_count": len(vouched),
         "nees_bounds_95_vouched": list(nees_bounds(vouched_nees.size)),
-        "rms_bound_m": float(np.sqrt(np.mean(bound**2))) if bound.size else None,
+        "rms_bound_m": _rms_or_none(bound),
         "rms_bound_pixels_only_m": _rms_or_none(_finite([r["robot"]["bound_pixels_only_m"] for r in placed])),
         "bound_count": int(bound.size),
         "verdicts": _verdicts(records),
@@ -122,7 +123,7 @@ def format_trials(records: list[dict[str, Any]], summary: dict[str, Any]) -> str
     nees = "-" if rob["mean_nees"] is None else f"{rob['mean_nees']:.2f}"
     lines.append(f"robot: mean stated σ {_m(rob['mean_sigma_m'])} m; mean NEES {nees} (95 % bounds for an honest σ: "
                  f"{lo:.2f}–{hi:.2f})")
-    if rob["vouched_count"] < rob["bound_count"] or rob["vouched_count"] < len(records) - summary["failed"]:
+    if rob["vouched_count"] < rob["placed_count"]:
         vlo, vhi = rob["nees_bounds_95_vouched"]
         vn = "-" if rob["mean_nees_vouched"] is None else f"{rob['mean_nees_vouched']:.2f}"
         lines.append(f"robot: mean NEES {vn} and RMS error {_m(rob['rms_vouched_m'])} m over the {rob['vouched_count']} "
@@ -150,7 +151,7 @@ def markdown_row(summary: dict[str, Any], label: str) -> str:
     rob, nod = summary["robot"], summary["nodes"]
     lo, hi = rob["nees_bounds_95_vouched"]
     nees = "-" if rob["mean_nees_vouched"] is None else f"{rob['mean_nees_vouched']:.2f} ({lo:.2f}–{hi:.2f})"
-    if rob["vouched_count"] < (rob["bound_count"] or 0):
+    if rob["vouched_count"] < rob["placed_count"]:
         nees += f" over {rob['vouched_count']} vouched for; all: {rob['mean_nees']:.1f}"
     ratio = "-" if rob["rms_over_bound"] is None else f"{rob['rms_over_bound']:.2f}"
     node_nees = "-" if nod["mean_nees_vouched"] is None else f"{nod['mean_nees_vouched']:.2f}"
@@ -158,7 +159,7 @@ def markdown_row(summary: dict[str, Any], label: str) -> str:
     v = rob["verdicts"]
     verdicts = f"{v['ok']} / {v['flagged']} / {v['CONFIDENT WRONG']} / {v['lost'] + v['failed']}"
     rms = f"{_m(rob['rms_m'])} m"
-    if rob["vouched_count"] < (rob["bound_count"] or 0):
+    if rob["vouched_count"] < rob["placed_count"]:
         rms += f" ({_m(rob['rms_vouched_m'])} m vouched for)"
     return (f"| {label} | {_m(rob['median_m'])} m | {rms} | {_m(rob['p95_m'])} m | "
             f"{_m(rob['mean_sigma_m'])} m | {nees} | {ratio} | {node_nees} | {share} | {verdicts} |")

@@ -15,13 +15,12 @@ import os
 import time
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
 
 from camchain.errors import CamchainError
-from camchain.evaluate import position_nees
+from camchain.evaluate import position_nees, score_nodes
 from render.closed_loop import RunOutput, run_closed_loop
 
 log = logging.getLogger(__name__)
@@ -55,19 +54,14 @@ def trial_record(trial: Trial, output: RunOutput, seconds: float) -> dict[str, A
     est = output.localisation.estimate
     truth = output.truth.world_from_node
     bound = result.get("bound") or {}
-    node_error, node_sigma, node_nees = [], [], []
-    for k in range(len(truth)):
-        pose = est.world_from_node.get(k)
-        if pose is None or k == 0:
-            node_error.append(None)
-            node_sigma.append(None)
-            node_nees.append(None)
-            continue
-        e = pose[:3, 3] - truth[k][:3, 3]
-        cov = est.position_cov_world[k]
-        node_error.append(float(np.linalg.norm(e)))
-        node_sigma.append(float(np.sqrt(np.trace(cov))))
-        node_nees.append(position_nees(e, cov))
+    scores = score_nodes(output.localisation, output.truth)
+    node_error = [None if k == 0 else s.position_error_m for k, s in enumerate(scores)]
+    node_sigma = [None if k == 0 else s.position_sigma_m for k, s in enumerate(scores)]
+    node_nees = [
+        None if k == 0 or k not in est.world_from_node
+        else position_nees(est.world_from_node[k][:3, 3] - truth[k][:3, 3], est.position_cov_world[k])
+        for k in range(len(truth))
+    ]
     robot = result["robot"]
     return {
         "index": trial.index,
@@ -160,7 +154,3 @@ def _progress(total: int, enabled: bool):  # type: ignore[no-untyped-def]
     from tqdm import tqdm
 
     return tqdm(total=total, desc="eval", unit="trial")
-
-
-def trial_json(trial: Trial) -> dict[str, Any]:
-    return asdict(trial)

@@ -35,7 +35,7 @@ def bend_sigma_for_span(
     θ(s) = κ₀s + κ′s²/2 and the chord's direction is the mean tangent, κ₀s/2 + κ′s²/6;
     the reflection predicts θ_j = κ₀s + κ′s²/3, so the residual is κ′s²/6. With κ′'s
     RMS ≈ κ_rms / ℓ (a smooth process of correlation length ℓ), σ = κ_rms·s²/(6ℓ):
-    0.33° for 1 m spans by default (measured on the tuning shapes, seeds 0–39: RMS 0.36°
+    0.33° for 1 m spans by default (`benchmarks/bend_residuals.py` on the tuning shapes, seeds 0–39: RMS 0.36°
     per axis at 1 m, 0.10° at 0.5 m, 1.2° at 2 m — the s² law).
     """
     return max(curvature_rms_per_m / curvature_length_m * span_m**2 / 6.0, BEND_SIGMA_FLOOR_RAD)

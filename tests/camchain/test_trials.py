@@ -50,3 +50,16 @@ def test_a_sweep_with_no_robot_placed_reports_without_crashing():
     s = summarise_trials([_record(0, None, None, None, None, verdict="lost")])
     assert s["robot"]["rms_m"] is None and s["robot_lost"] == 1
     assert "lost 1" in format_trials([_record(0, None, None, None, None, verdict="lost")], s)
+
+
+def test_a_flagged_trial_is_reported_apart_from_the_vouched_for_ones():
+    flagged = _record(1, 5.0, 0.1, 2500.0, 0.1, verdict="flagged")
+    flagged["robot"]["status"] = "inconsistent (link 3→4 contradicts the chain, χ² = 900)"
+    records = [_record(0, 0.1, 0.1, 3.0, 0.1), flagged]
+    s = summarise_trials(records)
+    rob = s["robot"]
+    assert rob["placed_count"] == 2 and rob["vouched_count"] == 1
+    assert rob["mean_nees_vouched"] == pytest.approx(3.0) and rob["mean_nees"] == pytest.approx(1251.5)
+    assert rob["rms_vouched_m"] == pytest.approx(0.1)
+    assert "over the 1 trials the localiser vouches for" in format_trials(records, s)
+    assert "(0.100 m vouched for)" in markdown_row(s, "x")
