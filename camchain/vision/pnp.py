@@ -139,11 +139,14 @@ def near_double_roots(
     the solver returns neither, the true pose among them. Moving each pixel by
     ±`ROOT_RECOVERY_JITTER_SIGMAS`·σ brings the pair back; each such root is then
     polished by Gauss–Newton on the measured pixels and kept when it reprojects them
-    within 3σ (RMS) and is not one of ``found``.
+    within 3σ (RMS) and within ``MAX_P3P_RESIDUAL_PX`` (as a real root does) and is not
+    one of ``found``. P3P has at most four roots, so at most
+    4 − len(found) are returned, the best-fitting first.
     """
     leds = np.ascontiguousarray(leds_in_node, dtype=float)
     pixels = np.ascontiguousarray(pixels_uv, dtype=float)
     extra: list[np.ndarray] = []
+    fits: list[float] = []
     if len(found) >= 4:
         return extra  # every root is real: none was lost
     seeds: list[np.ndarray] = []  # one per cluster of the jittered problems' roots
@@ -165,9 +168,11 @@ def near_double_roots(
         if pose is None or _contains(found + extra, pose):
             continue
         residual = camera.project(transform_points(pose, leds)) - pixels
-        if np.sqrt(np.mean(np.sum(residual**2, axis=1) / sigma_px**2)) <= 3.0:
+        fit = float(np.sqrt(np.mean(np.sum(residual**2, axis=1) / sigma_px**2)))
+        if fit <= 3.0 and _reprojects(pose, leds, pixels, camera):  # a root's own contract too
             extra.append(pose)
-    return extra
+            fits.append(fit)
+    return [extra[i] for i in np.argsort(fits)[: 4 - len(found)]]
 
 
 def _polish(pose: np.ndarray, leds: np.ndarray, pixels: np.ndarray, camera: CameraModel) -> np.ndarray | None:
