@@ -9,6 +9,14 @@ prediction of the nearest camera. This is RANSAC-style voting on a chain (Fischl
 Bolles 1981): a wrong link is outvoted where the node has several views, and a node
 with a single view keeps it. It costs O(links) and gives the global solve a start in
 the right basin, which a 120-node chain composed along single paths does not have.
+
+A link's position is good, but a face-on triplet's tilt is not (its stated σ is several
+degrees, and on hardware with calibration error the chosen root was measured 17° off on
+held-out shape 104): composed along the chain, those tilts put the start tens of
+degrees and metres out, where the solve's robust bend prior can no longer pull it back.
+So each placed node's axis is also pulled towards the smooth-bend prediction (node i's
+axis reflected about the chord, `camchain.graph.tether_prior`), by the precision-weighted
+mean of the two (a one-step Kalman update of the tilt), its roll kept from the link.
 """
 
 from __future__ import annotations
@@ -17,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from camchain.geometry import rotation_from_rotvec
 from camchain.graph.solve import Link
 
 # Predictions of one node from different cameras agree when their positions are closer
@@ -36,8 +45,12 @@ class ConsensusStart:
     rejected: dict[tuple[int, int], str]
 
 
-def consensus_start(node_count: int, links: list[Link], world_from_base: np.ndarray) -> ConsensusStart:
-    """Place nodes 1..N−1 in order by voting among the links into each."""
+def consensus_start(
+    node_count: int, links: list[Link], world_from_base: np.ndarray, bend_sigma_rad: float | None = None,
+) -> ConsensusStart:
+    """Place nodes 1..N−1 in order by voting among the links into each; with
+    ``bend_sigma_rad`` (the bend prior's σ per span) each node's tilt is fused with the
+    smooth-bend prediction (`bend_fused_start`)."""
     into: dict[int, list[Link]] = {}
     for link in links:
         if link.from_id < link.to_id:
@@ -77,7 +90,8 @@ def consensus_start(node_count: int, links: list[Link], world_from_base: np.ndar
                 best_key, best_support = key, support
         chosen = [candidates[b] for b in best_support]
         nearest = min(chosen, key=lambda c: (c[0].ambiguous, j - c[0].from_id))
-        placed[j] = nearest[3]
+        placed[j] = nearest[3] if bend_sigma_rad is None else bend_fused_start(
+            placed[nearest[0].from_id], nearest[3], nearest[2], bend_sigma_rad * (j - nearest[0].from_id) ** 2)
         chosen_links = {(c[0].from_id, c[0].to_id): c for c in chosen}
         for link in into.get(j, []):
             key = (link.from_id, link.to_id)
@@ -89,3 +103,33 @@ def consensus_start(node_count: int, links: list[Link], world_from_base: np.ndar
             else:
                 rejected[key] = f"rejected: disagrees with the other {len(chosen)} view(s) of node {j}"
     return ConsensusStart(placed, kept, rejected)
+
+
+def bend_fused_start(
+    world_from_i: np.ndarray, world_from_j: np.ndarray, covariance: np.ndarray, bend_sigma_rad: float
+) -> np.ndarray:
+    """Node j's pose predicted by a link, its axis moved towards node i's axis reflected
+    about their chord by the weight σ_link²/(σ_link² + σ_bend²) per tilt axis (node j's
+    y and z; ``covariance`` is the link's, tangent order ω, v in node j's frame)."""
+    x_i = world_from_i[:3, 0]
+    chord = world_from_j[:3, 3] - world_from_i[:3, 3]
+    length = float(np.linalg.norm(chord))
+    if length < 1e-9:
+        return world_from_j
+    chord /= length
+    predicted = 2.0 * float(chord @ x_i) * chord - x_i
+    rotation = world_from_j[:3, :3]
+    x_j = rotation[:, 0]
+    axis = np.cross(x_j, predicted)
+    angle = float(np.arctan2(np.linalg.norm(axis), float(x_j @ predicted)))
+    if angle < 1e-12:
+        return world_from_j
+    # The minimal turn taking x_j onto the prediction, in node j's frame (no roll).
+    turn = rotation.T @ (axis / np.linalg.norm(axis) * angle)
+    link_var = np.diag(covariance)[1:3]
+    gain = link_var / (link_var + bend_sigma_rad**2)
+    turn[1:3] *= gain
+    turn[0] = 0.0
+    fused = world_from_j.copy()
+    fused[:3, :3] = rotation @ rotation_from_rotvec(turn)
+    return fused

@@ -41,7 +41,7 @@ def solve_rejecting_outliers(
     Returns the estimate and, per rejected link, its χ² (or the consensus's reason).
     """
     alternatives = {(ln.from_id, ln.to_id): ln.alternatives for ln in links}
-    start = consensus_start(chain.node_count, links, chain.world_from_base)
+    start = consensus_start(chain.node_count, links, chain.world_from_base, bend_sigma_rad)
     rejected: dict[tuple[int, int], float | str] = dict(start.rejected)
     kept = list(start.links)
 

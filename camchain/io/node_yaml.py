@@ -34,6 +34,8 @@ log = logging.getLogger(__name__)
 
 FORMAT_NAME = "camchain-node-spec"
 FORMAT_VERSION = 1
+#: The stated 1-σ fields (`NodeSpec`); optional on reading (older files: the defaults).
+SIGMA_KEYS = ("led_sigma_m", "mount_sigma_rad", "mount_sigma_m")
 PathOrFile = str | os.PathLike[str] | IO[str]
 
 
@@ -48,6 +50,8 @@ def node_spec_to_dict(spec: NodeSpec, calibration: dict[str, Any] | None = None)
         "body_radius_m": float(spec.body_radius_m),
         "body_length_m": float(spec.body_length_m),
         "led_intensity": float(spec.led_intensity),
+        # How well this spec is known (1-σ per axis): the localiser weighs it by these.
+        **{k: float(getattr(spec, k)) for k in SIGMA_KEYS},
     }
     if calibration:
         data["calibration"] = calibration
@@ -87,12 +91,13 @@ def node_spec_from_dict(data: Any) -> NodeSpec:
         rotation = node_from_cam[:3, :3]
         if not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-6) or np.linalg.det(rotation) < 0:
             raise ConfigError("node spec: node_from_cam rotation is not a rotation")
+    numbers = ("body_radius_m", "body_length_m", "led_intensity") + SIGMA_KEYS
     try:
-        kwargs = {k: float(data[k]) for k in ("body_radius_m", "body_length_m", "led_intensity") if k in data}
+        kwargs = {k: float(data[k]) for k in numbers if k in data}
     except (TypeError, ValueError):
-        raise ConfigError("node spec: body_radius_m, body_length_m and led_intensity must be numbers") from None
+        raise ConfigError(f"node spec: {', '.join(numbers)} must be numbers") from None
     if not all(np.isfinite(v) and v >= 0 for v in kwargs.values()):
-        raise ConfigError("node spec: body_radius_m, body_length_m and led_intensity must be finite and >= 0")
+        raise ConfigError(f"node spec: {', '.join(numbers)} must be finite and >= 0")
     return NodeSpec(led_positions_in_node=leds, led_colours=colours, node_from_cam=node_from_cam, **kwargs)
 
 

@@ -54,7 +54,8 @@ def same_node_spec(a: NodeSpec, b: NodeSpec) -> bool:
         and np.array_equal(a.node_from_cam, b.node_from_cam))
     return (poses_equal and np.array_equal(a.led_positions_in_node, b.led_positions_in_node)
             and a.led_colours == b.led_colours and a.body_radius_m == b.body_radius_m
-            and a.body_length_m == b.body_length_m and a.led_intensity == b.led_intensity)
+            and a.body_length_m == b.body_length_m and a.led_intensity == b.led_intensity
+            and (a.led_sigma_m, a.mount_sigma_rad, a.mount_sigma_m) == (b.led_sigma_m, b.mount_sigma_rad, b.mount_sigma_m))
 
 
 def write_node_specs(out_dir: Path, chain: ChainSpec, folder: str = "node_specs") -> dict[int, str]:

@@ -131,7 +131,7 @@ def solve_candidates(
             seen.led_positions_in_node, trip.uv_px, trip.sigma_px, frame.camera, node_from_cam, reach, nearest,
             # The robot's body is not the node cylinder its spec describes: no test.
             body_m=(seen.body_radius_m, seen.body_length_m) if seen.has_camera else None,
-            spans=trip.node_id - cam_id, recover_roots=recover,
+            spans=trip.node_id - cam_id, recover_roots=recover, led_sigma_m=seen.led_sigma_m,
         )
 
     solved: dict[tuple[int, tuple[int, int, int]], PnpSolution] = {}

@@ -26,10 +26,13 @@ import numpy as np
 from camchain.camera import CameraModel
 from camchain.errors import ConfigError
 from camchain.geometry import make_pose, transform_points
+from camchain.vision.pnp_covariance import (  # noqa: F401 - pose_covariance, reprojection_jacobian re-exported
+    PRIOR_SIGMA_ROT_RAD,
+    pose_covariance,
+    reprojection_jacobian,
+)
 
 MAX_FACING_ANGLE_RAD = np.deg2rad(80.0)
-PRIOR_SIGMA_ROT_RAD = 0.7
-PRIOR_SIGMA_TRANS_M = 2.0
 # A tether bending smoothly never turns this far from the symmetric-bend prediction
 # between two nodes a few metres apart (κ ≤ 0.3 /m over 4 m is 1.2 rad in all, shared
 # between both ends); beyond it the triplet's correspondence is wrong.
@@ -248,47 +251,6 @@ def _check_sigma(sigma_px: np.ndarray) -> np.ndarray:
     return sigma
 
 
-def reprojection_jacobian(
-    cam_from_node: np.ndarray, leds_in_node: np.ndarray, camera: CameraModel
-) -> np.ndarray:
-    """d(pixels)/dξ, (2K, 6), for cam_from_node·Exp(ξ), ξ = (ω, v), analytic.
-
-    A point p in the node frame moves by ω×p + v under the right perturbation, i.e.
-    d(point_in_node)/dξ = [−[p]×, I]; chained through R and the projection Jacobian.
-    """
-    rotation = cam_from_node[:3, :3]
-    leds = np.asarray(leds_in_node, dtype=float)
-    points_in_cam = transform_points(cam_from_node, leds)
-    d_uv_d_pc = camera.project_jacobian(points_in_cam)  # (K, 2, 3)
-    d_pn = np.zeros((len(leds), 3, 6))  # [−[p]×, I] per LED
-    x, y, z = leds[:, 0], leds[:, 1], leds[:, 2]
-    d_pn[:, 0, 1], d_pn[:, 0, 2] = z, -y
-    d_pn[:, 1, 0], d_pn[:, 1, 2] = -z, x
-    d_pn[:, 2, 0], d_pn[:, 2, 1] = y, -x
-    d_pn[:, :, 3:] = np.eye(3)
-    return np.einsum("kab,bc,kcd->kad", d_uv_d_pc, rotation, d_pn).reshape(-1, 6)
-
-
-def pose_covariance(
-    cam_from_node: np.ndarray, leds_in_node: np.ndarray, camera: CameraModel, sigma_px: np.ndarray
-) -> np.ndarray:
-    """6×6 covariance (JᵀW J)⁻¹ of the pose, W = diag(1/σ²) per pixel coordinate.
-
-    Three points give six equations for six unknowns, so the inverse exists but the tilt
-    about the line of sight is weakly determined (DOMAIN.md): that shows up here as a
-    large rotation variance, which is the honest answer.
-    """
-    jac = reprojection_jacobian(cam_from_node, leds_in_node, camera)
-    weights = np.repeat(1.0 / _check_sigma(sigma_px) ** 2, 2)
-    info = jac.T @ (weights[:, None] * jac)
-    # Information floor from the physical prior alone (the triplet faces the camera, so
-    # its tilt is within ±80°; the node is within a few metres): a view that is exactly
-    # degenerate (LEDs nearly collinear in the image) stays finite and well-posed.
-    info += np.diag([1.0 / PRIOR_SIGMA_ROT_RAD**2] * 3 + [1.0 / PRIOR_SIGMA_TRANS_M**2] * 3)
-    cov = np.linalg.inv(info)
-    return 0.5 * (cov + cov.T)
-
-
 #: A sight line must pass this far inside the node's body to count as blocked by it,
 #: so centroid noise on a grazing view does not reject the true solution.
 SELF_OCCLUSION_MARGIN_M = 0.003
@@ -362,6 +324,7 @@ def solve_triplet(
     body_m: tuple[float, float] | None = None,
     spans: int | None = None,
     recover_roots: bool = True,
+    led_sigma_m: float = 0.0,
 ) -> tuple[PnpSolution | None, str]:
     """Choose and return the pose of a triplet, or (None, reason).
 
@@ -371,6 +334,8 @@ def solve_triplet(
     ``spans``: how many node spacings apart the two nodes are, to tighten the bend gate
     where the view fixes the tilt (`MAX_BEND_ASYMMETRY_PER_SPAN_RAD`); None keeps 45°.
     ``recover_roots``: also try the roots noise made complex (`near_double_roots`).
+    ``led_sigma_m``: the LEDs' stated calibration σ (per axis), in the covariance, which
+    is `pose_covariance` widened where the view is face-on (first order fails there).
     Invalid arguments (shapes, σ, LED positions, range bounds) raise `ConfigError`;
     pixels P3P cannot use give (None, "rejected: no P3P solution (why)").
     """
@@ -418,9 +383,10 @@ def solve_triplet(
     scored.sort(key=lambda s: s[0])
     cost, cam_from_node, node_i_from_node_j = scored[0]
     residual = camera.project(transform_points(cam_from_node, leds_in_node)) - pixels_uv
-    covariance = pose_covariance(cam_from_node, leds_in_node, camera, sigma_px)
+    covariance = pose_covariance(cam_from_node, leds_in_node, camera, sigma_px, led_sigma_m, widen=True)
     alternatives = [(node_i_from_node_j, covariance)] + [
-        (alt, pose_covariance(cam_alt, leds_in_node, camera, sigma_px)) for _, cam_alt, alt in scored[1:]
+        (alt, pose_covariance(cam_alt, leds_in_node, camera, sigma_px, led_sigma_m, widen=True))
+        for _, cam_alt, alt in scored[1:]
     ]
     return (
         PnpSolution(

@@ -1,0 +1,122 @@
+"""The covariance of a triplet's P3P pose: first order, with the LEDs' calibration
+error, and widened where the view is too nearly face-on for first order to hold.
+
+Three points give six equations for six unknowns, so the linearised covariance
+(JᵀWJ)⁻¹ always exists; but for a face-on triplet the tilt moves the pixels only to
+second order (a tilt α foreshortens the ring by 1 − cos α ≈ α²/2), and there the
+linearisation at the chosen root is badly optimistic. Measured on held-out shape 104
+with the default hardware error (LEDs 0.5 mm off their spec): 1-m links were 17° off in
+tilt (median) while the linearisation stated 3.3°.
+
+So each rotation axis a gets the extent of its likelihood rather than its curvature:
+along a, with the other five coordinates profiled out (projection P⊥ onto the whitened
+complement of their Jacobian columns), the pixel change is uα + wα² with
+u = P⊥J_a and w = ½P⊥∂²π/∂α²; the 1-σ extent is where |uα + wα²|² = 1 (a quartic), on
+the worse side. For a clearly tilted view u dominates and this is the first-order σ;
+for a face-on one it is √(2/|2w|), and from a root of the mirrored pair the extent
+reaches past the face-on pose to the other root, as the pixels cannot tell them apart.
+This is the profile-likelihood interval (e.g. Pawitan, *In All Likelihood*, 2001,
+§2.6) with the profile taken to second order along a and first order across it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from camchain.camera import CameraModel
+from camchain.geometry import make_pose, rotation_from_rotvec, transform_points
+
+#: The physical prior's information floor (a triplet faces the camera, so its tilt is
+#: within ±80°; the node is within a few metres): a view that is exactly degenerate
+#: (LEDs nearly collinear in the image) stays finite and well-posed.
+PRIOR_SIGMA_ROT_RAD = 0.7
+PRIOR_SIGMA_TRANS_M = 2.0
+_SECOND_DIFFERENCE_STEP_RAD = 0.02
+
+
+def reprojection_jacobian(
+    cam_from_node: np.ndarray, leds_in_node: np.ndarray, camera: CameraModel
+) -> np.ndarray:
+    """d(pixels)/dξ, (2K, 6), for cam_from_node·Exp(ξ), ξ = (ω, v), analytic.
+
+    A point p in the node frame moves by ω×p + v under the right perturbation, i.e.
+    d(point_in_node)/dξ = [−[p]×, I]; chained through R and the projection Jacobian.
+    """
+    rotation = cam_from_node[:3, :3]
+    leds = np.asarray(leds_in_node, dtype=float)
+    points_in_cam = transform_points(cam_from_node, leds)
+    d_uv_d_pc = camera.project_jacobian(points_in_cam)  # (K, 2, 3)
+    d_pn = np.zeros((len(leds), 3, 6))  # [−[p]×, I] per LED
+    x, y, z = leds[:, 0], leds[:, 1], leds[:, 2]
+    d_pn[:, 0, 1], d_pn[:, 0, 2] = z, -y
+    d_pn[:, 1, 0], d_pn[:, 1, 2] = -z, x
+    d_pn[:, 2, 0], d_pn[:, 2, 1] = y, -x
+    d_pn[:, :, 3:] = np.eye(3)
+    return np.einsum("kab,bc,kcd->kad", d_uv_d_pc, rotation, d_pn).reshape(-1, 6)
+
+
+def _whitener(
+    cam_from_node: np.ndarray, leds: np.ndarray, camera: CameraModel, sigma_px: np.ndarray, led_sigma_m: float
+) -> np.ndarray:
+    """(2K, 2K) block-diagonal W^½ with, per LED, covariance σ_px²I + σ_LED²·AAᵀ, A the
+    pixel Jacobian of the LED's position (its calibration error seen through the lens)."""
+    d_uv_d_pc = camera.project_jacobian(transform_points(cam_from_node, leds))
+    d_uv_d_led = d_uv_d_pc @ cam_from_node[:3, :3]  # (K, 2, 3)
+    whitener = np.zeros((2 * len(leds), 2 * len(leds)))
+    for k, sigma in enumerate(np.asarray(sigma_px, dtype=float)):
+        cov = sigma**2 * np.eye(2) + led_sigma_m**2 * d_uv_d_led[k] @ d_uv_d_led[k].T
+        whitener[2 * k:2 * k + 2, 2 * k:2 * k + 2] = np.linalg.inv(np.linalg.cholesky(cov))
+    return whitener
+
+
+def _linear(cam_from_node, leds_in_node, camera, sigma_px, led_sigma_m):  # type: ignore[no-untyped-def]
+    leds = np.asarray(leds_in_node, dtype=float)
+    whitener = _whitener(cam_from_node, leds, camera, sigma_px, led_sigma_m)
+    jac = whitener @ reprojection_jacobian(cam_from_node, leds, camera)
+    info = jac.T @ jac + np.diag([1.0 / PRIOR_SIGMA_ROT_RAD**2] * 3 + [1.0 / PRIOR_SIGMA_TRANS_M**2] * 3)
+    cov = np.linalg.inv(info)
+    return 0.5 * (cov + cov.T), jac, whitener
+
+
+def likelihood_extent_rad(u: np.ndarray, w: np.ndarray) -> float:
+    """The larger |α| of the two nearest roots (one each side) of |uα + wα²|² = 1, or
+    `PRIOR_SIGMA_ROT_RAD` where a side has none within it."""
+    coefficients = [w @ w, 2.0 * (u @ w), u @ u, 0.0, -1.0]  # α⁴|w|² + 2α³u·w + α²|u|² − 1
+    roots = np.roots(coefficients) if coefficients[0] > 0 or coefficients[2] > 0 else np.array([])
+    real = roots[np.abs(roots.imag) < 1e-9].real
+    positive, negative = real[real > 0], -real[real < 0]
+    sides = [float(side.min()) if side.size else PRIOR_SIGMA_ROT_RAD for side in (positive, negative)]
+    return min(max(sides), PRIOR_SIGMA_ROT_RAD)
+
+
+def pose_covariance(
+    cam_from_node: np.ndarray,
+    leds_in_node: np.ndarray,
+    camera: CameraModel,
+    sigma_px: np.ndarray,
+    led_sigma_m: float = 0.0,
+    *,
+    widen: bool = False,
+) -> np.ndarray:
+    """6×6 covariance of the pose (gtsam tangent order ω, v): first order, (JᵀWJ)⁻¹ with W
+    from the centroid noise ``sigma_px`` and the LEDs' calibration σ ``led_sigma_m`` (per
+    axis); with ``widen``, each rotation axis's variance widened to its likelihood extent
+    (`likelihood_extent_rad`, see the module docstring) where that is wider."""
+    leds = np.asarray(leds_in_node, dtype=float)
+    cov, jac, whitener = _linear(cam_from_node, leds, camera, sigma_px, led_sigma_m)
+    if not widen:
+        return cov
+    base = camera.project(transform_points(cam_from_node, leds)).reshape(-1)
+    for axis in range(3):
+        others = np.delete(jac, axis, axis=1)
+        q, _ = np.linalg.qr(others)
+        project = np.eye(len(jac)) - q @ q.T
+        turned = []
+        for sign in (1.0, -1.0):
+            step = make_pose(rotation_from_rotvec(sign * _SECOND_DIFFERENCE_STEP_RAD * np.eye(3)[axis]), np.zeros(3))
+            turned.append(camera.project(transform_points(cam_from_node @ step, leds)).reshape(-1))
+        second = (turned[0] + turned[1] - 2.0 * base) / _SECOND_DIFFERENCE_STEP_RAD**2
+        extent = likelihood_extent_rad(project @ jac[:, axis], 0.5 * project @ (whitener @ second))
+        if extent**2 > cov[axis, axis]:
+            cov[axis, axis] = extent**2  # adds independent variance along this axis: still PSD
+    return cov
