@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from camchain.camera import CameraModel
-from camchain.geometry import make_pose, rotation_from_rotvec, transform_points
+from camchain.geometry import rotation_from_rotvec, transform_points
 
 #: The physical prior's information floor (a triplet faces the camera, so its tilt is
 #: within ±80°; the node is within a few metres): a view that is exactly degenerate
@@ -78,15 +78,39 @@ def _linear(cam_from_node, leds_in_node, camera, sigma_px, led_sigma_m):  # type
     return 0.5 * (cov + cov.T), jac, whitener
 
 
-def likelihood_extent_rad(u: np.ndarray, w: np.ndarray) -> float:
-    """The larger |α| of the two nearest roots (one each side) of |uα + wα²|² = 1, or
-    `PRIOR_SIGMA_ROT_RAD` where a side has none within it."""
-    coefficients = [w @ w, 2.0 * (u @ w), u @ u, 0.0, -1.0]  # α⁴|w|² + 2α³u·w + α²|u|² − 1
-    roots = np.roots(coefficients) if coefficients[0] > 0 or coefficients[2] > 0 else np.array([])
-    real = roots[np.abs(roots.imag) < 1e-9].real
-    positive, negative = real[real > 0], -real[real < 0]
-    sides = [float(side.min()) if side.size else PRIOR_SIGMA_ROT_RAD for side in (positive, negative)]
-    return min(max(sides), PRIOR_SIGMA_ROT_RAD)
+def likelihood_extent_rad(u: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Per row of ``u``, ``w`` ((A, n), or (n,) for one axis): the larger |α| of the two
+    nearest roots (one each side) of |uα + wα²|² = 1, capped at `PRIOR_SIGMA_ROT_RAD`
+    (also where a side has no root)."""
+    u, w = np.atleast_2d(u), np.atleast_2d(w)
+    # α⁴|w|² + 2α³u·w + α²|u|² − 1 = 0, scaled monic: its companion matrix's eigenvalues.
+    a4, a3, a2 = np.einsum("ij,ij->i", w, w), 2.0 * np.einsum("ij,ij->i", u, w), np.einsum("ij,ij->i", u, u)
+    extents = np.full(len(u), PRIOR_SIGMA_ROT_RAD)
+    for k in range(len(u)):
+        if a4[k] > 1e-12 * max(a2[k], 1.0):
+            roots = np.linalg.eigvals(_companion(np.array([a3[k], a2[k], 0.0, -1.0]) / a4[k]))
+        elif a2[k] > 0:
+            roots = np.array([1.0, -1.0]) / np.sqrt(a2[k])
+        else:
+            continue
+        real = roots[np.abs(roots.imag) < 1e-9].real
+        positive, negative = real[real > 0], -real[real < 0]
+        if positive.size and negative.size:
+            extents[k] = min(max(positive.min(), negative.min()), PRIOR_SIGMA_ROT_RAD)
+    return extents if extents.size > 1 else extents[0]
+
+
+def _companion(coefficients: np.ndarray) -> np.ndarray:
+    """Companion matrix of the monic polynomial x⁴ + c₀x³ + c₁x² + c₂x + c₃."""
+    companion = np.zeros((4, 4))
+    companion[0] = -coefficients
+    companion[1:, :3] = np.eye(3)
+    return companion
+
+
+#: The six turns (±step about each rotation axis) for the second differences.
+_TURNS = np.array([rotation_from_rotvec(sign * _SECOND_DIFFERENCE_STEP_RAD * np.eye(3)[axis])
+                   for axis in range(3) for sign in (1.0, -1.0)])
 
 
 def pose_covariance(
@@ -106,17 +130,18 @@ def pose_covariance(
     cov, jac, whitener = _linear(cam_from_node, leds, camera, sigma_px, led_sigma_m)
     if not widen:
         return cov
-    base = camera.project(transform_points(cam_from_node, leds)).reshape(-1)
+    # The LEDs under no turn and under each of the six, projected at once.
+    turned = np.einsum("ij,sjk,lk->sli", cam_from_node[:3, :3], _TURNS, leds) + cam_from_node[:3, 3]
+    pixels = camera.project(np.vstack([transform_points(cam_from_node, leds), turned.reshape(-1, 3)]))
+    pixels = pixels.reshape(7, -1)
+    second = (pixels[1::2] + pixels[2::2] - 2.0 * pixels[0]) / _SECOND_DIFFERENCE_STEP_RAD**2  # (3, 2K)
+    u, w = np.empty((3, len(jac))), np.empty((3, len(jac)))
     for axis in range(3):
         others = np.delete(jac, axis, axis=1)
-        q, _ = np.linalg.qr(others)
-        project = np.eye(len(jac)) - q @ q.T
-        turned = []
-        for sign in (1.0, -1.0):
-            step = make_pose(rotation_from_rotvec(sign * _SECOND_DIFFERENCE_STEP_RAD * np.eye(3)[axis]), np.zeros(3))
-            turned.append(camera.project(transform_points(cam_from_node @ step, leds)).reshape(-1))
-        second = (turned[0] + turned[1] - 2.0 * base) / _SECOND_DIFFERENCE_STEP_RAD**2
-        extent = likelihood_extent_rad(project @ jac[:, axis], 0.5 * project @ (whitener @ second))
-        if extent**2 > cov[axis, axis]:
-            cov[axis, axis] = extent**2  # adds independent variance along this axis: still PSD
+        coefficients = np.linalg.lstsq(others, np.column_stack([jac[:, axis], whitener @ second[axis]]), rcond=None)[0]
+        u[axis], w[axis] = (np.column_stack([jac[:, axis], whitener @ second[axis]]) - others @ coefficients).T
+    extents = likelihood_extent_rad(u, 0.5 * w)
+    for axis in range(3):
+        if extents[axis] ** 2 > cov[axis, axis]:
+            cov[axis, axis] = extents[axis] ** 2  # adds independent variance along this axis: still PSD
     return cov
