@@ -29,7 +29,7 @@ from camchain.io.node_yaml import chain_with_node_specs
 from camchain.pipeline import Localisation, LocaliserConfig, localise
 from camchain.spec import DEFAULT_DESIGN, ChainSpec
 from render.faults import Fault, FaultPlan, plan_faults
-from render.hardware import HardwareError, built_chain, clamp_errors
+from render.hardware import HardwareError, built_cameras, built_chain, clamp_errors
 from render.sensors import SensorBiases, draw_biases, simulate_readings
 from render.shapes import TetherShape, make_shape
 from render.simulate import SimulatedChain, simulate_chain
@@ -122,13 +122,14 @@ def run_closed_loop(
         surveyed = stated_tolerance(surveyed, hardware)
     world = chain if hardware is None else built_chain(chain, hardware, np.random.default_rng([seed, 12]))
     clamps = None if hardware is None else clamp_errors(chain.node_count, hardware, np.random.default_rng([seed, 13]))
+    cameras = {} if hardware is None else built_cameras(chain, hardware, np.random.default_rng([seed, 16]))
     world = plan.world_chain(world)  # the chain as it is; the localiser believes `surveyed`
     kinds = parse_aiding(aiding)
     config["aiding"] = {"sensors": [k.value for k in kinds], "sigma": SENSOR_MODEL.to_json(kinds)}
     sensors = (kinds, draw_biases(chain.node_count, np.random.default_rng([seed, 14]))) if kinds else None
     for index, shape in enumerate(shapes):
         output = _one_frame(world, surveyed, shape, water, rng, localiser, config, seed, progress, plan, index, clamps,
-                            sensors)
+                            sensors, cameras)
         per_frame.append(_frame_summary(index, output.result))
         images.append(output.frames)
         if len(shapes) > 1:
@@ -151,10 +152,19 @@ def bend_sigma_setting(bend_sigma_deg: float | None) -> float | str | None:
 def stated_tolerance(chain: ChainSpec, hardware: HardwareError) -> ChainSpec:
     """The nominal chain with each node's stated σ set to the hardware error's: the
     localiser is told how far a real node may be from its spec, never by how much this
-    one is."""
+    one is.
+
+    The intrinsics' error enters as mount rotation: a principal point σ_c px off turns
+    every ray by σ_c/f, as a mount error does; a focal error σ_f turns a ray θ off the
+    axis by σ_f·θ, at most at the half field of view — a bound, not a model, since the
+    turn varies across the image.
+    """
+    camera = chain.camera
+    half_fov = float(np.arctan(0.5 * np.hypot(camera.width, camera.height) / camera.fx))
+    mount_rad = float(np.sqrt(np.deg2rad(hardware.mount_deg) ** 2 + (hardware.principal_px / camera.fx) ** 2
+                              + (hardware.focal_pct / 100.0 * half_fov) ** 2))
     nodes = tuple(
-        replace(n, led_sigma_m=hardware.led_mm * 1e-3, mount_sigma_rad=float(np.deg2rad(hardware.mount_deg)),
-                mount_sigma_m=hardware.mount_mm * 1e-3)
+        replace(n, led_sigma_m=hardware.led_mm * 1e-3, mount_sigma_rad=mount_rad, mount_sigma_m=hardware.mount_mm * 1e-3)
         for n in chain.nodes
     )
     return replace(chain, nodes=nodes)
@@ -197,11 +207,13 @@ def _one_frame(
     index: int,
     clamps: tuple[np.ndarray, np.ndarray] | None = None,
     sensors: tuple[tuple[AidingKind, ...], SensorBiases] | None = None,
+    cameras: dict[int, CameraModel] | None = None,
 ) -> RunOutput:
     """Render the world's ``chain`` (with its faults), localise it with what the
     localiser believes (``surveyed``: the calibrated specs and the surveyed base pose),
     score it."""
-    sim = simulate_chain(chain, shape, water, rng, progress=progress, faults=plan, fault_seed=seed, clamp_errors=clamps)
+    sim = simulate_chain(chain, shape, water, rng, progress=progress, faults=plan, fault_seed=seed, clamp_errors=clamps,
+                         node_cameras=cameras)
     frames = plan.apply_to_frames(sim.frames, np.random.default_rng([seed, 8, index]))
     aiding_hook, readings = None, None
     if sensors is not None:  # the readings only: the localiser never sees the truth

@@ -41,6 +41,9 @@ TETHER_SEGMENT_M = 1.0  # the tether tube is split into pieces this long, for cu
 TETHER_RING_STEP_M = 0.02  # tube ring spacing along the centreline
 TETHER_RING_SIDES = 12
 CULL_MARGIN_M = 1.0  # added to (VIEWS_AHEAD + 1) · spacing
+#: Extra pinhole border when nodes' cameras differ (principal point σ 1 px, focal 0.3 %:
+#: ≤ 5 px at the corners at 4 σ; 1640×1232 doubles it).
+INTRINSICS_MARGIN_PX = 12
 ZNEAR_M = 0.003  # the camera sits on its node's front face, 12 mm above the tether
 #: Lamp at each camera (candela-like pyrender units): chosen so a mid-grey diffuse
 #: surface 1 m in front of the camera renders at ≈ 0.2 full scale (linear).
@@ -138,28 +141,29 @@ class DistortionWarp:
     ray_norm: np.ndarray
 
     @classmethod
-    def for_camera(cls, camera: CameraModel, margin_px: int = 3) -> DistortionWarp:
+    def for_camera(
+        cls, camera: CameraModel, margin_px: int = 3, pinhole: CameraModel | None = None
+    ) -> DistortionWarp:
+        """The warp to ``camera``'s image from a pinhole render: ``pinhole`` if given (a
+        shared render for cameras that differ a little, `ChainScene`'s per-node
+        intrinsics; what it does not cover stays black), else one sized to cover it
+        with ``margin_px`` to spare."""
         width, height = camera.size
-        u, v = np.meshgrid(np.arange(width, dtype=float), np.arange(height, dtype=float))
-        pixels_uv = np.column_stack([u.ravel(), v.ravel()])
-        rays = camera.unproject(pixels_uv)
+        rays = _rays(camera)
         if not np.all(np.isfinite(rays)):
             raise ConfigError(f"camera {camera.name!r}: distortion cannot be inverted over the image")
-        x = rays[:, 0] * camera.fx  # pinhole pixel offsets from the principal point
-        y = rays[:, 1] * camera.fy
-        x_lo, x_hi = float(x.min()), float(x.max())
-        y_lo, y_hi = float(y.min()), float(y.max())
-        cx = math.ceil(-x_lo) + margin_px
-        cy = math.ceil(-y_lo) + margin_px
-        pin_w = int(cx + math.ceil(x_hi) + margin_px + 1)
-        pin_h = int(cy + math.ceil(y_hi) + margin_px + 1)
-        pinhole = CameraModel(
-            pin_w, pin_h, camera.fx, camera.fy, float(cx), float(cy), np.zeros(5),
-            f"{camera.name} (pinhole render)",
-        )
-        map_u = (x + cx).reshape(height, width).astype(np.float32)
-        map_v = (y + cy).reshape(height, width).astype(np.float32)
-        ray_norm = np.linalg.norm(rays, axis=1).reshape(height, width).astype(np.float32)
+        x = rays[..., 0] * camera.fx  # pinhole pixel offsets from the principal point
+        y = rays[..., 1] * camera.fy
+        if pinhole is None:
+            cx = math.ceil(-float(x.min())) + margin_px
+            cy = math.ceil(-float(y.min())) + margin_px
+            pinhole = CameraModel(
+                int(cx + math.ceil(float(x.max())) + margin_px + 1), int(cy + math.ceil(float(y.max())) + margin_px + 1),
+                camera.fx, camera.fy, float(cx), float(cy), np.zeros(5), f"{camera.name} (pinhole render)",
+            )
+        map_u = (rays[..., 0] * pinhole.fx + pinhole.cx).astype(np.float32)
+        map_v = (rays[..., 1] * pinhole.fy + pinhole.cy).astype(np.float32)
+        ray_norm = np.sqrt(rays[..., 0] ** 2 + rays[..., 1] ** 2 + 1.0).astype(np.float32)
         return cls(pinhole, map_u, map_v, ray_norm)
 
     def warp(self, colour: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -171,6 +175,29 @@ class DistortionWarp:
             depth, self.map_u, self.map_v, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT
         )
         return colour_d, depth_d
+
+
+#: The distortion is smooth: rays are found exactly (iterative undistortion) on a grid of
+#: this pitch and interpolated between (bicubic; < 1e-4 px from exact at 640×480 and
+#: 1640×1232, `tests/render/test_scene.py`), 60× fewer undistortions than per pixel.
+RAY_GRID_PX = 4
+
+
+def _rays(camera: CameraModel) -> np.ndarray:
+    """(H, W, 2) the undistorted ray (x, y) of every pixel (z = 1)."""
+    from scipy.ndimage import map_coordinates
+
+    width, height = camera.size
+    pad = 8 * RAY_GRID_PX  # the spline's edge effects (they decay ×0.27 a node) fall outside the image
+    gu = np.arange(-pad, width - 1 + pad + 1, RAY_GRID_PX, dtype=float)
+    gv = np.arange(-pad, height - 1 + pad + 1, RAY_GRID_PX, dtype=float)
+    grid_u, grid_v = np.meshgrid(gu, gv)
+    grid = camera.unproject(np.column_stack([grid_u.ravel(), grid_v.ravel()]))[:, :2].reshape(len(gv), len(gu), 2)
+    if not np.all(np.isfinite(grid)):
+        return np.full((height, width, 2), np.nan)
+    fv, fu = np.meshgrid((np.arange(height) + pad) / RAY_GRID_PX, (np.arange(width) + pad) / RAY_GRID_PX, indexing="ij")
+    coords = np.stack([fv, fu])
+    return np.stack([map_coordinates(grid[..., k], coords, order=3, mode="nearest") for k in range(2)], axis=-1)
 
 
 # --- meshes ------------------------------------------------------------------------------
@@ -284,6 +311,7 @@ class ChainScene:
         world_from_node: np.ndarray,
         *,
         cull_radius_m: float | None = None,
+        cameras: dict[int, CameraModel] | None = None,
     ) -> None:
         world_from_node = np.asarray(world_from_node, dtype=float)
         if world_from_node.shape != (chain.node_count, 4, 4):
@@ -299,7 +327,11 @@ class ChainScene:
             if cull_radius_m is not None
             else (constants.VIEWS_AHEAD + 1) * chain.spacing_m + CULL_MARGIN_M
         )
-        self.warp = DistortionWarp.for_camera(self.camera)
+        # Per-node cameras as built (render.hardware: focal length and principal point
+        # off the calibration) share one pinhole render, with room for their shifts.
+        self._cameras = dict(cameras or {})
+        self.warp = DistortionWarp.for_camera(self.camera, margin_px=3 + (INTRINSICS_MARGIN_PX if cameras else 0))
+        self._warps: dict[int, DistortionWarp] = {}
         pyrender = _import_pyrender()
         self._pyrender = pyrender
         self._scene = pyrender.Scene(bg_color=[0.0, 0.0, 0.0, 0.0], ambient_light=[0.0, 0.0, 0.0])
@@ -377,6 +409,18 @@ class ChainScene:
             raise ConfigError(f"node {node_id} has no camera")
         return self.world_from_node[node_id] @ node.node_from_cam
 
+    def camera_of(self, node_id: int) -> CameraModel:
+        """The camera of node ``node_id`` as built (the chain's own unless given)."""
+        return self._cameras.get(node_id, self.camera)
+
+    def warp_of(self, node_id: int) -> DistortionWarp:
+        """The warp from the shared pinhole render to node ``node_id``'s image."""
+        if node_id not in self._cameras:
+            return self.warp
+        if node_id not in self._warps:
+            self._warps[node_id] = DistortionWarp.for_camera(self._cameras[node_id], pinhole=self.warp.pinhole)
+        return self._warps[node_id]
+
     def _node(self, node_id: int) -> NodeSpec:
         if not 0 <= node_id < self.chain.node_count:
             raise ConfigError(f"node id {node_id} is not in the chain (0..{self.chain.node_count - 1})")
@@ -421,11 +465,12 @@ class ChainScene:
             raise RenderError(f"rendering failed ({exc}); {EGL_FIX}") from exc
         # pyrender writes colour gamma-encoded (pow 1/2.2) in 8 bits: undo it.
         colour = _LINEAR_FROM_GAMMA[colour_u8]
-        return self.warp.warp(colour, np.ascontiguousarray(depth, dtype=np.float32))
+        return self.warp_of(node_id).warp(colour, np.ascontiguousarray(depth, dtype=np.float32))
 
-    def range_m(self, depth_m: np.ndarray) -> np.ndarray:
-        """(H, W) range along each pixel's ray from a `render` depth (0 = no hit)."""
-        return range_from_depth(depth_m, self.warp.ray_norm)
+    def range_m(self, depth_m: np.ndarray, node_id: int | None = None) -> np.ndarray:
+        """(H, W) range along each pixel's ray from a `render` depth (0 = no hit) of node
+        ``node_id``'s camera (None: the chain's camera)."""
+        return range_from_depth(depth_m, (self.warp if node_id is None else self.warp_of(node_id)).ray_norm)
 
     def cam_from_world(self, node_id: int) -> np.ndarray:
         return invert_pose(self.world_from_cam(node_id))

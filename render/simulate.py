@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from camchain import constants
+from camchain.camera import CameraModel
 from camchain.errors import ConfigError
 from camchain.frames import ChainTruth, Frame
 from camchain.geometry import invert_pose, make_pose, rotation_from_rotvec, transform_points
@@ -138,7 +139,7 @@ def leds_in_view(
     ``dark_leds`` ((node id, LED index): a fault) emit nothing and are never visible.
     """
     chain = scene.chain
-    camera = scene.camera
+    camera = scene.camera_of(cam_node)
     max_range = scene.cull_radius_m if max_range_m is None else float(max_range_m)
     cam_from_world = invert_pose(scene.world_from_cam(cam_node))
     cam_position = scene.world_from_cam(cam_node)[:3, 3]
@@ -250,21 +251,22 @@ def render_view(
         u0 = int(np.clip(np.ceil(view.hidden_from_u), 0, colour.shape[1]))
         colour[:, u0:] = CLUTTER_REFLECTANCE  # a dark object close in front of the lens
         depth[:, u0:] = CLUTTER_DEPTH_M
-    range_m = scene.range_m(depth)
+    range_m = scene.range_m(depth, cam_node)
+    camera = scene.camera_of(cam_node)
     radiance = apply_water(colour, range_m, water, lamp_at_camera=True)
     truth = leds_in_view(scene, cam_node, depth, water, dark_leds=view.dark_leds if view else frozenset())
     shown = truth.visible
     if np.any(shown):
         leds_in_cam = truth.pixels_uv[shown]
-        rays = scene.camera.unproject(leds_in_cam)
-        jac = scene.camera.project_jacobian(rays)[:, :, :2]  # d(uv)/d(x, y) at z = 1
+        rays = camera.unproject(leds_in_cam)
+        jac = camera.project_jacobian(rays)[:, :, :2]  # d(uv)/d(x, y) at z = 1
         add_leds(
             radiance, range_m, leds_in_cam, truth.range_m[shown], truth.intensity_rgb[shown],
-            water, scene.camera.fx, pixels_per_rad=jac,
+            water, camera.fx, pixels_per_rad=jac,
         )
     if view is not None and view.reflections:
         add_reflections(radiance, range_m, truth.pixels_uv[shown], truth.range_m[shown], truth.intensity_rgb[shown],
-                        water, scene.camera, fault_rng or np.random.default_rng([cam_node, 7]))
+                        water, camera, fault_rng or np.random.default_rng([cam_node, 7]))
     image = apply_sensor(radiance, rng)
     t2 = time.perf_counter()
     return image, truth, {"raster": t1 - t0, "water": t2 - t1}
@@ -281,6 +283,7 @@ def simulate_chain(
     faults: FaultPlan | None = None,
     fault_seed: int = 0,
     clamp_errors: tuple[np.ndarray, np.ndarray] | None = None,
+    node_cameras: dict[int, CameraModel] | None = None,
 ) -> SimulatedChain:
     """Render every node camera of ``chain`` on ``shape`` through ``water``.
 
@@ -297,6 +300,9 @@ def simulate_chain(
     fault_seed : seeds the faults' own randomness (reflections), per camera
     clamp_errors : ((N,) arc-length offset, m, (N,) roll about the tether, rad) of each
         node's clamp from the design (render.hardware), or None
+    node_cameras : node id -> that node's camera as built (render.hardware.built_cameras):
+        its view is rendered through it, while its frame carries ``chain.camera``, the
+        calibration the localiser believes; None: every node is ``chain.camera``
 
     Returns
     -------
@@ -327,7 +333,7 @@ def simulate_chain(
     led_truth: dict[int, LedTruth] = {}
     link_truth: dict[tuple[int, int], str] = {}
     timings = {"raster": 0.0, "water": 0.0}
-    with ChainScene(chain, shape, world_from_node) as scene:
+    with ChainScene(chain, shape, world_from_node, cameras=node_cameras) as scene:
         for k in tqdm(cameras, desc="render", unit="view", disable=not progress):
             view = faults.view(k, water) if faults is not None else None
             if view is not None and view.hide_sheath:

@@ -251,3 +251,17 @@ def test_simulate_chain_rejects_bad_input():
     with pytest.raises(ConfigError, match="shorter"):
         simulate_chain(chain, make_shape("straight", 2.0), WaterModel(0.3), np.random.default_rng(0),
                        progress=False)
+
+
+def test_the_interpolated_rays_match_exact_undistortion_to_a_ten_thousandth_of_a_pixel():
+    from camchain.camera import rpi_v2_camera
+    from render.scene import _rays
+
+    for size in ((640, 480), (1640, 1232)):
+        camera = rpi_v2_camera(size)
+        rays = _rays(camera)
+        rng = np.random.default_rng(0)
+        u = np.r_[0, camera.width - 1, rng.integers(0, camera.width, 400)]
+        v = np.r_[camera.height - 1, 0, rng.integers(0, camera.height, 400)]
+        exact = camera.unproject(np.column_stack([u, v]).astype(float))[:, :2]
+        assert np.abs(rays[v, u] - exact).max() * camera.fx < 1e-4
