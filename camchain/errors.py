@@ -59,3 +59,15 @@ def parse_choice(
     except ValueError:
         known = ", ".join(str(m.value) for m in cls)
         raise error(f"unknown {what} {value!r}; choose one of: {known}") from None
+
+
+def require_extra(module: str, *, what: str, extra: str, package: str | None = None) -> Any:
+    """Import an optional dependency when it is asked for; a `ConfigError` saying how to
+    install it (``pip install 'camchain[EXTRA]'``) when it is absent."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        raise ConfigError(f"{what} needs {package or module.split('.')[0]}, which is not installed "
+                          f"({exc}): pip install 'camchain[{extra}]'") from None

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, replace
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -80,6 +80,7 @@ def run_closed_loop(
     progress: bool = True,
     config: dict[str, Any] | None = None,
     aiding: str | Sequence[str] | None = None,
+    on_frame: Callable[[int, RunOutput], None] | None = None,
 ) -> RunOutput:
     """Render → detect → PnP → solve → score, for one simulated chain per frame.
 
@@ -91,7 +92,8 @@ def run_closed_loop(
     ``bend_sigma_deg``: the smooth-bend prior's σ
     per span (None: from the tether's physics, `LocaliserConfig`; 0: off).
     ``node_design`` (`camchain.NODE_DESIGNS`) is the LED layout the nodes are built to,
-    in the simulator and in the localiser's spec.
+    in the simulator and in the localiser's spec. ``on_frame(index, output)`` sees each
+    frame's own output as it is made (a recording of every frame: `camchain.cli.recordings`).
     """
     camera = _camera(camera_file, resolution_px)
     chain = ChainSpec(length_m=length_m, spacing_m=spacing_m, camera=camera, design=node_design)
@@ -129,6 +131,8 @@ def run_closed_loop(
     for index, shape in enumerate(shapes):
         output = _one_frame(world, surveyed, shape, water, rng, localiser, config, seed, progress, plan, index, clamps,
                             sensors)
+        if on_frame is not None:
+            on_frame(index, output)
         per_frame.append(_frame_summary(index, output.result))
         images.append(output.frames)
         if len(shapes) > 1:

@@ -131,3 +131,98 @@ def axial_chain(length_m: float) -> ChainSpec:
         return dataclasses.replace(node, led_positions_in_node=leds)
 
     return dataclasses.replace(base, nodes=tuple(axial(n) for n in base.nodes))
+
+
+# --- recordings: a scene frame made by hand, and readers of the files written -------------
+def fake_scene_frame(index: int = 0, length_m: float = 3.0, seed: int = 0):  # type: ignore[no-untyped-def]
+    """A `SceneFrame` of a straight chain along x with known poses, covariances, links and
+    one small image per camera (two blobs, one triplet each): no rendering, no solve."""
+    from camchain.camera import rpi_v2_camera
+    from camchain.geometry import make_pose
+    from camchain.io.scene import CameraView, SceneFrame
+
+    rng = np.random.default_rng(seed)
+    chain = ChainSpec(length_m=length_m, camera=rpi_v2_camera((64, 48)))
+    poses = {k: make_pose(np.eye(3), [float(k), 0.0, 0.0]) for k in range(chain.node_count)}
+    covs = {}
+    for k in range(1, chain.node_count):
+        a = rng.normal(size=(3, 3)) * 0.01 * k
+        covs[k] = a @ a.T + np.eye(3) * 1e-6
+    covs[0] = np.eye(3) * 1e-12
+    links = [{"from": i, "to": i + 1, "used": True, "reason": "", "leds_detected": 3} for i in range(chain.node_count - 1)]
+    links.append({"from": 0, "to": 2, "used": False, "reason": "rejected: occluded", "leds_detected": 1})
+    robot = chain.robot_id
+    result = {
+        "robot": {"id": robot, "error_m": 0.1 + index, "sigma_m": 0.05, "nees": 4.0, "status": "localised"},
+        "nodes": [{"id": k, "status": "localised"} for k in range(chain.node_count)],
+        "links": links,
+    }
+    views = tuple(
+        CameraView(k, np.full((48, 64, 3), 10 + k, dtype=np.uint8), np.array([[10.0, 12.0], [30.0, 20.0]]),
+                   ("RED", "GREEN"), ((k + 1, np.array([[10.0, 12.0], [30.0, 20.0], [20.0, 30.0]])),))
+        for k in chain.camera_ids()
+    )
+    truth = np.stack([poses[k] for k in range(chain.node_count)])
+    return SceneFrame(index, chain, result, poses, covs, views, capture_time_s=None,
+                      truth_world_from_node=truth, tether_points_m=truth[:, :3, 3])
+
+
+def rrd_rows(path):  # type: ignore[no-untyped-def]
+    """entity path -> list of (frame index, {column: value}) read back from an .rrd file
+    with rerun's own reader."""
+    from rerun.chunk import RrdReader
+
+    out: dict[str, list] = {}
+    for chunk in RrdReader(str(path)).store().stream().to_chunks():
+        batch = chunk.to_record_batch()
+        names = [n for n in batch.schema.names if ":" in n]
+        frames = batch.column("frame").to_pylist() if "frame" in batch.schema.names else [None] * batch.num_rows
+        for row in range(batch.num_rows):
+            out.setdefault(chunk.entity_path, []).append(
+                (frames[row], {n: batch.column(n)[row].as_py() for n in names}))
+    return out
+
+
+def mcap_messages(path):  # type: ignore[no-untyped-def]
+    """topic -> list of (log time in ns, decoded message), read back with the mcap reader
+    (protobuf messages decoded with their embedded schemas, JSON ones parsed)."""
+    import json
+
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    protobuf = DecoderFactory()
+    out: dict[str, list] = {}
+    with open(path, "rb") as fh:
+        for schema, channel, message in make_reader(fh).iter_messages(log_time_order=True):
+            if channel.message_encoding == "json":
+                decoded = json.loads(message.data)
+            else:
+                decoded = protobuf.decoder_for(channel.message_encoding, schema)(message.data)
+            out.setdefault(channel.topic, []).append((message.log_time, decoded))
+    return out
+
+
+def hide_module(monkeypatch, hidden: str) -> None:  # type: ignore[no-untyped-def]
+    """Make ``importlib.import_module(hidden)`` fail as if the package were not installed
+    (how camchain imports its optional extras)."""
+    import importlib
+
+    real = importlib.import_module
+
+    def import_module(name, *args, **kwargs):  # type: ignore[no-untyped-def]
+        if name == hidden or name.startswith(hidden + "."):
+            raise ImportError(f"No module named {hidden!r}")
+        return real(name, *args, **kwargs)
+
+    monkeypatch.setattr(importlib, "import_module", import_module)
+
+
+def record_fake_frames(recording, path, count: int):  # type: ignore[no-untyped-def]
+    """Log ``count`` `fake_scene_frame`s through a writer (``rerun_recording`` or
+    ``mcap_recording``) to ``path``; returns the frames."""
+    frames = [fake_scene_frame(i) for i in range(count)]
+    with recording(path) as log:
+        for frame in frames:
+            log.log(frame)
+    return frames

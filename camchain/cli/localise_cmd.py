@@ -8,6 +8,7 @@ import time
 
 from camchain.aiding import AIDING_HELP, SENSOR_MODEL, parse_aiding
 from camchain.cli.common import non_negative_float, out_path, prepare_out_dir, staged_output, write_json_atomic
+from camchain.cli.recordings import add_recording_options, check_recording_options, open_recordings, scene_frame
 from camchain.io.dataset import load_dataset
 from camchain.errors import ConfigError
 from camchain.evaluate import build_result, format_table
@@ -42,6 +43,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
     p.add_argument("--force", action="store_true", help="--out may replace the run already in DIR")
     p.add_argument("--allow-outside", action="store_true",
                    help="let dataset.json name files outside DIR (absolute paths, '..', symlinks out)")
+    add_recording_options(p)
     p.add_argument("--json", action="store_true", help="print result.json to stdout instead of the table")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=_main)
@@ -51,6 +53,7 @@ def _main(args: argparse.Namespace) -> int:
     import numpy as np
 
     kinds = parse_aiding(args.aiding)
+    check_recording_options(args)
     out_dir = (prepare_out_dir(args.out, force=args.force, protect=args.dataset)
                if args.out is not None else None)
     t0 = time.perf_counter()
@@ -77,4 +80,10 @@ def _main(args: argparse.Namespace) -> int:
             write_json_atomic(stage / "result.json", result)
         if not args.json:
             print(f"wrote {out_dir / 'result.json'}")
+    with open_recordings(args, f"camchain localise {args.dataset}") as record:
+        if record is not None:
+            record(scene_frame(0, loc, data.chain, result, data.frames))
+    for option in ("rerun", "mcap"):
+        if getattr(args, option) and not args.json:
+            print(f"wrote {getattr(args, option)}")
     return 0

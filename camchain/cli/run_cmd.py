@@ -23,6 +23,7 @@ from camchain.cli.common import (
     resolution,
     staged_output,
 )
+from camchain.cli.recordings import add_recording_options, check_recording_options, open_recordings, run_frame_recorder
 from camchain.errors import ConfigError
 from camchain.evaluate import format_table
 from camchain.io.dataset import MAX_NODES, MAX_TETHER_LENGTH_M, check_chain_size
@@ -114,6 +115,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
     p.add_argument("--out", metavar="DIR", type=out_path,
                    help="write DIR/result.json, the rendered images, TUM trajectories and a plot")
     p.add_argument("--force", action="store_true", help="--out may replace the run already in DIR")
+    add_recording_options(p)
     p.add_argument("--json", action="store_true", help="print result.json to stdout instead of the table")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=_main)
@@ -179,19 +181,14 @@ def _main(args: argparse.Namespace) -> int:
     config = build_config(args)
     aiding = parse_aiding(args.aiding)  # a bad sensor name fails before any rendering
     check_run_size(args, config["frames"])
+    check_recording_options(args)
     out_dir = prepare_out_dir(args.out, force=args.force) if args.out is not None else None
     t0 = time.perf_counter()
-    output = run_closed_loop(
-        turbidity_per_m=args.turbidity, water_type=args.water, scenario=args.scenario,
-        length_m=args.length, spacing_m=args.spacing, seed=args.seed, shape_seed=args.shape_seed,
-        hardware_error=args.hardware_error, node_design=args.node_design,
-        resolution_px=args.resolution, camera_file=args.camera,
-        node_spec_files=parse_node_specs(args.node_spec), bend_sigma_deg=args.bend_sigma_deg,
-        frames=config["frames"], faults=args.fault,
-        progress=not args.no_progress, config=config, aiding=[k.value for k in aiding],
-    )
+    with open_recordings(args, f"camchain run --scenario {args.scenario}") as record:
+        output = _run(args, config, aiding, run_frame_recorder(record))
     output.result["timings_s"]["total"] = time.perf_counter() - t0
     _print(args, output)
+    _report_recordings(args)
     if out_dir is not None:  # after the table: a write error must not lose the result
         with staged_output(out_dir) as stage:
             save_run(
@@ -203,6 +200,25 @@ def _main(args: argparse.Namespace) -> int:
         if not args.json:
             print(f"wrote {out_dir / 'result.json'} and the run's images, trajectories and plot in {out_dir}")
     return 0
+
+
+def _report_recordings(args: argparse.Namespace) -> None:
+    if not args.json:
+        for option, viewer in (("rerun", "rerun"), ("mcap", "Foxglove")):
+            if getattr(args, option, None):
+                print(f"wrote {getattr(args, option)} (open it in {viewer})")
+
+
+def _run(args: argparse.Namespace, config: dict[str, Any], aiding: Any, on_frame: Any) -> Any:
+    return run_closed_loop(
+        turbidity_per_m=args.turbidity, water_type=args.water, scenario=args.scenario,
+        length_m=args.length, spacing_m=args.spacing, seed=args.seed, shape_seed=args.shape_seed,
+        hardware_error=args.hardware_error, node_design=args.node_design,
+        resolution_px=args.resolution, camera_file=args.camera,
+        node_spec_files=parse_node_specs(args.node_spec), bend_sigma_deg=args.bend_sigma_deg,
+        frames=config["frames"], faults=args.fault,
+        progress=not args.no_progress, config=config, aiding=[k.value for k in aiding], on_frame=on_frame,
+    )
 
 
 def _print(args: argparse.Namespace, output: Any) -> None:

@@ -56,6 +56,22 @@ def write_atomic(path: str | os.PathLike[str], data: bytes | str) -> None:
         raise
 
 
+@contextlib.contextmanager
+def staged_file(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """Yield a temporary name beside ``path`` for a writer that wants a file name (a
+    recording SDK); the file is renamed to ``path`` when the block ends, and removed on
+    an error, so ``path`` is never half written."""
+    path = Path(path)
+    tmp = _temporary_name(path)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
 def write_json_atomic(path: str | os.PathLike[str], obj: Any) -> None:
     """JSON (indented, no NaN) written atomically."""
     write_atomic(path, json.dumps(obj, indent=2, allow_nan=False) + "\n")
