@@ -1,5 +1,6 @@
 """Many closed-loop runs: N tether shapes × noise seeds, in parallel over local
-processes, each reduced to a small record (`camchain eval`).
+processes or any `concurrent.futures.Executor` (a Dask cluster's:
+`camchain.executors.open_executor`), each reduced to a small record (`camchain eval`).
 
 Every trial has explicit seeds (its shape seed and its noise seed), so a record does not
 depend on where or in what order it ran. A trial that fails (a `CamchainError`: e.g.
@@ -14,13 +15,14 @@ import logging
 import os
 import time
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from concurrent.futures import Executor, as_completed
 from dataclasses import dataclass, field
 from typing import Any
 
 
 from camchain.errors import CamchainError
 from camchain.evaluate import position_nees, score_nodes
+from camchain.executors import open_executor
 from render.closed_loop import RunOutput, run_closed_loop
 
 log = logging.getLogger(__name__)
@@ -127,25 +129,22 @@ def run_trials(
 
 def _records(trials: Sequence[Trial], jobs: int | None, executor: Executor | None) -> Iterable[dict[str, Any]]:
     if executor is not None:
-        futures = [executor.submit(run_trial, t) for t in trials]
-        for future in as_completed(futures):
-            yield future.result()
+        yield from _completed(executor, trials)
         return
     workers = max(1, min(jobs or os.cpu_count() or 1, len(trials)))
-    if workers == 1:
-        for t in trials:
-            yield run_trial(t)
-        return
-    with ProcessPoolExecutor(max_workers=workers, initializer=_quiet_worker) as pool:
-        futures = [pool.submit(run_trial, t) for t in trials]
-        for future in as_completed(futures):
-            yield future.result()
+    with open_executor(jobs=workers) as pool:
+        if pool is None:
+            for t in trials:
+                yield run_trial(t)
+            return
+        yield from _completed(pool, trials)
 
 
-def _quiet_worker() -> None:
-    """Workers log warnings only: a sweep's per-run INFO lines would bury the progress bar."""
-    root = logging.getLogger()
-    root.setLevel(max(root.level, logging.WARNING))
+def _completed(executor: Executor, trials: Sequence[Trial]) -> Iterable[dict[str, Any]]:
+    """Every trial submitted to ``executor``; the records as they complete."""
+    futures = [executor.submit(run_trial, t) for t in trials]
+    for future in as_completed(futures):
+        yield future.result()
 
 
 def _progress(total: int, enabled: bool):  # type: ignore[no-untyped-def]

@@ -25,6 +25,7 @@ from camchain.cli.common import (
     resolution,
     saving,
 )
+from camchain.cli.sweeps import add_scheduler_option, sweep_executor, where
 from camchain.errors import ConfigError
 from camchain.spec import DEFAULT_DESIGN, NODE_DESIGNS
 from camchain.io.dataset import check_chain_size
@@ -49,8 +50,10 @@ Trial i uses shape seed FIRST+i (--first-shape-seed, default {FIRST_HELD_OUT_SHA
 from {FIRST_HELD_OUT_SHAPE_SEED} up were never looked at while the localiser was built) and noise
 seed SEED+i, so every trial is reproducible alone with
 `camchain run --scenario S --shape-seed FIRST+i --seed SEED+i` and the same options.
-Trials run in parallel over --jobs local processes; a trial that fails is reported and
-the sweep goes on.
+Trials run in parallel over --jobs local processes, or on the workers of an existing
+Dask cluster with --scheduler tcp://HOST:8786 (pip install 'camchain[dask]'); every
+trial carries its own seeds, so the numbers do not depend on where it ran. A trial that
+fails is reported and the sweep goes on.
 
 With --out DIR: DIR/eval.json (schema {SCHEMA}: options, every trial's record, the
 summary) and DIR/eval.png (error against σ and bound; NEES against its band).
@@ -89,6 +92,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
                    help="as `camchain run --aiding` (accel, depth, heading, chord, all; default: cameras only)")
     p.add_argument("--jobs", type=positive_int, default=os.cpu_count() or 1, metavar="J",
                    help=f"parallel local processes (default: the CPUs, {os.cpu_count() or 1})")
+    add_scheduler_option(p)
     p.add_argument("--out", metavar="DIR", type=out_path, help="write DIR/eval.json and DIR/eval.png")
     p.add_argument("--force", action="store_true", help="--out may replace an earlier eval in DIR")
     p.add_argument("--json", action="store_true", help="print eval.json to stdout instead of the table")
@@ -119,12 +123,15 @@ def _main(args: argparse.Namespace) -> int:
     options = run_options(args)
     trials = make_trials(args.trials, first_shape_seed=args.first_shape_seed, seed=args.seed, **options)
     t0 = time.perf_counter()
-    records = run_trials(trials, jobs=args.jobs, progress=not args.no_progress)
+    jobs = min(args.jobs, args.trials)
+    with sweep_executor(args, jobs) as executor:
+        records = run_trials(trials, jobs=jobs, executor=executor, progress=not args.no_progress)
     summary = summarise_trials(records)
     document = {
         "schema": SCHEMA,
         "options": {**{k: (list(v) if isinstance(v, tuple) else v) for k, v in options.items()},
                     "trials": args.trials, "first_shape_seed": args.first_shape_seed, "seed": args.seed},
+        "ran": where(args, jobs),
         "summary": summary,
         "trials": records,
         "seconds": time.perf_counter() - t0,
@@ -133,7 +140,7 @@ def _main(args: argparse.Namespace) -> int:
         print(json.dumps(document, indent=2))
     else:
         print(format_trials(records, summary))
-        print(f"{len(records)} trials in {document['seconds']:.0f} s on {args.jobs} process(es)")
+        print(f"{len(records)} trials in {document['seconds']:.0f} s {document['ran']}")
         if args.markdown:
             print(MARKDOWN_HEADER)
             print(markdown_row(summary, args.markdown))
