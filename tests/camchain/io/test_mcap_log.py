@@ -50,3 +50,15 @@ def test_without_foxglove_the_message_says_how_to_install(monkeypatch, tmp_path)
         with mcap_recording(tmp_path / "x.mcap"):
             pass
     assert list(tmp_path.iterdir()) == []
+
+
+def test_frames_are_stamped_with_their_capture_time(tmp_path):
+    import dataclasses
+
+    from helpers import fake_scene_frame
+
+    path = tmp_path / "timed.mcap"
+    with mcap_recording(path) as log:
+        log.log(dataclasses.replace(fake_scene_frame(0), capture_time_s=12.25))
+    log_time, pose = mcap_messages(path)["/robot/pose"][0]
+    assert log_time == 12_250_000_000 and (pose.timestamp.seconds, pose.timestamp.nanos) == (12, 250_000_000)

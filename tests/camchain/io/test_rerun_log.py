@@ -47,3 +47,18 @@ def test_without_rerun_the_message_says_how_to_install(monkeypatch, tmp_path):
     with pytest.raises(ConfigError, match=r"pip install 'camchain\[viz\]'"):
         with rerun_recording(tmp_path / "x.rrd"):
             pass
+
+
+def test_a_capture_time_gets_its_own_timeline(tmp_path):
+    import dataclasses
+
+    from rerun.chunk import RrdReader
+
+    path = tmp_path / "timed.rrd"
+    with rerun_recording(path) as log:
+        for i in range(2):
+            log.log(dataclasses.replace(fake_scene_frame(i), capture_time_s=10.0 + 0.5 * i))
+    chunk = next(c for c in RrdReader(str(path)).store().stream().to_chunks() if c.entity_path == "/robot/error_m")
+    assert "capture_time" in chunk.timeline_names
+    times = chunk.to_record_batch().column("capture_time").cast("int64").to_pylist()
+    assert times == [10_000_000_000, 10_500_000_000]  # durations, ns
