@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import logging
 import math
+import threading
 from dataclasses import dataclass
 
 import cv2
@@ -78,29 +79,41 @@ class _RendererHolder:
 
     EGL broke here when two renderers lived at once (DOMAIN.md), so every `ChainScene`
     (and any other user, e.g. the calibration tool) borrows this one, and the last
-    `release` calls ``delete()`` once.
+    `release` calls ``delete()`` once. Its GL context belongs to the thread that made it
+    (another thread's draw fails with EGL_BAD_ACCESS: a Dask worker with two threads
+    runs two trials at once), so one thread at a time holds it, from its first
+    `acquire` to its last `release`; other threads wait.
     """
 
     renderer = None
     users = 0
+    lock = threading.RLock()
 
     @classmethod
     def acquire(cls, width: int, height: int):  # type: ignore[no-untyped-def]
-        pyrender = _import_pyrender()
-        if cls.renderer is None:
-            try:
-                cls.renderer = pyrender.OffscreenRenderer(width, height)
-            except Exception as exc:  # noqa: BLE001 - EGL/GL errors come in many types
-                raise RenderError(f"cannot create an offscreen OpenGL context ({exc}); {EGL_FIX}") from exc
+        cls.lock.acquire()
+        try:
+            pyrender = _import_pyrender()
+            if cls.renderer is None:
+                try:
+                    cls.renderer = pyrender.OffscreenRenderer(width, height)
+                except Exception as exc:  # noqa: BLE001 - EGL/GL errors come in many types
+                    raise RenderError(f"cannot create an offscreen OpenGL context ({exc}); {EGL_FIX}") from exc
+        except BaseException:
+            cls.lock.release()
+            raise
         cls.users += 1
         return cls.renderer
 
     @classmethod
     def release(cls) -> None:
-        cls.users -= 1
-        if cls.users <= 0 and cls.renderer is not None:
-            renderer, cls.renderer, cls.users = cls.renderer, None, 0
-            renderer.delete()
+        try:
+            cls.users -= 1
+            if cls.users <= 0 and cls.renderer is not None:
+                renderer, cls.renderer, cls.users = cls.renderer, None, 0
+                renderer.delete()
+        finally:
+            cls.lock.release()
 
 
 def acquire_renderer(width: int, height: int):  # type: ignore[no-untyped-def]
