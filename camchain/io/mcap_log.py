@@ -12,7 +12,8 @@ Topics (protobuf, schemas ``foxglove.*``; the world frame is ``world``, z up, me
 - ``/camera/node_NNN/image`` `CompressedImage` (PNG), ``.../calibration``
   `CameraCalibration` (plumb_bob), ``.../annotations`` `ImageAnnotations` (LED
   centroids, identified triplets)
-- ``/robot/accuracy`` JSON ``{frame, error_m, sigma_m, nees, status}`` for plots
+- ``/robot/accuracy`` JSON ``{frame, error_m, sigma_m, nees, status}`` for plots;
+  ``/links`` JSON: every candidate link, used or not, with the localiser's reason
 
 Frame k is stamped with its capture time when known, else k seconds.
 foxglove-sdk is the optional extra ``camchain[viz]``, imported only here.
@@ -43,6 +44,13 @@ from camchain.io.scene import (
 )
 
 WORLD = "world"
+LINKS_SCHEMA = {
+    "type": "object",
+    "properties": {"frame": {"type": "integer"}, "links": {"type": "array", "items": {
+        "type": "object", "properties": {"from": {"type": "integer"}, "to": {"type": "integer"},
+                                         "used": {"type": "boolean"}, "leds_detected": {"type": "integer"},
+                                         "reason": {"type": "string"}}}}},
+}
 ACCURACY_SCHEMA = {
     "type": "object",
     "properties": {"frame": {"type": "integer"}, "error_m": {"type": ["number", "null"]},
@@ -71,10 +79,11 @@ class McapLog:
 
     def _channel(self, topic: str, kind: str) -> Any:
         """The channel of ``topic`` (created on first use): ``kind`` names a
-        foxglove.channels class, or "json" for the accuracy record."""
+        foxglove.channels class, or "json" for a record of ours (its schema by topic)."""
         if topic not in self._channels:
             if kind == "json":
-                self._channels[topic] = self._fox.Channel(topic, schema=ACCURACY_SCHEMA, message_encoding="json",
+                schema = ACCURACY_SCHEMA if topic == "/robot/accuracy" else LINKS_SCHEMA
+                self._channels[topic] = self._fox.Channel(topic, schema=schema, message_encoding="json",
                                                           context=self._context)
             else:
                 self._channels[topic] = getattr(self._fox.channels, kind)(topic, context=self._context)
@@ -108,6 +117,10 @@ class McapLog:
             {"frame": int(frame.index), "error_m": robot.get("error_m"), "sigma_m": robot.get("sigma_m"),
              "nees": robot.get("nees") if robot.get("nees") is None or np.isfinite(robot["nees"]) else None,
              "status": str(robot.get("status", ""))}, log_time=ns)
+        self._channel("/links", "json").log({"frame": int(frame.index), "links": [
+            {"from": int(ln["from"]), "to": int(ln["to"]), "used": bool(ln["used"]),
+             "leds_detected": int(ln.get("leds_detected", 0)), "reason": str(ln.get("reason", ""))}
+            for ln in frame.result["links"]]}, log_time=ns)
 
     def _log_transforms(self, frame: SceneFrame, stamp: Any, ns: int) -> None:
         m = self._m

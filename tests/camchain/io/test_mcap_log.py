@@ -39,6 +39,8 @@ def test_an_mcap_file_reads_back_with_standard_schemas(tmp_path):
     unused = next(e for e in scene.entities if e.id == "link_0_2")
     assert {kv.key: kv.value for kv in unused.metadata} == {"used": "false", "reason": "rejected: occluded"}
     assert [m["error_m"] for _, m in messages["/robot/accuracy"]] == pytest.approx([0.1, 1.1, 2.1])
+    links = messages["/links"][0][1]["links"]
+    assert len(links) == len(frames[0].result["links"]) and links[-1]["reason"] == "rejected: occluded"
     annotations = messages["/camera/node_001/annotations"][0][1]
     assert len(annotations.points[0].points) == 2 and annotations.texts[0].text == "node 2"
     assert np.isclose(annotations.points[1].points[2].y, 30.0)
