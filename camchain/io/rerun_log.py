@@ -42,6 +42,11 @@ from camchain.io.scene import (
 )
 
 APPLICATION_ID = "camchain"
+# What is logged under a node's entity, and under a camera's image: cleared one by one
+# when the node is lost (rerun deprecates recursive clears).
+NODE_ENTITIES = ("", "/origin", "/leds", "/camera", "/camera/image", "/camera/image/detections",
+                 "/camera/image/triplets")
+IMAGE_ENTITIES = ("", "/detections", "/triplets")
 
 
 def import_rerun() -> Any:
@@ -70,7 +75,7 @@ class RerunLog:
             rec.set_time("capture_time", duration=float(frame.capture_time_s))
         self._log_truth(frame)
         for node_id in sorted(self._placed - set(frame.world_from_node)):  # placed before, not now
-            rec.log(f"world/nodes/{node_name(node_id)}", rr.Clear(recursive=True))
+            self._clear(f"world/nodes/{node_name(node_id)}", NODE_ENTITIES)
         for node_id in sorted(frame.world_from_node):
             self._log_node(frame, node_id)
         self._placed = set(frame.world_from_node)
@@ -79,6 +84,10 @@ class RerunLog:
         self._log_covariances(frame)
         self._log_links(frame)
         self._log_scalars(frame)
+
+    def _clear(self, root: str, children: tuple[str, ...]) -> None:
+        for child in children:
+            self._stream.log(root + child, self._rr.Clear(recursive=False))
 
     def _log_truth(self, frame: SceneFrame) -> None:
         rr, rec = self._rr, self._stream
@@ -118,7 +127,7 @@ class RerunLog:
         alone = f"images/{node_name(view.node_id)}"
         path = f"world/nodes/{node_name(view.node_id)}/camera/image" if placed else alone
         if placed and view.node_id in self._alone:
-            rec.log(alone, rr.Clear(recursive=True))
+            self._clear(alone, IMAGE_ENTITIES)
             self._alone.discard(view.node_id)
         elif not placed:
             self._alone.add(view.node_id)

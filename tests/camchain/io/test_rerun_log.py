@@ -62,3 +62,20 @@ def test_a_capture_time_gets_its_own_timeline(tmp_path):
     assert "capture_time" in chunk.timeline_names
     times = chunk.to_record_batch().column("capture_time").cast("int64").to_pylist()
     assert times == [10_000_000_000, 10_500_000_000]  # durations, ns
+
+
+def test_a_node_lost_in_a_later_frame_is_cleared(tmp_path):
+    import dataclasses
+
+    path = tmp_path / "lost.rrd"
+    first = fake_scene_frame(0)
+    lost = fake_scene_frame(1)
+    lost = dataclasses.replace(lost, world_from_node={k: v for k, v in lost.world_from_node.items() if k != 3})
+    with rerun_recording(path) as log:
+        log.log(first)
+        log.log(lost)
+    rows = rrd_rows(path)
+    node = rows["/world/nodes/node_003"]
+    assert [f for f, d in node if "Transform3D:translation" in d] == [0]
+    assert [f for f, d in node if "Clear:is_recursive" in d] == [1]
+    assert [f for f, d in rows["/world/nodes/node_003/leds"] if "Clear:is_recursive" in d] == [1]
