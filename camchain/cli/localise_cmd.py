@@ -26,6 +26,9 @@ absolute path, no '..', no symlink leading out; --allow-outside lifts this), mus
 regular files (no FIFO or device), and text files may be at most 1 MB; an image larger
 than the camera model says is not decoded. --out must not be DIR itself, and a folder
 holding another run is refused unless --force.
+
+--rerun FILE.rrd / --mcap FILE.mcap: the localised frame as a recording for the rerun
+viewer / Foxglove (pip install 'camchain[viz]').
 """
 
 

@@ -59,6 +59,9 @@ and chain.png (top view with 2-σ ellipses); node_specs/node_NNN.yaml for the no
 given --node-spec, so the folder is a dataset for `camchain localise`. The set is
 written into a temporary folder beside DIR and moved in at the end; a DIR that holds
 another run is refused unless --force (which replaces that run's files).
+With --rerun FILE.rrd and/or --mcap FILE.mcap: every frame as a recording for the
+rerun viewer and for Foxglove (pip install 'camchain[viz]'; see the README's "Viewers
+and recordings").
 
 Limits: at most {nodes} nodes and {length:g} m of tether, {frames} frames, and {gib} GiB
 of frames held in memory; a big run logs its estimated memory and time first.

@@ -8,13 +8,12 @@ import contextlib
 from collections.abc import Iterator
 from concurrent.futures import Executor
 
+from camchain.errors import ConfigError
 from camchain.executors import SCHEDULER_HELP, check_scheduler_address, open_executor
 
 
 def scheduler_address(text: str) -> str:
     """argparse type: a Dask scheduler address (tcp://HOST:PORT)."""
-    from camchain.errors import ConfigError
-
     try:
         return check_scheduler_address(text)
     except ConfigError as exc:
