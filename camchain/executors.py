@@ -21,8 +21,9 @@ from camchain.errors import ConfigError, require_extra
 
 log = logging.getLogger(__name__)
 
-#: How long to wait for the scheduler to answer, and for its first worker, seconds.
-CONNECT_TIMEOUT_S = 30.0
+#: How long to wait for the scheduler to answer, and then for its first worker, seconds.
+CONNECT_TIMEOUT_S = 10.0
+WORKER_WAIT_S = 60.0
 _ADDRESS = re.compile(r"^(tcp|tls|ws|wss|ucx)://[^\s/:]+(:\d{1,5})?$")
 
 SCHEDULER_HELP = ("run the jobs on the workers of an existing Dask cluster at this scheduler address, e.g. "
@@ -53,7 +54,8 @@ def open_executor(
 
     scheduler : a Dask scheduler address: a `distributed.Client` connected to it, and
         its `concurrent.futures` executor (``Client.get_executor``); `ConfigError` when
-        it cannot be reached or has no worker within `CONNECT_TIMEOUT_S`
+        it cannot be reached within `CONNECT_TIMEOUT_S` or has no worker within
+        `WORKER_WAIT_S`
     jobs : otherwise, that many local processes (``initializer`` runs in each); 1 yields
         None: run the jobs here, in this process
     """
@@ -77,7 +79,7 @@ def _dask_executor(address: str) -> Iterator[Executor]:
         raise ConfigError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
     try:
         try:
-            client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)
+            client.wait_for_workers(1, timeout=WORKER_WAIT_S)
         except (OSError, TimeoutError):
             raise ConfigError(f"the Dask scheduler at {address} has no worker (start one with "
                               f"`dask worker {address} --nthreads 1`)") from None

@@ -59,3 +59,13 @@ def test_local_jobs_one_runs_here_and_more_use_processes():
         assert here is None
     with executors.open_executor(jobs=2) as pool:
         assert pool.submit(pow, 2, 10).result() == 1024
+
+
+def test_a_cluster_without_workers_is_a_clear_error(monkeypatch):
+    from distributed import LocalCluster
+
+    monkeypatch.setattr(executors, "WORKER_WAIT_S", 1.0)
+    with LocalCluster(n_workers=0, processes=True, host="127.0.0.1", dashboard_address=None) as cluster:
+        with pytest.raises(ConfigError, match="has no worker"):
+            with executors.open_executor(scheduler=cluster.scheduler_address):
+                pass
