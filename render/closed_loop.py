@@ -48,6 +48,7 @@ class RunOutput:
     result : the result.json record (schema camchain.result/1)
     chain : the `ChainSpec` the localiser was given (with the known base pose)
     aiding : the aiding sensors' readings it was given (last frame), or None
+    time_s : the frames' capture time, s (the dynamic scenario's clock), or None
     """
 
     result: dict[str, Any]
@@ -58,6 +59,7 @@ class RunOutput:
     frame_images: list[list[Frame]] | None = None
     chain: ChainSpec | None = None
     aiding: AidingReadings | None = None
+    time_s: float | None = None
 
 
 def run_closed_loop(
@@ -109,7 +111,7 @@ def run_closed_loop(
     }
     config["faults"] = plan.specs
     config["node_design"] = chain.design
-    shapes = _shapes(scenario, length_m, spacing_m, frames, seed, shape_seed)
+    shapes, times_s = _shapes(scenario, length_m, spacing_m, frames, seed, shape_seed)
     rng = np.random.default_rng(seed)
     localiser = LocaliserConfig(bend_sigma_rad=bend_sigma_setting(bend_sigma_deg))
     per_frame: list[dict[str, Any]] = []
@@ -130,7 +132,7 @@ def run_closed_loop(
     sensors = (kinds, draw_biases(chain.node_count, np.random.default_rng([seed, 14]))) if kinds else None
     for index, shape in enumerate(shapes):
         output = _one_frame(world, surveyed, shape, water, rng, localiser, config, seed, progress, plan, index, clamps,
-                            sensors)
+                            sensors, time_s=None if times_s is None else float(times_s[index]))
         if on_frame is not None:
             on_frame(index, output)
         per_frame.append(_frame_summary(index, output.result))
@@ -177,14 +179,15 @@ def _camera(camera_file: str | None, resolution_px: tuple[int, int] | None) -> C
 
 def _shapes(
     scenario: str, length_m: float, spacing_m: float, frames: int, seed: int, shape_seed: int
-) -> list[TetherShape]:
-    """One tether shape per frame: the lumped-mass model for ``dynamic``, else the same
-    kinematic shape every frame."""
+) -> tuple[list[TetherShape], np.ndarray | None]:
+    """One tether shape per frame: the lumped-mass model for ``dynamic`` (with each
+    frame's time, s), else the same kinematic shape every frame (no time)."""
     if scenario == "dynamic":
-        from render.dynamics.scenario import dynamic_shapes
+        from render.dynamics.scenario import run_dynamic
 
-        return dynamic_shapes(length_m, frames, rng=np.random.default_rng([seed, 5]), spacing_m=spacing_m)
-    return [make_shape(scenario, length_m, shape_seed=shape_seed)] * frames
+        run = run_dynamic(length_m, frames, rng=np.random.default_rng([seed, 5]), spacing_m=spacing_m)
+        return run.shapes, np.asarray(run.times_s, dtype=float)
+    return [make_shape(scenario, length_m, shape_seed=shape_seed)] * frames, None
 
 
 def _one_frame(
@@ -201,12 +204,15 @@ def _one_frame(
     index: int,
     clamps: tuple[np.ndarray, np.ndarray] | None = None,
     sensors: tuple[tuple[AidingKind, ...], SensorBiases] | None = None,
+    time_s: float | None = None,
 ) -> RunOutput:
     """Render the world's ``chain`` (with its faults), localise it with what the
     localiser believes (``surveyed``: the calibrated specs and the surveyed base pose),
-    score it."""
+    score it. ``time_s``: the frames' capture time, when the scenario has one."""
     sim = simulate_chain(chain, shape, water, rng, progress=progress, faults=plan, fault_seed=seed, clamp_errors=clamps)
     frames = plan.apply_to_frames(sim.frames, np.random.default_rng([seed, 8, index]))
+    if time_s is not None:
+        frames = [replace(f, timestamp_s=time_s) for f in frames]
     aiding_hook, readings = None, None
     if sensors is not None:  # the readings only: the localiser never sees the truth
         readings = simulate_readings(sim.truth, sensors[0], sensors[1], np.random.default_rng([seed, 15, index]))
@@ -220,7 +226,7 @@ def _one_frame(
     extra["bound"] = bound_record(loc, sim.truth, surveyed, localiser, extra_factors=aiding_hook)
     result = build_result(config, loc, sim.truth, timings, truth_reasons=dict(sim.link_truth),
                           extra=extra, truth_leds_visible=leds_visible(sim))
-    return RunOutput(result, loc, frames, sim.truth, shape, chain=surveyed, aiding=readings)
+    return RunOutput(result, loc, frames, sim.truth, shape, chain=surveyed, aiding=readings, time_s=time_s)
 
 
 def bound_record(

@@ -112,16 +112,20 @@ def scene_frame(
     *,
     truth: ChainTruth | None = None,
     tether_points_m: np.ndarray | None = None,
+    capture_time_s: float | None = None,
 ) -> SceneFrame:
-    """The `SceneFrame` of one localised frame set; its capture time is the frames'
-    (when they carry one: a timestamp other than 0)."""
+    """The `SceneFrame` of one localised frame set. Its capture time: ``capture_time_s``
+    if given, else the frames' own when they carry one (a timestamp other than 0, the
+    `Frame` default), else none."""
     stamps = [f.timestamp_s for f in frames if f.timestamp_s]
+    if capture_time_s is None and stamps:
+        capture_time_s = float(min(stamps))
     est = localisation.estimate
     return SceneFrame(
         index=index, chain=chain, result=result,
         world_from_node=dict(est.world_from_node), position_cov_world=dict(est.position_cov_world),
         views=camera_views(localisation, frames),
-        capture_time_s=float(min(stamps)) if stamps else None,
+        capture_time_s=capture_time_s,
         truth_world_from_node=None if truth is None else truth.world_from_node,
         tether_points_m=tether_points_m,
     )
@@ -136,6 +140,6 @@ def run_frame_recorder(record: Recorder | None) -> Callable[[int, Any], None] | 
     def on_frame(index: int, output: Any) -> None:
         assert output.chain is not None
         record(scene_frame(index, output.localisation, output.chain, output.result, output.frames,
-                           truth=output.truth, tether_points_m=output.shape.points_m))
+                           truth=output.truth, tether_points_m=output.shape.points_m, capture_time_s=output.time_s))
 
     return on_frame

@@ -13,7 +13,9 @@ from helpers import hide_module, mcap_messages, rrd_rows
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
     folder = tmp_path_factory.mktemp("rec")
-    argv = ["run", "--length", "4", "--resolution", "320x240", "--frames", "2", "--seed", "3", "--no-progress",
+    # The dynamic scenario: the tether moves between the two frames, which carry its clock.
+    argv = ["run", "--scenario", "dynamic", "--length", "4", "--resolution", "320x240", "--frames", "2", "--seed", "3",
+            "--no-progress",
             "--out", str(folder / "out"), "--rerun", str(folder / "run.rrd"), "--mcap", str(folder / "run.mcap")]
     assert main(argv) == 0
     return folder, json.loads((folder / "out" / "result.json").read_text())
@@ -25,11 +27,17 @@ def test_run_recordings_agree_with_result_json(recorded):
     errors = [d["Scalars:scalars"][0] for _, d in rows["/robot/error_m"]]
     assert errors == pytest.approx([f["robot"]["error_m"] for f in result["frames"]], rel=1e-9)
     assert [f for f, _ in rows["/world/truth/tether"]] == [0, 1]
+    from rerun.chunk import RrdReader
+
+    times = [t for c in RrdReader(str(folder / "run.rrd")).store().stream().to_chunks()
+             if c.entity_path == "/robot/sigma_m" for t in c.to_record_batch().column("capture_time").cast("int64").to_pylist()]
+    assert len(times) == 2 and times[0] == 0 and times[1] > 1e9  # ns: the frames are seconds apart
     robot = result["robot"]
     assert rows[f"/world/nodes/node_{robot['id']:03d}"][-1][1]["Transform3D:translation"][0] == pytest.approx(
         robot["estimate_m"], rel=1e-6)
     messages = mcap_messages(folder / "run.mcap")
     assert len(messages["/robot/pose"]) == 2 and len(messages["/camera/node_000/image"]) == 2
+    assert [t for t, _ in messages["/robot/pose"]] == times  # stamped with the same clock
     position = messages["/robot/pose"][-1][1].pose.position
     assert [position.x, position.y, position.z] == pytest.approx(robot["estimate_m"], rel=1e-9)
     placed = [n for n in result["nodes"] if n["estimate"] is not None]
