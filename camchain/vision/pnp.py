@@ -381,6 +381,15 @@ def solve_triplet(
     if not scored:
         return None, "rejected: no P3P solution faces the camera, within reach, with a plausible bend"
     scored.sort(key=lambda s: s[0])
+    return _solution(scored, leds_in_node, pixels_uv, sigma_px, camera, led_sigma_m, len(solutions)), ""
+
+
+def _solution(
+    scored: list[tuple[float, np.ndarray, np.ndarray]], leds_in_node: np.ndarray, pixels_uv: np.ndarray,
+    sigma_px: np.ndarray, camera: CameraModel, led_sigma_m: float, candidates: int,
+) -> PnpSolution:
+    """The best of the plausible solutions (cost, cam_from_node, node_i_from_node_j),
+    sorted, with the others as its alternatives."""
     cost, cam_from_node, node_i_from_node_j = scored[0]
     residual = camera.project(transform_points(cam_from_node, leds_in_node)) - pixels_uv
     covariance = pose_covariance(cam_from_node, leds_in_node, camera, sigma_px, led_sigma_m, widen=True)
@@ -388,17 +397,14 @@ def solve_triplet(
         (alt, pose_covariance(cam_alt, leds_in_node, camera, sigma_px, led_sigma_m, widen=True))
         for _, cam_alt, alt in scored[1:]
     ]
-    return (
-        PnpSolution(
-            cam_from_node=cam_from_node,
-            node_i_from_node_j=node_i_from_node_j,
-            covariance=covariance,
-            candidates=len(solutions),
-            plausible=len(scored),
-            prior_cost_rad=cost,
-            runner_up_cost_rad=scored[1][0] if len(scored) > 1 else float("inf"),
-            reprojection_px=float(np.sqrt(np.mean(residual**2))),
-            alternatives=tuple(alternatives),
-        ),
-        "",
+    return PnpSolution(
+        cam_from_node=cam_from_node,
+        node_i_from_node_j=node_i_from_node_j,
+        covariance=covariance,
+        candidates=candidates,
+        plausible=len(scored),
+        prior_cost_rad=cost,
+        runner_up_cost_rad=scored[1][0] if len(scored) > 1 else float("inf"),
+        reprojection_px=float(np.sqrt(np.mean(residual**2))),
+        alternatives=tuple(alternatives),
     )
