@@ -115,6 +115,7 @@ def build_result(
         "links": links,
         "failed_frames": {str(k): v for k, v in localisation.failed_frames.items()},
         "false_triplets": (_false_triplets(links) if truth_leds_visible is not None else None),
+        "detections": detection_records(localisation),
         "timings_s": {k: float(v) for k, v in timings_s.items()},
     }
     if extra:
@@ -179,6 +180,23 @@ def _link_records(
             entry["pnp_plausible"] = r.solution.plausible
         links.append(entry)
     return links
+
+
+def detection_records(localisation: Localisation) -> dict[str, Any]:
+    """result["detections"], compact: per camera (its node id as the key) every LED blob
+    it found, ``uv_px`` (centroid, pixels, 0.01 px), ``colours`` (one letter per blob: the
+    channel it was found in, R, G, B or - ), and the ``triplets`` it identified (``node``
+    and the indices of its three ``blobs``, in the node's LED order)."""
+    out: dict[str, Any] = {}
+    for cam_id in sorted(localisation.detections):
+        blobs = localisation.detections[cam_id].blobs
+        out[str(cam_id)] = {
+            "uv_px": [[round(float(b.uv_px[0]), 2), round(float(b.uv_px[1]), 2)] for b in blobs],
+            "colours": "".join(b.colour.letter if b.colour is not None else "-" for b in blobs),
+            "triplets": [{"node": int(t.node_id), "blobs": [int(i) for i in t.blob_index]}
+                         for t in localisation.triplets.get(cam_id, [])],
+        }
+    return out
 
 
 def _false_triplets(links: list[dict[str, Any]]) -> dict[str, int]:

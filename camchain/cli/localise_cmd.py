@@ -9,6 +9,7 @@ import time
 from camchain.aiding import AIDING_HELP, SENSOR_MODEL, parse_aiding
 from camchain.cli.common import non_negative_float, out_path, prepare_out_dir, staged_output, write_json_atomic
 from camchain.io.dataset import load_dataset
+from camchain.io.results import write_run_report
 from camchain.errors import ConfigError
 from camchain.evaluate import build_result, format_table
 from camchain.graph.aiding import aiding_factors
@@ -38,7 +39,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
     p.add_argument("--aiding", default=None, metavar="SENSOR[,SENSOR...]",
                    help="use these aiding sensors' readings from dataset.json's 'aiding' (written by "
                         "camchain run --aiding); " + AIDING_HELP)
-    p.add_argument("--out", metavar="DIR", type=out_path, help="write DIR/result.json")
+    p.add_argument("--out", metavar="DIR", type=out_path, help="write DIR/result.json and DIR/report.html")
     p.add_argument("--force", action="store_true", help="--out may replace the run already in DIR")
     p.add_argument("--allow-outside", action="store_true",
                    help="let dataset.json name files outside DIR (absolute paths, '..', symlinks out)")
@@ -66,6 +67,7 @@ def _main(args: argparse.Namespace) -> int:
     loc = localise(data.frames, data.chain, LocaliserConfig(bend_sigma_rad=bend), progress=not args.no_progress,
                    extra_factors=extra)
     config = {"dataset": str(args.dataset), "bend_sigma_deg": args.bend_sigma_deg, "skipped_images": data.problems,
+              "dataset_defaults": data.defaults,
               "aiding": {"sensors": [k.value for k in kinds], "sigma": SENSOR_MODEL.to_json(kinds)}}
     result = build_result(config, loc, None, {**loc.timings_s, "total": time.perf_counter() - t0})
     if args.json:
@@ -75,6 +77,7 @@ def _main(args: argparse.Namespace) -> int:
     if out_dir is not None:  # after the table: a write error must not lose the result
         with staged_output(out_dir) as stage:
             write_json_atomic(stage / "result.json", result)
+            write_run_report(stage)
         if not args.json:
-            print(f"wrote {out_dir / 'result.json'}")
+            print(f"wrote {out_dir / 'result.json'} and {out_dir / 'report.html'}")
     return 0

@@ -53,8 +53,9 @@ Output: a table per node (who saw it, position error against the simulator's tru
 stated 1-σ), why unused links were unused, the robot's error, and the thesis's
 flex-sensor chain on the same tether for comparison. With --out DIR: result.json
 (schema camchain.result/1), images/node_NNN.png (the linear 8-bit frames the
-localiser saw; they look dark), estimate.tum / truth.tum (TUM: id x y z qx qy qz qw)
-and chain.png (top view with 2-σ ellipses); node_specs/node_NNN.yaml for the nodes
+localiser saw; they look dark), estimate.tum / truth.tum (TUM: id x y z qx qy qz qw),
+chain.png (top view with 2-σ ellipses) and report.html (the run at a glance: `camchain
+report --help`); node_specs/node_NNN.yaml for the nodes
 given --node-spec, so the folder is a dataset for `camchain localise`. The set is
 written into a temporary folder beside DIR and moved in at the end; a DIR that holds
 another run is refused unless --force (which replaces that run's files).
@@ -112,7 +113,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
     p.add_argument("--fault", action="append", default=[], metavar="SPEC",
                    help="simulate a hardware or scene fault; repeatable. " + FAULT_HELP)
     p.add_argument("--out", metavar="DIR", type=out_path,
-                   help="write DIR/result.json, the rendered images, TUM trajectories and a plot")
+                   help="write DIR/result.json, the rendered images, TUM trajectories, a plot and report.html")
     p.add_argument("--force", action="store_true", help="--out may replace the run already in DIR")
     p.add_argument("--json", action="store_true", help="print result.json to stdout instead of the table")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -201,7 +202,8 @@ def _main(args: argparse.Namespace) -> int:
                 position_cov_world=output.localisation.estimate.position_cov_world, aiding=output.aiding,
             )
         if not args.json:
-            print(f"wrote {out_dir / 'result.json'} and the run's images, trajectories and plot in {out_dir}")
+            print(f"wrote {out_dir / 'result.json'} and the run's images, trajectories, plot and report.html "
+                  f"in {out_dir}")
     return 0
 
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from camchain import constants
 from camchain.errors import FlexError
-from camchain.flex.model import Junction, Method, NoiseModel, draw_noise, end_point
+from camchain.flex.model import Junction, Method, NoiseModel, draw_noise, end_point, joint_points
 from camchain.flex.readings import simulate_readings
 
 DEFAULT_DRAWS = 400
@@ -62,7 +62,10 @@ def flex_monte_carlo(
     method), ``method`` / ``method_name`` (the best, by RMS), its ``median_error_m``,
     ``p10_error_m``, ``p90_error_m``, ``min_error_m``, ``max_error_m``,
     ``model_error_m`` (noise-free readings), ``draws``, ``sigma_deg``, ``noise``,
-    ``junction``, ``n_sensors``, and ``per_method`` (the same figures for each).
+    ``junction``, ``n_sensors``, ``per_method`` (the same figures for each), and
+    ``chain_world_m``: the best method's chain (its joint points, world frame, mm) on the
+    noise-free readings (``noise_free``) and on the first noisy draw (``one_draw``), for
+    pictures.
     """
     if int(draws) != draws or draws < MIN_DRAWS:
         raise FlexError(f"the flex Monte Carlo needs at least {MIN_DRAWS} draws, got {draws}")
@@ -84,6 +87,11 @@ def flex_monte_carlo(
         }
     best_name = min(per_method, key=lambda name: per_method[name]["rms_error_m"])
     best = per_method[best_name]
+
+    def chain(angles: np.ndarray) -> list[list[float]]:
+        points = joint_points(angles, readings.layout, method=best["method"], junction=junction)
+        return np.round(readings.plane.to_world(points), 3).tolist()
+
     return {
         "error_m": best["rms_error_m"],
         "method": best["method"],
@@ -95,4 +103,5 @@ def flex_monte_carlo(
         "junction": junction.value,
         "n_sensors": int(readings.layout.n_sensors),
         "per_method": per_method,
+        "chain_world_m": {"noise_free": chain(theta_true), "one_draw": chain(theta[0])},
     }

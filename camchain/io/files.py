@@ -27,7 +27,7 @@ from camchain.errors import ConfigError
 MAX_TEXT_FILE_BYTES = 1 << 20
 # What a run's output folder holds; with --force these are replaced, nothing else is touched.
 RUN_ENTRIES = ("result.json", "dataset.json", "camera.yaml", "estimate.tum", "truth.tum", "chain.png",
-               "images", "node_specs")
+               "images", "node_specs", "report.html")
 RUN_MARKERS = ("result.json", "dataset.json")
 
 

@@ -115,3 +115,15 @@ def save_run(
     except ImportError:
         log.warning("matplotlib missing: no chain.png (pip install matplotlib)")
     write_json_atomic(out_dir / "result.json", result)
+    write_run_report(out_dir)
+
+
+def write_run_report(out_dir: Path) -> None:
+    """``out_dir/report.html`` (camchain.io.report) of the run just written there; without
+    matplotlib, a warning and no report."""
+    try:
+        from camchain.io.report import write_report
+
+        write_report(out_dir)
+    except ImportError:
+        log.warning("matplotlib missing: no report.html (pip install matplotlib)")
