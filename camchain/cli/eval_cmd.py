@@ -53,7 +53,8 @@ Trials run in parallel over --jobs local processes; a trial that fails is report
 the sweep goes on.
 
 With --out DIR: DIR/eval.json (schema {SCHEMA}: options, every trial's record, the
-summary) and DIR/eval.png (error against σ and bound; NEES against its band).
+summary), DIR/eval.png (error against σ and bound; NEES against its band) and
+DIR/report.html (the sweep at a glance: `camchain report --help`).
 """
 
 
@@ -89,7 +90,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
                    help="as `camchain run --aiding` (accel, depth, heading, chord, all; default: cameras only)")
     p.add_argument("--jobs", type=positive_int, default=os.cpu_count() or 1, metavar="J",
                    help=f"parallel local processes (default: the CPUs, {os.cpu_count() or 1})")
-    p.add_argument("--out", metavar="DIR", type=out_path, help="write DIR/eval.json and DIR/eval.png")
+    p.add_argument("--out", metavar="DIR", type=out_path, help="write DIR/eval.json, DIR/eval.png and DIR/report.html")
     p.add_argument("--force", action="store_true", help="--out may replace an earlier eval in DIR")
     p.add_argument("--json", action="store_true", help="print eval.json to stdout instead of the table")
     p.add_argument("--markdown", metavar="LABEL",
@@ -140,7 +141,8 @@ def _main(args: argparse.Namespace) -> int:
     if out_dir is not None:
         _save(Path(out_dir), document, records, summary)
         if not args.json:
-            print(f"wrote {Path(out_dir) / 'eval.json'} and {Path(out_dir) / 'eval.png'}")
+            print(f"wrote {Path(out_dir) / 'eval.json'}, {Path(out_dir) / 'eval.png'} and "
+                  f"{Path(out_dir) / 'report.html'}")
     return 0
 
 
@@ -155,7 +157,9 @@ def _prepare(path: str, force: bool) -> Path:
 
 def _save(out_dir: Path, document: dict[str, Any], records: list[dict[str, Any]], summary: dict[str, Any]) -> None:
     from camchain.io.plot import plot_trials
+    from camchain.io.report import write_report
 
     with saving(f"the evaluation to {str(out_dir)!r}"):
         write_json_atomic(out_dir / "eval.json", document)
         plot_trials(records, summary, out_dir / "eval.png")
+        write_report(out_dir)

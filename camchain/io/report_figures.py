@@ -182,8 +182,7 @@ def link_matrix_png(result: dict[str, Any]) -> tuple[bytes, list[str]]:
         if 0 <= link["from"] < count and 0 <= link["to"] < count:
             grid[link["from"], link["to"]] = link_class(link)
     counts = np.bincount(grid[np.isfinite(grid)].astype(int), minlength=len(LINK_CLASSES))
-    cmap = ListedColormap([c for _, c in LINK_CLASSES])
-    cmap.set_bad(NOT_A_CANDIDATE)
+    cmap = ListedColormap([c for _, c in LINK_CLASSES]).with_extremes(bad=NOT_A_CANDIDATE)
     side = min(8.0, 3.0 + 0.18 * count)
     fig, ax = plt.subplots(figsize=(side + 3.4, side))
     ax.imshow(np.ma.masked_invalid(grid), cmap=cmap, vmin=-0.5, vmax=len(LINK_CLASSES) - 0.5,
