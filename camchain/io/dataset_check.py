@@ -21,6 +21,7 @@ from camchain.io.dataset import frame_problem, node_frame_files, read_image
 from camchain.io.manifest import (
     IMAGE_NAME,
     Manifest,
+    find_manifest,
     images_entry,
     member_path,
     parse_manifest,
@@ -88,7 +89,12 @@ def check_dataset(path: str | os.PathLike[str], *, allow_outside: bool = False) 
     try:
         meta, manifest_path = read_manifest(root, allow_outside)
     except ConfigError as exc:
-        report.add(ERROR, "dataset.json", _short(exc, root) + _MINIMUM_HINT)
+        try:
+            where = find_manifest(root).name
+        except ConfigError:
+            where = "dataset.json"
+        hint = _MINIMUM_HINT if where == "dataset.json" else ""
+        report.add(ERROR, where, _short(exc, root) + hint)
         return report
     name = manifest_path.name
     manifest, problems, _ = parse_manifest(root, allow_outside=allow_outside)
@@ -190,12 +196,13 @@ def _check_images(report: DatasetCheck, root: Path, meta: dict[str, Any], manife
         _ignored_files(report, entry, root)
     for node, (file, name) in files.items():
         where = f"{_relative(file, root)} (node {node})"
-        why = frame_problem(node, file, chain, root=root, allow_outside=allow_outside) if chain else ""
+        if chain is not None:
+            why = frame_problem(node, file, chain, root=root, allow_outside=allow_outside)
+        else:
+            why = "" if file.exists() or file.is_symlink() else "no such file"
         if not why and camera is not None:
             image = read_image(file, camera)
             why = image if isinstance(image, str) else ""
-        elif not why and not (file.exists() or file.is_symlink()):
-            why = "no such file"
         if why:
             report.add(ERROR, where, why)
         elif chain is not None and camera is not None:
