@@ -131,3 +131,13 @@ def axial_chain(length_m: float) -> ChainSpec:
         return dataclasses.replace(node, led_positions_in_node=leds)
 
     return dataclasses.replace(base, nodes=tuple(axial(n) for n in base.nodes))
+
+
+def small_rendered_run(out, *, seed: int):
+    """``camchain run --out out`` of a small chain (4 m, 5 nodes, 320x240 frames): a
+    rendered frame set and its result, in a few seconds."""
+    from camchain.cli.main import main
+
+    assert main(["run", "--length", "4", "--resolution", "320x240", "--seed", str(seed), "--out", str(out),
+                 "--no-progress"]) == 0
+    return out

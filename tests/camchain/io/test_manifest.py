@@ -16,6 +16,7 @@ from camchain.cli.main import main
 from camchain.errors import ConfigError
 from camchain.io.dataset import load_dataset
 from camchain.io.manifest import load_manifest
+from helpers import small_rendered_run
 
 MINIMAL = """\
 length_m: 4
@@ -32,10 +33,7 @@ images:
 @pytest.fixture(scope="module")
 def rendered(tmp_path_factory):
     """A small rendered run: its frames stand in for a real node camera's."""
-    out = tmp_path_factory.mktemp("manifest") / "run"
-    assert main(["run", "--length", "4", "--resolution", "320x240", "--seed", "4", "--out", str(out),
-                 "--no-progress"]) == 0
-    return out
+    return small_rendered_run(tmp_path_factory.mktemp("manifest") / "run", seed=4)
 
 
 def hand_made(rendered, root, manifest=MINIMAL):

@@ -20,6 +20,7 @@ from camchain.cli.main import main
 from camchain.errors import ConfigError
 from camchain.io.report import report_html
 from camchain.io.report_figures import LINK_CLASSES, link_class
+from helpers import small_rendered_run
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
 IMG_SRC = re.compile(r"<img [^>]*src='([^']*)'")
@@ -48,10 +49,7 @@ window.addEventListener('load', function () {
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
-    out = tmp_path_factory.mktemp("report") / "run"
-    assert main(["run", "--length", "4", "--resolution", "320x240", "--seed", "2", "--out", str(out),
-                 "--no-progress"]) == 0
-    return out
+    return small_rendered_run(tmp_path_factory.mktemp("report") / "run", seed=2)
 
 
 def _images(page: str) -> list[np.ndarray]:
