@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from camchain.camera import CameraModel
 from camchain.errors import CamchainError, ConfigError
 from camchain.io.dataset import frame_problem, node_frame_files, read_image
@@ -30,6 +32,11 @@ from camchain.io.manifest import (
 from camchain.spec import ChainSpec
 
 ERROR, WARNING, OK = "error", "warning", "ok"
+# A JPEG whose mean quantiser step exceeds this (about IJG quality 99) or whose chroma is
+# subsampled loses the faint LEDs and their colour codes. Measured on the default 30 m
+# run saved as JPEG: 4:2:0 at quality 95 gave a robot error of 1.1 m, flagged; 4:4:4 at
+# 95 used 69 of PNG's 95 links (σ 1.1 m); 4:4:4 at 99 matched PNG (0.05 m).
+MAX_JPEG_QUANTISER = 2.0
 
 
 @dataclass(frozen=True)
@@ -214,6 +221,57 @@ def _check_images(report: DatasetCheck, root: Path, meta: dict[str, Any], manife
                                                     "skip a node, not many in a row)")
     if files and report.usable_frames:
         report.add(OK, "images", f"{report.usable_frames} of {len(files)} image(s) usable")
+    _lossy_jpegs(report, [file for file, _ in files.values()], root)
+
+
+def jpeg_encoding(data: bytes) -> tuple[bool, float] | None:
+    """(chroma subsampled, mean quantiser step of the coarsest table) of a baseline or
+    progressive JPEG, read from its SOF and DQT segments (ITU-T T.81, B.2.2 and B.2.4.1);
+    None when ``data`` is not a JPEG."""
+    if data[:2] != b"\xff\xd8":
+        return None
+    i, steps, sampling = 2, [], []
+    while i + 4 <= len(data) and data[i] == 0xFF:
+        marker = data[i + 1]
+        if marker == 0xFF or marker == 0x01 or 0xD0 <= marker <= 0xD8:
+            i += 1 if marker == 0xFF else 2
+            continue
+        length = int.from_bytes(data[i + 2 : i + 4], "big")
+        segment = data[i + 4 : i + 2 + length]
+        if marker == 0xDB:  # one or more tables: Pq|Tq, then 64 steps of 8 or 16 bits
+            j = 0
+            while j < len(segment):
+                wide = 1 if segment[j] >> 4 else 0
+                raw = segment[j + 1 : j + 1 + 64 * (1 + wide)]
+                table = np.frombuffer(raw[: len(raw) // (1 + wide) * (1 + wide)], dtype=">u2" if wide else np.uint8)
+                steps.append(float(table.mean()) if len(table) else 0.0)
+                j += 1 + 64 * (1 + wide)
+        elif marker in (0xC0, 0xC1, 0xC2) and len(segment) >= 6:
+            sampling = [segment[6 + 3 * k + 1] for k in range(segment[5]) if 6 + 3 * k + 1 < len(segment)]
+        elif marker == 0xDA:
+            break
+        i += 2 + length
+    return (len(set(sampling)) > 1, max(steps, default=0.0))
+
+
+def _lossy_jpegs(report: DatasetCheck, files: list[Path], root: Path) -> None:
+    """One warning for the JPEGs compressed enough to lose faint LEDs."""
+    from camchain.io.files import read_bounded
+
+    lossy = []
+    for file in files:
+        if file.suffix.lower() not in (".jpg", ".jpeg") or not file.is_file():
+            continue
+        try:
+            encoding = jpeg_encoding(read_bounded(file, "image", 1 << 28))
+        except ConfigError:
+            continue
+        if encoding is not None and (encoding[0] or encoding[1] > MAX_JPEG_QUANTISER):
+            lossy.append(_relative(file, root))
+    if lossy:
+        report.add(WARNING, "images", f"{len(lossy)} JPEG(s) with chroma subsampling or a quality below about 99 "
+                                      f"(e.g. {lossy[0]}): faint LEDs and their colour codes suffer; save PNG, "
+                                      "or JPEG 4:4:4 at quality 99 or more")
 
 
 def _ignored_files(report: DatasetCheck, folder: Path, root: Path) -> None:

@@ -183,7 +183,7 @@ def link_matrix_png(result: dict[str, Any]) -> tuple[bytes, list[str]]:
             grid[link["from"], link["to"]] = link_class(link)
     counts = np.bincount(grid[np.isfinite(grid)].astype(int), minlength=len(LINK_CLASSES))
     cmap = ListedColormap([c for _, c in LINK_CLASSES]).with_extremes(bad=NOT_A_CANDIDATE)
-    side = min(8.0, 3.0 + 0.18 * count)
+    side = min(6.5, 3.0 + 0.15 * count)
     fig, ax = plt.subplots(figsize=(side + 3.4, side))
     ax.imshow(np.ma.masked_invalid(grid), cmap=cmap, vmin=-0.5, vmax=len(LINK_CLASSES) - 0.5,
               interpolation="nearest", origin="upper")

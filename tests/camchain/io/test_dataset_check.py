@@ -12,9 +12,10 @@ import pytest
 from camchain.camera import CameraModel
 from camchain.cli.main import main
 from camchain.io.camera_yaml import save_camera_model
-from camchain.io.dataset_check import check_dataset
+from camchain.io.dataset_check import check_dataset, jpeg_encoding
 
 CAMERA = CameraModel(width=64, height=48, fx=60.0, fy=60.0, cx=31.5, cy=23.5)
+LOSSLESS_ENOUGH = [cv2.IMWRITE_JPEG_QUALITY, 99, cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444]
 MANIFEST = """\
 length_m: 3
 spacing_m: 1
@@ -31,7 +32,7 @@ def valid(root, manifest=MANIFEST):
     root.mkdir(parents=True, exist_ok=True)
     save_camera_model(CAMERA, root / "intrinsics.yaml", fmt="opencv")
     for node, name in enumerate(("a.png", "b.jpg", "c.png")):
-        ok, data = cv2.imencode(name[-4:], np.full((48, 64, 3), 20 + 10 * node, np.uint8))
+        ok, data = cv2.imencode(name[-4:], np.full((48, 64, 3), 20 + 10 * node, np.uint8), LOSSLESS_ENOUGH)
         (root / name).write_bytes(data.tobytes())
     (root / "dataset.yaml").write_text(manifest)
     return root
@@ -127,3 +128,25 @@ def test_json_output_and_exit_code_2_for_no_folder(tmp_path, capsys):
     assert record["ok"] is False and record["usable_frames"] == 2
     assert main(["dataset", "check", str(tmp_path / "nope")]) == 2
     assert "is not a folder" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("params, lossy", [
+    (LOSSLESS_ENOUGH, False),
+    ([cv2.IMWRITE_JPEG_QUALITY, 99, cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420], True),
+    ([cv2.IMWRITE_JPEG_QUALITY, 95, cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444], True),
+])
+def test_lossy_jpegs_are_a_warning(tmp_path, params, lossy):
+    root = valid(tmp_path / "ds")
+    ok, data = cv2.imencode(".jpg", np.random.default_rng(0).integers(0, 255, (48, 64, 3), dtype=np.uint8), params)
+    (root / "b.jpg").write_bytes(data.tobytes())
+    report = check_dataset(root)
+    assert report.ok
+    assert any("JPEG(s) with chroma subsampling" in str(w) for w in report.warnings) == lossy
+
+
+def test_the_jpeg_reader_survives_any_truncation():
+    ok, data = cv2.imencode(".jpg", np.zeros((48, 64, 3), np.uint8))
+    data = data.tobytes()
+    assert jpeg_encoding(data)[0] is True and jpeg_encoding(b"GIF89a") is None
+    for end in range(len(data)):
+        jpeg_encoding(data[:end])

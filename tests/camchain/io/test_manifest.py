@@ -18,6 +18,8 @@ from camchain.io.dataset import load_dataset
 from camchain.io.manifest import load_manifest
 from helpers import small_rendered_run
 
+# What `camchain dataset check` asks of a JPEG: stronger compression loses faint LEDs.
+JPEG_4_4_4_Q99 = [cv2.IMWRITE_JPEG_QUALITY, 99, cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444]
 MINIMAL = """\
 length_m: 4
 spacing_m: 1
@@ -44,7 +46,7 @@ def hand_made(rendered, root, manifest=MINIMAL):
     names = {0: "IMG_0100.png", 1: "IMG_0101.jpg", 2: "cam_two.png", 3: "IMG_0103.jpg"}
     for node, name in names.items():
         image = cv2.imread(str(rendered / "images" / f"node_{node:03d}.png"))
-        cv2.imwrite(str(root / "pics" / name), image, [cv2.IMWRITE_JPEG_QUALITY, 97])
+        cv2.imwrite(str(root / "pics" / name), image, JPEG_4_4_4_Q99)
     (root / "dataset.yaml").write_text(manifest)
     return root
 
@@ -58,6 +60,7 @@ def test_a_hand_written_minimal_manifest_localises(rendered, tmp_path, caplog):
     said = " ".join(data.defaults)
     for default in ("schema camchain.dataset/1", "world_from_base the identity", "node_design ring28"):
         assert default in said and default in caplog.text
+    assert main(["dataset", "check", str(root)]) == 0
     out = tmp_path / "loc"
     assert main(["localise", str(root), "--out", str(out), "--no-progress"]) == 0
     mine = json.loads((out / "result.json").read_text())
