@@ -35,7 +35,7 @@ def screenshot(page: Path, png: Path, width: int, height: int) -> None:
 
 
 def crop_background(png: Path) -> tuple[int, int]:
-    """Cut the rows of page background below the content and keep 192 colours (the
+    """Cut the rows of page background below the content and keep 256 colours (the
     picture is for the README: a third of the bytes); the picture's (width, height)."""
     from PIL import Image  # matplotlib's own dependency
 
@@ -43,7 +43,7 @@ def crop_background(png: Path) -> tuple[int, int]:
     rows = np.any(np.abs(image.astype(int) - image[-1, -1].astype(int)).max(axis=2) > 6, axis=1)
     last = int(np.flatnonzero(rows)[-1]) + 16 if rows.any() else image.shape[0]
     rgb = cv2.cvtColor(image[:last], cv2.COLOR_BGR2RGB)
-    Image.fromarray(rgb).quantize(colors=192, dither=Image.Dither.NONE).save(png, optimize=True)
+    Image.fromarray(rgb).quantize(colors=256, dither=Image.Dither.NONE).save(png, optimize=True)
     return image.shape[1], last
 
 

@@ -11,7 +11,8 @@ DIR/dataset.yaml written by hand), the camera model, node specs and every image.
 problem is one line naming its file: a missing or unreadable image, an image whose size
 is not the camera model's, a node id the chain does not have, a missing camera model, a
 key the manifest format does not know (with the nearest one). A node camera without an
-image is a warning (the localiser skips it).
+image is a warning (the localiser skips it), and so is a JPEG with chroma subsampling or
+a quality below about 99, which loses faint LEDs (save PNG, or JPEG 4:4:4 at 99+).
 
 The minimum manifest, DIR/dataset.yaml (paths relative to DIR):
 

@@ -33,9 +33,9 @@ from camchain.spec import ChainSpec
 
 ERROR, WARNING, OK = "error", "warning", "ok"
 # A JPEG whose mean quantiser step exceeds this (about IJG quality 99) or whose chroma is
-# subsampled loses the faint LEDs and their colour codes. Measured on the default 30 m
-# run saved as JPEG: 4:2:0 at quality 95 gave a robot error of 1.1 m, flagged; 4:4:4 at
-# 95 used 69 of PNG's 95 links (σ 1.1 m); 4:4:4 at 99 matched PNG (0.05 m).
+# subsampled loses the faint LEDs and their colour codes: the default 30 m run's frames
+# as JPEG 4:2:0 quality 99 put the robot 16.7 m off, 4:4:4 quality 95 used 69 of PNG's
+# 95 links, 4:4:4 quality 99 matched PNG (benchmarks/jpeg_quality.py; README).
 MAX_JPEG_QUANTISER = 2.0
 
 
