@@ -65,14 +65,18 @@ def report_html(folder: str | os.PathLike[str], *, camera_id: int | None = None)
         raise ConfigError(f"{str(root)!r} is not a folder (give a run's --out folder or an eval's)")
     parts: list[str] = []
     title = "camchain report"
-    if (root / "result.json").exists():
-        result = _read_record(root / "result.json", RESULT_SCHEMA)
-        title = "camchain run report"
-        parts += run_sections(root, result, camera_id)
-    if (root / "eval.json").exists():
-        document = _read_record(root / "eval.json", EVAL_SCHEMA)
-        title = "camchain evaluation report" if not parts else title
-        parts += eval_sections(document)
+    for name, schema, sections in (("result.json", RESULT_SCHEMA, lambda r: run_sections(root, r, camera_id)),
+                                   ("eval.json", EVAL_SCHEMA, eval_sections)):
+        if not (root / name).exists():
+            continue
+        record = _read_record(root / name, schema)
+        try:
+            parts += sections(record)
+        except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
+            raise ConfigError(f"{str(root / name)!r} is not a complete {schema} record "
+                              f"({type(exc).__name__}: {str(exc)[:60]})") from None
+        title = title if title != "camchain report" else (
+            "camchain run report" if name == "result.json" else "camchain evaluation report")
     if not parts:
         raise ConfigError(f"{str(root)!r} holds neither result.json (camchain run / localise --out) nor "
                           "eval.json (camchain eval --out)")
@@ -148,7 +152,8 @@ def run_sections(root: Path, result: dict[str, Any], camera_id: int | None) -> l
     missing += lacks
     body.append(frame_part)
     if result.get("frames"):
-        missing.append(f"frames 0..{len(result['frames']) - 2} of the sequence (the report shows the last)")
+        count = len(result["frames"])
+        missing.append(f"the sequence's first {count - 1} frame(s) (the report shows its last, frame {count - 1})")
     parts.append(_missing(missing))
     parts += body
     return parts

@@ -22,6 +22,7 @@ LINK_CLASSES = (
     ("not detected", "#90caf9"), ("no frame / frame failed", "#212121"), ("other", "#ff9800"),
 )
 NOT_A_CANDIDATE = "#ffffff"
+FLEX_COLOUR = "#d81b60"
 
 
 def _pyplot() -> Any:
@@ -99,7 +100,7 @@ def _draw_view(ax: Any, nodes: list[dict[str, Any]], axes: tuple[int, int], has_
                                   ("one_draw", ":", "flex chain, one noisy draw")):
             pts = np.asarray(flex_chain.get(key) or np.zeros((0, 3)), dtype=float)
             if len(pts):
-                ax.plot(pts[:, a], pts[:, b], style, color="tab:purple", lw=1.2, label=label)
+                ax.plot(pts[:, a], pts[:, b], style, color=FLEX_COLOUR, lw=1.4, label=label)
     placed = [n for n in nodes if n.get("estimate")]
     for group, colour, label in (
         ([n for n in placed if not n["status"].startswith("inconsistent")], "tab:blue", "estimate, 2-σ ellipse"),

@@ -125,6 +125,9 @@ def test_bad_folders_are_one_line_errors(tmp_path, capsys):
     assert main(["report", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "expected schema 'camchain.result/1'" in err
+    (tmp_path / "result.json").write_text('{"schema": "camchain.result/1", "nodes": 3}')
+    assert main(["report", str(tmp_path)]) == 2
+    assert "is not a complete camchain.result/1 record" in capsys.readouterr().err
 
 
 def _chromium(*args: str) -> subprocess.CompletedProcess:
