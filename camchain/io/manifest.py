@@ -15,7 +15,9 @@ What is left out takes its default, and the manifest says which it took (`Manife
 ``images`` with files node_NNN.png / .jpg (NNN = node id); ``world_from_base``
 the identity (node 0 at the world's origin); ``node_design`` ring28 (the LED layout of
 every node, `camchain.spec.NODE_DESIGNS`); ``node_specs`` none (every node built to
-the design). A key the format does not have is refused, with the nearest known key.
+the design). A key the format does not have is refused when it looks like a misspelt
+known key (named, with the nearest one); any other is ignored with a warning (another
+tool's note), and ``camchain dataset check`` reports every one.
 
 Every problem is collected (`parse_manifest`), so ``camchain dataset check`` can list
 them all; `load_manifest` raises them as one `ConfigError` naming the file.
@@ -25,6 +27,7 @@ from __future__ import annotations
 
 import difflib
 import json
+import logging
 import math
 import os
 import re
@@ -37,6 +40,8 @@ import numpy as np
 from camchain.errors import ConfigError
 from camchain.io.files import MAX_TEXT_FILE_BYTES, read_text_bounded
 from camchain.spec import DEFAULT_DESIGN, NODE_DESIGNS
+
+log = logging.getLogger(__name__)
 
 DATASET_SCHEMA = "camchain.dataset/1"
 MANIFEST_NAMES = ("dataset.json", "dataset.yaml", "dataset.yml")
@@ -170,15 +175,18 @@ def read_manifest(root: Path, allow_outside: bool = False) -> tuple[dict[str, An
 def load_manifest(root: str | os.PathLike[str], *, allow_outside: bool = False) -> Manifest:
     """The manifest of dataset folder ``root``; `ConfigError` naming the file, with every
     problem found."""
-    manifest, problems, path = parse_manifest(Path(root), allow_outside=allow_outside)
+    manifest, problems, path = parse_manifest(Path(root), allow_outside=allow_outside, strict=False)
     if problems or manifest is None:
         raise ConfigError(f"{str(path)!r}: " + "; ".join(problems))
     return manifest
 
 
-def parse_manifest(root: Path, *, allow_outside: bool = False) -> tuple[Manifest | None, list[str], Path]:
+def parse_manifest(root: Path, *, allow_outside: bool = False,
+                   strict: bool = True) -> tuple[Manifest | None, list[str], Path]:
     """(manifest or None, every problem found, the manifest's path). `ConfigError` only
-    when there is no manifest to read at all."""
+    when there is no manifest to read at all. A key the format does not have is a
+    problem; unless ``strict``, only when it looks like a misspelt known key (others,
+    say another tool's notes, are logged and ignored)."""
     meta, path = read_manifest(root, allow_outside)
     problems: list[str] = []
     defaults: list[str] = []
@@ -190,7 +198,11 @@ def parse_manifest(root: Path, *, allow_outside: bool = False) -> tuple[Manifest
             problems.append(str(exc))
             return None
 
-    problems += [_unknown_key(key) for key in meta if key not in KNOWN_KEYS]
+    for key in (k for k in meta if k not in KNOWN_KEYS):
+        if strict or difflib.get_close_matches(str(key), KNOWN_KEYS, n=1):
+            problems.append(_unknown_key(key))
+        else:
+            log.warning("%s: ignoring key %r, which the dataset format does not have", path.name, str(key)[:30])
     schema = meta.get("schema")
     if schema is None:
         defaults.append(f"schema {DATASET_SCHEMA}")

@@ -150,3 +150,8 @@ def test_the_jpeg_reader_survives_any_truncation():
     assert jpeg_encoding(data)[0] is True and jpeg_encoding(b"GIF89a") is None
     for end in range(len(data)):
         jpeg_encoding(data[:end])
+
+
+def test_check_reports_every_unknown_key_even_one_localise_ignores(tmp_path):
+    root = valid(tmp_path / "ds", MANIFEST + "pool_temperature_c: 12\n")
+    assert any("unknown key 'pool_temperature_c'" in line for line in problems(root))

@@ -116,3 +116,10 @@ def test_two_manifests_are_refused(tmp_path):
     (tmp_path / "dataset.json").write_text("{}")
     with pytest.raises(ConfigError, match="has 2 manifests"):
         load_manifest(tmp_path)
+
+
+def test_a_key_unlike_any_known_one_is_ignored_with_a_warning(tmp_path, caplog):
+    (tmp_path / "dataset.yaml").write_text("length_m: 4\nspacing_m: 1\npool_temperature_c: 12\n")
+    with caplog.at_level(logging.WARNING, logger="camchain.io.manifest"):
+        assert load_manifest(tmp_path).node_count == 5
+    assert "ignoring key 'pool_temperature_c'" in caplog.text
