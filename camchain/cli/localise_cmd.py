@@ -19,7 +19,11 @@ HELP = """\
 Localise the chain from a dataset folder: DIR/dataset.json (chain length, spacing, the
 camera model file, optional base pose and node specs) and DIR/images/node_NNN.png.
 `camchain run --out DIR` writes this layout, so a simulated run can be re-localised.
-There is no ground truth here: the table shows the estimate and its stated σ.
+Your own images need only a hand-written DIR/dataset.yaml: length_m, spacing_m,
+camera (from `camchain calib intrinsics`) and images (node id: file, PNG or JPEG); the
+rest takes defaults, which are logged. `camchain dataset check DIR` says what is wrong
+with a dataset, file by file. There is no ground truth here: the table shows the
+estimate and its stated σ.
 
 A dataset is not trusted: the files dataset.json names must lie inside DIR (no
 absolute path, no '..', no symlink leading out; --allow-outside lifts this), must be
