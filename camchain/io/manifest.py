@@ -217,7 +217,7 @@ def parse_manifest(root: Path, *, allow_outside: bool = False,
     base = np.eye(4) if base_value is None else take(check_rigid_pose, base_value, "world_from_base")
     design = _given(meta, "node_design", DEFAULT_DESIGN, defaults, "the LED layout of every node")
     if not isinstance(design, str) or design not in NODE_DESIGNS:
-        problems.append(f"node_design {str(design)[:20]!r} is not one of {', '.join(NODE_DESIGNS)}")
+        problems.append(f"unknown node design {str(design)[:20]!r}; choose one of {', '.join(NODE_DESIGNS)}")
     specs = take(node_spec_files, root, meta.get("node_specs"), count, allow_outside)
     if meta.get("node_specs") is None:
         defaults.append("node_specs none (every node built to the design)")

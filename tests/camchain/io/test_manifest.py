@@ -90,7 +90,7 @@ def test_a_folder_of_node_named_jpegs_needs_no_mapping(rendered, tmp_path):
     ("length_m: 4\nspacing_m: 1\nimages: [a.png]\n", "images must be a folder (a string) or a mapping"),
     ("length_m: 4\nspacing_m: 1\nimages: {one: a.png}\n", "images key 'one' is not a node id"),
     ("length_m: 4\nspacing_m: 1\nimages: {7: a.png}\n", "images for node 7, which the chain (0..4) does not have"),
-    ("length_m: 4\nspacing_m: 1\nnode_design: ring99\n", "node_design 'ring99' is not one of"),
+    ("length_m: 4\nspacing_m: 1\nnode_design: ring99\n", "unknown node design 'ring99'; choose one of"),
     ("length_m: [4\n", "is not valid YAML"),
     ("- length_m: 4\n", "must be a mapping of keys"),
 ])
