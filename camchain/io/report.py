@@ -37,7 +37,7 @@ body{font-family:system-ui,-apple-system,'Segoe UI',sans-serif;margin:0 auto;max
 color:#222;background:#fafafa}
 h1{font-size:22px;margin:4px 0}h2{font-size:17px;margin:26px 0 6px;border-bottom:1px solid #ddd}
 .sub{color:#666;font-size:13px}.glance{display:flex;flex-wrap:wrap;gap:10px;margin:12px 0}
-.card{background:#fff;border:1px solid #ddd;border-radius:6px;padding:8px 12px;min-width:150px}
+.card{background:#fff;border:1px solid #ddd;border-radius:6px;padding:8px 12px;min-width:150px;max-width:380px}
 .card b{display:block;font-size:20px}.card span{color:#666;font-size:12px}
 .ok{color:#2e7d32}.bad{color:#c62828}.warn{color:#ef6c00}
 figure{margin:8px 0;background:#fff;border:1px solid #ddd;border-radius:6px;padding:6px}
@@ -169,12 +169,19 @@ def _run_glance(result: dict[str, Any]) -> str:
              f"turbidity {config.get('turbidity_per_m', '?')} /m ({config.get('water_type', '?')}), seed "
              f"{config.get('seed', '?')}")
     faults = ", ".join(str(f.get("spec", f)) if isinstance(f, dict) else str(f) for f in config.get("faults") or [])
-    verdict = robot.get("verdict") or ("not localised" if robot.get("estimate_m") is None else robot.get("status", ""))
-    tone = {"ok": "ok", "CONFIDENT WRONG": "bad", "lost": "bad", "flagged": "warn"}.get(str(verdict), "")
+    status = str(robot.get("status") or "")
+    verdict = robot.get("verdict") or ("not localised" if robot.get("estimate_m") is None else status)
+    if status.startswith("inconsistent"):
+        verdict = "flagged"
+    tone = {"ok": "ok", "CONFIDENT WRONG": "bad", "lost": "bad", "not localised": "bad", "flagged": "warn"}.get(
+        str(verdict), "")
+    if verdict == "flagged":
+        verdict = "not vouched for"
     placed = sum(1 for n in result["nodes"] if n.get("estimate"))
     used = sum(1 for ln in result.get("links", []) if ln.get("used"))
     cards = [
-        _card(str(verdict), f"robot (node {robot['id']})", tone),
+        _card(str(verdict), f"robot (node {robot['id']})" + (f": {status}" if status.startswith("inconsistent")
+                                                             else ""), tone),
         _card(_metres(robot.get("error_m")), "robot error (against truth)"),
         _card(_metres(robot.get("sigma_m")), "stated 1-σ (√trace)"),
         _card("-" if robot.get("nees") is None else f"{robot['nees']:.1f}", "NEES (χ²(3): mean 3, ok ≤ 14.2)"),

@@ -142,7 +142,8 @@ def error_sigma_png(result: dict[str, Any]) -> tuple[bytes, list[str]]:
         if len(values) == len(ids) and np.isfinite(values).any():
             ax.semilogy(ids, np.maximum(values, 1e-4), style, color="k", lw=1.2, label=label)
     if not bound.get("with_priors_m"):
-        missing.append("Cramér–Rao bound (no `bound` in result.json)")
+        missing.append("Cramér–Rao bound (it is evaluated at the true poses: simulated runs only)"
+                       if not np.isfinite(error).any() else "Cramér–Rao bound (no `bound` in result.json)")
     flagged = [n["id"] for n in result["nodes"] if n["status"].startswith("inconsistent")]
     if flagged:
         ax.axvspan(min(flagged) - 0.5, max(flagged) + 0.5, color="tab:orange", alpha=0.12, label="not vouched for")
