@@ -10,6 +10,7 @@ from camchain.aiding import AIDING_HELP, SENSOR_MODEL, parse_aiding
 from camchain.cli.common import non_negative_float, out_path, prepare_out_dir, staged_output, write_json_atomic
 from camchain.cli.recordings import add_recording_options, check_recording_options, open_recordings, scene_frame
 from camchain.io.dataset import load_dataset
+from camchain.io.results import write_run_report
 from camchain.errors import ConfigError
 from camchain.evaluate import build_result, format_table
 from camchain.graph.aiding import aiding_factors
@@ -19,7 +20,11 @@ HELP = """\
 Localise the chain from a dataset folder: DIR/dataset.json (chain length, spacing, the
 camera model file, optional base pose and node specs) and DIR/images/node_NNN.png.
 `camchain run --out DIR` writes this layout, so a simulated run can be re-localised.
-There is no ground truth here: the table shows the estimate and its stated σ.
+Your own images need only a hand-written DIR/dataset.yaml: length_m, spacing_m,
+camera (from `camchain calib intrinsics`) and images (node id: file, PNG or JPEG); the
+rest takes defaults, which are logged. `camchain dataset check DIR` says what is wrong
+with a dataset, file by file. There is no ground truth here: the table shows the
+estimate and its stated σ.
 
 A dataset is not trusted: the files dataset.json names must lie inside DIR (no
 absolute path, no '..', no symlink leading out; --allow-outside lifts this), must be
@@ -42,7 +47,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
     p.add_argument("--aiding", default=None, metavar="SENSOR[,SENSOR...]",
                    help="use these aiding sensors' readings from dataset.json's 'aiding' (written by "
                         "camchain run --aiding); " + AIDING_HELP)
-    p.add_argument("--out", metavar="DIR", type=out_path, help="write DIR/result.json")
+    p.add_argument("--out", metavar="DIR", type=out_path, help="write DIR/result.json and DIR/report.html")
     p.add_argument("--force", action="store_true", help="--out may replace the run already in DIR")
     p.add_argument("--allow-outside", action="store_true",
                    help="let dataset.json name files outside DIR (absolute paths, '..', symlinks out)")
@@ -72,6 +77,7 @@ def _main(args: argparse.Namespace) -> int:
     loc = localise(data.frames, data.chain, LocaliserConfig(bend_sigma_rad=bend), progress=not args.no_progress,
                    extra_factors=extra)
     config = {"dataset": str(args.dataset), "bend_sigma_deg": args.bend_sigma_deg, "skipped_images": data.problems,
+              "dataset_defaults": data.defaults,
               "aiding": {"sensors": [k.value for k in kinds], "sigma": SENSOR_MODEL.to_json(kinds)}}
     result = build_result(config, loc, None, {**loc.timings_s, "total": time.perf_counter() - t0})
     if args.json:
@@ -81,8 +87,9 @@ def _main(args: argparse.Namespace) -> int:
     if out_dir is not None:  # after the table: a write error must not lose the result
         with staged_output(out_dir) as stage:
             write_json_atomic(stage / "result.json", result)
+            write_run_report(stage)
         if not args.json:
-            print(f"wrote {out_dir / 'result.json'}")
+            print(f"wrote {out_dir / 'result.json'} and {out_dir / 'report.html'}")
     with open_recordings(args, f"camchain localise {args.dataset}") as record:
         if record is not None:
             record(scene_frame(0, loc, data.chain, result, data.frames))
