@@ -83,7 +83,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
     p.add_argument("--resolution", type=resolution, default=None, metavar="WxH",
                    help="node camera resolution (default 640x480)")
     p.add_argument("--hardware-error", default=None, metavar="SPEC",
-                   help="as `camchain run --hardware-error` ('default' = 0.5,0.2,0.5,5,1; default: perfect nodes)")
+                   help="as `camchain run --hardware-error` ('default' = 0.5,0.2,0.5,5,1,0.3,1; default: perfect nodes)")
     p.add_argument("--node-design", choices=list(NODE_DESIGNS), default=DEFAULT_DESIGN, metavar="NAME",
                    help="the nodes' LED layout (default %(default)s; one of " + ", ".join(NODE_DESIGNS) + ")")
     p.add_argument("--bend-sigma-deg", type=non_negative_float, default=None, metavar="DEG",

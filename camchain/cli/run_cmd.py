@@ -90,10 +90,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
                         "follows the lumped-mass model)")
     p.add_argument("--seed", type=non_negative_int, default=1,
                    help="random seed of the sensor noise, an integer >= 0 (default 1)")
-    p.add_argument("--hardware-error", default=None, metavar="LED_MM,MOUNT_DEG,MOUNT_MM[,CLAMP_MM,ROLL_DEG]",
+    p.add_argument("--hardware-error", default=None,
+                   metavar="LED_MM,MOUNT_DEG,MOUNT_MM[,CLAMP_MM,ROLL_DEG[,FOCAL_PCT,PRINCIPAL_PX]]",
                    help="build each simulated node off its spec by these 1-σ errors (LEDs and mount per axis, "
-                        "clamp along and roll about the tether; 'default' = 0.5,0.2,0.5,5,1; default: perfect "
-                        "nodes); the localiser keeps the nominal specs")
+                        "clamp along and roll about the tether, the camera's focal length and principal point; "
+                        "'default' = 0.5,0.2,0.5,5,1,0.3,1; default: perfect nodes); the localiser keeps the "
+                        "nominal specs and is told these tolerances")
     p.add_argument("--aiding", default=None, metavar="SENSOR[,SENSOR...]",
                    help=AIDING_HELP)
     p.add_argument("--shape-seed", type=non_negative_int, default=0, metavar="N",
