@@ -16,6 +16,7 @@ node by a between-factor with that σ: its error is common to every pixel of tha
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass, field
 
@@ -89,9 +90,11 @@ def refine_with_leds(
     in_graph = set(nodes)
     obs = [o for o in observations if o.cam_id in in_graph and o.node_id in in_graph]
     rejected: dict[tuple[int, int], float] = {}
+    converged: ChainEstimate | None = None
+    start = estimate
     for _ in range(max_rounds):
         refined, link_chi2 = _solve(
-            chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links or [], marginals=False,
+            chain, start, nodes, obs, camera, robust, bend_sigma_rad, pose_links or [], marginals=False,
             extra_factors=extra_factors,
         )
         # As in the coarse solve, never drop the last link into a node.
@@ -100,11 +103,15 @@ def refine_with_leds(
             into.setdefault(o.node_id, set()).add(o.cam_id)
         bad = {key: c for key, c in link_chi2.items() if c > LINK_OUTLIER_CHI2 and len(into.get(key[1], ())) > 1}
         if not bad:
+            converged = refined
             break
         for key in worst_per_neighbourhood(bad):
             rejected[key] = bad[key]
         obs = [o for o in obs if (o.cam_id, o.node_id) not in rejected]
-    refined, _ = _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links or [], marginals=True,
+    # The last round's optimum, when it kept every link, is where the final solve (with
+    # marginals) starts: it then only confirms it.
+    start = estimate if converged is None else dataclasses.replace(estimate, world_from_node=converged.world_from_node)
+    refined, _ = _solve(chain, start, nodes, obs, camera, robust, bend_sigma_rad, pose_links or [], marginals=True,
                         extra_factors=extra_factors)
     refined.rejected_links = set(rejected)
     return refined, rejected
