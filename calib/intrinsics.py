@@ -334,12 +334,30 @@ def calibrate_intrinsics(
     ----------
     images : paths or arrays
     board : the board
-    dist_model : one of `DIST_MODELS`
+    dist_model : one of `DIST_MODELS`, or "auto"
     max_view_rms_px : if given, views whose RMS error exceeds it are dropped (reason
         stated) and the camera is calibrated again without them
     names : names of array inputs
+
+    ``dist_model="auto"`` chooses the model by its error on held-out views
+    (`calib.model_choice`; the choice and every candidate's score go to the result's
+    ``extra["model_choice"]``); with fewer than 6 views it takes ``k1k2``, the most a
+    handful of views determines, and says so.
     """
     detections, dropped, size = detect_views(images, board, names)
+    extra: dict = {}
+    if dist_model == "auto":
+        from calib.model_choice import MIN_VIEWS, choose_model
+
+        if len(detections) >= MIN_VIEWS:
+            choice = choose_model(detections, size, board)
+            dist_model, extra["model_choice"] = choice.chosen, choice.summary()
+            log.info("distortion model %s: %s", choice.chosen, choice.reason)
+        else:
+            dist_model = "k1k2"
+            extra["model_choice"] = {"chosen": dist_model, "reason": f"only {len(detections)} views (auto needs "
+                                     f"{MIN_VIEWS}): k1k2, the most so few views determine"}
+            log.warning("only %d views: distortion model k1k2 (choosing one needs %d)", len(detections), MIN_VIEWS)
     result = calibrate_detections(detections, size, board, dist_model=dist_model, dropped=dropped)
     if max_view_rms_px is not None:
         bad = {v.name: v.rms_px for v in result.views if v.rms_px > max_view_rms_px}
@@ -349,6 +367,7 @@ def calibrate_intrinsics(
                 DroppedImage(n, f"view RMS {e:.3f} px > {max_view_rms_px:g} px") for n, e in bad.items()
             ]
             result = calibrate_detections(kept, size, board, dist_model=dist_model, dropped=dropped)
+    result.extra.update(extra)
     return result
 
 

@@ -58,8 +58,9 @@ def register(subparsers) -> None:  # type: ignore[no-untyped-def]
     p.add_argument("--out", metavar="DIR", type=out_path, help="output directory for the model files, JSON and plot")
     p.add_argument("--plot", metavar="FILE.png", type=plot_file, help="write the coverage/residual picture here")
     p.add_argument(
-        "--dist-model", default="k1k2p1p2k3", choices=("k1k2p1p2k3", "k1k2p1p2", "k1k2", "none"),
-        help="distortion terms to estimate (others held at 0); default %(default)s",
+        "--dist-model", default="auto", choices=("auto", "k1k2p1p2k3", "k1k2p1p2", "k1k2", "none"),
+        help="distortion terms to estimate (others held at 0); default auto: the model that best predicts "
+             "views it was not fitted to (5-fold cross-validation; a simpler one within 5 %% of the best wins)",
     )
     p.add_argument(
         "--max-view-rms", type=positive_float, metavar="PX",
@@ -168,6 +169,11 @@ def _print_intrinsics(result, crossval) -> None:  # type: ignore[no-untyped-def]
     cam, std = result.camera, result.std
     print(f"board {result.board}; image {cam.width}x{cam.height}; "
           f"{len(result.views)} views, {result.corner_count} corners used; dist model {result.dist_model}")
+    choice = result.extra.get("model_choice")
+    if choice:
+        scores = choice.get("held_out_rms_px", {})
+        print(f"distortion model {choice['chosen']}: {choice['reason']}"
+              + ("" if not scores else "; held-out RMS " + ", ".join(f"{m} {e:.3f}" for m, e in scores.items()) + " px"))
     print(f"RMS reprojection error: {result.rms_px:.4f} px")
     for key in ("fx", "fy", "cx", "cy"):
         print(f"  {key:2s} = {getattr(cam, key):10.4f} ± {std[key]:.4f} px")
@@ -196,6 +202,7 @@ def cmd_intrinsics(args: argparse.Namespace) -> int:
     from calib.boards import BoardSpec
     from calib.crossval import cross_validate
     from calib.intrinsics import calibrate_intrinsics, implausible, view_rms_outliers
+    from calib.model_choice import uncovered_corners
     from camchain.errors import CalibrationError
 
     board = BoardSpec.parse(args.board)
@@ -208,7 +215,7 @@ def cmd_intrinsics(args: argparse.Namespace) -> int:
         detections = [(v.name, v.detection) for v in result.views]
         if len(detections) >= 6:
             crossval = cross_validate(
-                detections, result.camera.size, board, dist_model=args.dist_model, split=args.split
+                detections, result.camera.size, board, dist_model=result.dist_model, split=args.split
             )
         else:
             log.warning("only %d views: no cross-validation (needs 6)", len(detections))
@@ -217,6 +224,10 @@ def cmd_intrinsics(args: argparse.Namespace) -> int:
     if outliers:
         log.warning("views with an outlying RMS (a wrong or blurred detection? --max-view-rms drops them): %s",
                     ", ".join(f"{Path(n).name} {e:.3f} px" for n, e in outliers.items()))
+    uncovered = uncovered_corners(result)
+    if uncovered:
+        log.warning("no board corner in the image's %s (of a 3x3 grid): the distortion there is extrapolated; "
+                    "add views with the board in those corners", ", ".join(uncovered))
     problems = implausible(result)
     if problems and not args.allow_implausible:
         raise CalibrationError("implausible calibration, nothing saved: " + "; ".join(problems)
@@ -226,6 +237,7 @@ def cmd_intrinsics(args: argparse.Namespace) -> int:
     summary = result.summary()
     summary["view_rms_outliers_px"] = outliers
     summary["implausible"] = problems
+    summary["uncovered_image_corners"] = uncovered
     if crossval is not None:
         summary["crossval"] = crossval.summary()
     _save_intrinsics(result, summary, crossval, out, args.plot)
@@ -242,7 +254,7 @@ def _save_intrinsics(result, summary, crossval, out: Path | None, plot: str | No
         print(f"wrote {plot_path}")
     if out:
         for fmt, name in CAMERA_FILES.items():
-            save_camera_model(result.camera, out / name, fmt)
+            save_camera_model(result.camera, out / name, fmt, std=result.std)
         write_json_atomic(out / "calibration.json", summary)
         print(f"wrote {', '.join(str(out / n) for n in CAMERA_FILES.values())}, {out / 'calibration.json'}")
 

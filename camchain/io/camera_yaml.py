@@ -85,14 +85,29 @@ def detect_format(text: str) -> str:
 
 
 # --- OpenCV FileStorage --------------------------------------------------------------
-def opencv_text(model: CameraModel) -> str:
-    """The model as OpenCV FileStorage YAML text."""
+#: The 1-σ of each calibrated parameter, in the order calibrateCameraExtended gives them.
+STD_KEYS = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
+
+
+def _std_vectors(std: dict[str, float]) -> tuple[list[float], list[float]]:
+    """(fx, fy, cx, cy) and (k1, k2, p1, p2, k3) 1-σ from a calibration's ``std``."""
+    values = [float(std.get(k, 0.0)) for k in STD_KEYS]
+    return values[:4], values[4:]
+
+
+def opencv_text(model: CameraModel, std: dict[str, float] | None = None) -> str:
+    """The model as OpenCV FileStorage YAML text (with ``std``, the calibration's 1-σ as
+    ``camera_matrix_std`` (fx fy cx cy) and ``distortion_coefficients_std``)."""
     fs = cv2.FileStorage(".yaml", cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_MEMORY)
     fs.write("image_width", model.width)
     fs.write("image_height", model.height)
     fs.write("camera_name", model.name or "camera")
     fs.write("camera_matrix", model.K)
     fs.write("distortion_coefficients", model.dist.reshape(1, -1))
+    if std:
+        intrinsics, distortion = _std_vectors(std)
+        fs.write("camera_matrix_std", np.array([intrinsics]))
+        fs.write("distortion_coefficients_std", np.array([distortion]))
     return fs.releaseAndGetString()
 
 
@@ -124,8 +139,10 @@ def _matrix(rows: int, cols: int, values: np.ndarray) -> dict[str, Any]:
     return {"rows": rows, "cols": cols, "data": [float(x) for x in np.asarray(values).ravel()]}
 
 
-def ros_text(model: CameraModel) -> str:
-    """The model as ROS camera_info YAML text (plumb_bob, monocular: R = I, P = [K | 0])."""
+def ros_text(model: CameraModel, std: dict[str, float] | None = None) -> str:
+    """The model as ROS camera_info YAML text (plumb_bob, monocular: R = I, P = [K | 0]);
+    ``std`` adds ``camera_matrix_std`` / ``distortion_coefficients_std`` (camera_info has
+    no field for them; ROS's parsers skip keys they do not know)."""
     projection = np.hstack([model.K, np.zeros((3, 1))])
     data = {
         "image_width": model.width,
@@ -137,6 +154,10 @@ def ros_text(model: CameraModel) -> str:
         "rectification_matrix": _matrix(3, 3, np.eye(3)),
         "projection_matrix": _matrix(3, 4, projection),
     }
+    if std:
+        intrinsics, distortion = _std_vectors(std)
+        data["camera_matrix_std"] = _matrix(1, 4, np.array(intrinsics))
+        data["distortion_coefficients_std"] = _matrix(1, 5, np.array(distortion))
     return _yaml().safe_dump(data, sort_keys=False, default_flow_style=None)
 
 
@@ -169,8 +190,10 @@ def parse_ros(text: str) -> dict[str, Any]:
 
 
 # --- Kalibr camchain ---------------------------------------------------------------------
-def kalibr_text(model: CameraModel, camera: str = "cam0", rostopic: str = "/cam0/image_raw") -> str:
-    """The model as a Kalibr camchain YAML with one entry ``camera``."""
+def kalibr_text(model: CameraModel, camera: str = "cam0", rostopic: str = "/cam0/image_raw",
+                std: dict[str, float] | None = None) -> str:
+    """The model as a Kalibr camchain YAML with one entry ``camera`` (``std`` as
+    ``camchain_intrinsics_std`` / ``camchain_distortion_std``, which Kalibr ignores)."""
     k1, k2, p1, p2, k3 = (float(x) for x in model.dist[:5])
     entry: dict[str, Any] = {
         "camera_model": "pinhole",
@@ -185,6 +208,8 @@ def kalibr_text(model: CameraModel, camera: str = "cam0", rostopic: str = "/cam0
         entry["camchain_k3"] = k3
     if model.name:
         entry["camchain_name"] = model.name
+    if std:
+        entry["camchain_intrinsics_std"], entry["camchain_distortion_std"] = _std_vectors(std)
     return _yaml().safe_dump({camera: entry}, sort_keys=False, default_flow_style=None)
 
 
@@ -239,16 +264,19 @@ def _build(data: dict[str, Any]) -> CameraModel:
     )
 
 
-def camera_model_text(model: CameraModel, fmt: str) -> str:
-    """The model as text in ``fmt`` (one of `FORMATS`)."""
+def camera_model_text(model: CameraModel, fmt: str, std: dict[str, float] | None = None) -> str:
+    """The model as text in ``fmt`` (one of `FORMATS`), with the calibration's 1-σ per
+    parameter (``std``: fx, fy, cx, cy, k1, k2, p1, p2, k3) if given."""
     writers = {"opencv": opencv_text, "ros": ros_text, "kalibr": kalibr_text}
     if fmt not in writers:
         raise ConfigError(f"camera file format must be one of {FORMATS}, got {fmt!r}")
-    return writers[fmt](model)
+    return writers[fmt](model, std=std)
 
 
-def save_camera_model(model: CameraModel, path: PathOrFile, fmt: str | None = None) -> str:
-    """Write ``model`` to ``path`` (a path or a text file object); returns the format.
+def save_camera_model(model: CameraModel, path: PathOrFile, fmt: str | None = None,
+                      std: dict[str, float] | None = None) -> str:
+    """Write ``model`` (and ``std``, its calibration's 1-σ per parameter) to ``path`` (a
+    path or a text file object); returns the format.
 
     ``fmt`` is "opencv", "ros" or "kalibr"; None infers it from the file name
     (`infer_format`; a file object without a name gets opencv).
@@ -256,7 +284,7 @@ def save_camera_model(model: CameraModel, path: PathOrFile, fmt: str | None = No
     if fmt is None:
         name = getattr(path, "name", None) if hasattr(path, "write") else path
         fmt = infer_format(name) if isinstance(name, (str, os.PathLike)) else "opencv"
-    write_text_atomic(path, camera_model_text(model, fmt), "camera file")
+    write_text_atomic(path, camera_model_text(model, fmt, std), "camera file")
     return fmt
 
 

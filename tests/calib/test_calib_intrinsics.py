@@ -126,6 +126,15 @@ def test_cli_intrinsics_writes_three_formats(tmp_path, capsys):
     models = [load_camera_model(out / n) for n in ("camera_opencv.yaml", "camera_info.yaml", "camchain.yaml")]
     assert all(m.is_equal(models[0], atol=1e-9) for m in models)
     assert (out / "calibration.png").stat().st_size > 10_000
+    # The default --dist-model auto chose by held-out views and says so; every file has the σ.
+    import json
+
+    summary = json.loads((out / "calibration.json").read_text())
+    choice = summary["model_choice"]
+    assert choice["chosen"] == summary["dist_model"] and set(choice["held_out_rms_px"]) == {
+        "none", "k1k2", "k1k2p1p2", "k1k2p1p2k3"}
+    assert f"distortion model {choice['chosen']}" in text
+    assert all("std" in (out / n).read_text() for n in ("camera_opencv.yaml", "camera_info.yaml", "camchain.yaml"))
 
 
 def test_cli_no_board_is_exit_2(tmp_path, capsys):
