@@ -126,9 +126,6 @@ POLISH_ITERATIONS = 8
 #: Near a double root the reprojection error has a flat valley along the tilt; roots
 #: this close are one hypothesis (the tilt σ of such a view is several degrees).
 SAME_SOLUTION_RAD, SAME_SOLUTION_M = np.deg2rad(2.0), 0.01
-#: A jittered root this close to one already recovered polishes to the same pose
-#: (roots move fast with the jitter near a double root): not polished again.
-SEED_CLUSTER = (np.deg2rad(6.0), 0.03)
 
 
 def near_double_roots(
@@ -164,10 +161,7 @@ def near_double_roots(
                     seed = make_pose(cv2.Rodrigues(r)[0], t.ravel())
                     if np.all(np.isfinite(seed)) and not _contains(found + seeds, seed):
                         seeds.append(seed)  # not a root the measured pixels have too
-    for seed in seeds:
-        if _contains(extra, seed, SEED_CLUSTER):
-            continue  # next to a root already recovered: it polishes to the same pose
-        pose = _polish(seed, leds, pixels, camera)
+    for pose in _polish_all(seeds, leds, pixels, camera):
         if pose is None or _contains(found + extra, pose):
             continue
         residual = camera.project(transform_points(pose, leds)) - pixels
@@ -178,20 +172,43 @@ def near_double_roots(
     return [extra[i] for i in np.argsort(fits)[: 4 - len(found)]]
 
 
-def _polish(pose: np.ndarray, leds: np.ndarray, pixels: np.ndarray, camera: CameraModel) -> np.ndarray | None:
-    """Damped Gauss–Newton on the reprojection error, right perturbation pose·Exp(ξ)
-    (first order), ξ = (ω, v); None when it leaves the space in front of the camera."""
+def _polish_all(
+    seeds: list[np.ndarray], leds: np.ndarray, pixels: np.ndarray, camera: CameraModel
+) -> list[np.ndarray | None]:
+    """Damped Gauss–Newton on the reprojection error of every seed at once, right
+    perturbation pose·Exp(ξ) (first order), ξ = (ω, v); None for a seed that leaves the
+    space in front of the camera. (Batched: one projection and one 6×6 solve per step
+    for all seeds, not one per seed.)"""
+    if not seeds:
+        return []
+    poses = np.array(seeds, dtype=float)
+    alive = np.ones(len(poses), dtype=bool)
+    count = len(leds)
+    # d(point in node)/dξ = [−[p]×, I] per LED: the same for every seed.
+    d_pn = np.zeros((count, 3, 6))
+    x, y, z = leds[:, 0], leds[:, 1], leds[:, 2]
+    d_pn[:, 0, 1], d_pn[:, 0, 2] = z, -y
+    d_pn[:, 1, 0], d_pn[:, 1, 2] = -z, x
+    d_pn[:, 2, 0], d_pn[:, 2, 1] = y, -x
+    d_pn[:, :, 3:] = np.eye(3)
     for _ in range(POLISH_ITERATIONS):
-        points = transform_points(pose, leds)
-        if np.any(points[:, 2] <= 1e-3) or not np.all(np.isfinite(pose)):
-            return None
-        residual = (camera.project(points) - pixels).ravel()
-        jac = reprojection_jacobian(pose, leds, camera)
-        step = np.linalg.solve(jac.T @ jac + 1e-9 * np.eye(6), -jac.T @ residual)
-        pose = pose @ make_pose(cv2.Rodrigues(step[:3])[0], step[3:])
-        if np.linalg.norm(step) < 1e-8:
+        alive &= np.all(np.isfinite(poses.reshape(len(poses), -1)), axis=1)
+        points = np.einsum("sij,kj->ski", poses[:, :3, :3], leds) + poses[:, None, :3, 3]
+        alive &= np.all(points[:, :, 2] > 1e-3, axis=1)
+        live = np.flatnonzero(alive)
+        if live.size == 0:
             break
-    return pose
+        flat = points[live].reshape(-1, 3)
+        residual = (camera.project(flat) - np.tile(pixels, (live.size, 1))).reshape(live.size, 2 * count)
+        d_uv = camera.project_jacobian(flat).reshape(live.size, count, 2, 3)
+        jac = np.einsum("skab,sbc,kcd->skad", d_uv, poses[live, :3, :3], d_pn).reshape(live.size, 2 * count, 6)
+        normal = np.einsum("sai,saj->sij", jac, jac) + 1e-9 * np.eye(6)
+        step = np.linalg.solve(normal, -np.einsum("sai,sa->si", jac, residual)[:, :, None])[:, :, 0]
+        for n, index in enumerate(live):
+            poses[index] = poses[index] @ make_pose(cv2.Rodrigues(step[n, :3])[0], step[n, 3:])
+        if np.all(np.linalg.norm(step, axis=1) < 1e-8):
+            break
+    return [poses[k] if alive[k] else None for k in range(len(poses))]
 
 
 def _contains(poses: list[np.ndarray], pose: np.ndarray, within: tuple[float, float] | None = None) -> bool:
