@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from camchain.camera import CameraModel
 from camchain.errors import DetectionError
 from camchain.frames import Frame
 from camchain.spec import ChainSpec
@@ -57,10 +58,30 @@ def observe_camera(
     t0 = time.perf_counter()
     check_frame(frame.image_rgb)
     det = detect_leds(frame.image_rgb, cam_id, detector)
-    candidates = triplet_candidates(det, frame.camera, chain, cam_id, triplets)
+    detect_s = time.perf_counter() - t0
+    observation = observe_detections(det, frame.camera, chain, cam_id, triplets=triplets, reach_slack=reach_slack,
+                                     max_curvature_per_m=max_curvature_per_m)
+    observation.timings_s["detect"] += detect_s  # with triplet identification, as before
+    return observation
+
+
+def observe_detections(
+    det: FrameDetections,
+    camera: CameraModel,
+    chain: ChainSpec,
+    cam_id: int,
+    *,
+    triplets: TripletConfig,
+    reach_slack: float,
+    max_curvature_per_m: float,
+) -> CameraObservation:
+    """Identify and solve every triplet in camera ``cam_id``'s detections (from its
+    frame, or from its bus message: `camchain.vision.bus`)."""
+    t0 = time.perf_counter()
+    candidates = triplet_candidates(det, camera, chain, cam_id, triplets)
     t1 = time.perf_counter()
     found, solutions, notes = solve_candidates(
-        candidates, chain, cam_id, frame, reach_slack=reach_slack, max_curvature_per_m=max_curvature_per_m
+        candidates, chain, cam_id, camera, reach_slack=reach_slack, max_curvature_per_m=max_curvature_per_m
     )
     timings = {"detect": t1 - t0, "pnp": time.perf_counter() - t1}
     counts: dict[int, int] = {}
@@ -112,7 +133,7 @@ def solve_candidates(
     candidates: list[Triplet],
     chain: ChainSpec,
     cam_id: int,
-    frame: Frame,
+    camera: CameraModel | Frame,
     *,
     reach_slack: float,
     max_curvature_per_m: float,
@@ -123,12 +144,13 @@ def solve_candidates(
     failed the physical prior, the reason.
     """
     node_from_cam = chain.nodes[cam_id].node_from_cam
+    lens = camera.camera if isinstance(camera, Frame) else camera  # a Frame: older callers
 
     def solve(trip: Triplet, recover: bool) -> tuple[PnpSolution | None, str]:
         reach, nearest = range_bounds_m(chain, trip.node_id - cam_id, reach_slack, max_curvature_per_m)
         seen = chain.nodes[trip.node_id]
         return solve_triplet(
-            seen.led_positions_in_node, trip.uv_px, trip.sigma_px, frame.camera, node_from_cam, reach, nearest,
+            seen.led_positions_in_node, trip.uv_px, trip.sigma_px, lens, node_from_cam, reach, nearest,
             # The robot's body is not the node cylinder its spec describes: no test.
             body_m=(seen.body_radius_m, seen.body_length_m) if seen.has_camera else None,
             spans=trip.node_id - cam_id, recover_roots=recover, led_sigma_m=seen.led_sigma_m,
