@@ -128,8 +128,10 @@ def test_a_sub_grid_is_never_flagged_on_the_true_board():
 
 @needs_data
 def test_an_implausible_fit_is_exit_2(tmp_path, capsys):
+    # Two views cannot hold the five-term model (auto would take k1k2 for so few).
     images = [str(DATA / f"left0{k}.jpg") for k in (1, 2)]
-    err = _one_line_exit_2(["calib", "intrinsics", *images, "--board", "chessboard:9x6", "--out", str(tmp_path / "c")],
+    err = _one_line_exit_2(["calib", "intrinsics", *images, "--board", "chessboard:9x6", "--dist-model", "k1k2p1p2k3",
+                            "--out", str(tmp_path / "c")],
                            capsys, "implausible calibration, nothing saved")
     assert "fx" in err and not (tmp_path / "c" / "camera_opencv.yaml").exists()
 
