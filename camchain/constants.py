@@ -34,6 +34,10 @@ POWER_PI_W = 0.85
 POWER_CAMERA_W = 1.25
 POWER_LED_W = 0.075
 NODE_COST_GBP = 40.0
+# Our assumption, not the thesis's: an LED held off the node's body (outside its 30 mm
+# silhouette or forward of its back face) sits on a standoff or mast, a printed or
+# aluminium arm with its lead and potting, priced at a round £2 each (`camchain design`).
+STANDOFF_COST_GBP = 2.0
 
 # --- Detection / estimation tolerances ----------------------------------------------
 CENTROID_SIGMA_PX = 0.3  # default centroid noise when it cannot be measured

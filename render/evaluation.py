@@ -78,6 +78,7 @@ def trial_record(trial: Trial, output: RunOutput, seconds: float) -> dict[str, A
         "nodes_localised": sum(1 for k in range(1, len(truth)) if k in est.world_from_node),
         "node_count": len(truth) - 1,
         "links_used": sum(1 for ln in result["links"] if ln["used"]),
+        "link_candidates": len(result["links"]),
         "seconds": seconds,
     }
 

@@ -17,7 +17,7 @@ from camchain import __version__
 from camchain.errors import CamchainError
 
 # Each command module exposes register(subparsers) -> None and sets `func` on its parser.
-COMMAND_MODULES = ("run_cmd", "eval_cmd", "localise_cmd", "flex_cmd", "calib_cmd", "tether_cmd")
+COMMAND_MODULES = ("run_cmd", "eval_cmd", "design_cmd", "localise_cmd", "flex_cmd", "calib_cmd", "tether_cmd")
 
 
 class _Parser(argparse.ArgumentParser):

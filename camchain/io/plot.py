@@ -63,10 +63,7 @@ def plot_chain(
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
+    _save_figure(fig, path, dpi=110)
 
 
 def plot_trials(records: list[dict[str, Any]], summary: dict[str, Any], path: Path) -> None:
@@ -113,7 +110,61 @@ def plot_trials(records: list[dict[str, Any]], summary: dict[str, Any], path: Pa
     right.grid(alpha=0.3, which="both")
     right.legend(fontsize=8)
     fig.tight_layout()
+    _save_figure(fig, path, dpi=100)
+
+
+def plot_design(cells: list[dict[str, Any]], path: Path) -> None:
+    """Write ``path`` (PNG, atomically) for a `camchain design` study: per cell the
+    robot's median and RMS error and its median Cramér–Rao bound (with the priors in
+    use) against the chain's power (left) and cost (right); one colour per design."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    designs = list(dict.fromkeys(c["cell"]["design"] for c in cells))
+    colours = {d: plt.get_cmap("tab10")(k % 10) for k, d in enumerate(designs)}
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5), sharey=True)
+    for ax, key, xlabel in ((axes[0], "power_w", "chain power, W (thesis eq. 5.1; designs dodged 1 % apart)"),
+                            (axes[1], "cost_gbp", "chain cost, £")):
+        for cell in cells:
+            # Designs share a power (eq. 5.1 does not see the layout): dodged by 1 % apart.
+            k = designs.index(cell["cell"]["design"])
+            x = cell["budget"][key] * (1 + 0.01 * (k - (len(designs) - 1) / 2) * (key == "power_w"))
+            rob = cell["summary"]["robot"]
+            colour = colours[cell["cell"]["design"]]
+            points = [(rob["median_m"], "o", "full"), (rob["rms_m"], "s", "none"),
+                      (cell["bound"]["median_with_priors_m"], "^", "none")]
+            ys = [y for y, _, _ in points if y is not None and y > 0]
+            if len(ys) > 1:
+                ax.plot([x, x], [min(ys), max(ys)], color=colour, lw=0.8, alpha=0.5)
+            for y, marker, fill in points:
+                if y is not None and y > 0:
+                    ax.plot(x, y, marker, color=colour, fillstyle=fill, ms=7)
+            if len(cells) > len(designs) and rob["median_m"]:
+                c = cell["cell"]
+                ax.annotate(f"{c['spacing_m']:g} m {c['resolution_px'][0]}px c{c['turbidity_per_m']:g}",
+                            (x, rob["median_m"]), fontsize=6, xytext=(4, 2), textcoords="offset points")
+        ax.set_yscale("log")
+        ax.set_xlabel(xlabel)
+        ax.grid(alpha=0.3, which="both")
+    axes[0].set_ylabel("robot position error or bound, m")
+    handles = [plt.Line2D([], [], color=colours[d], marker="o", ls="", label=d) for d in designs]
+    handles += [plt.Line2D([], [], color="k", marker=m, fillstyle=f, ls="", label=t)
+                for m, f, t in (("o", "full", "median error"), ("s", "none", "RMS error"),
+                                ("^", "none", "median Cramér–Rao bound (priors in use)"))]
+    axes[1].legend(handles=handles, fontsize=8, loc="best")
+    trials = len(cells[0]["trials"]) if cells else 0
+    fig.suptitle(f"node designs: robot error and bound against power and cost ({trials} trials a cell)")
+    fig.tight_layout()
+    _save_figure(fig, path, dpi=100)
+
+
+def _save_figure(fig: Any, path: Path, *, dpi: int) -> None:
+    """Save ``fig`` to ``path`` atomically (a temporary file renamed into place) and close it."""
+    import matplotlib.pyplot as plt
+
     tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=100)
+    fig.savefig(tmp, dpi=dpi)
     plt.close(fig)
     tmp.replace(path)
