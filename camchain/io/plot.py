@@ -146,6 +146,9 @@ def plot_design(cells: list[dict[str, Any]], path: Path) -> None:
                 ax.annotate(f"{c['spacing_m']:g} m {c['resolution_px'][0]}px c{c['turbidity_per_m']:g}",
                             (x, rob["median_m"]), fontsize=6, xytext=(4, 2), textcoords="offset points")
         ax.set_yscale("log")
+        if key == "power_w" and cells:  # wide enough that the 1 % dodge does not read as a difference
+            powers = [c["budget"]["power_w"] for c in cells]
+            ax.set_xlim(0.8 * min(powers), 1.2 * max(powers))
         ax.set_xlabel(xlabel)
         ax.grid(alpha=0.3, which="both")
     axes[0].set_ylabel("robot position error or bound, m")
