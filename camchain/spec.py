@@ -188,16 +188,17 @@ class NodeDesign:
         object.__setattr__(self, "led_positions_in_node", leds)
 
 
-def _wide_ring(radius_m: float) -> np.ndarray:
+def _wide_ring(radius_m: float, side_angle_rad: float = -np.pi / 6) -> np.ndarray:
     """An equilateral triangle on a ring of ``radius_m`` on the back face, LED 1 on top
     and LEDs 0, 2 at −30° and 210°.
 
     Not the 20°/160° of the 28 mm ring: at 70 mm those LEDs sit 24 mm up, level with the
     camera (20 mm up), so on a straight run the side LEDs of every node ahead line up on
     the horizon and merge. 35 mm below the axis they stand apart (by ~55 mm / k at k
-    spans), still 60 mm to the side of the tether, which runs up the image's middle."""
+    spans), still 60 mm to the side of the tether, which runs up the image's middle.
+    ``side_angle_rad`` moves LEDs 0 and 2 (and mirror): `PEEK_SIDE_ANGLE_RAD` for ring70-peek."""
     leds = default_led_positions(radius_m)
-    for k, angle in ((0, -np.pi / 6), (2, 7 * np.pi / 6)):
+    for k, angle in ((0, side_angle_rad), (2, np.pi - side_angle_rad)):
         leds[k, 1:] = radius_m * np.cos(angle), radius_m * np.sin(angle)
     return leds
 
@@ -214,6 +215,10 @@ def _axial_leds(ring_radius_m: float, top_radius_m: float, forward_m: float, wid
 
 
 AXIAL_FORWARD_M = 0.10
+#: ring70-peek's side LEDs, 12 mm below the axis: on a straight run the ray from a camera
+#: (20 mm above its axis) to the side LEDs of the node two ahead passes the next node's
+#: 30 mm body by ≥ 2.6 mm; ring70's at −30° graze it and are hidden (only its top LED peeks).
+PEEK_SIDE_ANGLE_RAD = np.deg2rad(-10.0)
 AXIAL_TOP_RADIUS_M = 0.045
 NODE_DESIGNS: dict[str, NodeDesign] = {
     d.name: d
@@ -225,6 +230,8 @@ NODE_DESIGNS: dict[str, NodeDesign] = {
                    "28 mm ring, the top LED 10 cm forward on a standoff, 45 mm off the axis"),
         NodeDesign("ring70-axial", _axial_leds(0.070, 0.070, AXIAL_FORWARD_M, wide=True),
                    "ring70 with its top LED 10 cm forward on a standoff"),
+        NodeDesign("ring70-peek", _wide_ring(0.070, PEEK_SIDE_ANGLE_RAD),
+                   "ring70 with its side LEDs at −10°/190°: the node two ahead peeks past the next one whole"),
     )
 }
 DEFAULT_DESIGN = "ring28"

@@ -12,7 +12,7 @@ def test_standoffs_are_the_leds_held_off_the_body():
     assert counts["ring28"] == 0  # on the back face, inside the 30 mm silhouette
     assert counts["ring70"] == 3  # all three outside the silhouette
     assert counts["axial"] == 1  # the top LED 10 cm forward
-    assert counts["ring70-axial"] == 3
+    assert counts["ring70-axial"] == counts["ring70-peek"] == 3
     assert node_cost_gbp(NODE_DESIGNS["ring28"]) == 40.0 and node_cost_gbp(NODE_DESIGNS["ring70"]) == 46.0
     assert standoff_count(NodeDesign("ring31", default_led_positions(0.031))) == 3
 

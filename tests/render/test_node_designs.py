@@ -29,3 +29,20 @@ def test_run_takes_a_node_design_and_lists_them(capsys):
     assert main(["run", "--node-design", "ring99", "--no-progress"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "invalid choice" in err
+
+
+@pytest.mark.parametrize("design, visible", [("ring28", ()), ("ring70", (1,)), ("ring70-peek", (0, 1, 2))])
+def test_which_leds_of_the_node_two_ahead_peek_past_the_next_on_a_straight_run(design, visible):
+    import numpy as np
+
+    from camchain import ChainSpec
+    from render import WaterModel, make_shape, simulate_chain
+
+    chain = ChainSpec(length_m=3.0, design=design)
+    sim = simulate_chain(chain, make_shape("straight", 3.0), WaterModel(turbidity_per_m=0.3),
+                         np.random.default_rng(1), progress=False, camera_ids=[0])
+    leds = sim.led_truth[0]
+    assert tuple(int(k) for k in leds.led_index[(leds.node_ids == 1) & leds.visible]) == (0, 1, 2)
+    # Node 2 behind node 1: ring28 is hidden whole; ring70's side LEDs (−30°) graze node
+    # 1's body and only its top LED shows; ring70-peek's (−10°) clear it.
+    assert tuple(int(k) for k in leds.led_index[(leds.node_ids == 2) & leds.visible]) == visible
