@@ -22,7 +22,9 @@ only the tether length, the spacing, the camera file and which image is which no
 loader says which (`camchain.io.manifest`). ``camchain dataset check DIR`` lists every
 problem of a dataset, file by file (`camchain.io.dataset_check`).
 
-``aiding`` holds the aiding sensors' readings (`camchain.aiding.AidingReadings`; used
+``capture_times_s`` (optional: node id -> seconds) is each frame's capture time, which
+the localiser's frames carry (`Frame.timestamp_s`; `camchain run --out` writes it when
+the frames have one, e.g. the dynamic scenario's). ``aiding`` holds the aiding sensors' readings (`camchain.aiding.AidingReadings`; used
 by ``camchain localise --aiding``). Paths are relative to DIR. A missing or unreadable image is reported, not fatal: the
 localiser skips that camera. `camchain run --out DIR` writes this layout, so a
 simulated run is also a dataset.
@@ -36,6 +38,8 @@ decoded. Every problem is a `ConfigError` naming the file.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import logging
 import struct
@@ -87,9 +91,11 @@ class Dataset:
 
 def dataset_record(chain: ChainSpec, camera_file: str = "camera.yaml", images: str = "images",
                    node_specs: dict[int, str] | None = None,
-                   aiding: AidingReadings | None = None) -> dict[str, Any]:
+                   aiding: AidingReadings | None = None,
+                   capture_times_s: dict[int, float] | None = None) -> dict[str, Any]:
     """The dataset.json record describing ``chain`` (camera stored in ``camera_file``;
-    ``node_specs``: node id -> spec file, for the nodes not built to the design)."""
+    ``node_specs``: node id -> spec file, for the nodes not built to the design;
+    ``capture_times_s``: node id -> its frame's capture time)."""
     record: dict[str, Any] = {
         "schema": DATASET_SCHEMA,
         "length_m": float(chain.length_m),
@@ -103,6 +109,8 @@ def dataset_record(chain: ChainSpec, camera_file: str = "camera.yaml", images: s
         record["node_specs"] = {str(k): v for k, v in sorted(node_specs.items())}
     if aiding is not None:
         record["aiding"] = readings_to_json(aiding)
+    if capture_times_s:
+        record["capture_times_s"] = {str(k): float(v) for k, v in sorted(capture_times_s.items())}
     return record
 
 
@@ -244,6 +252,9 @@ def load_dataset(path: str | Path, *, allow_outside: bool = False) -> Dataset:
     if manifest.defaults:
         log.info("%s: defaults used: %s", manifest.path.name, "; ".join(manifest.defaults))
     frames, problems = read_frames(manifest.images, chain, camera, root=root, allow_outside=allow_outside)
+    if manifest.capture_times_s:  # each frame's capture time, where the dataset records it
+        frames = [dataclasses.replace(f, timestamp_s=manifest.capture_times_s.get(f.node_id, f.timestamp_s))
+                  for f in frames]
     return Dataset(chain, frames, problems, aiding, manifest.defaults)
 
 

@@ -52,7 +52,7 @@ MAX_NODES = 1000
 MAX_TETHER_LENGTH_M = 2000.0
 RIGID_TOLERANCE = 1e-6  # orthonormality and det of a pose's rotation
 KNOWN_KEYS = ("schema", "length_m", "spacing_m", "camera", "images", "world_from_base", "node_design",
-              "node_specs", "aiding", "description")
+              "node_specs", "aiding", "capture_times_s", "description")
 ALLOW_HINT = "; pass --allow-outside to allow it"
 
 
@@ -72,6 +72,7 @@ class Manifest:
     images: Path | dict[int, Path]
     aiding: Any = None
     defaults: list[str] = field(default_factory=list)
+    capture_times_s: dict[int, float] = field(default_factory=dict)
 
 
 def check_chain_size(length_m: float, spacing_m: float) -> int:
@@ -223,10 +224,26 @@ def parse_manifest(root: Path, *, allow_outside: bool = False,
         defaults.append("node_specs none (every node built to the design)")
     images = take(images_entry, root, _given(meta, "images", "images", defaults, "node_NNN.png / .jpg"), count,
                   allow_outside)
+    times = take(capture_times, meta.get("capture_times_s"), count)
     if problems:
         return None, problems, path
     return Manifest(path, length, spacing, count, camera, base, design, specs, images, meta.get("aiding"),
-                    defaults), [], path
+                    defaults, times or {}), [], path
+
+
+def capture_times(value: Any, node_count: int | None) -> dict[int, float]:
+    """node id -> capture time, s, from the manifest's optional ``capture_times_s``."""
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise ConfigError(f"capture_times_s must be a mapping of node id to seconds, got a {type(value).__name__}")
+    times = {}
+    for key, seconds in value.items():
+        node = node_id(key, "capture_times_s", node_count)
+        if isinstance(seconds, bool) or not isinstance(seconds, (int, float)) or not math.isfinite(seconds):
+            raise ConfigError(f"capture_times_s[{key}] must be a finite number of seconds, got {str(seconds)[:20]!r}")
+        times[node] = float(seconds)
+    return times
 
 
 def _given(meta: dict[str, Any], key: str, default: str, defaults: list[str], note: str = "") -> Any:

@@ -104,8 +104,9 @@ def save_run(
     save_camera_model(frames[0].camera, out_dir / "camera.yaml", fmt="ros")
     last = f"images/frame_{len(frame_sequence) - 1:03d}" if frame_sequence else "images"
     node_specs = write_node_specs(out_dir, chain)
+    times = {f.node_id: float(f.timestamp_s) for f in frames} if any(f.timestamp_s for f in frames) else None
     write_json_atomic(out_dir / "dataset.json", dataset_record(chain, images=last, node_specs=node_specs,
-                                                                   aiding=aiding))
+                                                                   aiding=aiding, capture_times_s=times))
     write_atomic(out_dir / "estimate.tum", tum_text(result, "estimate"))
     write_atomic(out_dir / "truth.tum", tum_text(result, "truth"))
     try:

@@ -71,3 +71,20 @@ def test_calibrated_node_specs_travel_with_the_dataset(tmp_path, monkeypatch, ca
     assert main(["localise", str(out), "--no-progress"]) == 0
     np.testing.assert_array_equal(seen["chain"].nodes[2].led_positions_in_node, measured.led_positions_in_node)
     assert not np.array_equal(seen["chain"].nodes[2].led_positions_in_node, design.led_positions_in_node)
+
+
+def test_capture_times_travel_with_the_dataset(tmp_path):
+    out = tmp_path / "run"
+    assert main(["run", "--length", "4", "--seed", "4", "--out", str(out), "--no-progress"]) == 0
+    manifest = json.loads((out / "dataset.json").read_text())
+    assert "capture_times_s" not in manifest  # a still run's frames have no time
+    assert all(f.timestamp_s == 0.0 for f in load_dataset(out).frames)
+    manifest["capture_times_s"] = {"0": 10.0, "1": 10.1, "3": 10.3}  # node 2's time not recorded
+    (out / "dataset.json").write_text(json.dumps(manifest))
+    times = {f.node_id: f.timestamp_s for f in load_dataset(out).frames}
+    assert times == {0: 10.0, 1: 10.1, 2: 0.0, 3: 10.3}
+    for bad, message in (({"9": 1.0}, "which the chain"), ({"1": "soon"}, "finite number"), ([1.0], "mapping")):
+        manifest["capture_times_s"] = bad
+        (out / "dataset.json").write_text(json.dumps(manifest))
+        with pytest.raises(ConfigError, match=message):
+            load_dataset(out)
