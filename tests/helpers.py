@@ -235,3 +235,11 @@ def small_rendered_run(out, *, seed: int):
     assert main(["run", "--length", "4", "--resolution", "320x240", "--seed", str(seed), "--out", str(out),
                  "--no-progress"]) == 0
     return out
+
+
+def jpeg_4_4_4_q99() -> list[int]:
+    """cv2.imwrite flags of the JPEG `camchain dataset check` accepts without a warning
+    (4:4:4, quality 99): stronger compression loses faint LEDs and their colour codes."""
+    import cv2
+
+    return [cv2.IMWRITE_JPEG_QUALITY, 99, cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444]

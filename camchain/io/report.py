@@ -124,6 +124,20 @@ def _drawn(draw: Callable[..., tuple[bytes, list[str]]], *args: Any) -> tuple[by
                      f"{type(exc).__name__} {str(exc)[:60]})"]
 
 
+def _figures(specs: tuple[tuple[Callable[..., tuple[bytes, list[str]]], str], ...],
+             record: dict[str, Any]) -> tuple[list[str], list[str]]:
+    """Each (draw, caption) of ``specs`` drawn from ``record``: the figures' HTML and what
+    they miss."""
+    figures: list[str] = []
+    missing: list[str] = []
+    for draw, caption in specs:
+        png, lacks = _drawn(draw, record)
+        missing += lacks
+        if png:
+            figures.append(_figure(png, caption))
+    return figures, missing
+
+
 def _metres(value: Any) -> str:
     return "-" if value is None else f"{float(value):.3f} m"
 
@@ -133,21 +147,15 @@ def run_sections(root: Path, result: dict[str, Any], camera_id: int | None) -> l
     """The page's sections for a result.json."""
     from camchain.io import report_figures as figs
 
-    missing: list[str] = []
     parts = [_run_glance(result)]
-    body: list[str] = []
-    for draw, caption in (
+    body, missing = _figures((
         (figs.chain_views_png, "The chain from above and from the side: truth, the camera chain's estimate with "
                                "2-σ ellipses, and the thesis's flex-sensor chain on the same tether."),
         (figs.error_sigma_png, "Per node: error against truth, stated 1-σ and the Cramér–Rao bound for the same "
                                "detections (the best any estimator could do with them)."),
         (figs.link_matrix_png, "Every candidate link, camera (row) × node it looks for (column), coloured by what "
                                "the localiser made of it, in its own words (no truth)."),
-    ):
-        png, lacks = _drawn(draw, result)
-        missing += lacks
-        if png:
-            body.append(_figure(png, caption))
+    ), result)
     frame_part, lacks = _frame_section(root, result, camera_id)
     missing += lacks
     body.append(frame_part)
@@ -284,15 +292,9 @@ def eval_sections(document: dict[str, Any]) -> list[str]:
     setting = ", ".join(f"{k} {v}" for k, v in options.items() if v not in (None, [], ""))
     parts = ["<h2>Evaluation</h2>", f"<p class='sub'>{html.escape(setting)}</p>",
              f"<div class='glance'>{''.join(cards)}</div>"]
-    missing: list[str] = []
-    figures: list[str] = []
-    for draw, caption in (
+    figures, missing = _figures((
         (figs.eval_errors_png, "Error distributions: the robot's error over the trials and every localised node's."),
         (figs.eval_nees_png, "Is the stated σ honest? The robot's NEES per trial against the band one honest "
                              "trial stays in, and the mean NEES against the 95 % band of the mean."),
-    ):
-        png, lacks = _drawn(draw, document)
-        missing += lacks
-        if png:
-            figures.append(_figure(png, caption))
+    ), document)
     return parts + [_missing(missing)] + figures

@@ -26,11 +26,7 @@ import numpy as np
 from camchain.camera import CameraModel
 from camchain.errors import ConfigError
 from camchain.geometry import make_pose, transform_points
-from camchain.vision.pnp_covariance import (  # noqa: F401 - pose_covariance, reprojection_jacobian re-exported
-    PRIOR_SIGMA_ROT_RAD,
-    pose_covariance,
-    reprojection_jacobian,
-)
+from camchain.vision.pnp_covariance import pose_covariance
 
 MAX_FACING_ANGLE_RAD = np.deg2rad(80.0)
 # A tether bending smoothly never turns this far from the symmetric-bend prediction

@@ -14,8 +14,10 @@ from camchain.cli.main import main
 from camchain.io.camera_yaml import save_camera_model
 from camchain.io.dataset_check import check_dataset, jpeg_encoding
 
+from helpers import jpeg_4_4_4_q99
+
 CAMERA = CameraModel(width=64, height=48, fx=60.0, fy=60.0, cx=31.5, cy=23.5)
-LOSSLESS_ENOUGH = [cv2.IMWRITE_JPEG_QUALITY, 99, cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444]
+LOSSLESS_ENOUGH = jpeg_4_4_4_q99()
 MANIFEST = """\
 length_m: 3
 spacing_m: 1

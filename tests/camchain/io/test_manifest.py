@@ -16,10 +16,10 @@ from camchain.cli.main import main
 from camchain.errors import ConfigError
 from camchain.io.dataset import load_dataset
 from camchain.io.manifest import load_manifest
-from helpers import small_rendered_run
+from helpers import jpeg_4_4_4_q99, small_rendered_run
 
 # What `camchain dataset check` asks of a JPEG: stronger compression loses faint LEDs.
-JPEG_4_4_4_Q99 = [cv2.IMWRITE_JPEG_QUALITY, 99, cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444]
+JPEG_4_4_4_Q99 = jpeg_4_4_4_q99()
 MINIMAL = """\
 length_m: 4
 spacing_m: 1

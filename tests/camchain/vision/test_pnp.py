@@ -3,7 +3,8 @@ import pytest
 
 from camchain.camera import rpi_v2_camera
 from camchain.geometry import invert_pose, make_pose, rotation_angle_rad, rotation_from_rotvec, transform_points
-from camchain.vision.pnp import p3p_solutions, pose_covariance, reprojection_jacobian, solve_triplet
+from camchain.vision.pnp import p3p_solutions, solve_triplet
+from camchain.vision.pnp_covariance import pose_covariance, reprojection_jacobian
 from camchain.spec import default_led_positions, default_node_from_cam
 
 CAM = rpi_v2_camera()
