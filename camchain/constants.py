@@ -23,6 +23,10 @@ MAX_LED_AXIS_DISTANCE_M = 0.070
 PORT_RADIUS_M = 0.075
 CAMERA_OFFSET_UP_M = 0.020  # camera sits above the tether exit on the front face
 TETHER_RADIUS_M = 0.008  # 16 mm umbilical
+# A hand-fitted node clamp (our guesses, as render/hardware.py's defaults): placed along the
+# tether to 5 mm; the tether through it coaxial to 0.05°.
+CLAMP_POSITION_SIGMA_M = 0.005
+CLAMP_COAXIAL_SIGMA_RAD = math.radians(0.05)
 VIEWS_AHEAD = 4  # each camera looks for the LED triplets of the next four nodes
 
 # --- Default chain (issue 2) -------------------------------------------------------

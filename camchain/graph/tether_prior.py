@@ -15,6 +15,8 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
+from camchain import constants
+
 #: The tether's bending, the prior's physics: its RMS curvature where it bends (set by
 #: the vessel's layout: the s-curve has 0.12 /m) and the length over which that curvature
 #: changes (set by the tether's bending stiffness against its tension and drag; a
@@ -23,7 +25,7 @@ import numpy as np
 #: length √2·2.5 ≈ 3.5 m) — a stated assumption about the deployment, not a fit.
 CURVATURE_RMS_PER_M = 0.12
 CURVATURE_LENGTH_M = 3.5
-BEND_SIGMA_FLOOR_RAD = float(np.deg2rad(0.05))  # node clamps are not exactly coaxial
+BEND_SIGMA_FLOOR_RAD = constants.CLAMP_COAXIAL_SIGMA_RAD  # node clamps are not exactly coaxial
 
 
 def bend_sigma_for_span(

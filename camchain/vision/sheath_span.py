@@ -1,0 +1,387 @@
+"""The sheath on every span: camera i's image of the yellow tether between node i and
+node i+1 measures that span's bend.
+
+The tether leaves node i along node i's axis and reaches node i+1 after the known arc
+length L. We model its curvature vector as varying linearly along the span,
+k(s) = a + b·(s/L − ½) (a, b ∈ R², components towards node i's y and z), the first
+terms of the smooth curvature process the smooth-bend prior assumes
+(`camchain.graph.tether_prior`). The tangent turns by θ(s) = a·s + b·(s²/L − s)/2 and
+is carried by the rotation Exp((0, −θ_z, θ_y)): exact for a planar bend, and for a bend
+that changes plane wrong only in roll (the holonomy, second order), which the tube
+cannot show anyway.
+
+Observed are the tube's two silhouette edges. A cylinder of radius r whose axis passes
+through P (direction T) seen from the camera centre has its outline where the viewing
+ray is tangent: n·(P + r·n) = 0 with n ⟂ T, so the edge points are
+P + r·(−(r/d)·ê₁ ± √(1 − r²/d²)·ê₂), ê₁ = P⊥/d (P⊥ the part of P across T, d = |P⊥|),
+ê₂ = T × ê₁ (Hartley & Zisserman, *Multiple View Geometry*, 2nd ed., §8.3 on the contour
+generator of a quadric; here the cylinder's). Each sample along the tube gives two
+residuals: where the image's edge lies along the line through the predicted edges,
+minus where the model puts it. The width carries depth, the position carries the
+lateral bend; a bend within the plane through the camera and the tube (a near-straight
+span seen end-on, bending up or down) moves the outline only through its width, and
+the Gauss–Newton information JᵀJ/σ² says so: its σ is large there.
+
+Nuisance parameters: where the tube leaves the node as the camera sees it (the mount's
+error and the clamp's: two direction and two offset components, with the stated σ as
+their prior). The measurement is the end pose in the tube's own start frame, which is
+node i's frame up to the clamp's coaxiality: (θ̂, Σ) → T(a, b), Σ_T = G·Σ_ab·Gᵀ plus the
+span length's and the clamps' tolerances, roll unobserved (σ 10 rad).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from camchain import constants
+from camchain.camera import CameraModel
+from camchain.geometry import invert_pose, make_pose, rotation_from_rotvec, rotvec_from_rotation
+
+log = logging.getLogger(__name__)
+
+SAMPLES_PER_SPAN = 400  # candidate sample points along the visible span
+SAMPLE_SPACING_PX = 3.0  # samples' image spacing: a residual per edge support, not more
+EDGE_MARGIN_PX = 2.0  # both edges this far inside the image
+MIN_HALF_WIDTH_PX = 1.5  # a thinner tube's two edges blur into one
+MIN_SAMPLES = 12  # fewer usable samples: no measurement
+PROFILE_STEP_PX = 0.25
+MIN_EDGE_CONTRAST = 6.0  # grey levels per pixel: a weaker gradient is not an edge
+EDGE_SIGMA_FLOOR_PX = 0.05  # the pixel σ is the fit's residual RMS, never below this
+OUTLIER_SIGMAS = 4.0  # a residual beyond this many σ (MAD) is dropped (clutter, an LED)
+SEARCH_ROUNDS_PX = (6.0, 3.0, 2.0)  # edge search half-window per round of measure-then-fit
+END_MARGIN_M = 0.02  # stop short of node i+1's back face (its body and LEDs)
+#: Where the tube leaves node i as its own camera sees it: beyond the mount's stated σ,
+#: the clamp holds the tube coaxial to CLAMP_COAXIAL_SIGMA_RAD and centred to this.
+EXIT_OFFSET_SIGMA_M = 0.001
+ROLL_SIGMA_RAD = 10.0  # a plain tube shows no roll: unobserved
+
+
+@dataclass(frozen=True)
+class SpanFit:
+    """The sheath's measurement of one span.
+
+    node_i_from_node_j : (4, 4) node i+1 in node i's frame, as the tube's end
+    covariance : (6, 6) gtsam tangent order (rotation, translation) at node j, right
+        perturbation: the fit's information, the span's and clamps' tolerances, roll free
+    curvature_per_m : (4,) a_y, a_z, b_y, b_z
+    sigma_px : the edge σ used (the fit's residual RMS)
+    samples : edge residuals used
+    """
+
+    node_i_from_node_j: np.ndarray
+    covariance: np.ndarray
+    curvature_per_m: np.ndarray
+    sigma_px: float
+    samples: int
+
+    def bend_sigma_rad(self) -> np.ndarray:
+        """(2,) σ of node j's axis tilt (about its y and z axes), rad."""
+        return np.sqrt(np.diag(self.covariance)[1:3])
+
+
+def tangent_angles(curvature_per_m: np.ndarray, span_m: float, s_m: np.ndarray) -> np.ndarray:
+    """(K, 2) θ_y, θ_z of the tangent at arc lengths ``s_m``: θ(s) = a·s + b·(s²/L − s)/2."""
+    a, b = np.asarray(curvature_per_m[:2]), np.asarray(curvature_per_m[2:])
+    s = np.asarray(s_m, dtype=float)[:, None]
+    return a[None] * s + b[None] * (s * s / span_m - s) / 2.0
+
+
+def _rotvecs(theta: np.ndarray) -> np.ndarray:
+    """(K, 3) rotation vectors (0, −θ_z, θ_y): x turned towards y by θ_y, towards z by θ_z."""
+    return np.column_stack([np.zeros(len(theta)), -theta[:, 1], theta[:, 0]])
+
+
+def span_curve(curvature_per_m: np.ndarray, span_m: float, s_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Points (K, 3) and unit tangents (K, 3) in the start frame at ``s_m`` (increasing,
+    from 0): the tangent Exp(rotvec)·e₁ in closed form, points by the trapezoid rule."""
+    theta = tangent_angles(curvature_per_m, span_m, s_m)
+    angle = np.linalg.norm(theta, axis=1)
+    safe = np.where(angle > 1e-12, angle, 1.0)
+    # Exp(φ n)e₁ = cos φ e₁ + sin φ (n × e₁), n = rotvec/φ ⟂ e₁; n × e₁ = (0, θ_y, θ_z)/φ.
+    tangents = np.column_stack([np.cos(angle), np.sin(angle) * theta[:, 0] / safe, np.sin(angle) * theta[:, 1] / safe])
+    steps = np.diff(s_m)[:, None] * 0.5 * (tangents[1:] + tangents[:-1])
+    points = np.vstack([np.zeros((1, 3)), np.cumsum(steps, axis=0)])
+    return points, tangents
+
+
+def span_end_pose(curvature_per_m: np.ndarray, span_m: float) -> np.ndarray:
+    """(4, 4) the tube's end frame in its start frame (no roll: rotation-minimising)."""
+    s = np.linspace(0.0, span_m, SAMPLES_PER_SPAN)
+    points, _ = span_curve(curvature_per_m, span_m, s)
+    theta = tangent_angles(curvature_per_m, span_m, s[-1:])
+    return make_pose(rotation_from_rotvec(_rotvecs(theta)[0]), points[-1])
+
+
+def silhouette_edges(points_in_cam: np.ndarray, tangents_in_cam: np.ndarray, radius_m: float) -> np.ndarray:
+    """(K, 2, 3) the two outline points of a tube of ``radius_m`` at each axis point, in
+    the camera frame (module docstring); NaN where the camera is inside the tube."""
+    along = np.sum(points_in_cam * tangents_in_cam, axis=1, keepdims=True)
+    across = points_in_cam - along * tangents_in_cam
+    d = np.linalg.norm(across, axis=1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        e1 = across / d
+        e2 = np.cross(tangents_in_cam, e1)
+        c = radius_m / d
+        s = np.sqrt(1.0 - c * c)
+    base = points_in_cam - radius_m * c * e1
+    return np.stack([base + radius_m * s * e2, base - radius_m * s * e2], axis=1)
+
+
+def _exit_pose(nuisance: np.ndarray) -> np.ndarray:
+    """Start frame of the tube in node i's nominal frame: turned by (0, ν₀, ν₁), moved by
+    (0, ν₂, ν₃)."""
+    return make_pose(rotation_from_rotvec(np.array([0.0, nuisance[0], nuisance[1]])),
+                     np.array([0.0, nuisance[2], nuisance[3]]))
+
+
+@dataclass(frozen=True)
+class _View:
+    """What stays fixed while the span is fitted."""
+
+    brightness: np.ndarray  # (H, W) float32, smoothed min(R, G): yellow and white are bright
+    camera: CameraModel
+    cam_from_node: np.ndarray
+    span_m: float
+    radius_m: float
+    s_m: np.ndarray
+
+
+def _edges_uv(view: _View, params: np.ndarray, with_points: bool = False):  # type: ignore[no-untyped-def]
+    """(K, 2, 2) pixels of both outline points at every candidate sample; params = 4
+    nuisance then 4 curvature. ``with_points``: also the outline points (K, 2, 3) and
+    the axis points (K, 3) in the camera frame."""
+    points, tangents = span_curve(params[4:8], view.span_m, view.s_m)
+    cam_from_start = view.cam_from_node @ _exit_pose(params[:4])
+    rot, trans = cam_from_start[:3, :3], cam_from_start[:3, 3]
+    axis = points @ rot.T + trans
+    edges = silhouette_edges(axis, tangents @ rot.T, view.radius_m)
+    flat = edges.reshape(-1, 3)
+    uv = np.full((len(flat), 2), np.nan)
+    ahead = flat[:, 2] > 1e-3
+    uv[ahead] = view.camera.project(flat[ahead])
+    if with_points:
+        return uv.reshape(-1, 2, 2), edges, axis
+    return uv.reshape(-1, 2, 2)
+
+
+def _hidden(edges_in_cam: np.ndarray, axis_in_cam: np.ndarray, radius_m: float) -> np.ndarray:
+    """(M, 2) True where an outline point's viewing ray passes through a nearer part of
+    the tube, taken as the union of spheres of its radius round the dense axis points:
+    the tube hides itself where its image folds back (a span rising, then falling to
+    the next node)."""
+    rng = np.linalg.norm(edges_in_cam, axis=-1)
+    ray = edges_in_cam / rng[..., None]
+    along = np.einsum("mej,aj->mea", ray, axis_in_cam)
+    dist2 = np.sum(axis_in_cam**2, axis=1)[None, None, :] - along**2
+    in_front = along < rng[..., None] - 2.0 * radius_m
+    return np.any(in_front & (dist2 < (0.95 * radius_m) ** 2), axis=-1)
+
+
+def _choose_samples(view: _View, uv: np.ndarray) -> np.ndarray:
+    """Indices of samples whose both edges are in the image, wide enough apart, and at
+    least SAMPLE_SPACING_PX along the image from the previous one."""
+    h, w = view.brightness.shape
+    ok = np.all(np.isfinite(uv), axis=(1, 2))
+    inside = np.all((uv[..., 0] > EDGE_MARGIN_PX) & (uv[..., 0] < w - 1 - EDGE_MARGIN_PX)
+                    & (uv[..., 1] > EDGE_MARGIN_PX) & (uv[..., 1] < h - 1 - EDGE_MARGIN_PX), axis=1)
+    half = 0.5 * np.linalg.norm(uv[:, 0] - uv[:, 1], axis=1)
+    ok &= inside & (np.nan_to_num(half) > MIN_HALF_WIDTH_PX)
+    centre = uv.mean(axis=1)
+    chosen: list[int] = []
+    for k in np.flatnonzero(ok):
+        if not chosen or np.linalg.norm(centre[k] - centre[chosen[-1]]) >= SAMPLE_SPACING_PX:
+            chosen.append(int(k))
+    return np.array(chosen, dtype=int)
+
+
+def _measure_edges(view: _View, uv: np.ndarray, search_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """Measured outline points (K, 2, 2) and unit cross-lines (K, 2): along the line
+    through the predicted edges, the strongest falling gradient (inside → outside)
+    within ``search_px`` of each; NaN where none is strong enough."""
+    mid = uv.mean(axis=1)
+    line = uv[:, 0] - uv[:, 1]
+    half = 0.5 * np.linalg.norm(line, axis=1)
+    unit = line / half[:, None] / 2.0
+    offsets = np.arange(-search_px, search_px + 1e-9, PROFILE_STEP_PX)
+    measured = np.full(uv.shape, np.nan)
+    for side, sign in ((0, 1.0), (1, -1.0)):
+        t = sign * half[:, None] + sign * offsets[None, :]  # outward along the line
+        pts = mid[:, None, :] + t[..., None] * unit[:, None, :]
+        prof = cv2.remap(view.brightness, pts[..., 0].astype(np.float32), pts[..., 1].astype(np.float32),
+                         cv2.INTER_CUBIC, borderMode=cv2.BORDER_REPLICATE)
+        grad = -np.gradient(prof, PROFILE_STEP_PX, axis=1)  # falling outwards is positive
+        best = np.argmax(grad, axis=1)
+        strong = grad[np.arange(len(best)), best] > MIN_EDGE_CONTRAST
+        inner = (best > 0) & (best < len(offsets) - 1)
+        k = np.flatnonzero(strong & inner)
+        # Sub-pixel: the centroid of the positive gradient within a pixel of its peak.
+        near = np.abs(offsets[None, :] - offsets[best[k]][:, None]) <= 1.0
+        weight = np.where(near, np.maximum(grad[k], 0.0), 0.0)
+        where = (weight @ offsets) / np.maximum(weight.sum(axis=1), 1e-9)
+        measured[k, side] = mid[k] + (sign * (half[k] + where))[:, None] * unit[k]
+    return measured, unit
+
+
+def _residuals(view: _View, params: np.ndarray, idx: np.ndarray, measured: np.ndarray, unit: np.ndarray) -> np.ndarray:
+    """(2M,) outward distances (pixels) from the model's edges to the measured ones, plus
+    the edge detector's inward bias params[8] (blur and the limb's shading put the
+    strongest gradient a little inside the true outline)."""
+    uv = _edges_uv(view, params)[idx]
+    outward = np.einsum("kj,kej->ke", unit, measured - uv) * np.array([1.0, -1.0])
+    return (outward + params[8]).reshape(-1)
+
+
+#: Finite-difference steps of the nuisance (rad, rad, m, m), curvature (1/m) and edge
+#: bias (px) parameters.
+_STEP = np.array([1e-5, 1e-5, 1e-6, 1e-6, 1e-5, 1e-5, 1e-5, 1e-5, 1e-3])
+EDGE_BIAS_SIGMA_PX = 2.0  # prior on the edge detector's bias
+
+
+def _jacobian(view: _View, params: np.ndarray, idx: np.ndarray, measured: np.ndarray, unit: np.ndarray) -> np.ndarray:
+    """(2M, 9) ∂residual/∂params, central differences (the bias's column is 1)."""
+    cols = []
+    for k, h in enumerate(_STEP[:8]):
+        step = np.zeros(9)
+        step[k] = h
+        cols.append((_residuals(view, params + step, idx, measured, unit)
+                     - _residuals(view, params - step, idx, measured, unit)) / (2.0 * h))
+    cols.append(np.ones(2 * len(idx)))
+    return np.column_stack(cols)
+
+
+def _initial_params(guess_node_i_from_node_j: np.ndarray, span_m: float) -> np.ndarray:
+    """No exit error, the constant-curvature arc through the guessed end (its chord
+    turns by half the end tangent: a = 2·atan(chord)/L)."""
+    p = guess_node_i_from_node_j[:3, 3]
+    chord = np.array([np.arctan2(p[1], p[0]), np.arctan2(p[2], p[0])])
+    return np.concatenate([np.zeros(4), 2.0 * chord / span_m, np.zeros(3)])
+
+
+def _measure_at(view: _View, params: np.ndarray, search_px: float):  # type: ignore[no-untyped-def]
+    """The samples in view at ``params``, their measured edges (hidden ones NaN) and
+    cross-lines; None when too few are in view."""
+    uv, edges, axis = _edges_uv(view, params, with_points=True)
+    idx = _choose_samples(view, uv)
+    if len(idx) < MIN_SAMPLES:
+        log.debug("sheath span: %d samples in view", len(idx))
+        return None
+    measured, unit = _measure_edges(view, uv[idx], search_px)
+    measured[_hidden(edges[idx], axis, view.radius_m)] = np.nan
+    return idx, measured, unit
+
+
+def _gauss_newton(view: _View, params: np.ndarray, prior_sigma: np.ndarray):  # type: ignore[no-untyped-def]
+    """Measure the edges where the model puts them, fit the model to those measured
+    points (Levenberg–Marquardt, with the Gaussian prior (0, ``prior_sigma``) as extra
+    residuals), and again from there with a narrower search (ROUNDS); outliers beyond
+    OUTLIER_SIGMAS (MAD) dropped. Returns (params, information (9, 9), σ_px, residuals
+    used) or None."""
+    from scipy.optimize import least_squares
+
+    for round_, search in enumerate(SEARCH_ROUNDS_PX):
+        found = _measure_at(view, params, search)
+        if found is None:
+            return None
+        idx, measured, unit = found
+        r = _residuals(view, params, idx, measured, unit)
+        valid = np.isfinite(r)
+        if valid.sum() < MIN_SAMPLES:
+            log.debug("sheath span: %d edges found", valid.sum())
+            return None
+        centre = float(np.median(r[valid]))
+        mad = max(1.4826 * float(np.median(np.abs(r[valid] - centre))), EDGE_SIGMA_FLOOR_PX)
+        keep = valid & (np.abs(r - centre) < OUTLIER_SIGMAS * mad * (3.0 if round_ == 0 else 1.0))
+        if keep.sum() < MIN_SAMPLES:
+            return None
+        rows = np.flatnonzero(keep)
+        sigma = mad
+
+        def whitened(x: np.ndarray) -> np.ndarray:
+            return np.concatenate([_residuals(view, x, idx, measured, unit)[rows] / sigma, x / prior_sigma])
+
+        def jacobian(x: np.ndarray) -> np.ndarray:
+            return np.vstack([_jacobian(view, x, idx, measured, unit)[rows] / sigma, np.diag(1.0 / prior_sigma)])
+
+        params = least_squares(whitened, params, jac=jacobian, x_scale=prior_sigma, method="lm", max_nfev=40).x
+    r = _residuals(view, params, idx, measured, unit)
+    keep = np.isfinite(r) & (np.abs(r) < OUTLIER_SIGMAS * sigma)
+    if keep.sum() < MIN_SAMPLES:
+        return None
+    sigma = max(float(np.sqrt(np.mean(r[keep] ** 2))), EDGE_SIGMA_FLOOR_PX)
+    jac = _jacobian(view, params, idx, measured, unit)[keep]
+    info = jac.T @ jac / sigma**2 + np.diag(1.0 / prior_sigma**2)
+    log.debug("sheath span: %d edges, rms %.2f px", keep.sum(), sigma)
+    return params, info, sigma, int(keep.sum())
+
+
+def _pose_step(pose: np.ndarray, moved: np.ndarray) -> np.ndarray:
+    """(6,) first-order tangent (rotation, translation) from ``pose`` to ``moved``:
+    moved = (R·Exp(ω), t + R·v), gtsam's right perturbation."""
+    rot = pose[:3, :3]
+    return np.concatenate([rotvec_from_rotation(rot.T @ moved[:3, :3]), rot.T @ (moved[:3, 3] - pose[:3, 3])])
+
+
+def end_pose_covariance(curvature_per_m: np.ndarray, cov_curvature: np.ndarray, span_m: float) -> np.ndarray:
+    """(6, 6) covariance of `span_end_pose` at node j: the curvature's G·Σ·Gᵀ, plus the
+    span length (the clamps' positions), both clamps' coaxiality, and roll unobserved."""
+    end = span_end_pose(curvature_per_m, span_m)
+    g = np.empty((6, 4))
+    for k in range(4):
+        step = np.zeros(4)
+        step[k] = 1e-6
+        g[:, k] = (_pose_step(end, span_end_pose(curvature_per_m + step, span_m))
+                   - _pose_step(end, span_end_pose(curvature_per_m - step, span_m))) / 2e-6
+    cov = g @ cov_curvature @ g.T
+    rot_t, p = end[:3, :3].T, end[:3, 3]
+    # The start tilted by δ (about the start's y, z): the end turns by Rᵀδ, moves by Rᵀ(δ × p).
+    tilt = np.vstack([np.column_stack([rot_t @ e, rot_t @ np.cross(e, p)]) for e in np.eye(3)[1:]]).reshape(2, 6).T
+    cov += constants.CLAMP_COAXIAL_SIGMA_RAD**2 * tilt @ tilt.T
+    cov[1, 1] += constants.CLAMP_COAXIAL_SIGMA_RAD**2
+    cov[2, 2] += constants.CLAMP_COAXIAL_SIGMA_RAD**2
+    cov[3, 3] += 2.0 * constants.CLAMP_POSITION_SIGMA_M**2  # the end slides along its tangent
+    cov[0, 0] += ROLL_SIGMA_RAD**2
+    return cov
+
+
+def fit_span(
+    image_rgb: np.ndarray,
+    camera: CameraModel,
+    node_from_cam: np.ndarray,
+    span_m: float,
+    guess_node_i_from_node_j: np.ndarray,
+    *,
+    mount_sigma_rad: float = 0.0,
+    mount_sigma_m: float = 0.0,
+    max_curvature_per_m: float = 0.6,
+    tether_radius_m: float = constants.TETHER_RADIUS_M,
+) -> SpanFit | None:
+    """Measure the span from node i (this camera's node) to node i+1, ``span_m`` of
+    tether, from the sheath's outline; None when too little of it is seen.
+
+    ``guess_node_i_from_node_j`` (4, 4) only starts the fit (its end position sets the
+    first arc). The priors: the exit as the camera sees it to the stated mount σ ⊕ the
+    clamp's, each curvature component to ``max_curvature_per_m`` (weak).
+    """
+    if image_rgb.ndim != 3 or image_rgb.shape[2] != 3:
+        raise ValueError(f"image_rgb must be (H, W, 3), got {image_rgb.shape}")
+    last = span_m - constants.NODE_BODY_LENGTH_M / 2.0 - END_MARGIN_M
+    if last <= 0.05:
+        return None
+    low = np.minimum(image_rgb[:, :, 0], image_rgb[:, :, 1]).astype(np.float32)
+    view = _View(cv2.GaussianBlur(low, (0, 0), 0.8), camera, invert_pose(node_from_cam), float(span_m),
+                 float(tether_radius_m), np.linspace(0.0, last, SAMPLES_PER_SPAN))
+    direction = np.hypot(mount_sigma_rad, constants.CLAMP_COAXIAL_SIGMA_RAD)
+    offset = np.hypot(mount_sigma_m, EXIT_OFFSET_SIGMA_M)
+    prior_sigma = np.array([direction] * 2 + [offset] * 2 + [max_curvature_per_m] * 4 + [EDGE_BIAS_SIGMA_PX])
+    solved = _gauss_newton(view, _initial_params(guess_node_i_from_node_j, span_m), prior_sigma)
+    if solved is None:
+        return None
+    params, info, sigma, used = solved
+    cov_params = np.linalg.inv(info)
+    curvature = params[4:8]
+    cov = end_pose_covariance(curvature, cov_params[4:8, 4:8], span_m)
+    return SpanFit(span_end_pose(curvature, span_m), cov, curvature, sigma, used)
