@@ -10,17 +10,24 @@ is carried by the rotation Exp((0, −θ_z, θ_y)): exact for a planar bend, and
 that changes plane wrong only in roll (the holonomy, second order), which the tube
 cannot show anyway.
 
-Observed are the tube's two silhouette edges. A cylinder of radius r whose axis passes
+Observed is the middle of the tube's image. A cylinder of radius r whose axis passes
 through P (direction T) seen from the camera centre has its outline where the viewing
 ray is tangent: n·(P + r·n) = 0 with n ⟂ T, so the edge points are
 P + r·(−(r/d)·ê₁ ± √(1 − r²/d²)·ê₂), ê₁ = P⊥/d (P⊥ the part of P across T, d = |P⊥|),
 ê₂ = T × ê₁ (Hartley & Zisserman, *Multiple View Geometry*, 2nd ed., §8.3 on the contour
-generator of a quadric; here the cylinder's). Each sample along the tube gives two
-residuals: where the image's edge lies along the line through the predicted edges,
-minus where the model puts it. The width carries depth, the position carries the
-lateral bend; a bend within the plane through the camera and the tube (a near-straight
-span seen end-on, bending up or down) moves the outline only through its width, and
-the Gauss–Newton information JᵀJ/σ² says so: its σ is large there.
+generator of a quadric; here the cylinder's). Each sample along the tube gives one
+residual: across the curve of the outline's midpoints, where the image's tube is
+centred minus where the model centres it. The width (which would give depth) is not
+used: its edge bias changes along the sheath as it dims, and fitted with it the end was
+3–9σ off. So a bend within the plane through the camera and the tube (a near-straight
+span seen end-on, bending up or down) is seen only where the tube leaves that plane,
+and the Gauss–Newton information JᵀJ/σ² says so: its σ is large there.
+
+What limits it, measured on the renderer's 3C water: the camera sits 20 mm above the
+tether exit and looks along it, so the first ~0.4 m of a 1 m span fills the image and
+the rest converges into a few pixels by node i+1, dimmed by range (the node's light
+falls off with distance and water): the end tangent is extrapolated, σ 1–20° against
+the smooth-bend prior's 0.33°.
 
 Nuisance parameters: where the tube leaves the node as the camera sees it (the mount's
 error and the clamp's: two direction and two offset components, with the stated σ as
@@ -52,7 +59,7 @@ PROFILE_STEP_PX = 0.25
 MIN_EDGE_CONTRAST = 6.0  # grey levels per pixel: a weaker gradient is not an edge
 EDGE_SIGMA_FLOOR_PX = 0.05  # the pixel σ is the fit's residual RMS, never below this
 OUTLIER_SIGMAS = 4.0  # a residual beyond this many σ (MAD) is dropped (clutter, an LED)
-SEARCH_ROUNDS_PX = (6.0, 3.0, 2.0)  # edge search half-window per round of measure-then-fit
+SEARCH_ROUNDS_PX = (6.0, 3.0, 2.0)  # edge search margin per round of measure-then-fit
 END_MARGIN_M = 0.02  # stop short of node i+1's back face (its body and LEDs)
 #: Where the tube leaves node i as its own camera sees it: beyond the mount's stated σ,
 #: the clamp holds the tube coaxial to CLAMP_COAXIAL_SIGMA_RAD and centred to this.
@@ -198,58 +205,67 @@ def _choose_samples(view: _View, uv: np.ndarray) -> np.ndarray:
     return np.array(chosen, dtype=int)
 
 
-def _measure_edges(view: _View, uv: np.ndarray, search_px: float) -> tuple[np.ndarray, np.ndarray]:
-    """Measured outline points (K, 2, 2) and unit cross-lines (K, 2): along the line
-    through the predicted edges, the strongest falling gradient (inside → outside)
-    within ``search_px`` of each; NaN where none is strong enough."""
+def _centre_normals(uv: np.ndarray) -> np.ndarray:
+    """(K, 2) unit image normals of the outline's centre curve (the midpoints of the two
+    edges, dense samples in order): residuals are taken across it, so a sample sliding
+    along the tube (a change of depth along it) costs nothing."""
     mid = uv.mean(axis=1)
-    line = uv[:, 0] - uv[:, 1]
-    half = 0.5 * np.linalg.norm(line, axis=1)
-    unit = line / half[:, None] / 2.0
-    offsets = np.arange(-search_px, search_px + 1e-9, PROFILE_STEP_PX)
-    measured = np.full(uv.shape, np.nan)
+    along = np.gradient(mid, axis=0)
+    normal = np.column_stack([-along[:, 1], along[:, 0]])
+    return normal / np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+
+
+def _measure_centres(view: _View, uv: np.ndarray, normals: np.ndarray, search_px: float) -> np.ndarray:
+    """(K, 2) measured centres of the tube's image: along each sample's normal through
+    the model's centre, the strongest rising and falling edges out to 1.5 half-widths
+    plus ``search_px`` (never nearer the centre than half a half-width: the tube's
+    highlight), each to a fraction of a pixel (the gradient's centroid near its peak),
+    and their midpoint; NaN where either edge is too weak. Whatever the tube's width
+    (depth, the edge's bias), only where its middle lies is used."""
+    mid = uv.mean(axis=1)
+    half = 0.5 * np.linalg.norm(uv[:, 0] - uv[:, 1], axis=1)
+    reach = 1.5 * half.max() + search_px
+    offsets = np.arange(-reach, reach + 1e-9, PROFILE_STEP_PX)
+    pts = mid[:, None, :] + offsets[None, :, None] * normals[:, None, :]
+    prof = cv2.remap(view.brightness, pts[..., 0].astype(np.float32), pts[..., 1].astype(np.float32),
+                     cv2.INTER_CUBIC, borderMode=cv2.BORDER_REPLICATE)
+    grad = np.gradient(prof, PROFILE_STEP_PX, axis=1)
+    edge_t = np.full((len(mid), 2), np.nan)
     for side, sign in ((0, 1.0), (1, -1.0)):
-        t = sign * half[:, None] + sign * offsets[None, :]  # outward along the line
-        pts = mid[:, None, :] + t[..., None] * unit[:, None, :]
-        prof = cv2.remap(view.brightness, pts[..., 0].astype(np.float32), pts[..., 1].astype(np.float32),
-                         cv2.INTER_CUBIC, borderMode=cv2.BORDER_REPLICATE)
-        grad = -np.gradient(prof, PROFILE_STEP_PX, axis=1)  # falling outwards is positive
-        best = np.argmax(grad, axis=1)
-        strong = grad[np.arange(len(best)), best] > MIN_EDGE_CONTRAST
-        inner = (best > 0) & (best < len(offsets) - 1)
-        k = np.flatnonzero(strong & inner)
-        # Sub-pixel: the centroid of the positive gradient within a pixel of its peak.
-        near = np.abs(offsets[None, :] - offsets[best[k]][:, None]) <= 1.0
-        weight = np.where(near, np.maximum(grad[k], 0.0), 0.0)
-        where = (weight @ offsets) / np.maximum(weight.sum(axis=1), 1e-9)
-        measured[k, side] = mid[k] + (sign * (half[k] + where))[:, None] * unit[k]
-    return measured, unit
+        outward = sign * offsets[None, :]
+        window = (outward >= 0.5 * half[:, None]) & (outward <= 1.5 * half[:, None] + search_px)
+        falling = np.where(window, -sign * grad, -np.inf)  # inside → outside is positive
+        best = np.argmax(falling, axis=1)
+        strong = falling[np.arange(len(best)), best] > MIN_EDGE_CONTRAST
+        near = np.abs(offsets[None, :] - offsets[best][:, None]) <= 1.0
+        weight = np.where(near & window, np.maximum(-sign * grad, 0.0), 0.0)
+        t = (weight @ offsets) / np.maximum(weight.sum(axis=1), 1e-9)
+        edge_t[strong, side] = t[strong]
+    return mid + (0.5 * edge_t.sum(axis=1))[:, None] * normals
 
 
-def _residuals(view: _View, params: np.ndarray, idx: np.ndarray, measured: np.ndarray, unit: np.ndarray) -> np.ndarray:
-    """(2M,) outward distances (pixels) from the model's edges to the measured ones, plus
-    the edge detector's inward bias params[8] (blur and the limb's shading put the
-    strongest gradient a little inside the true outline)."""
-    uv = _edges_uv(view, params)[idx]
-    outward = np.einsum("kj,kej->ke", unit, measured - uv) * np.array([1.0, -1.0])
-    return (outward + params[8]).reshape(-1)
+def _residuals(view: _View, params: np.ndarray, idx: np.ndarray, measured: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """(M,) across the centre curve, the measured centre's offset (pixels) from the
+    model's. Any bias the edge detector shares between the tube's two sides (blur, the
+    limb's shading, a sheath that dims along its length) cancels; the tube's width,
+    which would carry depth, is left out for that reason: fitted with it (and a bias),
+    the end was measured 3–9σ off."""
+    mid = _edges_uv(view, params)[idx].mean(axis=1)
+    return np.einsum("kj,kj->k", normals, measured - mid)
 
 
-#: Finite-difference steps of the nuisance (rad, rad, m, m), curvature (1/m) and edge
-#: bias (px) parameters.
-_STEP = np.array([1e-5, 1e-5, 1e-6, 1e-6, 1e-5, 1e-5, 1e-5, 1e-5, 1e-3])
-EDGE_BIAS_SIGMA_PX = 2.0  # prior on the edge detector's bias
+#: Finite-difference steps of the nuisance (rad, rad, m, m) and curvature (1/m) parameters.
+_STEP = np.array([1e-5, 1e-5, 1e-6, 1e-6, 1e-5, 1e-5, 1e-5, 1e-5])
 
 
-def _jacobian(view: _View, params: np.ndarray, idx: np.ndarray, measured: np.ndarray, unit: np.ndarray) -> np.ndarray:
-    """(2M, 9) ∂residual/∂params, central differences (the bias's column is 1)."""
+def _jacobian(view: _View, params: np.ndarray, idx: np.ndarray, measured: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """(M, 8) ∂residual/∂params, central differences."""
     cols = []
-    for k, h in enumerate(_STEP[:8]):
-        step = np.zeros(9)
+    for k, h in enumerate(_STEP):
+        step = np.zeros(8)
         step[k] = h
-        cols.append((_residuals(view, params + step, idx, measured, unit)
-                     - _residuals(view, params - step, idx, measured, unit)) / (2.0 * h))
-    cols.append(np.ones(2 * len(idx)))
+        cols.append((_residuals(view, params + step, idx, measured, normals)
+                     - _residuals(view, params - step, idx, measured, normals)) / (2.0 * h))
     return np.column_stack(cols)
 
 
@@ -258,7 +274,7 @@ def _initial_params(guess_node_i_from_node_j: np.ndarray, span_m: float) -> np.n
     turns by half the end tangent: a = 2·atan(chord)/L)."""
     p = guess_node_i_from_node_j[:3, 3]
     chord = np.array([np.arctan2(p[1], p[0]), np.arctan2(p[2], p[0])])
-    return np.concatenate([np.zeros(4), 2.0 * chord / span_m, np.zeros(3)])
+    return np.concatenate([np.zeros(4), 2.0 * chord / span_m, np.zeros(2)])
 
 
 def _measure_at(view: _View, params: np.ndarray, search_px: float):  # type: ignore[no-untyped-def]
@@ -269,53 +285,63 @@ def _measure_at(view: _View, params: np.ndarray, search_px: float):  # type: ign
     if len(idx) < MIN_SAMPLES:
         log.debug("sheath span: %d samples in view", len(idx))
         return None
-    measured, unit = _measure_edges(view, uv[idx], search_px)
-    measured[_hidden(edges[idx], axis, view.radius_m)] = np.nan
-    return idx, measured, unit
+    normals = _centre_normals(uv)[idx]
+    measured = _measure_centres(view, uv[idx], normals, search_px)
+    measured[np.any(_hidden(edges[idx], axis, view.radius_m), axis=1)] = np.nan
+    return idx, measured, normals
 
 
-def _gauss_newton(view: _View, params: np.ndarray, prior_sigma: np.ndarray):  # type: ignore[no-untyped-def]
+def _gauss_newton(view: _View, prior_mean: np.ndarray, prior_sigma: np.ndarray):  # type: ignore[no-untyped-def]
     """Measure the edges where the model puts them, fit the model to those measured
-    points (Levenberg–Marquardt, with the Gaussian prior (0, ``prior_sigma``) as extra
+    points (Levenberg–Marquardt, with the Gaussian prior (``prior_mean``, ``prior_sigma``) as extra
     residuals), and again from there with a narrower search (ROUNDS); outliers beyond
-    OUTLIER_SIGMAS (MAD) dropped. Returns (params, information (9, 9), σ_px, residuals
+    OUTLIER_SIGMAS (MAD) dropped. Returns (params, information (8, 8), σ_px, residuals
     used) or None."""
     from scipy.optimize import least_squares
 
-    for round_, search in enumerate(SEARCH_ROUNDS_PX):
+    params = prior_mean.copy()
+    for search in SEARCH_ROUNDS_PX:
         found = _measure_at(view, params, search)
         if found is None:
             return None
-        idx, measured, unit = found
-        r = _residuals(view, params, idx, measured, unit)
-        valid = np.isfinite(r)
-        if valid.sum() < MIN_SAMPLES:
-            log.debug("sheath span: %d edges found", valid.sum())
+        idx, measured, normals = found
+        rows, sigma = _inliers(_residuals(view, params, idx, measured, normals), max(search / 2.0, 0.5))
+        if rows is None:
             return None
-        centre = float(np.median(r[valid]))
-        mad = max(1.4826 * float(np.median(np.abs(r[valid] - centre))), EDGE_SIGMA_FLOOR_PX)
-        keep = valid & (np.abs(r - centre) < OUTLIER_SIGMAS * mad * (3.0 if round_ == 0 else 1.0))
-        if keep.sum() < MIN_SAMPLES:
-            return None
-        rows = np.flatnonzero(keep)
-        sigma = mad
 
         def whitened(x: np.ndarray) -> np.ndarray:
-            return np.concatenate([_residuals(view, x, idx, measured, unit)[rows] / sigma, x / prior_sigma])
+            return np.concatenate([_residuals(view, x, idx, measured, normals)[rows] / sigma,
+                                   (x - prior_mean) / prior_sigma])
 
         def jacobian(x: np.ndarray) -> np.ndarray:
-            return np.vstack([_jacobian(view, x, idx, measured, unit)[rows] / sigma, np.diag(1.0 / prior_sigma)])
+            return np.vstack([_jacobian(view, x, idx, measured, normals)[rows] / sigma,
+                              np.diag(1.0 / prior_sigma)])
 
         params = least_squares(whitened, params, jac=jacobian, x_scale=prior_sigma, method="lm", max_nfev=40).x
-    r = _residuals(view, params, idx, measured, unit)
-    keep = np.isfinite(r) & (np.abs(r) < OUTLIER_SIGMAS * sigma)
-    if keep.sum() < MIN_SAMPLES:
+        log.debug("sheath span round ±%.0f px: %d residuals -> %s", search, len(rows), np.round(params, 4))
+    rows, sigma = _inliers(_residuals(view, params, idx, measured, normals), SEARCH_ROUNDS_PX[-1] / 2.0, rms=True)
+    if rows is None:
         return None
-    sigma = max(float(np.sqrt(np.mean(r[keep] ** 2))), EDGE_SIGMA_FLOOR_PX)
-    jac = _jacobian(view, params, idx, measured, unit)[keep]
-    info = jac.T @ jac / sigma**2 + np.diag(1.0 / prior_sigma**2)
-    log.debug("sheath span: %d edges, rms %.2f px", keep.sum(), sigma)
-    return params, info, sigma, int(keep.sum())
+    jac = _jacobian(view, params, idx, measured, normals)[rows] / sigma
+    info = jac.T @ jac + np.diag(1.0 / prior_sigma**2)
+    return params, info, sigma, len(rows)
+
+
+def _inliers(r: np.ndarray, min_gate_px: float, rms: bool = False):  # type: ignore[no-untyped-def]
+    """Residuals to use, within OUTLIER_SIGMAS of their median (MAD, never a gate below
+    ``min_gate_px``: clutter, an LED's halo), and their σ (MAD, or with ``rms`` the
+    inliers' RMS about zero); (None, None) when fewer than MIN_SAMPLES are left."""
+    valid = np.isfinite(r)
+    if valid.sum() < MIN_SAMPLES:
+        log.debug("sheath span: %d centres found", valid.sum())
+        return None, None
+    centre = float(np.median(r[valid]))
+    mad = max(1.4826 * float(np.median(np.abs(r[valid] - centre))), EDGE_SIGMA_FLOOR_PX)
+    keep = valid & (np.abs(r - centre) < max(OUTLIER_SIGMAS * mad, min_gate_px))
+    if keep.sum() < MIN_SAMPLES:
+        return None, None
+    sigma = max(float(np.sqrt(np.mean(r[keep] ** 2))), EDGE_SIGMA_FLOOR_PX) if rms else mad
+    return np.flatnonzero(keep), sigma
 
 
 def _pose_step(pose: np.ndarray, moved: np.ndarray) -> np.ndarray:
@@ -376,12 +402,12 @@ def fit_span(
                  float(tether_radius_m), np.linspace(0.0, last, SAMPLES_PER_SPAN))
     direction = np.hypot(mount_sigma_rad, constants.CLAMP_COAXIAL_SIGMA_RAD)
     offset = np.hypot(mount_sigma_m, EXIT_OFFSET_SIGMA_M)
-    prior_sigma = np.array([direction] * 2 + [offset] * 2 + [max_curvature_per_m] * 4 + [EDGE_BIAS_SIGMA_PX])
+    prior_sigma = np.array([direction] * 2 + [offset] * 2 + [max_curvature_per_m] * 4)
     solved = _gauss_newton(view, _initial_params(guess_node_i_from_node_j, span_m), prior_sigma)
     if solved is None:
         return None
     params, info, sigma, used = solved
     cov_params = np.linalg.inv(info)
-    curvature = params[4:8]
-    cov = end_pose_covariance(curvature, cov_params[4:8, 4:8], span_m)
+    curvature = params[4:]
+    cov = end_pose_covariance(curvature, cov_params[4:, 4:], span_m)
     return SpanFit(span_end_pose(curvature, span_m), cov, curvature, sigma, used)
