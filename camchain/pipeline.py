@@ -30,6 +30,7 @@ from camchain.vision.detect import DetectorConfig, FrameDetections
 from camchain.vision.observe import CameraObservation, observe_camera
 from camchain.vision.pnp import PnpSolution
 from camchain.vision.sheath import fit_sheath
+from camchain.vision.sheath_span import fit_span
 from camchain.vision.triplets import Triplet, TripletConfig
 
 log = logging.getLogger(__name__)
@@ -62,6 +63,11 @@ class LocaliserConfig:
     # chain predicts them (camchain.partial_views): one dead or hidden LED no longer
     # drops a node.
     partial_views: bool = True
+    # Measure every span's bend from its own camera's view of the yellow sheath
+    # (camchain.vision.sheath_span), a between-factor beside the smooth-bend prior in the
+    # per-LED refinement. Off: on the tuning shapes it changed nothing measurable (the
+    # sheath is seen end-on, its end tangent only to 1–20°; README, "The sheath on every span").
+    sheath_spans: bool = False
 
     def span_bend_sigma_rad(self, spacing_m: float) -> float | None:
         """The smooth-bend prior's σ for one span of ``spacing_m`` (None: no prior)."""
@@ -154,12 +160,17 @@ def localise(
         estimate, sheath_links = _sheath_fallback(chain, estimate, links, by_node, reports, rejected, cfg,
                                                   extra_factors)
         timings["sheath"] = time.perf_counter() - t_sheath  # also counted in "solve"
+    pose_links = list(sheath_links)
+    if cfg.sheath_spans and cfg.joint_leds:
+        t_spans = time.perf_counter()
+        pose_links += sheath_span_links(chain, estimate, by_node, sheath_links, cfg)
+        timings["sheath_spans"] = time.perf_counter() - t_spans  # also counted in "solve"
     if cfg.joint_leds and estimate.world_from_node:
-        estimate, leds_used = _refine(chain, estimate, observations, sheath_links, reports, rejected, cfg,
+        estimate, leds_used = _refine(chain, estimate, observations, pose_links, reports, rejected, cfg,
                                       extra_factors)
         if cfg.partial_views:
             estimate, leds_used = _refine_with_partial_views(
-                chain, (estimate, leds_used), observations, by_node, sheath_links, reports, rejected, cfg, extra_factors
+                chain, (estimate, leds_used), observations, by_node, pose_links, reports, rejected, cfg, extra_factors
             )
     timings["solve"] += time.perf_counter() - t0
     _finish_reports(chain, estimate, sheath_links, reports, observations, by_node)
@@ -168,7 +179,7 @@ def localise(
     detections = {cam_id: obs.detections for cam_id, obs in observations.items()}
     triplets = {cam_id: obs.triplets for cam_id, obs in observations.items()}
     return Localisation(estimate, list(reports.values()), detections, triplets, failed, timings, leds_used,
-                        sheath_links)
+                        pose_links)
 
 
 def _observe_all(
@@ -442,3 +453,31 @@ def _sheath_link(
         log.info("camera %d sees no node ahead: node %d placed from the sheath", cam_id, nxt)
         return Link(cam_id, nxt, fit.node_i_from_node_j, fit.covariance)
     return None
+
+
+def sheath_span_links(
+    chain: ChainSpec, estimate: ChainEstimate, by_node: dict[int, Frame], sheath_links: list[Link],
+    cfg: LocaliserConfig,
+) -> list[Link]:
+    """A sheath-span measurement (`camchain.vision.sheath_span.fit_span`) of every span
+    i → i+1 whose two nodes are placed and whose camera's frame is there, started from
+    the placed poses; not across a corner's sheath-fallback span (its camera's sheath
+    already placed the node)."""
+    fallback = {(ln.from_id, ln.to_id) for ln in sheath_links}
+    out: list[Link] = []
+    for cam_id in sorted(estimate.world_from_node):
+        nxt = cam_id + 1
+        node = chain.nodes[cam_id]
+        if nxt not in estimate.world_from_node or cam_id not in by_node or (cam_id, nxt) in fallback \
+                or node.node_from_cam is None:
+            continue
+        frame = by_node[cam_id]
+        guess = np.linalg.inv(estimate.world_from_node[cam_id]) @ estimate.world_from_node[nxt]
+        fit = fit_span(frame.image_rgb, frame.camera, node.node_from_cam,
+                       float(chain.arc_lengths_m[nxt] - chain.arc_lengths_m[cam_id]), guess,
+                       mount_sigma_rad=node.mount_sigma_rad, mount_sigma_m=node.mount_sigma_m,
+                       max_curvature_per_m=cfg.max_curvature_per_m)
+        if fit is not None:
+            out.append(Link(cam_id, nxt, fit.node_i_from_node_j, fit.covariance, sheath_span=True))
+    log.debug("sheath spans measured: %d", len(out))
+    return out

@@ -74,6 +74,7 @@ def run_closed_loop(
     camera_file: str | None = None,
     node_spec_files: dict[int, str] | None = None,
     bend_sigma_deg: float | None = None,
+    sheath_spans: bool = False,
     frames: int = 1,
     faults: Sequence[str | Fault] = (),
     shape_seed: int = 0,
@@ -93,6 +94,7 @@ def run_closed_loop(
     (`render.sensors`) and gives the localiser their readings as factors.
     ``bend_sigma_deg``: the smooth-bend prior's σ
     per span (None: from the tether's physics, `LocaliserConfig`; 0: off).
+    ``sheath_spans``: measure every span's bend from the sheath too (`LocaliserConfig`).
     ``node_design`` (`camchain.NODE_DESIGNS`) is the LED layout the nodes are built to,
     in the simulator and in the localiser's spec. ``on_frame(index, output)`` sees each
     frame's own output as it is made (a recording of every frame: `camchain.cli.recordings`).
@@ -113,7 +115,8 @@ def run_closed_loop(
     config["node_design"] = chain.design
     shapes, times_s = _shapes(scenario, length_m, spacing_m, frames, seed, shape_seed)
     rng = np.random.default_rng(seed)
-    localiser = LocaliserConfig(bend_sigma_rad=bend_sigma_setting(bend_sigma_deg))
+    localiser = LocaliserConfig(bend_sigma_rad=bend_sigma_setting(bend_sigma_deg), sheath_spans=sheath_spans)
+    config["sheath_spans"] = sheath_spans
     per_frame: list[dict[str, Any]] = []
     images: list[list[Frame]] = []
     output: RunOutput | None = None

@@ -44,6 +44,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
     p.add_argument("--bend-sigma-deg", type=non_negative_float, default=None, metavar="DEG",
                    help="σ of the tether's smooth-bend prior per span, degrees (default: from the tether's "
                         "physics, 0.33° at 1 m spacing; 0 = off)")
+    p.add_argument("--sheath-spans", action="store_true",
+                   help="also measure every span's bend from its camera's view of the yellow sheath (default off)")
     p.add_argument("--aiding", default=None, metavar="SENSOR[,SENSOR...]",
                    help="use these aiding sensors' readings from dataset.json's 'aiding' (written by "
                         "camchain run --aiding); " + AIDING_HELP)
@@ -74,9 +76,10 @@ def _main(args: argparse.Namespace) -> int:
         if data.aiding is None:
             raise ConfigError(f"--aiding {args.aiding}: {args.dataset}/dataset.json has no aiding readings")
         extra = aiding_factors(data.aiding, data.chain, kinds)
-    loc = localise(data.frames, data.chain, LocaliserConfig(bend_sigma_rad=bend), progress=not args.no_progress,
+    loc = localise(data.frames, data.chain, LocaliserConfig(bend_sigma_rad=bend, sheath_spans=args.sheath_spans), progress=not args.no_progress,
                    extra_factors=extra)
-    config = {"dataset": str(args.dataset), "bend_sigma_deg": args.bend_sigma_deg, "skipped_images": data.problems,
+    config = {"dataset": str(args.dataset), "bend_sigma_deg": args.bend_sigma_deg,
+              "sheath_spans": args.sheath_spans, "skipped_images": data.problems,
               "dataset_defaults": data.defaults,
               "aiding": {"sensors": [k.value for k in kinds], "sigma": SENSOR_MODEL.to_json(kinds)}}
     result = build_result(config, loc, None, {**loc.timings_s, "total": time.perf_counter() - t0})

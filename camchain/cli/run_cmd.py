@@ -113,6 +113,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
                    help="σ of the tether's smooth-bend prior per node span, degrees (default: from the "
                         "tether's physics, κ_rms·s²/(6ℓ) with κ_rms 0.12 /m and ℓ 3.5 m: 0.33° at 1 m "
                         "spacing; 0 turns the prior off)")
+    p.add_argument("--sheath-spans", action="store_true",
+                   help="also measure every span's bend from its camera's view of the yellow sheath "
+                        "(default off: it changed nothing measurable on the tuning shapes; see the README)")
     p.add_argument("--node-spec", action="append", default=[], metavar="ID=FILE",
                    help="a calibrated node spec (camchain calib node) for node ID; repeatable. "
                         "The simulator builds that node to it and the localiser uses it")
@@ -144,6 +147,7 @@ def build_config(args: argparse.Namespace) -> dict[str, Any]:
         "node_specs": list(args.node_spec),
         "views_ahead": constants.VIEWS_AHEAD,
         "bend_sigma_deg": args.bend_sigma_deg,
+        "sheath_spans": args.sheath_spans,
     }
 
 
@@ -223,7 +227,7 @@ def _run(args: argparse.Namespace, config: dict[str, Any], aiding: Any, on_frame
         hardware_error=args.hardware_error, node_design=args.node_design,
         resolution_px=args.resolution, camera_file=args.camera,
         node_spec_files=parse_node_specs(args.node_spec), bend_sigma_deg=args.bend_sigma_deg,
-        frames=config["frames"], faults=args.fault,
+        sheath_spans=args.sheath_spans, frames=config["frames"], faults=args.fault,
         progress=not args.no_progress, config=config, aiding=[k.value for k in aiding], on_frame=on_frame,
     )
 

@@ -46,6 +46,8 @@ def add_sweep_options(p: argparse.ArgumentParser, *, default_trials: int, trials
     p.add_argument("--bend-sigma-deg", type=non_negative_float, default=None, metavar="DEG",
                    help="σ of the smooth-bend prior per span, degrees (default: from the tether's physics, "
                         "0.33° at 1 m spacing; 0 = off)")
+    p.add_argument("--sheath-spans", action="store_true",
+                   help="as `camchain run --sheath-spans`: measure every span's bend from the sheath too")
     p.add_argument("--aiding", default=None, metavar="SENSOR[,SENSOR...]",
                    help="as `camchain run --aiding` (accel, depth, heading, chord, all; default: cameras only)")
     p.add_argument("--jobs", type=positive_int, default=os.cpu_count() or 1, metavar="J",
@@ -68,7 +70,7 @@ def shared_run_options(args: argparse.Namespace) -> dict[str, Any]:
     return {
         "scenario": args.scenario, "water_type": args.water, "length_m": args.length,
         "hardware_error": args.hardware_error, "bend_sigma_deg": args.bend_sigma_deg,
-        "aiding": [k.value for k in parse_aiding(args.aiding)],
+        "sheath_spans": args.sheath_spans, "aiding": [k.value for k in parse_aiding(args.aiding)],
     }
 
 

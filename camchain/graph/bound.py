@@ -16,6 +16,7 @@ above the bound) or the information (error at the bound) limits the accuracy.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -68,8 +69,8 @@ def cramer_rao_bound(
     inside = set(nodes)
     obs = [o for o in led_observations if o.cam_id in inside and o.node_id in inside]
     sheath = [
-        Link(ln.from_id, ln.to_id, np.linalg.inv(true_world_from_node[ln.from_id]) @ true_world_from_node[ln.to_id],
-             ln.covariance)
+        dataclasses.replace(
+            ln, node_i_from_node_j=np.linalg.inv(true_world_from_node[ln.from_id]) @ true_world_from_node[ln.to_id])
         for ln in pose_links or [] if ln.from_id in inside and ln.to_id in inside
     ]
     built = build_led_graph(

@@ -83,7 +83,8 @@ def refine_with_leds(
     Only nodes already in ``estimate`` take part; observations of other nodes are ignored.
     ``bend_sigma_rad`` adds the tether's smooth-bend prior between consecutive nodes
     (`camchain.graph.tether_prior`); None leaves it out. ``pose_links`` are relative-pose
-    measurements that have no pixels (the yellow-sheath fallback), kept as between-factors.
+    measurements that have no pixels (the yellow-sheath fallback, the sheath-span
+    measurements), kept as between-factors.
     ``extra_factors`` adds factors on the nodes in the graph (aiding sensors).
     """
     nodes = sorted(estimate.world_from_node)
@@ -173,12 +174,15 @@ def build_led_graph(
         graph.add(gtsam.BearingRangeFactor3D(X(node_id), L(3 * node_id + k), gtsam.Unit3(gtsam.Point3(*p)), rng, rigid))
     for link in pose_links:
         if link.from_id in world_from_node and link.to_id in world_from_node:
-            graph.add(gtsam.BetweenFactorPose3(X(link.from_id), X(link.to_id), pose3(link.node_i_from_node_j),
-                                               gtsam.noiseModel.Gaussian.Covariance(link.covariance)))
+            noise = gtsam.noiseModel.Gaussian.Covariance(link.covariance)
+            if link.sheath_span and robust and not unit_weights:  # clutter, a misread edge
+                noise = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(HUBER_K), noise)
+            graph.add(gtsam.BetweenFactorPose3(X(link.from_id), X(link.to_id), pose3(link.node_i_from_node_j), noise))
     if bend_sigma_rad is not None:
-        # No even-bend prior across a sheath span: it is there because the tether turned
-        # sharply (a wrap then a straight run is not an even bend).
-        sheath_spans = {(ln.from_id, ln.to_id) for ln in pose_links}
+        # No even-bend prior across a corner's sheath-fallback span: it is there because
+        # the tether turned sharply (a wrap then a straight run is not an even bend). A
+        # sheath-span measurement (Link.sheath_span) adds to the prior instead.
+        sheath_spans = {(ln.from_id, ln.to_id) for ln in pose_links if not ln.sheath_span}
         for a, b in zip(nodes[:-1], nodes[1:]):
             if (a, b) not in sheath_spans:
                 graph.add(smooth_bend_factor(X(a), X(b), bend_sigma_rad * (b - a) ** 2,  # σ grows as span² (tether_prior)

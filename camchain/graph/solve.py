@@ -46,6 +46,9 @@ class Link:
     alternatives : every P3P solution (pose, covariance) when the choice is ambiguous
     ambiguous : another set of blobs made a triplet of the same node nearly as good (a
         reflection, a stray blob): trust it less where views disagree
+    sheath_span : a measurement of the span's bend by its own camera's view of the sheath
+        (`camchain.vision.sheath_span`): it adds to the smooth-bend prior, where a
+        corner's sheath-fallback link replaces it
     """
 
     from_id: int
@@ -54,6 +57,7 @@ class Link:
     covariance: np.ndarray
     alternatives: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
     ambiguous: bool = False
+    sheath_span: bool = False
 
 
 @dataclass

@@ -59,6 +59,8 @@ PROFILE_STEP_PX = 0.25
 MIN_EDGE_CONTRAST = 6.0  # grey levels per pixel: a weaker gradient is not an edge
 EDGE_SIGMA_FLOOR_PX = 0.05  # the pixel σ is the fit's residual RMS, never below this
 OUTLIER_SIGMAS = 4.0  # a residual beyond this many σ (MAD) is dropped (clutter, an LED)
+GN_STEPS = 5  # Gauss–Newton steps per round, at most
+CROSSING_WINDOW = 40  # dense samples either side searched for the outline's crossing
 SEARCH_ROUNDS_PX = (6.0, 3.0, 2.0)  # edge search margin per round of measure-then-fit
 END_MARGIN_M = 0.02  # stop short of node i+1's back face (its body and LEDs)
 #: Where the tube leaves node i as its own camera sees it: beyond the mount's stated σ,
@@ -157,11 +159,14 @@ class _View:
     s_m: np.ndarray
 
 
-def _edges_uv(view: _View, params: np.ndarray, with_points: bool = False):  # type: ignore[no-untyped-def]
-    """(K, 2, 2) pixels of both outline points at every candidate sample; params = 4
-    nuisance then 4 curvature. ``with_points``: also the outline points (K, 2, 3) and
-    the axis points (K, 3) in the camera frame."""
+def _edges_uv(view: _View, params: np.ndarray, with_points: bool = False,  # type: ignore[no-untyped-def]
+              idx: np.ndarray | None = None):
+    """(K, 2, 2) pixels of both outline points at every candidate sample (or at ``idx``
+    only); params = 4 nuisance then 4 curvature. ``with_points``: also the outline
+    points (K, 2, 3) and the axis points (K, 3) in the camera frame."""
     points, tangents = span_curve(params[4:8], view.span_m, view.s_m)
+    if idx is not None:
+        points, tangents = points[idx], tangents[idx]
     cam_from_start = view.cam_from_node @ _exit_pose(params[:4])
     rot, trans = cam_from_start[:3, :3], cam_from_start[:3, 3]
     axis = points @ rot.T + trans
@@ -216,7 +221,8 @@ def _centre_normals(uv: np.ndarray) -> np.ndarray:
 
 
 def _measure_centres(view: _View, uv: np.ndarray, normals: np.ndarray, search_px: float) -> np.ndarray:
-    """(K, 2) measured centres of the tube's image: along each sample's normal through
+    """(K,) measured centres of the tube's image, as offsets (pixels) along each
+    sample's normal from the model's centre: along that normal through
     the model's centre, the strongest rising and falling edges out to 1.5 half-widths
     plus ``search_px`` (never nearer the centre than half a half-width: the tube's
     highlight), each to a fraction of a pixel (the gradient's centroid near its peak),
@@ -241,31 +247,54 @@ def _measure_centres(view: _View, uv: np.ndarray, normals: np.ndarray, search_px
         weight = np.where(near & window, np.maximum(-sign * grad, 0.0), 0.0)
         t = (weight @ offsets) / np.maximum(weight.sum(axis=1), 1e-9)
         edge_t[strong, side] = t[strong]
-    return mid + (0.5 * edge_t.sum(axis=1))[:, None] * normals
+    return 0.5 * edge_t.sum(axis=1)
 
 
-def _residuals(view: _View, params: np.ndarray, idx: np.ndarray, measured: np.ndarray, normals: np.ndarray) -> np.ndarray:
-    """(M,) across the centre curve, the measured centre's offset (pixels) from the
-    model's. Any bias the edge detector shares between the tube's two sides (blur, the
-    limb's shading, a sheath that dims along its length) cancels; the tube's width,
-    which would carry depth, is left out for that reason: fitted with it (and a bias),
-    the end was measured 3–9σ off."""
-    mid = _edges_uv(view, params)[idx].mean(axis=1)
-    return np.einsum("kj,kj->k", normals, measured - mid)
+def _model_centres(uv_all: np.ndarray, idx: np.ndarray, base: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """(M,) where the model's outline (both edges' curves, (N, 2, 2) over the dense
+    samples) crosses each line base + t·normal: the midpoint of the nearest crossing on
+    either side, as t (pixels). What `_measure_centres` measures in the image, so that
+    a tube seen obliquely (its edges come from different cross-sections) is modelled
+    as it is measured. Only the outline within CROSSING_WINDOW samples of each line's
+    own sample is searched. NaN where the line misses an edge."""
+    tangent = np.column_stack([normals[:, 1], -normals[:, 0]])
+    near = np.clip(idx[:, None] + np.arange(-CROSSING_WINDOW, CROSSING_WINDOW + 1)[None, :], 0, len(uv_all) - 1)
+    rel = uv_all[near] - base[:, None, None, :]  # (M, window, 2 edges, 2)
+    along = np.einsum("mnej,mj->mne", rel, tangent)
+    across = np.einsum("mnej,mj->mne", rel, normals)
+    a0, a1, t0, t1 = along[:, :-1], along[:, 1:], across[:, :-1], across[:, 1:]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        crosses = (a0 * a1 <= 0.0) & (a0 != a1)
+        t = np.where(crosses, t0 + (t1 - t0) * a0 / (a0 - a1), np.nan)
+    t = t.reshape(len(base), -1)
+    plus = np.nanmin(np.where(t > 0, t, np.nan), axis=1, initial=np.inf)
+    minus = np.nanmax(np.where(t < 0, t, np.nan), axis=1, initial=-np.inf)
+    with np.errstate(invalid="ignore"):
+        centre = 0.5 * (plus + minus)
+    return np.where(np.isfinite(centre), centre, np.nan)
+
+
+def _residuals(view: _View, params: np.ndarray, found) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """(M,) across the centre curve, the measured centre minus the model's (pixels).
+    Any bias the edge detector shares between the tube's two sides (blur, the limb's
+    shading, a sheath that dims along its length) cancels; the tube's width, which would
+    carry depth, is left out for that reason: fitted with it (and a bias), the end was
+    measured 3–9σ off."""
+    idx, base, normals, measured = found
+    return measured - _model_centres(_edges_uv(view, params), idx, base, normals)
 
 
 #: Finite-difference steps of the nuisance (rad, rad, m, m) and curvature (1/m) parameters.
 _STEP = np.array([1e-5, 1e-5, 1e-6, 1e-6, 1e-5, 1e-5, 1e-5, 1e-5])
 
 
-def _jacobian(view: _View, params: np.ndarray, idx: np.ndarray, measured: np.ndarray, normals: np.ndarray) -> np.ndarray:
+def _jacobian(view: _View, params: np.ndarray, found) -> np.ndarray:  # type: ignore[no-untyped-def]
     """(M, 8) ∂residual/∂params, central differences."""
     cols = []
     for k, h in enumerate(_STEP):
         step = np.zeros(8)
         step[k] = h
-        cols.append((_residuals(view, params + step, idx, measured, normals)
-                     - _residuals(view, params - step, idx, measured, normals)) / (2.0 * h))
+        cols.append((_residuals(view, params + step, found) - _residuals(view, params - step, found)) / (2.0 * h))
     return np.column_stack(cols)
 
 
@@ -288,43 +317,53 @@ def _measure_at(view: _View, params: np.ndarray, search_px: float):  # type: ign
     normals = _centre_normals(uv)[idx]
     measured = _measure_centres(view, uv[idx], normals, search_px)
     measured[np.any(_hidden(edges[idx], axis, view.radius_m), axis=1)] = np.nan
-    return idx, measured, normals
+    return idx, uv[idx].mean(axis=1), normals, measured
 
 
 def _gauss_newton(view: _View, prior_mean: np.ndarray, prior_sigma: np.ndarray):  # type: ignore[no-untyped-def]
-    """Measure the edges where the model puts them, fit the model to those measured
-    points (Levenberg–Marquardt, with the Gaussian prior (``prior_mean``, ``prior_sigma``) as extra
-    residuals), and again from there with a narrower search (ROUNDS); outliers beyond
-    OUTLIER_SIGMAS (MAD) dropped. Returns (params, information (8, 8), σ_px, residuals
+    """Measure the tube's centres where the model puts it, fit the model to those
+    measured points (Gauss–Newton, with the Gaussian prior (``prior_mean``,
+    ``prior_sigma``)), and again from there with a narrower search (SEARCH_ROUNDS_PX);
+    outliers beyond OUTLIER_SIGMAS (MAD) dropped. Returns (params, information (8, 8), σ_px, residuals
     used) or None."""
-    from scipy.optimize import least_squares
-
     params = prior_mean.copy()
     for search in SEARCH_ROUNDS_PX:
         found = _measure_at(view, params, search)
         if found is None:
             return None
-        idx, measured, normals = found
-        rows, sigma = _inliers(_residuals(view, params, idx, measured, normals), max(search / 2.0, 0.5))
+        rows, sigma = _inliers(_residuals(view, params, found), max(search / 2.0, 0.5))
         if rows is None:
             return None
 
-        def whitened(x: np.ndarray) -> np.ndarray:
-            return np.concatenate([_residuals(view, x, idx, measured, normals)[rows] / sigma,
-                                   (x - prior_mean) / prior_sigma])
-
-        def jacobian(x: np.ndarray) -> np.ndarray:
-            return np.vstack([_jacobian(view, x, idx, measured, normals)[rows] / sigma,
-                              np.diag(1.0 / prior_sigma)])
-
-        params = least_squares(whitened, params, jac=jacobian, x_scale=prior_sigma, method="lm", max_nfev=40).x
+        params = _solve_fixed(view, params, found, rows, sigma, (prior_mean, prior_sigma))
         log.debug("sheath span round ±%.0f px: %d residuals -> %s", search, len(rows), np.round(params, 4))
-    rows, sigma = _inliers(_residuals(view, params, idx, measured, normals), SEARCH_ROUNDS_PX[-1] / 2.0, rms=True)
+    rows, sigma = _inliers(_residuals(view, params, found), SEARCH_ROUNDS_PX[-1] / 2.0, rms=True)
     if rows is None:
         return None
-    jac = _jacobian(view, params, idx, measured, normals)[rows] / sigma
+    jac = _jacobian(view, params, found)[rows]
+    rows = rows[np.all(np.isfinite(jac), axis=1)]
+    jac = jac[np.all(np.isfinite(jac), axis=1)] / sigma
     info = jac.T @ jac + np.diag(1.0 / prior_sigma**2)
     return params, info, sigma, len(rows)
+
+
+def _solve_fixed(view: _View, params: np.ndarray, found, rows: np.ndarray, sigma: float,  # type: ignore[no-untyped-def]
+                 prior) -> np.ndarray:
+    """Gauss–Newton on fixed measured centres (the problem is nearly linear: a few steps
+    converge), minimising |r/σ|² + |(θ − μ)/σ_prior|²."""
+    mean, prior_sigma = prior
+    prior_info = np.diag(1.0 / prior_sigma**2)
+    for _ in range(GN_STEPS):
+        r = _residuals(view, params, found)[rows]
+        jac = _jacobian(view, params, found)[rows]
+        usable = np.isfinite(r) & np.all(np.isfinite(jac), axis=1)  # a line that now misses an edge
+        r, jac = r[usable], jac[usable]
+        delta = np.linalg.solve(jac.T @ jac / sigma**2 + prior_info,
+                                -(jac.T @ r / sigma**2 + prior_info @ (params - mean)))
+        params = params + delta
+        if np.max(np.abs(delta) / prior_sigma) < 1e-3:
+            break
+    return params
 
 
 def _inliers(r: np.ndarray, min_gate_px: float, rms: bool = False):  # type: ignore[no-untyped-def]
