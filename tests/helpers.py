@@ -243,3 +243,36 @@ def jpeg_4_4_4_q99() -> list[int]:
     import cv2
 
     return [cv2.IMWRITE_JPEG_QUALITY, 99, cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444]
+
+
+def draw_sheath(camera: CameraModel, node_from_cam: np.ndarray, curvature_per_m: np.ndarray, span_m: float = 1.0,
+                *, level_dn: float = 200.0, read_noise_dn: float = 1.5, supersample: int = 4,
+                rng: np.random.Generator | None = None) -> np.ndarray:
+    """(H, W, 3) uint8 image of a yellow tube of the tether's radius on black, leaving
+    the node along its axis with the given curvature (`camchain.vision.sheath_span`'s
+    model), drawn far to near as quads between consecutive outline points (its own
+    occlusion right), ``supersample``× anti-aliased, with Gaussian read noise."""
+    import cv2
+
+    from camchain import constants
+    from camchain.vision import sheath_span
+
+    rng = rng or np.random.default_rng(0)
+    s = np.linspace(0.0, span_m, 2000)
+    points, tangents = sheath_span.span_curve(np.asarray(curvature_per_m, dtype=float), span_m, s)
+    cam_from_node = invert_pose(node_from_cam)
+    edges = sheath_span.silhouette_edges(transform_points(cam_from_node, points), tangents @ cam_from_node[:3, :3].T,
+                                         constants.TETHER_RADIUS_M)
+    ok = np.all(edges[..., 2] > 1e-3, axis=1)
+    uv = np.full((len(s), 2, 2), np.nan)
+    uv[ok] = camera.project(edges[ok].reshape(-1, 3)).reshape(-1, 2, 2)
+    big = np.zeros((camera.height * supersample, camera.width * supersample), np.uint8)
+    order = np.flatnonzero(np.all(np.isfinite(uv), axis=(1, 2)))[::-1]
+    half = (supersample - 1) / 2.0  # pixel centres of the fine grid
+    for k0, k1 in zip(order[:-1], order[1:]):
+        quad = np.array([uv[k0, 0], uv[k0, 1], uv[k1, 1], uv[k1, 0]]) * supersample + half
+        if np.all(np.abs(quad) < 1e5):
+            cv2.fillConvexPoly(big, np.round(quad).astype(np.int32), int(level_dn), lineType=cv2.LINE_AA)
+    grey = cv2.resize(big, (camera.width, camera.height), interpolation=cv2.INTER_AREA).astype(float)
+    grey = np.clip(grey + rng.normal(0.0, read_noise_dn, grey.shape), 0, 255)
+    return np.dstack([grey, grey, 0.1 * grey]).astype(np.uint8)

@@ -378,6 +378,7 @@ def _inliers(r: np.ndarray, min_gate_px: float, rms: bool = False):  # type: ign
     mad = max(1.4826 * float(np.median(np.abs(r[valid] - centre))), EDGE_SIGMA_FLOOR_PX)
     keep = valid & (np.abs(r - centre) < max(OUTLIER_SIGMAS * mad, min_gate_px))
     if keep.sum() < MIN_SAMPLES:
+        log.debug("sheath span: %d of %d centres agree", keep.sum(), valid.sum())
         return None, None
     sigma = max(float(np.sqrt(np.mean(r[keep] ** 2))), EDGE_SIGMA_FLOOR_PX) if rms else mad
     return np.flatnonzero(keep), sigma
