@@ -40,7 +40,7 @@ EGL_FIX = (
 ROBOT_BOX_M = (0.25, 0.20, 0.15)  # length (node x), width (y), height (z)
 TETHER_SEGMENT_M = 1.0  # the tether tube is split into pieces this long, for culling
 TETHER_RING_STEP_M = 0.02  # tube ring spacing along the centreline
-TETHER_RING_SIDES = 48  # a 12-gon's outline is 3.4 % off round: 3 px at the near sheath (camchain.vision.sheath_span)
+TETHER_RING_SIDES = 12
 CULL_MARGIN_M = 1.0  # added to (VIEWS_AHEAD + 1) · spacing
 #: Extra pinhole border when nodes' cameras differ (principal point σ 1 px, focal 0.3 %:
 #: ≤ 5 px at the corners at 4 σ; 1640×1232 doubles it).
