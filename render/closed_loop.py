@@ -92,9 +92,8 @@ def run_closed_loop(
     result.json as the run's parameters. ``aiding`` ("accel,depth,heading,chord", a
     sequence of those names, or None: cameras only) simulates those sensors
     (`render.sensors`) and gives the localiser their readings as factors.
-    ``bend_sigma_deg``: the smooth-bend prior's σ
-    per span (None: from the tether's physics, `LocaliserConfig`; 0: off).
-    ``sheath_spans``: measure every span's bend from the sheath too (`LocaliserConfig`).
+    ``bend_sigma_deg``: the smooth-bend prior's σ per span (None: from the tether's
+    physics, `LocaliserConfig`; 0: off); ``sheath_spans``: as `LocaliserConfig`'s.
     ``node_design`` (`camchain.NODE_DESIGNS`) is the LED layout the nodes are built to,
     in the simulator and in the localiser's spec. ``on_frame(index, output)`` sees each
     frame's own output as it is made (a recording of every frame: `camchain.cli.recordings`).
@@ -112,11 +111,10 @@ def run_closed_loop(
         "dist_k1_k2_p1_p2_k3": [float(v) for v in camera.dist[:5]],
     }
     config["faults"] = plan.specs
-    config["node_design"] = chain.design
+    config["node_design"], config["sheath_spans"] = chain.design, sheath_spans
     shapes, times_s = _shapes(scenario, length_m, spacing_m, frames, seed, shape_seed)
     rng = np.random.default_rng(seed)
     localiser = LocaliserConfig(bend_sigma_rad=bend_sigma_setting(bend_sigma_deg), sheath_spans=sheath_spans)
-    config["sheath_spans"] = sheath_spans
     per_frame: list[dict[str, Any]] = []
     images: list[list[Frame]] = []
     output: RunOutput | None = None
