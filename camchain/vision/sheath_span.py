@@ -77,8 +77,8 @@ class SpanFit:
     covariance : (6, 6) gtsam tangent order (rotation, translation) at node j, right
         perturbation: the fit's information, the span's and clamps' tolerances, roll free
     curvature_per_m : (4,) a_y, a_z, b_y, b_z
-    sigma_px : the edge σ used (the fit's residual RMS)
-    samples : edge residuals used
+    sigma_px : the centre residuals' σ used (their RMS after the fit)
+    samples : centre residuals used
     """
 
     node_i_from_node_j: np.ndarray
@@ -307,8 +307,8 @@ def _initial_params(guess_node_i_from_node_j: np.ndarray, span_m: float) -> np.n
 
 
 def _measure_at(view: _View, params: np.ndarray, search_px: float):  # type: ignore[no-untyped-def]
-    """The samples in view at ``params``, their measured edges (hidden ones NaN) and
-    cross-lines; None when too few are in view."""
+    """(indices, model centres (M, 2), normals (M, 2), measured centre offsets (M,),
+    hidden ones NaN) of the samples in view at ``params``; None when too few are."""
     uv, edges, axis = _edges_uv(view, params, with_points=True)
     idx = _choose_samples(view, uv)
     if len(idx) < MIN_SAMPLES:
@@ -324,8 +324,8 @@ def _gauss_newton(view: _View, prior_mean: np.ndarray, prior_sigma: np.ndarray):
     """Measure the tube's centres where the model puts it, fit the model to those
     measured points (Gauss–Newton, with the Gaussian prior (``prior_mean``,
     ``prior_sigma``)), and again from there with a narrower search (SEARCH_ROUNDS_PX);
-    outliers beyond OUTLIER_SIGMAS (MAD) dropped. Returns (params, information (8, 8), σ_px, residuals
-    used) or None."""
+    outliers beyond OUTLIER_SIGMAS (MAD) dropped. Returns (params, information (8, 8),
+    σ_px, residuals used) or None."""
     params = prior_mean.copy()
     for search in SEARCH_ROUNDS_PX:
         found = _measure_at(view, params, search)
@@ -404,7 +404,7 @@ def end_pose_covariance(curvature_per_m: np.ndarray, cov_curvature: np.ndarray, 
     cov = g @ cov_curvature @ g.T
     rot_t, p = end[:3, :3].T, end[:3, 3]
     # The start tilted by δ (about the start's y, z): the end turns by Rᵀδ, moves by Rᵀ(δ × p).
-    tilt = np.vstack([np.column_stack([rot_t @ e, rot_t @ np.cross(e, p)]) for e in np.eye(3)[1:]]).reshape(2, 6).T
+    tilt = np.column_stack([np.concatenate([rot_t @ e, rot_t @ np.cross(e, p)]) for e in np.eye(3)[1:]])
     cov += constants.CLAMP_COAXIAL_SIGMA_RAD**2 * tilt @ tilt.T
     cov[1, 1] += constants.CLAMP_COAXIAL_SIGMA_RAD**2
     cov[2, 2] += constants.CLAMP_COAXIAL_SIGMA_RAD**2
@@ -428,9 +428,11 @@ def fit_span(
     """Measure the span from node i (this camera's node) to node i+1, ``span_m`` of
     tether, from the sheath's outline; None when too little of it is seen.
 
-    ``guess_node_i_from_node_j`` (4, 4) only starts the fit (its end position sets the
-    first arc). The priors: the exit as the camera sees it to the stated mount σ ⊕ the
-    clamp's, each curvature component to ``max_curvature_per_m`` (weak).
+    ``guess_node_i_from_node_j`` (4, 4), node i+1 as placed so far, starts the fit: its
+    end position sets the first arc. The priors: the exit as the camera sees it to the
+    stated mount σ ⊕ the clamp's; each curvature component within ``max_curvature_per_m``
+    (the tightest bend the tether takes) of that first arc — weak, but it keeps a bend
+    the image cannot see (up or down, end-on) where the chain has it.
     """
     if image_rgb.ndim != 3 or image_rgb.shape[2] != 3:
         raise ValueError(f"image_rgb must be (H, W, 3), got {image_rgb.shape}")
