@@ -43,3 +43,18 @@ def test_a_small_sweep_writes_its_record_and_picture(tmp_path, capsys):
     # An earlier evaluation is not replaced without --force.
     assert main(argv) == 2
     assert "already holds an evaluation" in capsys.readouterr().err
+
+
+def test_sheath_spans_reach_the_localiser_and_the_record(tmp_path, capsys):
+    out = tmp_path / "ev"
+    argv = ["eval", "--trials", "1", "--length", "6", "--first-shape-seed", "3", "--jobs", "1", "--no-progress",
+            "--sheath-spans", "--out", str(out)]
+    assert main(argv) == 0
+    doc = json.loads((out / "eval.json").read_text())
+    assert doc["options"]["sheath_spans"] is True
+    alone = run_closed_loop(scenario="random", shape_seed=3, seed=1, length_m=6.0, progress=False, sheath_spans=True)
+    assert alone.result["config"]["sheath_spans"] is True
+    assert doc["trials"][0]["robot"]["error_m"] == pytest.approx(alone.result["robot"]["error_m"], rel=1e-9)
+    plain = run_closed_loop(scenario="random", shape_seed=3, seed=1, length_m=6.0, progress=False)
+    assert plain.result["config"]["sheath_spans"] is False
+    assert plain.result["robot"]["error_m"] != pytest.approx(alone.result["robot"]["error_m"], rel=1e-9)
