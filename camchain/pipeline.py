@@ -2,7 +2,8 @@
 
 frames → detections → triplets → P3P links (camchain.vision, per camera) → consensus
 start, robust between-factor solve, outlier loop, sheath fallback (camchain.graph) →
-per-LED refinement (camchain.graph.bundle) → `Localisation`, with the localiser's own
+[each span's bend from its sheath, `LocaliserConfig.sheath_spans`] → per-LED refinement
+(camchain.graph.bundle) → `Localisation`, with the localiser's own
 reason for every unused link. Nothing here knows whether the frames were rendered or
 recorded.
 """
