@@ -10,6 +10,11 @@ is fitted on the frame itself), connected components, a split of components that
 several significant peaks (LEDs of one colour merge at range in turbid water),
 intensity-weighted centroids and their noise. Grouping into triplets and identities is
 in `camchain.vision.triplets`.
+
+All of that runs only in windows round the pixels that could pass the threshold
+(`camchain.vision.roi`), with the noise model read off histograms: the same blobs as
+the whole-frame computation (``DetectorConfig(roi=False)``, kept as the reference the
+tests and benchmarks compare against) at a fraction of its cost.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import numpy as np
 
 from camchain.errors import ConfigError, DetectionError
 from camchain.spec import LedColour
+from camchain.vision.roi import CELL_PX, candidate_windows, fit_noise_model_histogram, photon_transfer_fit
 
 log = logging.getLogger(__name__)
 
@@ -46,6 +52,8 @@ class DetectorConfig:
     size_sigma_px : a further floor per pixel of blob area: large (near, clipped,
         haloed) blobs are biased by asymmetric surroundings — measured on rendered
         frames: ≈ 0.2 px rms per axis for 50–70 px blobs, 0.04 px for 5–15 px ones
+    roi : work only in windows round candidate pixels (same blobs); False runs every
+        step on the whole frame, the reference
     """
 
     tophat_px: int = 31
@@ -58,8 +66,11 @@ class DetectorConfig:
     model_sigma_px: float = 0.05
     size_sigma_px: float = 0.0035
     peak_separation_px: int = 2
+    roi: bool = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.roi, bool):
+            raise ConfigError(f"DetectorConfig.roi must be True or False, got {self.roi!r}")
         for name in ("tophat_px", "max_area_px", "min_area_px", "peak_separation_px"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
@@ -113,7 +124,8 @@ def fit_noise_model(image_rgb: np.ndarray, bins: int = 12) -> tuple[float, float
 
     Horizontal neighbour differences cancel smooth structure; per level bin the
     median absolute difference gives σ robustly (sparse LEDs and edges are outliers).
-    Returns (σ_read in DN, g in DN).
+    Returns (σ_read in DN, g in DN). The reference computation: the detector reads the
+    same statistics off histograms (`camchain.vision.roi.fit_noise_model_histogram`).
     """
     img = image_rgb[::4, : image_rgb.shape[1] // 2 * 2].astype(np.float32)
     level = 0.5 * (img[:, 1::2] + img[:, 0::2]).reshape(-1)
@@ -131,18 +143,15 @@ def fit_noise_model(image_rgb: np.ndarray, bins: int = 12) -> tuple[float, float
         xs.append(float(np.median(level[sel])))
         ys.append(sigma**2)
         ws.append(float(sel.sum()))
-    if len(xs) < 2 or np.ptp(xs) < 5.0:
-        read = float(np.sqrt(max(np.average(ys, weights=ws) if ys else 0.25, 0.25)))
-        return read, 0.0
-    design = np.column_stack([np.ones(len(xs)), xs]) * np.sqrt(ws)[:, None]
-    a, g = np.linalg.lstsq(design, np.array(ys) * np.sqrt(ws), rcond=None)[0]
-    return float(np.sqrt(max(a, 0.25))), float(max(g, 0.0))
+    return photon_transfer_fit(xs, ys, ws)
 
 
 def detect_leds(image_rgb: np.ndarray, node_id: int = -1, config: DetectorConfig | None = None) -> FrameDetections:
     """Find LED blobs in an (H, W, 3) uint8 RGB image (any strides; H, W >= 1).
 
     An image of another type, shape or dtype, or an empty one, raises `DetectionError`.
+    Blobs come in chroma-channel order (R, G, B), then in raster order of their
+    connected component's first pixel, then in split order.
     """
     cfg = config or DetectorConfig()
     if not isinstance(image_rgb, np.ndarray):
@@ -151,39 +160,83 @@ def detect_leds(image_rgb: np.ndarray, node_id: int = -1, config: DetectorConfig
         raise DetectionError(f"expected an (H, W, 3) uint8 image, got {image_rgb.shape} {image_rgb.dtype}")
     if image_rgb.size == 0:
         raise DetectionError(f"empty image {image_rgb.shape}")
-    read_sigma, gain = fit_noise_model(image_rgb)
-    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (cfg.tophat_px, cfg.tophat_px))
-    r, g, b = cv2.split(image_rgb)
-    # Local level for the shot-noise term: the brightest channel's local opening.
-    level = cv2.morphologyEx(cv2.max(cv2.max(r, g), b), cv2.MORPH_OPEN, kernel).astype(np.float32)
-    # Chroma noise: a difference of two channels, each with σ²(level).
-    sigma_map = np.sqrt(2.0 * (read_sigma**2 + gain * level))
-    threshold_map = np.maximum(cfg.min_threshold_dn, cfg.threshold_sigma * sigma_map)
-    raw_tophat = cv2.morphologyEx(image_rgb, cv2.MORPH_TOPHAT, kernel).astype(np.float32)
-    saturated = cv2.max(cv2.max(r, g), b) >= SATURATION_DN
-    channels = (r, g, b)
+    noise = (fit_noise_model_histogram(image_rgb) if cfg.roi else None) or fit_noise_model(image_rgb)
+    read_sigma, gain = noise
+    height, width = image_rgb.shape[:2]
     rejected = {"area": 0, "shape": 0, "split": 0}
-    blobs: list[LedBlob] = []
-    k = 2 * cfg.peak_separation_px + 1
+    found: list[tuple[tuple[int, int, int, int], LedBlob]] = []
+    if cfg.roi:
+        # The threshold map is never below its value at zero level (float32 rounding
+        # aside: 0.1 % below it is still a superset of the detector's pixels).
+        floor_dn = 0.999 * max(cfg.min_threshold_dn, cfg.threshold_sigma * np.sqrt(2.0) * read_sigma)
+        windows, owners = candidate_windows(image_rgb, floor_dn, _context_px(cfg), SATURATION_FILL_PX, SATURATION_DN)
+    else:
+        windows, owners = [(0, height, 0, width)], None
+    for index, (y0, y1, x0, x1) in enumerate(windows):
+        owner = None if owners is None else (owners, index + 1)
+        found += _detect_window(image_rgb[y0:y1, x0:x1], (y0, x0), owner, noise, cfg, rejected)
+    found.sort(key=lambda item: item[0])
+    return FrameDetections(
+        node_id, tuple(blob for _, blob in found), read_sigma,
+        float(cfg.threshold_sigma * np.sqrt(2.0) * read_sigma), rejected, gain,
+    )
+
+
+def _context_px(cfg: DetectorConfig) -> int:
+    """How far from a pixel the detector looks to decide it: the top-hat's opening (an
+    erosion then a dilation), the clipped-core fill, the 0.8 px smoothing (OpenCV's
+    7-tap kernel) and the local-maximum square."""
+    return 2 * (cfg.tophat_px // 2) + SATURATION_FILL_PX // 2 + 3 + cfg.peak_separation_px + 1
+
+
+def _filled_chromas(channels: tuple[np.ndarray, ...], saturated: np.ndarray) -> list[np.ndarray]:
+    """The three chroma images, chroma_c = I_c − max(other channels) (≥ 0), clipped cores filled.
+
+    A clipped LED core is white (every channel at full scale), so its chroma is a ring
+    round a hole. Fill each clipped pixel from the strongest chroma ring around it, in
+    that ring's colour only.
+    """
     chromas = [
-        cv2.subtract(channels[c], cv2.max(channels[(c + 1) % 3], channels[(c + 2) % 3]))  # ≥ 0
+        cv2.subtract(channels[c], cv2.max(channels[(c + 1) % 3], channels[(c + 2) % 3]))
         for c in range(3)
     ]
-    # A clipped LED core is white (every channel at full scale), so its chroma is a ring
-    # round a hole. Fill each clipped pixel from the strongest chroma ring around it, in
-    # that ring's colour only.
-    clipped = saturated
-    if clipped.any():
+    if saturated.any():
         ring = np.ones((SATURATION_FILL_PX, SATURATION_FILL_PX), np.uint8)
         dilated = np.stack([cv2.dilate(ch, ring) for ch in chromas])
         winner = np.argmax(dilated, axis=0)
         for c in range(3):
-            fill = clipped & (winner == c)
+            fill = saturated & (winner == c)
             chromas[c] = np.where(fill, np.maximum(chromas[c], dilated[c]), chromas[c])
             chromas[(c + 1) % 3] = np.where(fill, 0, chromas[(c + 1) % 3]).astype(np.uint8)
             chromas[(c + 2) % 3] = np.where(fill, 0, chromas[(c + 2) % 3]).astype(np.uint8)
+    return chromas
+
+
+def _detect_window(image_rgb, origin, owner, noise, cfg, rejected):  # type: ignore[no-untyped-def]
+    """The blobs of one window of the frame, each with its sort key (colour, first
+    pixel's v and u, part), as (key, LedBlob); counts rejections into ``rejected``.
+
+    ``origin``: (v, u) of the window's corner in the frame. ``owner``: (coarse label
+    map, label) — only components whose first pixel lies in a cell of that label are
+    this window's (the rest belong to another window, or lie in its margin); None keeps
+    every component.
+    """
+    read_sigma, gain = noise
+    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (cfg.tophat_px, cfg.tophat_px))
+    channels = (cv2.extractChannel(image_rgb, 0), cv2.extractChannel(image_rgb, 1), cv2.extractChannel(image_rgb, 2))
+    brightest = cv2.max(cv2.max(channels[0], channels[1]), channels[2])
+    # Local level for the shot-noise term: the brightest channel's local opening.
+    level = cv2.morphologyEx(brightest, cv2.MORPH_OPEN, kernel).astype(np.float32)
+    # Chroma noise: a difference of two channels, each with σ²(level).
+    sigma_map = np.sqrt(2.0 * (read_sigma**2 + gain * level))
+    threshold_map = np.maximum(cfg.min_threshold_dn, cfg.threshold_sigma * sigma_map)
+    raw_tophat = None  # only for the flux of the blobs found: computed on demand
+    saturated = brightest >= SATURATION_DN
+    chromas = _filled_chromas(channels, saturated)
+    k = 2 * cfg.peak_separation_px + 1
+    found = []
     for c, colour in enumerate(COLOURS):
-        chroma = cv2.morphologyEx(chromas[c].astype(np.uint8), cv2.MORPH_TOPHAT, kernel).astype(np.float32)
+        chroma = cv2.morphologyEx(chromas[c], cv2.MORPH_TOPHAT, kernel).astype(np.float32)
         mask = (chroma > threshold_map).astype(np.uint8)
         if not mask.any():
             continue
@@ -192,6 +245,10 @@ def detect_leds(image_rgb: np.ndarray, node_id: int = -1, config: DetectorConfig
         local_max = (smooth >= cv2.dilate(smooth, np.ones((k, k), np.uint8))) & (mask > 0)
         for label in range(1, count):
             x0, y0, w, h, area = stats[label]
+            first_u = x0 + int(np.argmax(labels[y0, x0 : x0 + w] == label))
+            first = (y0 + origin[0], first_u + origin[1])
+            if owner is not None and owner[0][first[0] // CELL_PX, first[1] // CELL_PX] != owner[1]:
+                continue
             if area < cfg.min_area_px:
                 continue
             if area > cfg.max_area_px:
@@ -205,14 +262,13 @@ def detect_leds(image_rgb: np.ndarray, node_id: int = -1, config: DetectorConfig
             peaks = _significant_peaks(local_max[sl] & in_blob, smooth[sl], sigma_map[sl], cfg.min_dip_sigma)
             if len(peaks) > 1:
                 rejected["split"] += 1
-            for part in _split_by_peaks(in_blob, peaks):
-                blob = _measure(part, sl, chroma, raw_tophat, saturated, sigma_map, colour, cfg)
+            if raw_tophat is None:
+                raw_tophat = cv2.morphologyEx(image_rgb, cv2.MORPH_TOPHAT, kernel).astype(np.float32)
+            for part_index, part in enumerate(_split_by_peaks(in_blob, peaks)):
+                blob = _measure(part, sl, origin, chroma, raw_tophat, saturated, sigma_map, colour, cfg)
                 if blob is not None:
-                    blobs.append(blob)
-    return FrameDetections(
-        node_id, tuple(blobs), read_sigma, float(cfg.threshold_sigma * np.sqrt(2.0) * read_sigma),
-        rejected, gain,
-    )
+                    found.append(((c, first[0], first[1], part_index), blob))
+    return found
 
 
 def _elongation(mask: np.ndarray, values: np.ndarray) -> float:
@@ -273,8 +329,9 @@ def _split_by_peaks(in_blob: np.ndarray, peaks: list[tuple[float, float]]) -> li
     return parts
 
 
-def _measure(part, sl, chroma, raw_tophat, saturated, sigma_map, colour, cfg):  # type: ignore[no-untyped-def]
-    """Centroid, noise and flux of one blob, or None if too small."""
+def _measure(part, sl, origin, chroma, raw_tophat, saturated, sigma_map, colour, cfg):  # type: ignore[no-untyped-def]
+    """Centroid, noise and flux of one blob (``sl``: its box in the window whose corner
+    is at ``origin`` (v, u) in the frame), or None if too small."""
     vv, uu = np.nonzero(part)
     if len(uu) < cfg.min_area_px:
         return None
@@ -282,8 +339,8 @@ def _measure(part, sl, chroma, raw_tophat, saturated, sigma_map, colour, cfg):  
     total = weights.sum()
     if total <= 0:
         return None
-    u = uu + sl[1].start
-    v = vv + sl[0].start
+    u = uu + (sl[1].start + origin[1])
+    v = vv + (sl[0].start + origin[0])
     cu, cv = float((weights * u).sum() / total), float((weights * v).sum() / total)
     du, dv = u - cu, v - cv
     # var(ū) = Σ (u_i − ū)² σ_i² / (Σ w)²: weighted-centroid error propagation, with the
