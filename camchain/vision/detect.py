@@ -27,6 +27,7 @@ import numpy as np
 
 from camchain.errors import ConfigError, DetectionError
 from camchain.spec import LedColour
+from camchain.vision import blobs
 from camchain.vision.roi import CELL_PX, candidate_windows, fit_noise_model_histogram, photon_transfer_fit
 
 log = logging.getLogger(__name__)
@@ -166,10 +167,8 @@ def detect_leds(image_rgb: np.ndarray, node_id: int = -1, config: DetectorConfig
     rejected = {"area": 0, "shape": 0, "split": 0}
     found: list[tuple[tuple[int, int, int, int], LedBlob]] = []
     if cfg.roi:
-        # The threshold map is never below its value at zero level (float32 rounding
-        # aside: 0.1 % below it is still a superset of the detector's pixels).
-        floor_dn = 0.999 * max(cfg.min_threshold_dn, cfg.threshold_sigma * np.sqrt(2.0) * read_sigma)
-        windows, owners = candidate_windows(image_rgb, floor_dn, _context_px(cfg), SATURATION_FILL_PX, SATURATION_DN)
+        windows, owners = candidate_windows(image_rgb, _floor_dn(cfg, read_sigma), _context_px(cfg),
+                                            SATURATION_FILL_PX, SATURATION_DN)
     else:
         windows, owners = [(0, height, 0, width)], None
     for index, (y0, y1, x0, x1) in enumerate(windows):
@@ -182,34 +181,92 @@ def detect_leds(image_rgb: np.ndarray, node_id: int = -1, config: DetectorConfig
     )
 
 
+def _floor_dn(cfg: DetectorConfig, read_sigma: float) -> float:
+    """A level no threshold of the frame is below: the threshold at zero signal (less
+    0.1 %, for the float32 rounding of the threshold map)."""
+    return 0.999 * max(cfg.min_threshold_dn, cfg.threshold_sigma * np.sqrt(2.0) * read_sigma)
+
+
 def _context_px(cfg: DetectorConfig) -> int:
     """How far from a pixel the detector looks to decide it: the top-hat's opening (an
     erosion then a dilation), the clipped-core fill, the 0.8 px smoothing (OpenCV's
     7-tap kernel) and the local-maximum square."""
-    return 2 * (cfg.tophat_px // 2) + SATURATION_FILL_PX // 2 + 3 + cfg.peak_separation_px + 1
+    return 2 * (cfg.tophat_px // 2) + SATURATION_FILL_PX // 2 + _SMOOTH_RADIUS_PX + cfg.peak_separation_px + 1
 
 
-def _filled_chromas(channels: tuple[np.ndarray, ...], saturated: np.ndarray) -> list[np.ndarray]:
-    """The three chroma images, chroma_c = I_c − max(other channels) (≥ 0), clipped cores filled.
+_SMOOTH_SIGMA_PX, _SMOOTH_RADIUS_PX = 0.8, 3  # OpenCV's float kernel: 2·⌈3.2⌉ + 1 = 7 taps
+
+
+def _noise_sigma(level: np.ndarray, noise: tuple[float, float]) -> np.ndarray:
+    """Chroma noise σ, DN, at these local levels (uint8): a difference of two channels,
+    each with σ²(level) = σ_read² + g·level."""
+    read_sigma, gain = noise
+    return np.sqrt(2.0 * (read_sigma**2 + gain * level.astype(np.float32)))
+
+
+def _filled_chromas(channels: tuple[np.ndarray, ...], brightest: np.ndarray) -> list[np.ndarray]:
+    """The three chroma images, chroma_c = I_c − max(other channels) (≥ 0, uint8), with
+    clipped cores filled.
 
     A clipped LED core is white (every channel at full scale), so its chroma is a ring
-    round a hole. Fill each clipped pixel from the strongest chroma ring around it, in
-    that ring's colour only.
+    round a hole. Fill each clipped pixel (brightest channel ≥ SATURATION_DN) from the
+    strongest chroma ring around it, in that ring's colour only.
     """
     chromas = [
         cv2.subtract(channels[c], cv2.max(channels[(c + 1) % 3], channels[(c + 2) % 3]))
         for c in range(3)
     ]
-    if saturated.any():
-        ring = np.ones((SATURATION_FILL_PX, SATURATION_FILL_PX), np.uint8)
-        dilated = np.stack([cv2.dilate(ch, ring) for ch in chromas])
-        winner = np.argmax(dilated, axis=0)
-        for c in range(3):
-            fill = saturated & (winner == c)
-            chromas[c] = np.where(fill, np.maximum(chromas[c], dilated[c]), chromas[c])
-            chromas[(c + 1) % 3] = np.where(fill, 0, chromas[(c + 1) % 3]).astype(np.uint8)
-            chromas[(c + 2) % 3] = np.where(fill, 0, chromas[(c + 2) % 3]).astype(np.uint8)
+    if cv2.minMaxLoc(brightest)[1] < SATURATION_DN:
+        return chromas
+    vv, uu = np.nonzero(brightest >= SATURATION_DN)
+    ring = np.ones((SATURATION_FILL_PX, SATURATION_FILL_PX), np.uint8)
+    dilated = np.stack([cv2.dilate(ch, ring)[vv, uu] for ch in chromas])
+    own = [ch[vv, uu] for ch in chromas]
+    winner = np.argmax(dilated, axis=0)
+    for c in range(3):
+        fill = winner == c
+        chromas[c][vv[fill], uu[fill]] = np.maximum(own[c][fill], dilated[c][fill])
+        chromas[(c + 1) % 3][vv[fill], uu[fill]] = 0
+        chromas[(c + 2) % 3][vv[fill], uu[fill]] = 0
     return chromas
+
+
+def _components(tophat: np.ndarray, level: np.ndarray, noise: tuple[float, float], cfg: DetectorConfig):  # type: ignore[no-untyped-def]
+    """The pixels above the threshold map, max(min_threshold_dn, threshold_sigma·σ(level)),
+    as 8-connected components: (labels, stats, (v, u) of the labels' corner, (vv, uu)
+    of the pixels in raster order), or None when no pixel passes. The map is evaluated
+    only where the top-hat clears its floor (`_floor_dn`)."""
+    _, above = cv2.threshold(tophat, _floor_dn(cfg, noise[0]), 1, cv2.THRESH_BINARY)
+    points = cv2.findNonZero(above)  # raster order
+    if points is None:
+        return None
+    points = points.reshape(-1, 2)  # (u, v) rows
+    uu, vv = points[:, 0], points[:, 1]
+    threshold = np.maximum(cfg.min_threshold_dn, cfg.threshold_sigma * _noise_sigma(level[vv, uu], noise))
+    keep = tophat[vv, uu].astype(np.float32) > threshold
+    if not keep.any():
+        return None
+    uu, vv = uu[keep], vv[keep]
+    v0, u0 = int(vv.min()), int(uu.min())
+    mask = np.zeros((int(vv.max()) - v0 + 1, int(uu.max()) - u0 + 1), np.uint8)
+    mask[vv - v0, uu - u0] = 1
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    return labels, stats, (v0, u0), (vv, uu)
+
+
+def _smoothed(tophat: np.ndarray, box: tuple[slice, slice], cfg: DetectorConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(smoothed top-hat, its local maxima) over ``box`` of the window: a Gaussian of
+    σ 0.8 px, and the pixels no lower than any within ``peak_separation_px``. Computed
+    on the box grown by the filters' reach, so inside the box they are what they are
+    on the whole window."""
+    pad = _SMOOTH_RADIUS_PX + cfg.peak_separation_px
+    v0, u0 = max(box[0].start - pad, 0), max(box[1].start - pad, 0)
+    grown = tophat[v0 : box[0].stop + pad, u0 : box[1].stop + pad].astype(np.float32)
+    smooth = cv2.GaussianBlur(grown, (0, 0), _SMOOTH_SIGMA_PX)
+    k = 2 * cfg.peak_separation_px + 1
+    local_max = smooth >= cv2.dilate(smooth, np.ones((k, k), np.uint8))
+    inner = (slice(box[0].start - v0, box[0].stop - v0), slice(box[1].start - u0, box[1].stop - u0))
+    return smooth[inner], local_max[inner]
 
 
 def _detect_window(image_rgb, origin, owner, noise, cfg, rejected):  # type: ignore[no-untyped-def]
@@ -221,135 +278,100 @@ def _detect_window(image_rgb, origin, owner, noise, cfg, rejected):  # type: ign
     this window's (the rest belong to another window, or lie in its margin); None keeps
     every component.
     """
-    read_sigma, gain = noise
     kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (cfg.tophat_px, cfg.tophat_px))
-    channels = (cv2.extractChannel(image_rgb, 0), cv2.extractChannel(image_rgb, 1), cv2.extractChannel(image_rgb, 2))
+    channels = tuple(cv2.extractChannel(image_rgb, c) for c in range(3))
     brightest = cv2.max(cv2.max(channels[0], channels[1]), channels[2])
     # Local level for the shot-noise term: the brightest channel's local opening.
-    level = cv2.morphologyEx(brightest, cv2.MORPH_OPEN, kernel).astype(np.float32)
-    # Chroma noise: a difference of two channels, each with σ²(level).
-    sigma_map = np.sqrt(2.0 * (read_sigma**2 + gain * level))
-    threshold_map = np.maximum(cfg.min_threshold_dn, cfg.threshold_sigma * sigma_map)
-    raw_tophat = None  # only for the flux of the blobs found: computed on demand
-    saturated = brightest >= SATURATION_DN
-    chromas = _filled_chromas(channels, saturated)
-    k = 2 * cfg.peak_separation_px + 1
+    level = cv2.morphologyEx(brightest, cv2.MORPH_OPEN, kernel)
+    chromas = _filled_chromas(channels, brightest)
+    raw: list[np.ndarray] = []  # the raw top-hat, for the flux of the blobs found: on demand
+
+    def raw_tophat() -> np.ndarray:
+        if not raw:
+            raw.append(cv2.morphologyEx(image_rgb, cv2.MORPH_TOPHAT, kernel))
+        return raw[0]
+
     found = []
     for c, colour in enumerate(COLOURS):
-        chroma = cv2.morphologyEx(chromas[c], cv2.MORPH_TOPHAT, kernel).astype(np.float32)
-        mask = (chroma > threshold_map).astype(np.uint8)
-        if not mask.any():
-            continue
-        count, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-        smooth = cv2.GaussianBlur(chroma, (0, 0), 0.8)
-        local_max = (smooth >= cv2.dilate(smooth, np.ones((k, k), np.uint8))) & (mask > 0)
-        for label in range(1, count):
-            x0, y0, w, h, area = stats[label]
-            first_u = x0 + int(np.argmax(labels[y0, x0 : x0 + w] == label))
-            first = (y0 + origin[0], first_u + origin[1])
-            if owner is not None and owner[0][first[0] // CELL_PX, first[1] // CELL_PX] != owner[1]:
-                continue
-            if area < cfg.min_area_px:
-                continue
-            if area > cfg.max_area_px:
-                rejected["area"] += 1
-                continue
-            sl = (slice(y0, y0 + h), slice(x0, x0 + w))
-            in_blob = labels[sl] == label
-            if area >= 8 and _elongation(in_blob, chroma[sl]) > cfg.max_elongation:
-                rejected["shape"] += 1
-                continue
-            peaks = _significant_peaks(local_max[sl] & in_blob, smooth[sl], sigma_map[sl], cfg.min_dip_sigma)
-            if len(peaks) > 1:
-                rejected["split"] += 1
-            if raw_tophat is None:
-                raw_tophat = cv2.morphologyEx(image_rgb, cv2.MORPH_TOPHAT, kernel).astype(np.float32)
-            for part_index, part in enumerate(_split_by_peaks(in_blob, peaks)):
-                blob = _measure(part, sl, origin, chroma, raw_tophat, saturated, sigma_map, colour, cfg)
-                if blob is not None:
-                    found.append(((c, first[0], first[1], part_index), blob))
+        tophat = cv2.morphologyEx(chromas[c], cv2.MORPH_TOPHAT, kernel)
+        parts = _components(tophat, level, noise, cfg)
+        if parts is not None:
+            images = (tophat, level, brightest, raw_tophat)
+            found += _colour_blobs(c, parts, images, origin, owner, noise, cfg, rejected)
     return found
 
 
-def _elongation(mask: np.ndarray, values: np.ndarray) -> float:
-    """sqrt of the ratio of a blob's second-moment eigenvalues (1 = round)."""
-    vv, uu = np.nonzero(mask)
-    w = np.maximum(values[vv, uu].astype(float), 1e-6)
-    cu, cv = np.average(uu, weights=w), np.average(vv, weights=w)
-    cov = np.cov(np.stack([uu - cu, vv - cv]), aweights=w) + np.eye(2) * 1e-3
-    eig = np.linalg.eigvalsh(cov)
-    return float(np.sqrt(eig[1] / eig[0]))
+def _colour_blobs(c, parts, images, origin, owner, noise, cfg, rejected):  # type: ignore[no-untyped-def]
+    """(key, LedBlob) of the components of chroma channel ``c`` that this window owns
+    and that pass the area and shape tests; counts the rejections."""
+    labels, stats, (lv, lu), (vv, uu) = parts
+    tophat, level, brightest, raw_tophat = images
+    label = labels[vv - lv, uu - lu]
+    order, starts = blobs.segments(label)
+    vv, uu, label = vv[order], uu[order], label[order]
+    area = np.diff(np.r_[starts, len(vv)])
+    first_v, first_u = vv[starts] + origin[0], uu[starts] + origin[1]  # raster-first pixel
+    keep = area >= cfg.min_area_px
+    if owner is not None:
+        keep &= owner[0][first_v // CELL_PX, first_u // CELL_PX] == owner[1]
+    large = keep & (area > cfg.max_area_px)
+    weights = tophat[vv, uu].astype(float)
+    line = keep & ~large & (area >= 8) & (blobs.elongation(vv, uu, weights, starts) > cfg.max_elongation)
+    rejected["area"] += int(large.sum())
+    rejected["shape"] += int(line.sum())
+    keep &= ~large & ~line
+    if not keep.any():
+        return []
+    pixels = np.repeat(keep, area)
+    box = (slice(int(vv[pixels].min()), int(vv[pixels].max()) + 1), slice(int(uu[pixels].min()), int(uu[pixels].max()) + 1))
+    smooth, local_max = _smoothed(tophat, box, cfg)
+    at_peak = np.zeros(len(vv), int)
+    at_peak[pixels] = local_max[vv[pixels] - box[0].start, uu[pixels] - box[1].start]
+    peaks_per = np.add.reduceat(at_peak, starts)
+    sigma = _noise_sigma(level[vv, uu], noise)
+    clipped = brightest[vv, uu] >= SATURATION_DN
+    raw = raw_tophat()[vv, uu]
+    whole = keep & (peaks_per <= 1)  # one peak (or none inside): the component is one LED
+    found = []
+    if whole.any():
+        selected = np.repeat(whole, area)
+        measured = blobs.measure(vv[selected] + origin[0], uu[selected] + origin[1], weights[selected],
+                                 sigma[selected], raw[selected], clipped[selected],
+                                 np.r_[0, np.cumsum(area[whole])[:-1]], cfg.model_sigma_px, cfg.size_sigma_px)
+        keys = [(c, int(v), int(u), 0) for v, u in zip(first_v[whole], first_u[whole])]
+        found += zip(keys, _led_blobs(measured, COLOURS[c]))
+    for k in np.flatnonzero(keep & ~whole):  # several local maxima: split at real dips
+        x0, y0, w, h, _ = stats[label[starts[k]]]
+        in_blob = labels[y0 : y0 + h, x0 : x0 + w] == label[starts[k]]
+        sl = (slice(y0 + lv, y0 + lv + h), slice(x0 + lu, x0 + lu + w))
+        inner = (slice(sl[0].start - box[0].start, sl[0].stop - box[0].start),
+                 slice(sl[1].start - box[1].start, sl[1].stop - box[1].start))
+        peaks = blobs.significant_peaks(local_max[inner] & in_blob, smooth[inner], _noise_sigma(level[sl], noise),
+                                        cfg.min_dip_sigma)
+        if len(peaks) > 1:
+            rejected["split"] += 1
+        segment = slice(starts[k], starts[k] + area[k])
+        part_of = _part_of(in_blob, peaks, vv[segment] - sl[0].start, uu[segment] - sl[1].start)
+        for part_index in range(max(len(peaks), 1)):
+            mine = np.flatnonzero(part_of == part_index) + starts[k]
+            if len(mine) < cfg.min_area_px:
+                continue
+            stats_part = blobs.measure(vv[mine] + origin[0], uu[mine] + origin[1], weights[mine], sigma[mine],
+                                       raw[mine], clipped[mine], np.zeros(1, int), cfg.model_sigma_px, cfg.size_sigma_px)
+            found.append(((c, int(first_v[k]), int(first_u[k]), part_index), _led_blobs(stats_part, COLOURS[c])[0]))
+    return found
 
 
-def _significant_peaks(
-    local_max: np.ndarray, smooth: np.ndarray, sigma: np.ndarray, min_dip_sigma: float
-) -> list[tuple[float, float]]:
-    """Peaks (u, v) of one component that are separated by a real dip.
-
-    Plateaus count once (connected regions of local maxima). Peaks are taken brightest
-    first; a weaker peak joins the set only if, on the straight line to every peak
-    already kept, the smoothed brightness falls ``min_dip_sigma``·σ below it.
-    """
-    n, lab = cv2.connectedComponents(local_max.astype(np.uint8))
-    cands = []
-    for m in range(1, n):
-        pv, pu = np.nonzero(lab == m)
-        u, v = float(pu.mean()), float(pv.mean())
-        cands.append((float(smooth[int(round(v)), int(round(u))]), u, v))
-    cands.sort(reverse=True)
-    kept: list[tuple[float, float, float]] = []
-    for value, u, v in cands:
-        ok = True
-        for _, ku, kv in kept:
-            t = np.linspace(0.0, 1.0, 12)
-            su = np.round(u + t * (ku - u)).astype(int)
-            sv = np.round(v + t * (kv - v)).astype(int)
-            dip = value - smooth[sv, su].min()
-            if dip < min_dip_sigma * float(sigma[int(round(v)), int(round(u))]):
-                ok = False
-                break
-        if ok:
-            kept.append((value, u, v))
-    return [(u, v) for _, u, v in kept]
+def _part_of(in_blob: np.ndarray, peaks: list[tuple[float, float]], vv: np.ndarray, uu: np.ndarray) -> np.ndarray:
+    """Which part of `blobs.split_by_peaks` each pixel (vv, uu) of the component's box falls in."""
+    index = np.zeros(in_blob.shape, int)
+    for k, part in enumerate(blobs.split_by_peaks(in_blob, peaks)):
+        index[part] = k
+    return index[vv, uu]
 
 
-def _split_by_peaks(in_blob: np.ndarray, peaks: list[tuple[float, float]]) -> list[np.ndarray]:
-    """Split a component's mask among its peaks (nearest peak wins)."""
-    if len(peaks) <= 1:
-        return [in_blob]
-    vv, uu = np.nonzero(in_blob)
-    pu = np.array([p[0] for p in peaks])
-    pv = np.array([p[1] for p in peaks])
-    owner = np.argmin((uu[:, None] - pu[None, :]) ** 2 + (vv[:, None] - pv[None, :]) ** 2, axis=1)
-    parts = []
-    for k in range(len(peaks)):
-        part = np.zeros_like(in_blob)
-        part[vv[owner == k], uu[owner == k]] = True
-        parts.append(part)
-    return parts
-
-
-def _measure(part, sl, origin, chroma, raw_tophat, saturated, sigma_map, colour, cfg):  # type: ignore[no-untyped-def]
-    """Centroid, noise and flux of one blob (``sl``: its box in the window whose corner
-    is at ``origin`` (v, u) in the frame), or None if too small."""
-    vv, uu = np.nonzero(part)
-    if len(uu) < cfg.min_area_px:
-        return None
-    weights = np.maximum(chroma[sl][vv, uu].astype(float), 0.0)
-    total = weights.sum()
-    if total <= 0:
-        return None
-    u = uu + (sl[1].start + origin[1])
-    v = vv + (sl[0].start + origin[0])
-    cu, cv = float((weights * u).sum() / total), float((weights * v).sum() / total)
-    du, dv = u - cu, v - cv
-    # var(ū) = Σ (u_i − ū)² σ_i² / (Σ w)²: weighted-centroid error propagation, with the
-    # chroma noise σ_i of each pixel from the frame's noise model plus its own shot noise.
-    pixel_var = sigma_map[sl][vv, uu].astype(float) ** 2 + weights
-    var_u = float(np.sum(du * du * pixel_var) / total**2)
-    var_v = float(np.sum(dv * dv * pixel_var) / total**2)
-    floor2 = cfg.model_sigma_px**2 + (cfg.size_sigma_px * len(uu)) ** 2
-    sigma = float(np.sqrt(0.5 * (var_u + var_v) + floor2))
-    flux = raw_tophat[sl][vv, uu].sum(axis=0).astype(float)
-    sat = bool(saturated[sl][vv, uu].any())
-    return LedBlob(np.array([cu, cv]), sigma, colour, flux, float(weights.max()), int(len(uu)), sat)
+def _led_blobs(measured, colour: LedColour) -> list[LedBlob]:  # type: ignore[no-untyped-def]
+    """LedBlobs from `blobs.measure`'s arrays."""
+    uv, sigma, flux, peak, area, saturated = measured
+    return [LedBlob(uv[k].copy(), float(sigma[k]), colour, flux[k].copy(), float(peak[k]), int(area[k]), bool(saturated[k]))
+            for k in range(len(sigma))]

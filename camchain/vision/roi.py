@@ -29,54 +29,76 @@ CELL_PX = 8
 def fit_noise_model_histogram(image_rgb: np.ndarray, bins: int = 12) -> tuple[float, float] | None:
     """σ²(level) = σ_read² + g·level, as `detect.fit_noise_model` fits it, from histograms.
 
-    The pairs are the same (every 4th row, horizontal neighbours, every channel): the
-    pair level (a + b)/2 and difference b − a are integers and half-integers, so the
-    level quantiles and the per-bin medians are order statistics of a (level, difference)
-    histogram. Returns the bin statistics' fit, or None when a difference lies outside
-    ±``DIFF_RANGE_DN`` where it could move a median (then fit directly). Returns
-    (σ_read in DN, g in DN), as `photon_transfer_fit` makes them, or None.
+    The pairs are the same (every 4th row, horizontal neighbours (a, b), every channel),
+    counted once in a 256×256 histogram of (a, b). Their level (a + b)/2 and difference
+    b − a are half-integers and integers, so the level quantiles and the per-bin medians
+    are order statistics of the (level, difference) histogram it maps to. Returns
+    (σ_read in DN, g in DN), as `photon_transfer_fit` makes them, or None when a median
+    absolute difference could reach past ±``DIFF_RANGE_DN`` (the histogram's range,
+    beyond which differences are lumped): then fit directly.
     """
-    img = image_rgb[::4, : image_rgb.shape[1] // 2 * 2]
-    a = img[:, 0::2].astype(np.int32)
-    b = img[:, 1::2].astype(np.int32)
-    twice_level = (a + b).ravel()  # 0..510
-    diff = (b - a).ravel()
-    if twice_level.size == 0:
+    half_width = image_rgb.shape[1] // 2
+    if half_width == 0:  # an image one pixel wide has no neighbour pairs: the floor
         return 0.5, 0.0
-    width = 2 * DIFF_RANGE_DN + 1
-    joint = np.bincount(twice_level * width + np.clip(diff, -DIFF_RANGE_DN, DIFF_RANGE_DN) + DIFF_RANGE_DN,
-                        minlength=511 * width).reshape(511, width)
-    cum_joint = np.cumsum(joint, axis=0)
+    pairs = image_rgb[::4, : 2 * half_width].reshape(-1, half_width, 6)
+    ab = sum(cv2.calcHist([pairs], [c, c + 3], None, [256, 256], [0, 256, 0, 256]) for c in range(3))
+    joint = np.bincount(_JOINT_INDEX, weights=ab.ravel(), minlength=511 * _DIFFS.size).reshape(511, _DIFFS.size)
     level_hist = joint.sum(axis=1)
     cum_level = np.cumsum(level_hist)
     n = int(cum_level[-1])
-    # np.quantile, linear method: x[floor(q(n−1))] + frac·(next − it).
+    # np.quantile, linear method: x[⌊q(n−1)⌋] + frac·(x[⌊q(n−1)⌋ + 1] − x[⌊q(n−1)⌋]).
     position = np.linspace(0.0, 1.0, bins + 1) * (n - 1)
     below = np.floor(position).astype(int)
     lo_value = np.searchsorted(cum_level, below, side="right") / 2.0
     hi_value = np.searchsorted(cum_level, np.minimum(below + 1, n - 1), side="right") / 2.0
     edges = lo_value + (hi_value - lo_value) * (position - below)
-    values = np.arange(-DIFF_RANGE_DN, DIFF_RANGE_DN + 1, dtype=float)
-    xs, ys, ws = [], [], []
-    for lo, hi in zip(edges[:-1], edges[1:]):
-        s_lo, s_hi = int(np.ceil(2.0 * lo)), int(np.floor(2.0 * hi))  # level in [lo, hi]
-        if s_hi < s_lo:
-            continue
-        diff_hist = cum_joint[s_hi] - (cum_joint[s_lo - 1] if s_lo > 0 else 0)
-        count = int(diff_hist.sum())
-        if count < 100:
-            continue
-        med = _hist_median(values, diff_hist)
-        deviation = np.abs(values - med)
-        order = np.argsort(deviation, kind="stable")
-        mad = _hist_median(deviation[order], diff_hist[order])
-        if (diff_hist[0] or diff_hist[-1]) and DIFF_RANGE_DN - abs(med) <= mad:
-            return None
-        sigma = 1.4826 * np.float32(mad) / np.sqrt(2.0)  # the direct fit's float32 median
-        xs.append(_hist_median(np.arange(s_lo, s_hi + 1) / 2.0, level_hist[s_lo : s_hi + 1]))
-        ys.append(sigma**2)
-        ws.append(float(count))
-    return photon_transfer_fit(xs, ys, ws)
+    first = np.ceil(2.0 * edges[:-1]).astype(int)  # twice the level: bin k holds first..last
+    last = np.floor(2.0 * edges[1:]).astype(int)
+    keep = last >= first
+    first, last = first[keep], last[keep]
+    cum_joint = np.vstack([np.zeros((1, _DIFFS.size)), np.cumsum(joint, axis=0)])
+    diff_hist = cum_joint[last + 1] - cum_joint[first]
+    count = diff_hist.sum(axis=1)
+    enough = count >= 100
+    first, last, diff_hist, count = first[enough], last[enough], diff_hist[enough], count[enough]
+    if not len(count):
+        return photon_transfer_fit([], [], [])
+    med = _hist_medians(np.broadcast_to(_DIFFS, diff_hist.shape), diff_hist)
+    deviation = np.abs(_DIFFS[None, :] - med[:, None])
+    order = np.argsort(deviation, axis=1, kind="stable")
+    mad = _hist_medians(np.take_along_axis(deviation, order, 1), np.take_along_axis(diff_hist, order, 1))
+    lumped = (diff_hist[:, 0] > 0) | (diff_hist[:, -1] > 0)
+    if np.any(lumped & (DIFF_RANGE_DN - np.abs(med) <= mad)):
+        return None
+    sigma = 1.4826 * mad.astype(np.float32) / np.sqrt(2.0)  # the direct fit's float32 median
+    start = np.concatenate([[0.0], cum_level])[first]  # pairs below each bin
+    xs = [_rank_value(cum_level, start_k, size) / 2.0 for start_k, size in zip(start, count)]
+    return photon_transfer_fit(xs, (sigma**2).tolist(), count.tolist())
+
+
+_DIFFS = np.arange(-DIFF_RANGE_DN, DIFF_RANGE_DN + 1, dtype=float)
+_A, _B = np.meshgrid(np.arange(256), np.arange(256), indexing="ij")
+#: Where each (a, b) cell lands in the (a + b, clipped b − a) histogram.
+_JOINT_INDEX = ((_A + _B) * _DIFFS.size + np.clip(_B - _A, -DIFF_RANGE_DN, DIFF_RANGE_DN) + DIFF_RANGE_DN).ravel()
+
+
+def _hist_medians(sorted_values: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """Per row, np.median of the sample holding counts[k, i] copies of sorted_values[k, i]."""
+    cum = np.cumsum(counts, axis=1)
+    n = cum[:, -1].astype(np.int64)
+    rows = np.arange(len(n))
+    upper = sorted_values[rows, np.argmax(cum > (n // 2)[:, None], axis=1)]
+    lower = sorted_values[rows, np.argmax(cum > (n // 2 - 1)[:, None], axis=1)]
+    return np.where(n % 2 == 1, upper, 0.5 * (lower + upper))
+
+
+def _rank_value(cum_level: np.ndarray, start: float, size: float) -> float:
+    """np.median of the twice-levels of the ``size`` pairs after the first ``start``."""
+    n = int(size)
+    upper = np.searchsorted(cum_level, start + n // 2, side="right")
+    if n % 2:
+        return float(upper)
+    return 0.5 * (float(np.searchsorted(cum_level, start + n // 2 - 1, side="right")) + float(upper))
 
 
 def photon_transfer_fit(xs: list[float], ys: list[float], ws: list[float]) -> tuple[float, float]:
