@@ -1,16 +1,162 @@
-"""The connected components of one chroma image, measured: shape, peaks, centroids, σ.
+"""The connected components of a detection window, all colours, measured: shape,
+peaks, centroids, σ.
 
-Every component's numbers come from its pixel list at once (segment sums over the
-pixels sorted by component, `numpy.ufunc.reduceat`), so a frame's blobs cost a few
-array operations, not a few per blob. Only a component with several local maxima
-goes through the per-component peak test and split (`significant_peaks`,
+Every component's numbers come from one pixel list (the pixels sorted by component,
+segment sums with `numpy.ufunc.reduceat`), so a window's blobs cost a few array
+operations, not a few per blob. Only a component with several local maxima goes
+through the per-component peak test and split (`significant_peaks`,
 `split_by_peaks`). `camchain.vision.detect` finds the components.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
+
+#: The 0.8 px smoothing of the peak search: OpenCV's float kernel, 2·⌈3.2⌉ + 1 = 7 taps.
+SMOOTH_SIGMA_PX, SMOOTH_RADIUS_PX = 0.8, 3
+
+
+@dataclass
+class WindowPixels:
+    """The pixels of a window's components, every colour, sorted by component (each
+    component's pixels in raster order).
+
+    vv, uu : (N,) window pixel coordinates; colour : (N,) chroma channel index;
+    weights : (N,) chroma top-hat, DN (float64); starts, area : (S,) where each
+    component starts in the list and its pixel count; label : (S,) its label in its
+    colour's `connectedComponentsWithStats`; components : per colour, that call's
+    (labels, stats, (v, u) of the labels' corner, pixels) or None.
+    """
+
+    vv: np.ndarray
+    uu: np.ndarray
+    colour: np.ndarray
+    weights: np.ndarray
+    starts: np.ndarray
+    area: np.ndarray
+    label: np.ndarray
+    components: list
+
+    @classmethod
+    def gather(cls, components: list, tophats: list[np.ndarray]) -> WindowPixels:
+        vv, uu, colour, label = [], [], [], []
+        offset = 0
+        for c, comp in enumerate(components):
+            if comp is None:
+                continue
+            labels, stats, (lv, lu), (pv, pu) = comp
+            vv.append(pv)
+            uu.append(pu)
+            colour.append(np.full(len(pv), c))
+            label.append(labels[pv - lv, pu - lu].astype(np.int64) + offset)  # unique over colours
+            offset += 1 << 32
+        all_label = np.concatenate(label)
+        order, starts = segments(all_label)
+        pv, pu, pc = np.concatenate(vv)[order], np.concatenate(uu)[order], np.concatenate(colour)[order]
+        weights = np.empty(len(pv))
+        for c in np.unique(pc):
+            mine = pc == c
+            weights[mine] = tophats[c][pv[mine], pu[mine]]
+        area = np.diff(np.append(starts, len(pv)))
+        return cls(pv, pu, pc, weights, starts, area, all_label[order][starts] & 0xFFFFFFFF, components)
+
+    def first_pixels_kept(self, origin, owner, min_area_px: int, cell_px: int) -> np.ndarray:  # type: ignore[no-untyped-def]
+        """(S,) bool: components of at least ``min_area_px`` whose raster-first pixel
+        (frame coordinates: the window's ``origin`` added) lies in a cell the window
+        owns (``owner``: (coarse label map, label), or None for every cell)."""
+        self.first_v = self.vv[self.starts] + origin[0]
+        self.first_u = self.uu[self.starts] + origin[1]
+        keep = self.area >= min_area_px
+        if owner is not None:
+            keep &= owner[0][self.first_v // cell_px, self.first_u // cell_px] == owner[1]
+        return keep
+
+    def elongation(self) -> np.ndarray:
+        return elongation(self.vv, self.uu, self.weights, self.starts)
+
+
+def measure_window(pixels: WindowPixels, keep, tophats, sigma, raw, clipped, level, origin, cfg, rejected):  # type: ignore[no-untyped-def]
+    """((colour, first v, first u, part), (uv, σ, flux, peak, area, saturated)) of each
+    kept component, or of each part of one split at real dips; counts the splits.
+
+    sigma, raw, clipped : per pixel of ``pixels`` (`measure`); level : ((local level,
+    (v, u) of its corner), level -> chroma noise σ), for the split test; cfg : the
+    `DetectorConfig`.
+    """
+    vv, uu, starts, area = pixels.vv, pixels.uu, pixels.starts, pixels.area
+    kept = np.repeat(keep, area)
+    at_peak = np.zeros(len(vv), int)
+    smoothed_of = {}
+    for c in np.unique(pixels.colour[kept]):
+        mine = kept & (pixels.colour == c)
+        box = (slice(int(vv[mine].min()), int(vv[mine].max()) + 1), slice(int(uu[mine].min()), int(uu[mine].max()) + 1))
+        smooth, local_max = smoothed(tophats[c], box, cfg.peak_separation_px)
+        at_peak[mine] = local_max[vv[mine] - box[0].start, uu[mine] - box[1].start]
+        smoothed_of[c] = (smooth, local_max, box)
+    whole = keep & (np.add.reduceat(at_peak, starts) <= 1)  # one peak (or none inside): one LED
+    colour = pixels.colour[starts]
+    found = []
+    if whole.any():
+        mine = np.repeat(whole, area)
+        measured = measure(vv[mine] + origin[0], uu[mine] + origin[1], pixels.weights[mine], sigma[mine], raw[mine],
+                           clipped[mine], np.append(0, np.cumsum(area[whole])[:-1]), cfg.model_sigma_px,
+                           cfg.size_sigma_px)
+        for k, (c, v, u) in enumerate(zip(colour[whole], pixels.first_v[whole], pixels.first_u[whole])):
+            found.append(((int(c), int(v), int(u), 0), _blob(measured, k)))
+    (level_image, (lv0, lu0)), noise_sigma = level
+    for k in np.flatnonzero(keep & ~whole):  # several local maxima: split at real dips
+        c = int(colour[k])
+        labels, stats, (lv, lu), _ = pixels.components[c]
+        x0, y0, w, h, _ = stats[pixels.label[k]]
+        in_blob = labels[y0 : y0 + h, x0 : x0 + w] == pixels.label[k]
+        v0, u0 = y0 + lv, x0 + lu  # the component's box in the window
+        smooth, local_max, box = smoothed_of[c]
+        inner = (slice(v0 - box[0].start, v0 - box[0].start + h), slice(u0 - box[1].start, u0 - box[1].start + w))
+        sigma_box = noise_sigma(level_image[v0 - lv0 : v0 - lv0 + h, u0 - lu0 : u0 - lu0 + w])
+        peaks = significant_peaks(local_max[inner] & in_blob, smooth[inner], sigma_box, cfg.min_dip_sigma)
+        if len(peaks) > 1:
+            rejected["split"] += 1
+        segment = np.arange(starts[k], starts[k] + area[k])
+        part_of = part_index(in_blob, peaks, vv[segment] - v0, uu[segment] - u0)
+        for part in range(max(len(peaks), 1)):
+            mine = segment[part_of == part]
+            if len(mine) < cfg.min_area_px:
+                continue
+            measured = measure(vv[mine] + origin[0], uu[mine] + origin[1], pixels.weights[mine], sigma[mine],
+                               raw[mine], clipped[mine], np.zeros(1, int), cfg.model_sigma_px, cfg.size_sigma_px)
+            found.append(((c, int(pixels.first_v[k]), int(pixels.first_u[k]), part), _blob(measured, 0)))
+    return found
+
+
+def _blob(measured, k: int):  # type: ignore[no-untyped-def]
+    uv, sigma_px, flux, peak, area, saturated = measured
+    return uv[k].copy(), float(sigma_px[k]), flux[k].copy(), float(peak[k]), int(area[k]), bool(saturated[k])
+
+
+def smoothed(tophat: np.ndarray, box: tuple[slice, slice], peak_separation_px: int) -> tuple[np.ndarray, np.ndarray]:
+    """(smoothed top-hat, its local maxima) over ``box`` of the window: a Gaussian of
+    σ 0.8 px, and the pixels no lower than any within ``peak_separation_px``. Computed
+    on the box grown by the filters' reach, so inside the box they are what they are
+    on the whole window."""
+    pad = SMOOTH_RADIUS_PX + peak_separation_px
+    v0, u0 = max(box[0].start - pad, 0), max(box[1].start - pad, 0)
+    grown = tophat[v0 : box[0].stop + pad, u0 : box[1].stop + pad].astype(np.float32)
+    smooth = cv2.GaussianBlur(grown, (0, 0), SMOOTH_SIGMA_PX)
+    k = 2 * peak_separation_px + 1
+    local_max = smooth >= cv2.dilate(smooth, np.ones((k, k), np.uint8))
+    inner = (slice(box[0].start - v0, box[0].stop - v0), slice(box[1].start - u0, box[1].stop - u0))
+    return smooth[inner], local_max[inner]
+
+
+def part_index(in_blob: np.ndarray, peaks: list[tuple[float, float]], vv: np.ndarray, uu: np.ndarray) -> np.ndarray:
+    """Which part of `split_by_peaks` each pixel (vv, uu) of the component's box falls in."""
+    index = np.zeros(in_blob.shape, int)
+    for k, part in enumerate(split_by_peaks(in_blob, peaks)):
+        index[part] = k
+    return index[vv, uu]
 
 
 def segments(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -18,7 +164,7 @@ def segments(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     so each component's pixels stay in raster order) and where each component starts."""
     order = np.argsort(labels, kind="stable")
     ordered = labels[order]
-    return order, np.flatnonzero(np.r_[True, ordered[1:] != ordered[:-1]])
+    return order, np.flatnonzero(np.concatenate([[True], ordered[1:] != ordered[:-1]]))
 
 
 def elongation(vv: np.ndarray, uu: np.ndarray, values: np.ndarray, starts: np.ndarray) -> np.ndarray:
@@ -28,7 +174,7 @@ def elongation(vv: np.ndarray, uu: np.ndarray, values: np.ndarray, starts: np.nd
     normalisation Σw − Σw²/Σw), plus 1e-3 px² on the diagonal; the 2×2 eigenvalues in
     closed form, (a + c)/2 ± sqrt(((a − c)/2)² + b²). A one-pixel segment gives nan.
     """
-    sizes = np.diff(np.r_[starts, len(vv)])
+    sizes = np.diff(np.append(starts, len(vv)))
     w = np.maximum(values, 1e-6)
     total = np.add.reduceat(w, starts)
     du = uu - np.repeat(np.add.reduceat(w * uu, starts) / total, sizes)
@@ -53,7 +199,7 @@ def measure(vv, uu, weights, sigma, raw, clipped, starts, model_sigma_px, size_s
     Returns (S, 2) centroids (u, v) px, (S,) σ px, (S, 3) flux DN·px, (S,) peak DN,
     (S,) area px, (S,) saturated.
     """
-    sizes = np.diff(np.r_[starts, len(vv)])
+    sizes = np.diff(np.append(starts, len(vv)))
     total = np.add.reduceat(weights, starts)
     cu = np.add.reduceat(weights * uu, starts) / total
     cv = np.add.reduceat(weights * vv, starts) / total
@@ -84,27 +230,27 @@ def significant_peaks(
     if np.count_nonzero(local_max) == 1:  # one peak pixel: nothing to compare it with
         v, u = np.argwhere(local_max)[0]
         return [(float(u), float(v))]
-    n, lab = cv2.connectedComponents(local_max.astype(np.uint8))
-    cands = []
-    for m in range(1, n):
-        pv, pu = np.nonzero(lab == m)
-        u, v = float(pu.mean()), float(pv.mean())
-        cands.append((float(smooth[int(round(v)), int(round(u))]), u, v))
-    cands.sort(reverse=True)
-    kept: list[tuple[float, float, float]] = []
+    n, _, _, centres = cv2.connectedComponentsWithStats(local_max.astype(np.uint8), connectivity=8)
+    cands = sorted(((float(smooth[int(round(v)), int(round(u))]), float(u), float(v)) for u, v in centres[1:n]),
+                   reverse=True)
+    kept_u: list[float] = []
+    kept_v: list[float] = []
+    kept: list[tuple[float, float]] = []
     for value, u, v in cands:
-        ok = True
-        for _, ku, kv in kept:
-            t = np.linspace(0.0, 1.0, 12)
-            su = np.round(u + t * (ku - u)).astype(int)
-            sv = np.round(v + t * (kv - v)).astype(int)
-            dip = value - smooth[sv, su].min()
-            if dip < min_dip_sigma * float(sigma[int(round(v)), int(round(u))]):
-                ok = False
-                break
-        if ok:
-            kept.append((value, u, v))
-    return [(u, v) for _, u, v in kept]
+        if kept:
+            # 12 samples along the straight line to every kept peak at once
+            su = np.round(u + _LINE[:, None] * (np.array(kept_u) - u)).astype(int)
+            sv = np.round(v + _LINE[:, None] * (np.array(kept_v) - v)).astype(int)
+            dip = value - smooth[sv, su].min(axis=0)
+            if np.any(dip < min_dip_sigma * float(sigma[int(round(v)), int(round(u))])):
+                continue
+        kept_u.append(u)
+        kept_v.append(v)
+        kept.append((u, v))
+    return kept
+
+
+_LINE = np.linspace(0.0, 1.0, 12)
 
 
 def split_by_peaks(in_blob: np.ndarray, peaks: list[tuple[float, float]]) -> list[np.ndarray]:

@@ -164,16 +164,20 @@ def detect_leds(image_rgb: np.ndarray, node_id: int = -1, config: DetectorConfig
     noise = (fit_noise_model_histogram(image_rgb) if cfg.roi else None) or fit_noise_model(image_rgb)
     read_sigma, gain = noise
     height, width = image_rgb.shape[:2]
+    channels = tuple(cv2.extractChannel(image_rgb, c) for c in range(3))
+    brightest = cv2.max(cv2.max(channels[0], channels[1]), channels[2])
+    chromas = _filled_chromas(channels, brightest)
     rejected = {"area": 0, "shape": 0, "split": 0}
     found: list[tuple[tuple[int, int, int, int], LedBlob]] = []
     if cfg.roi:
-        windows, owners = candidate_windows(image_rgb, _floor_dn(cfg, read_sigma), _context_px(cfg),
-                                            SATURATION_FILL_PX, SATURATION_DN)
+        windows, owners = candidate_windows(chromas, _floor_dn(cfg, read_sigma), _context_px(cfg))
     else:
         windows, owners = [(0, height, 0, width)], None
     for index, (y0, y1, x0, x1) in enumerate(windows):
+        crop = (slice(y0, y1), slice(x0, x1))
         owner = None if owners is None else (owners, index + 1)
-        found += _detect_window(image_rgb[y0:y1, x0:x1], (y0, x0), owner, noise, cfg, rejected)
+        found += _detect_window([ch[crop] for ch in chromas], brightest[crop], image_rgb[crop], (y0, x0), owner,
+                                noise, cfg, rejected)
     found.sort(key=lambda item: item[0])
     return FrameDetections(
         node_id, tuple(blob for _, blob in found), read_sigma,
@@ -188,13 +192,10 @@ def _floor_dn(cfg: DetectorConfig, read_sigma: float) -> float:
 
 
 def _context_px(cfg: DetectorConfig) -> int:
-    """How far from a pixel the detector looks to decide it: the top-hat's opening (an
-    erosion then a dilation), the clipped-core fill, the 0.8 px smoothing (OpenCV's
-    7-tap kernel) and the local-maximum square."""
-    return 2 * (cfg.tophat_px // 2) + SATURATION_FILL_PX // 2 + _SMOOTH_RADIUS_PX + cfg.peak_separation_px + 1
-
-
-_SMOOTH_SIGMA_PX, _SMOOTH_RADIUS_PX = 0.8, 3  # OpenCV's float kernel: 2·⌈3.2⌉ + 1 = 7 taps
+    """How far from a pixel the detector looks (after the clipped-core fill) to decide
+    it: the top-hat's opening (an erosion then a dilation), the 0.8 px smoothing
+    (OpenCV's 7-tap kernel) and the local-maximum square."""
+    return 2 * (cfg.tophat_px // 2) + blobs.SMOOTH_RADIUS_PX + cfg.peak_separation_px + 1
 
 
 def _noise_sigma(level: np.ndarray, noise: tuple[float, float]) -> np.ndarray:
@@ -216,11 +217,16 @@ def _filled_chromas(channels: tuple[np.ndarray, ...], brightest: np.ndarray) -> 
         cv2.subtract(channels[c], cv2.max(channels[(c + 1) % 3], channels[(c + 2) % 3]))
         for c in range(3)
     ]
-    if cv2.minMaxLoc(brightest)[1] < SATURATION_DN:
+    _, clipped = cv2.threshold(brightest, SATURATION_DN - 1, 1, cv2.THRESH_BINARY)
+    points = cv2.findNonZero(clipped)
+    if points is None:
         return chromas
-    vv, uu = np.nonzero(brightest >= SATURATION_DN)
+    uu, vv = points.reshape(-1, 2).T
+    reach = SATURATION_FILL_PX // 2
+    v0, u0 = max(int(vv.min()) - reach, 0), max(int(uu.min()) - reach, 0)
+    box = (slice(v0, int(vv.max()) + reach + 1), slice(u0, int(uu.max()) + reach + 1))
     ring = np.ones((SATURATION_FILL_PX, SATURATION_FILL_PX), np.uint8)
-    dilated = np.stack([cv2.dilate(ch, ring)[vv, uu] for ch in chromas])
+    dilated = np.stack([cv2.dilate(ch[box], ring)[vv - v0, uu - u0] for ch in chromas])
     own = [ch[vv, uu] for ch in chromas]
     winner = np.argmax(dilated, axis=0)
     for c in range(3):
@@ -231,18 +237,68 @@ def _filled_chromas(channels: tuple[np.ndarray, ...], brightest: np.ndarray) -> 
     return chromas
 
 
-def _components(tophat: np.ndarray, level: np.ndarray, noise: tuple[float, float], cfg: DetectorConfig):  # type: ignore[no-untyped-def]
-    """The pixels above the threshold map, max(min_threshold_dn, threshold_sigma·σ(level)),
-    as 8-connected components: (labels, stats, (v, u) of the labels' corner, (vv, uu)
-    of the pixels in raster order), or None when no pixel passes. The map is evaluated
-    only where the top-hat clears its floor (`_floor_dn`)."""
-    _, above = cv2.threshold(tophat, _floor_dn(cfg, noise[0]), 1, cv2.THRESH_BINARY)
-    points = cv2.findNonZero(above)  # raster order
+def _detect_window(chromas, brightest, image_rgb, origin, owner, noise, cfg, rejected):  # type: ignore[no-untyped-def]
+    """The blobs of one window of the frame (its filled chromas, brightest channel and
+    pixels), each with its sort key (colour, first pixel's v and u, part), as
+    (key, LedBlob); counts rejections into ``rejected``.
+
+    ``origin``: (v, u) of the window's corner in the frame. ``owner``: (coarse label
+    map, label) — only components whose first pixel lies in a cell of that label are
+    this window's (the rest belong to another window, or lie in its margin); None keeps
+    every component.
+    """
+    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (cfg.tophat_px, cfg.tophat_px))
+    tophats = [cv2.morphologyEx(chroma, cv2.MORPH_TOPHAT, kernel) for chroma in chromas]
+    points = [_floor_points(tophat, cfg, noise[0]) for tophat in tophats]
+    present = [p for p in points if p is not None]
+    if not present:
+        return []
+    # Local level for the shot-noise term: the brightest channel's local opening.
+    level = _morph_on(brightest, _bounding_box(np.concatenate([p[0] for p in present]),
+                                               np.concatenate([p[1] for p in present])), cv2.MORPH_OPEN, cfg)
+    components = [None if p is None else _components(tophats[c], p, level, noise, cfg) for c, p in enumerate(points)]
+    if all(comp is None for comp in components):
+        return []
+    pixels = blobs.WindowPixels.gather(components, tophats)
+    keep = pixels.first_pixels_kept(origin, owner, cfg.min_area_px, CELL_PX)
+    large = keep & (pixels.area > cfg.max_area_px)
+    line = keep & ~large & (pixels.area >= 8) & (pixels.elongation() > cfg.max_elongation)
+    rejected["area"] += int(large.sum())
+    rejected["shape"] += int(line.sum())
+    keep &= ~large & ~line
+    if not keep.any():
+        return []
+    vv, uu = pixels.vv, pixels.uu
+    sigma = _noise_sigma(level[0][vv - level[1][0], uu - level[1][1]], noise)
+    kept = np.repeat(keep, pixels.area)
+    raw_tophat, (rv, ru) = _morph_on(image_rgb, _bounding_box(vv[kept], uu[kept]), cv2.MORPH_TOPHAT, cfg)
+    raw = np.zeros((len(vv), 3), np.uint8)  # only the kept components' pixels are read
+    raw[kept] = raw_tophat[vv[kept] - rv, uu[kept] - ru]
+    measured = blobs.measure_window(pixels, keep, tophats, sigma, raw, brightest[vv, uu] >= SATURATION_DN,
+                                    (level, lambda lv: _noise_sigma(lv, noise)), origin, cfg, rejected)
+    return [(key, LedBlob(uv, sigma_px, COLOURS[key[0]], flux, peak, area, sat))
+            for key, (uv, sigma_px, flux, peak, area, sat) in measured]
+
+
+def _floor_points(tophat: np.ndarray, cfg: DetectorConfig, read_sigma: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """(vv, uu), in raster order, of the pixels whose top-hat clears the threshold's
+    floor (`_floor_dn`): the only ones the threshold map can pass. None: no pixel."""
+    _, above = cv2.threshold(tophat, _floor_dn(cfg, read_sigma), 1, cv2.THRESH_BINARY)
+    points = cv2.findNonZero(above)
     if points is None:
         return None
     points = points.reshape(-1, 2)  # (u, v) rows
-    uu, vv = points[:, 0], points[:, 1]
-    threshold = np.maximum(cfg.min_threshold_dn, cfg.threshold_sigma * _noise_sigma(level[vv, uu], noise))
+    return points[:, 1], points[:, 0]
+
+
+def _components(tophat: np.ndarray, points, level, noise: tuple[float, float], cfg: DetectorConfig):  # type: ignore[no-untyped-def]
+    """The ``points`` (`_floor_points`) above the threshold map, max(min_threshold_dn,
+    threshold_sigma·σ(level)), as 8-connected components: (labels, stats, (v, u) of the
+    labels' corner, (vv, uu) of the pixels in raster order), or None when none passes.
+    ``level``: (local level, (v, u) of its corner) over a box holding the points."""
+    vv, uu = points
+    level_at = level[0][vv - level[1][0], uu - level[1][1]]
+    threshold = np.maximum(cfg.min_threshold_dn, cfg.threshold_sigma * _noise_sigma(level_at, noise))
     keep = tophat[vv, uu].astype(np.float32) > threshold
     if not keep.any():
         return None
@@ -254,124 +310,16 @@ def _components(tophat: np.ndarray, level: np.ndarray, noise: tuple[float, float
     return labels, stats, (v0, u0), (vv, uu)
 
 
-def _smoothed(tophat: np.ndarray, box: tuple[slice, slice], cfg: DetectorConfig) -> tuple[np.ndarray, np.ndarray]:
-    """(smoothed top-hat, its local maxima) over ``box`` of the window: a Gaussian of
-    σ 0.8 px, and the pixels no lower than any within ``peak_separation_px``. Computed
-    on the box grown by the filters' reach, so inside the box they are what they are
-    on the whole window."""
-    pad = _SMOOTH_RADIUS_PX + cfg.peak_separation_px
-    v0, u0 = max(box[0].start - pad, 0), max(box[1].start - pad, 0)
-    grown = tophat[v0 : box[0].stop + pad, u0 : box[1].stop + pad].astype(np.float32)
-    smooth = cv2.GaussianBlur(grown, (0, 0), _SMOOTH_SIGMA_PX)
-    k = 2 * cfg.peak_separation_px + 1
-    local_max = smooth >= cv2.dilate(smooth, np.ones((k, k), np.uint8))
-    inner = (slice(box[0].start - v0, box[0].stop - v0), slice(box[1].start - u0, box[1].stop - u0))
-    return smooth[inner], local_max[inner]
-
-
-def _detect_window(image_rgb, origin, owner, noise, cfg, rejected):  # type: ignore[no-untyped-def]
-    """The blobs of one window of the frame, each with its sort key (colour, first
-    pixel's v and u, part), as (key, LedBlob); counts rejections into ``rejected``.
-
-    ``origin``: (v, u) of the window's corner in the frame. ``owner``: (coarse label
-    map, label) — only components whose first pixel lies in a cell of that label are
-    this window's (the rest belong to another window, or lie in its margin); None keeps
-    every component.
-    """
+def _morph_on(image: np.ndarray, box: tuple[slice, slice], op: int, cfg: DetectorConfig):  # type: ignore[no-untyped-def]
+    """The morphological ``op`` (square of ``tophat_px``) of the window ``image`` as it
+    is inside ``box``: computed on the box grown by the operation's reach (clipped to
+    the window), so inside the box it equals the operation on the whole window.
+    Returns (the grown box's result, (v, u) of its corner)."""
+    reach = 2 * (cfg.tophat_px // 2)
     kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (cfg.tophat_px, cfg.tophat_px))
-    channels = tuple(cv2.extractChannel(image_rgb, c) for c in range(3))
-    brightest = cv2.max(cv2.max(channels[0], channels[1]), channels[2])
-    # Local level for the shot-noise term: the brightest channel's local opening.
-    level = cv2.morphologyEx(brightest, cv2.MORPH_OPEN, kernel)
-    chromas = _filled_chromas(channels, brightest)
-    raw: list[np.ndarray] = []  # the raw top-hat, for the flux of the blobs found: on demand
-
-    def raw_tophat() -> np.ndarray:
-        if not raw:
-            raw.append(cv2.morphologyEx(image_rgb, cv2.MORPH_TOPHAT, kernel))
-        return raw[0]
-
-    found = []
-    for c, colour in enumerate(COLOURS):
-        tophat = cv2.morphologyEx(chromas[c], cv2.MORPH_TOPHAT, kernel)
-        parts = _components(tophat, level, noise, cfg)
-        if parts is not None:
-            images = (tophat, level, brightest, raw_tophat)
-            found += _colour_blobs(c, parts, images, origin, owner, noise, cfg, rejected)
-    return found
+    v0, u0 = max(box[0].start - reach, 0), max(box[1].start - reach, 0)
+    return cv2.morphologyEx(image[v0 : box[0].stop + reach, u0 : box[1].stop + reach], op, kernel), (v0, u0)
 
 
-def _colour_blobs(c, parts, images, origin, owner, noise, cfg, rejected):  # type: ignore[no-untyped-def]
-    """(key, LedBlob) of the components of chroma channel ``c`` that this window owns
-    and that pass the area and shape tests; counts the rejections."""
-    labels, stats, (lv, lu), (vv, uu) = parts
-    tophat, level, brightest, raw_tophat = images
-    label = labels[vv - lv, uu - lu]
-    order, starts = blobs.segments(label)
-    vv, uu, label = vv[order], uu[order], label[order]
-    area = np.diff(np.r_[starts, len(vv)])
-    first_v, first_u = vv[starts] + origin[0], uu[starts] + origin[1]  # raster-first pixel
-    keep = area >= cfg.min_area_px
-    if owner is not None:
-        keep &= owner[0][first_v // CELL_PX, first_u // CELL_PX] == owner[1]
-    large = keep & (area > cfg.max_area_px)
-    weights = tophat[vv, uu].astype(float)
-    line = keep & ~large & (area >= 8) & (blobs.elongation(vv, uu, weights, starts) > cfg.max_elongation)
-    rejected["area"] += int(large.sum())
-    rejected["shape"] += int(line.sum())
-    keep &= ~large & ~line
-    if not keep.any():
-        return []
-    pixels = np.repeat(keep, area)
-    box = (slice(int(vv[pixels].min()), int(vv[pixels].max()) + 1), slice(int(uu[pixels].min()), int(uu[pixels].max()) + 1))
-    smooth, local_max = _smoothed(tophat, box, cfg)
-    at_peak = np.zeros(len(vv), int)
-    at_peak[pixels] = local_max[vv[pixels] - box[0].start, uu[pixels] - box[1].start]
-    peaks_per = np.add.reduceat(at_peak, starts)
-    sigma = _noise_sigma(level[vv, uu], noise)
-    clipped = brightest[vv, uu] >= SATURATION_DN
-    raw = raw_tophat()[vv, uu]
-    whole = keep & (peaks_per <= 1)  # one peak (or none inside): the component is one LED
-    found = []
-    if whole.any():
-        selected = np.repeat(whole, area)
-        measured = blobs.measure(vv[selected] + origin[0], uu[selected] + origin[1], weights[selected],
-                                 sigma[selected], raw[selected], clipped[selected],
-                                 np.r_[0, np.cumsum(area[whole])[:-1]], cfg.model_sigma_px, cfg.size_sigma_px)
-        keys = [(c, int(v), int(u), 0) for v, u in zip(first_v[whole], first_u[whole])]
-        found += zip(keys, _led_blobs(measured, COLOURS[c]))
-    for k in np.flatnonzero(keep & ~whole):  # several local maxima: split at real dips
-        x0, y0, w, h, _ = stats[label[starts[k]]]
-        in_blob = labels[y0 : y0 + h, x0 : x0 + w] == label[starts[k]]
-        sl = (slice(y0 + lv, y0 + lv + h), slice(x0 + lu, x0 + lu + w))
-        inner = (slice(sl[0].start - box[0].start, sl[0].stop - box[0].start),
-                 slice(sl[1].start - box[1].start, sl[1].stop - box[1].start))
-        peaks = blobs.significant_peaks(local_max[inner] & in_blob, smooth[inner], _noise_sigma(level[sl], noise),
-                                        cfg.min_dip_sigma)
-        if len(peaks) > 1:
-            rejected["split"] += 1
-        segment = slice(starts[k], starts[k] + area[k])
-        part_of = _part_of(in_blob, peaks, vv[segment] - sl[0].start, uu[segment] - sl[1].start)
-        for part_index in range(max(len(peaks), 1)):
-            mine = np.flatnonzero(part_of == part_index) + starts[k]
-            if len(mine) < cfg.min_area_px:
-                continue
-            stats_part = blobs.measure(vv[mine] + origin[0], uu[mine] + origin[1], weights[mine], sigma[mine],
-                                       raw[mine], clipped[mine], np.zeros(1, int), cfg.model_sigma_px, cfg.size_sigma_px)
-            found.append(((c, int(first_v[k]), int(first_u[k]), part_index), _led_blobs(stats_part, COLOURS[c])[0]))
-    return found
-
-
-def _part_of(in_blob: np.ndarray, peaks: list[tuple[float, float]], vv: np.ndarray, uu: np.ndarray) -> np.ndarray:
-    """Which part of `blobs.split_by_peaks` each pixel (vv, uu) of the component's box falls in."""
-    index = np.zeros(in_blob.shape, int)
-    for k, part in enumerate(blobs.split_by_peaks(in_blob, peaks)):
-        index[part] = k
-    return index[vv, uu]
-
-
-def _led_blobs(measured, colour: LedColour) -> list[LedBlob]:  # type: ignore[no-untyped-def]
-    """LedBlobs from `blobs.measure`'s arrays."""
-    uv, sigma, flux, peak, area, saturated = measured
-    return [LedBlob(uv[k].copy(), float(sigma[k]), colour, flux[k].copy(), float(peak[k]), int(area[k]), bool(saturated[k]))
-            for k in range(len(sigma))]
+def _bounding_box(vv: np.ndarray, uu: np.ndarray) -> tuple[slice, slice]:
+    return slice(int(vv.min()), int(vv.max()) + 1), slice(int(uu.min()), int(uu.max()) + 1)

@@ -8,7 +8,7 @@ computation gives, not an approximation of it:
 - `fit_noise_model_histogram` is `detect.fit_noise_model` with every quantile and median
   read off integer histograms of the same pixel pairs (one pass, no per-bin selections).
 - `candidate_windows` finds every pixel whose filled chroma exceeds the lowest threshold
-  the detector can apply there. The top-hat never exceeds the image it is taken of, so
+  the detector can apply. The top-hat never exceeds the image it is taken of, so
   every pixel the detector keeps is such a candidate; each window holds whole connected
   groups of candidates with ``margin_px`` of context round them, enough for every
   neighbourhood operation to see what it sees on the whole frame.
@@ -124,29 +124,21 @@ def _hist_median(sorted_values: np.ndarray, counts: np.ndarray) -> float:
 
 
 def candidate_windows(
-    image_rgb: np.ndarray, floor_dn: float, margin_px: int, fill_px: int, saturation_dn: int
+    chromas: list[np.ndarray], floor_dn: float, margin_px: int
 ) -> tuple[list[tuple[int, int, int, int]], np.ndarray]:
     """Windows (y0, y1, x0, x1) round every pixel that could be an LED, and the coarse
     label map that says which window owns a pixel (``labels[v // CELL_PX, u // CELL_PX]``
     is the window's index + 1).
 
-    A candidate's chroma (its brightest channel less the middle one) exceeds
-    ``floor_dn``; a clipped pixel (any channel ≥ ``saturation_dn``) is a candidate when a
-    candidate lies within the ``fill_px`` square round it (the detector fills it from
-    there). Cells of ``CELL_PX`` holding candidates, grown by the margin, are grouped
-    into 8-connected regions; a window is a region's bounding box.
+    A candidate's filled chroma (``chromas``: the three (H, W) uint8 chroma images,
+    clipped cores filled) exceeds ``floor_dn`` in some channel. Cells of ``CELL_PX``
+    holding candidates, grown by ``margin_px``, are grouped into 8-connected regions;
+    a window is a region's bounding box.
     """
-    height, width = image_rgb.shape[:2]
-    r, g, b = (cv2.extractChannel(image_rgb, c) for c in range(3))
-    low, high = cv2.min(r, g), cv2.max(r, g)
-    brightest = cv2.max(high, b)
-    chroma = cv2.subtract(brightest, cv2.max(low, cv2.min(high, b)))
+    height, width = chromas[0].shape
     # uint8 > floor(t) is uint8 > t: OpenCV floors the threshold of an 8-bit image.
-    _, candidates = cv2.threshold(chroma, floor_dn, 255, cv2.THRESH_BINARY)
-    if cv2.minMaxLoc(brightest)[1] >= saturation_dn:
-        near = cv2.dilate(candidates, np.ones((fill_px, fill_px), np.uint8))
-        _, clipped = cv2.threshold(brightest, saturation_dn - 1, 255, cv2.THRESH_BINARY)
-        candidates = cv2.bitwise_or(candidates, cv2.bitwise_and(near, clipped))
+    _, candidates = cv2.threshold(cv2.max(cv2.max(chromas[0], chromas[1]), chromas[2]), floor_dn, 255,
+                                  cv2.THRESH_BINARY)
     rows, cols = -(-height // CELL_PX), -(-width // CELL_PX)
     padded = cv2.copyMakeBorder(candidates, 0, rows * CELL_PX - height, 0, cols * CELL_PX - width,
                                 cv2.BORDER_CONSTANT, value=0)

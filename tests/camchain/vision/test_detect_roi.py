@@ -86,7 +86,9 @@ def test_windows_hold_whole_components_far_apart_and_at_the_border():
     for v, u, c in spots:
         img[..., c] = np.clip(img[..., c] + 180.0 * np.exp(-((vv - v) ** 2 + (uu - u) ** 2) / 4.0), 0, 255)
     img[118:123, 158:163] = 255  # a clipped white core inside the blue spot
-    windows, owners = candidate_windows(img, 10.0, 40, 9, 250)
+    chromas = [np.clip(img[..., c].astype(int) - np.delete(img, c, axis=2).max(axis=2), 0, 255).astype(np.uint8)
+               for c in range(3)]
+    windows, owners = candidate_windows(chromas, 10.0, 40)
     assert len(windows) >= 4 and owners.max() == len(windows)
     fast = detect_leds(img)
     _assert_same(fast, detect_leds(img, config=REFERENCE))
