@@ -233,21 +233,19 @@ def significant_peaks(
     n, _, _, centres = cv2.connectedComponentsWithStats(local_max.astype(np.uint8), connectivity=8)
     cands = sorted(((float(smooth[int(round(v)), int(round(u))]), float(u), float(v)) for u, v in centres[1:n]),
                    reverse=True)
-    kept_u: list[float] = []
-    kept_v: list[float] = []
-    kept: list[tuple[float, float]] = []
-    for value, u, v in cands:
-        if kept:
-            # 12 samples along the straight line to every kept peak at once
-            su = np.round(u + _LINE[:, None] * (np.array(kept_u) - u)).astype(int)
-            sv = np.round(v + _LINE[:, None] * (np.array(kept_v) - v)).astype(int)
-            dip = value - smooth[sv, su].min(axis=0)
-            if np.any(dip < min_dip_sigma * float(sigma[int(round(v)), int(round(u))])):
-                continue
-        kept_u.append(u)
-        kept_v.append(v)
-        kept.append((u, v))
-    return kept
+    value = np.array([c[0] for c in cands])
+    u, v = np.array([c[1] for c in cands]), np.array([c[2] for c in cands])
+    # 12 samples along the straight line from every peak i towards every peak j
+    su = np.round(u[:, None, None] + _LINE * (u[None, :, None] - u[:, None, None])).astype(int)
+    sv = np.round(v[:, None, None] + _LINE * (v[None, :, None] - v[:, None, None])).astype(int)
+    dip = value[:, None] - smooth[sv, su].min(axis=2)
+    needed = min_dip_sigma * np.array([float(sigma[int(round(vk)), int(round(uk))]) for uk, vk in zip(u, v)])
+    separated = dip >= needed[:, None]
+    kept: list[int] = []
+    for i in range(len(cands)):
+        if separated[i, kept].all():
+            kept.append(i)
+    return [(float(u[i]), float(v[i])) for i in kept]
 
 
 _LINE = np.linspace(0.0, 1.0, 12)

@@ -21,7 +21,7 @@ import numpy as np
 
 #: Pixel differences are histogrammed within ±this many DN; wider noise falls back to
 #: the direct computation (its median absolute deviation would no longer be exact).
-DIFF_RANGE_DN = 63
+DIFF_RANGE_DN = 31
 #: Side of the coarse cells candidate pixels are grouped in, px.
 CELL_PX = 8
 
@@ -56,11 +56,15 @@ def fit_noise_model_histogram(image_rgb: np.ndarray, bins: int = 12) -> tuple[fl
     last = np.floor(2.0 * edges[1:]).astype(int)
     keep = last >= first
     first, last = first[keep], last[keep]
-    cum_joint = np.vstack([np.zeros((1, _DIFFS.size)), np.cumsum(joint, axis=0)])
-    diff_hist = cum_joint[last + 1] - cum_joint[first]
+    # Rows first..last summed as differences of sums from the lowest bound on.
+    bounds = np.unique(np.concatenate([first, last + 1]))
+    bounds = bounds[bounds < 511]
+    partial = np.cumsum(np.add.reduceat(joint, bounds, axis=0), axis=0)
+    partial = np.concatenate([np.zeros((1, _DIFFS.size)), partial])
+    diff_hist = partial[np.searchsorted(bounds, last + 1)] - partial[np.searchsorted(bounds, first)]
     count = diff_hist.sum(axis=1)
     enough = count >= 100
-    first, last, diff_hist, count = first[enough], last[enough], diff_hist[enough], count[enough]
+    first, diff_hist, count = first[enough], diff_hist[enough], count[enough]
     if not len(count):
         return photon_transfer_fit([], [], [])
     med = _hist_medians(np.broadcast_to(_DIFFS, diff_hist.shape), diff_hist)
@@ -71,9 +75,13 @@ def fit_noise_model_histogram(image_rgb: np.ndarray, bins: int = 12) -> tuple[fl
     if np.any(lumped & (DIFF_RANGE_DN - np.abs(med) <= mad)):
         return None
     sigma = 1.4826 * mad.astype(np.float32) / np.sqrt(2.0)  # the direct fit's float32 median
-    start = np.concatenate([[0.0], cum_level])[first]  # pairs below each bin
-    xs = [_rank_value(cum_level, start_k, size) / 2.0 for start_k, size in zip(start, count)]
-    return photon_transfer_fit(xs, (sigma**2).tolist(), count.tolist())
+    # Median level per bin: ranks counted from the pairs below the bin.
+    below_bin = np.concatenate([[0.0], cum_level])[first]
+    size = count.astype(np.int64)
+    upper = np.searchsorted(cum_level, below_bin + size // 2, side="right")
+    lower = np.searchsorted(cum_level, below_bin + size // 2 - 1, side="right")
+    xs = np.where(size % 2 == 1, upper, 0.5 * (lower + upper)) / 2.0
+    return photon_transfer_fit(xs.tolist(), (sigma**2).tolist(), count.tolist())
 
 
 _DIFFS = np.arange(-DIFF_RANGE_DN, DIFF_RANGE_DN + 1, dtype=float)
@@ -90,15 +98,6 @@ def _hist_medians(sorted_values: np.ndarray, counts: np.ndarray) -> np.ndarray:
     upper = sorted_values[rows, np.argmax(cum > (n // 2)[:, None], axis=1)]
     lower = sorted_values[rows, np.argmax(cum > (n // 2 - 1)[:, None], axis=1)]
     return np.where(n % 2 == 1, upper, 0.5 * (lower + upper))
-
-
-def _rank_value(cum_level: np.ndarray, start: float, size: float) -> float:
-    """np.median of the twice-levels of the ``size`` pairs after the first ``start``."""
-    n = int(size)
-    upper = np.searchsorted(cum_level, start + n // 2, side="right")
-    if n % 2:
-        return float(upper)
-    return 0.5 * (float(np.searchsorted(cum_level, start + n // 2 - 1, side="right")) + float(upper))
 
 
 def photon_transfer_fit(xs: list[float], ys: list[float], ws: list[float]) -> tuple[float, float]:
