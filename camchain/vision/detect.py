@@ -218,22 +218,21 @@ def _filled_chromas(channels: tuple[np.ndarray, ...], brightest: np.ndarray) -> 
         for c in range(3)
     ]
     _, clipped = cv2.threshold(brightest, SATURATION_DN - 1, 1, cv2.THRESH_BINARY)
-    points = cv2.findNonZero(clipped)
-    if points is None:
+    x, y, w, h = cv2.boundingRect(clipped)  # of the clipped pixels
+    if w == 0:
         return chromas
-    uu, vv = points.reshape(-1, 2).T
     reach = SATURATION_FILL_PX // 2
-    v0, u0 = max(int(vv.min()) - reach, 0), max(int(uu.min()) - reach, 0)
-    box = (slice(v0, int(vv.max()) + reach + 1), slice(u0, int(uu.max()) + reach + 1))
+    box = (slice(max(y - reach, 0), y + h + reach), slice(max(x - reach, 0), x + w + reach))
     ring = np.ones((SATURATION_FILL_PX, SATURATION_FILL_PX), np.uint8)
-    dilated = np.stack([cv2.dilate(ch[box], ring)[vv - v0, uu - u0] for ch in chromas])
-    own = [ch[vv, uu] for ch in chromas]
-    winner = np.argmax(dilated, axis=0)
+    dilated = [cv2.dilate(ch[box], ring) for ch in chromas]  # ≥ the pixel's own chroma
+    strongest = cv2.max(cv2.max(dilated[0], dilated[1]), dilated[2])
+    # The ring's colour: the first channel that reaches the strongest (np.argmax's tie rule).
+    wins = [cv2.compare(d, strongest, cv2.CMP_EQ) for d in dilated]
+    wins[1] = cv2.bitwise_and(wins[1], cv2.bitwise_not(wins[0]))
+    wins[2] = cv2.bitwise_not(cv2.bitwise_or(wins[0], wins[1]))
+    inside = clipped[box].astype(bool)
     for c in range(3):
-        fill = winner == c
-        chromas[c][vv[fill], uu[fill]] = np.maximum(own[c][fill], dilated[c][fill])
-        chromas[(c + 1) % 3][vv[fill], uu[fill]] = 0
-        chromas[(c + 2) % 3][vv[fill], uu[fill]] = 0
+        np.copyto(chromas[c][box], cv2.bitwise_and(dilated[c], wins[c]), where=inside)
     return chromas
 
 
