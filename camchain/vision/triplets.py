@@ -16,7 +16,6 @@ show inside the triangle (only when the node's body covers it).
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -158,48 +157,59 @@ def triplet_candidates(
     # to three LEDs each), so look that much farther.
     neighbours = cfg.neighbours + (0 if all(covered.values()) else 3 * (constants.VIEWS_AHEAD - 1))
     order = np.argsort(((xy[:, None, :] - xy[None, :, :]) ** 2).sum(-1), axis=1)[:, 1 : neighbours + 1]
-    seen: set[tuple[int, int, int]] = set()
+    tris = _triangles(order)
+    pts = xy[tris]  # (T, 3, 2)
+    sides = np.linalg.norm(pts - np.roll(pts, -1, axis=1), axis=2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        shaped = (sides.min(axis=1) > 1e-6) & (sides.max(axis=1) / sides.min(axis=1) <= cfg.max_side_ratio)
+    tris, pts, sides = tris[shaped], pts[shaped], sides[shaped]
+    inside = _blobs_inside(pts, xy, tris, peaks_all)
+    edge1, edge2 = pts[:, 1] - pts[:, 0], pts[:, 2] - pts[:, 0]
+    crosses = edge1[:, 0] * edge2[:, 1] - edge1[:, 1] * edge2[:, 0]
+    median_side = np.median(sides, axis=1)
+    letters = np.array([blobs[i].colour.letter for i in coloured])
+    spelled = ["".join(w) for w in letters[tris]], ["".join(w) for w in letters[tris[:, [0, 2, 1]]]]
     candidates: list[Triplet] = []
-    for a in range(n):
-        for b, c in itertools.combinations(order[a], 2):
-            key3 = tuple(sorted((a, int(b), int(c))))
-            if key3 in seen:
+    for t, tri in enumerate(tris):
+        cross = float(crosses[t])
+        for node_id, shift, sign in _match_codes(np.sign(cross), spelled[0][t], spelled[1][t], wanted, sign_cache):
+            if inside[t] and covered[node_id]:
                 continue
-            seen.add(key3)
-            tri = np.array(key3)
-            pts = xy[tri]
-            sides = np.linalg.norm(pts - np.roll(pts, -1, axis=0), axis=1)
-            if sides.min() <= 1e-6 or sides.max() / sides.min() > cfg.max_side_ratio:
+            leds_in_image = _ordered(tri, cross, sign, shift)
+            range_guess = camera.fx * side_cache[node_id] / float(median_side[t])
+            k = node_id - camera_node_id
+            if range_guess > k * chain.spacing_m * (1 + cfg.range_slack) + cfg.range_margin_m:
                 continue
-            inside = _blob_inside(pts, xy, tri, peaks_all)
-            cross = _cross(pts[1] - pts[0], pts[2] - pts[0])
-            for node_id, shift, sign in _match_codes(tri, cross, coloured, blobs, wanted, sign_cache):
-                if inside and covered[node_id]:
-                    continue
-                leds_in_image = _ordered(tri, cross, sign, shift)
-                range_guess = camera.fx * side_cache[node_id] / float(np.median(sides))
-                k = node_id - camera_node_id
-                if range_guess > k * chain.spacing_m * (1 + cfg.range_slack) + cfg.range_margin_m:
-                    continue
-                idx = tuple(coloured[i] for i in leds_in_image)
-                # The three LEDs share a range, so their brightness is alike (flux, not
-                # peak: the nearest LEDs clip, their flux still grows); a faint
-                # speck beside two bright LEDs is more likely a fringe than the third.
-                flux = np.array([max(blobs[i].flux_rgb[blobs[i].colour.channel], 1e-3) for i in idx])
-                shape_score = float(sides.max() / sides.min() - 1.0) + cfg.brightness_weight * float(
-                    np.abs(np.log(flux / flux.max())).sum()
+            idx = tuple(coloured[i] for i in leds_in_image)
+            # The three LEDs share a range, so their brightness is alike (flux, not
+            # peak: the nearest LEDs clip, their flux still grows); a faint
+            # speck beside two bright LEDs is more likely a fringe than the third.
+            flux = np.array([max(blobs[i].flux_rgb[blobs[i].colour.channel], 1e-3) for i in idx])
+            shape_score = float(sides[t].max() / sides[t].min() - 1.0) + cfg.brightness_weight * float(
+                np.abs(np.log(flux / flux.max())).sum()
+            )
+            candidates.append(
+                Triplet(
+                    node_id=node_id,
+                    blob_index=idx,  # type: ignore[arg-type]
+                    uv_px=np.array([blobs[i].uv_px for i in idx]),
+                    sigma_px=np.array([blobs[i].sigma_px for i in idx]),
+                    range_guess_m=range_guess,
+                    score=shape_score,
                 )
-                candidates.append(
-                    Triplet(
-                        node_id=node_id,
-                        blob_index=idx,  # type: ignore[arg-type]
-                        uv_px=np.array([blobs[i].uv_px for i in idx]),
-                        sigma_px=np.array([blobs[i].sigma_px for i in idx]),
-                        range_guess_m=range_guess,
-                        score=shape_score,
-                    )
-                )
+            )
     return candidates
+
+
+def _triangles(order: np.ndarray) -> np.ndarray:
+    """(T, 3) blob triples (ascending), each once, in the order a loop over blob a and
+    over the pairs of its nearest neighbours ``order[a]`` first meets them."""
+    n, width = order.shape
+    first, second = np.triu_indices(width, k=1)  # itertools.combinations order
+    a = np.repeat(np.arange(n), len(first))
+    tris = np.sort(np.stack([a, order[:, first].ravel(), order[:, second].ravel()], axis=1), axis=1)
+    _, where = np.unique((tris[:, 0] * n + tris[:, 1]) * n + tris[:, 2], return_index=True)
+    return tris[np.sort(where)]
 
 
 def _node_tables(chain: ChainSpec, ahead: list[int]):  # type: ignore[no-untyped-def]
@@ -248,35 +258,33 @@ def _triangle_on_body(chain: ChainSpec, node_id: int) -> bool:
     return bool(np.all(led_axis_distance_m(spec.led_positions_in_node) <= spec.body_radius_m))
 
 
-def _blob_inside(pts: np.ndarray, xy: np.ndarray, tri: np.ndarray, peaks: np.ndarray) -> bool:
-    """True when another blob, not much fainter than the triangle's, lies inside it.
+def _blobs_inside(pts: np.ndarray, xy: np.ndarray, tris: np.ndarray, peaks: np.ndarray) -> np.ndarray:
+    """(T,) True where another blob, not much fainter than the triangle's, lies inside it.
 
     Inside a node's LED triangle there is only its own body: a comparable blob there
     means the three are not one node's LEDs. A faint speck (a halo fringe, under a
     third of the faintest corner) does not count.
     """
-    others = np.delete(np.arange(len(xy)), tri)
-    others = others[peaks[others] >= INSIDE_BLOB_RELATIVE_PEAK * peaks[tri].min()]
-    if len(others) == 0:
-        return False
-    p = xy[others]
+    others = peaks[None, :] >= INSIDE_BLOB_RELATIVE_PEAK * peaks[tris].min(axis=1)[:, None]  # (T, n)
+    others[np.arange(len(tris))[:, None], tris] = False
     signs = []
     for k in range(3):
-        a, b = pts[k], pts[(k + 1) % 3]
-        signs.append((b[0] - a[0]) * (p[:, 1] - a[1]) - (b[1] - a[1]) * (p[:, 0] - a[0]))
-    s = np.stack(signs, axis=1)
-    return bool(np.any(np.all(s > 0, axis=1) | np.all(s < 0, axis=1)))
+        a, b = pts[:, k, None, :], pts[:, (k + 1) % 3, None, :]
+        signs.append((b[..., 0] - a[..., 0]) * (xy[None, :, 1] - a[..., 1])
+                     - (b[..., 1] - a[..., 1]) * (xy[None, :, 0] - a[..., 0]))
+    s = np.stack(signs, axis=2)
+    return np.any(others & (np.all(s > 0, axis=2) | np.all(s < 0, axis=2)), axis=1)
 
 
-def _match_codes(tri, cross, coloured, blobs, wanted, sign_cache):  # type: ignore[no-untyped-def]
+def _match_codes(cross_sign: float, letters: str, flipped: str, wanted, sign_cache):  # type: ignore[no-untyped-def]
     """(node_id, shift, sign) whose code the triangle's colours spell in image order,
-    for each image order sign the node's layout allows (`image_order_signs`)."""
+    for each image order sign the node's layout allows (`image_order_signs`).
+    ``letters``/``flipped``: the colours read in the triangle's order and with its
+    last two corners swapped."""
     matches = []
     for node_id, signs in sign_cache.items():
         for sign in signs:
-            ordered = tri if np.sign(cross) == sign else tri[[0, 2, 1]]
-            letters = "".join(blobs[coloured[i]].colour.letter for i in ordered)
-            for wanted_node, shift in wanted.get(letters, []):
+            for wanted_node, shift in wanted.get(letters if cross_sign == sign else flipped, []):
                 if wanted_node == node_id:
                     matches.append((node_id, shift, sign))
     return matches
