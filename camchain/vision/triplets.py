@@ -151,7 +151,6 @@ def triplet_candidates(
     xy = rays[:, :2] * camera.fx  # pinhole pixels, scale of fx
     peaks_all = np.array([blobs[i].peak_dn for i in coloured])
     wanted, sign_cache, side_cache, covered = _node_tables(chain, ahead)
-    n = len(coloured)
     # A node's LEDs are among each other's nearest blobs when its body fills the
     # triangle; LEDs on standoffs frame the water where the other nodes ahead show (up
     # to three LEDs each), so look that much farther.
