@@ -25,7 +25,7 @@ import numpy as np
 
 from camchain.camera import CameraModel
 from camchain.errors import ConfigError
-from camchain.geometry import make_pose, transform_points
+from camchain.geometry import transform_points
 from camchain.vision.pnp_covariance import pose_covariance
 
 MAX_FACING_ANGLE_RAD = np.deg2rad(80.0)
@@ -92,27 +92,51 @@ def p3p_solutions(
     leds, pixels = _check_p3p_input(leds_in_node, pixels_uv)
     if p3p_degeneracy(leds, pixels, camera):
         return []
-    n, rvecs, tvecs = cv2.solveP3P(
-        np.ascontiguousarray(leds),
-        np.ascontiguousarray(pixels).reshape(-1, 1, 2),
-        camera.K,
-        camera.dist,
-        flags=cv2.SOLVEPNP_P3P,
-    )
-    poses = [make_pose(cv2.Rodrigues(r)[0], t.ravel()) for r, t in zip(rvecs[:n], tvecs[:n])]
-    return [pose for pose in poses if _reprojects(pose, leds, pixels, camera)]
+    return _p3p_roots(leds, pixels, camera)
 
 
-def _reprojects(cam_from_node: np.ndarray, leds: np.ndarray, pixels: np.ndarray, camera: CameraModel) -> bool:
-    """True for a finite pose that puts the LEDs in front of the camera, on their pixels."""
-    if not np.all(np.isfinite(cam_from_node)):
-        return False
-    points_in_cam = transform_points(cam_from_node, leds)
-    if np.any(points_in_cam[:, 2] <= 0):
-        return True  # behind the camera: not a reprojection question (solve_triplet rejects it)
+def _p3p_roots(leds: np.ndarray, pixels: np.ndarray, camera: CameraModel) -> list[np.ndarray]:
+    """`p3p_solutions` of checked, non-degenerate input."""
+    poses = _solve_p3p(leds, pixels, camera)
+    return [pose for pose, ok in zip(poses, _reprojects(poses, leds, pixels, camera)) if ok]
+
+
+def _solve_p3p(leds: np.ndarray, pixels: np.ndarray, camera: CameraModel) -> np.ndarray:
+    """(n, 4, 4) every root ``cam_from_node`` cv2.solveP3P returns (n ≤ 4)."""
+    n, rvecs, tvecs = cv2.solveP3P(np.ascontiguousarray(leds), np.ascontiguousarray(pixels).reshape(-1, 1, 2),
+                                   camera.K, camera.dist, flags=cv2.SOLVEPNP_P3P)
+    if not n:
+        return np.zeros((0, 4, 4))
+    return _poses(np.reshape(rvecs[:n], (n, 3)), np.reshape(tvecs[:n], (n, 3)))
+
+
+def _poses(rotvecs: np.ndarray, translations: np.ndarray) -> np.ndarray:
+    """(n, 4, 4) poses from (n, 3) rotation vectors and (n, 3) translations: Rodrigues'
+    formula R = I + sin θ [k]× + (1 − cos θ) [k]×², batched (a non-finite rotation
+    vector gives a NaN pose)."""
+    theta = np.sqrt(np.sum(rotvecs * rotvecs, axis=1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        axis = np.where(theta[:, None] > 0, rotvecs / theta[:, None], 0.0)
+    cross = np.zeros((len(rotvecs), 3, 3))
+    cross[:, 0, 1], cross[:, 0, 2], cross[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
+    cross -= cross.transpose(0, 2, 1)
+    poses = np.tile(np.eye(4), (len(rotvecs), 1, 1))
+    poses[:, :3, :3] += np.sin(theta)[:, None, None] * cross + (1.0 - np.cos(theta))[:, None, None] * (cross @ cross)
+    poses[:, :3, 3] = translations
+    return poses
+
+
+def _reprojects(cam_from_node: np.ndarray, leds: np.ndarray, pixels: np.ndarray, camera: CameraModel) -> np.ndarray:
+    """(n,) True for each finite pose of (n, 4, 4) ``cam_from_node`` that puts the LEDs
+    in front of the camera on their pixels, or behind it (not a reprojection question:
+    solve_triplet rejects it)."""
+    finite = np.all(np.isfinite(cam_from_node.reshape(len(cam_from_node), -1)), axis=1)
+    points_in_cam = np.einsum("nij,kj->nki", cam_from_node[:, :3, :3], leds) + cam_from_node[:, None, :3, 3]
+    behind = np.any(points_in_cam[:, :, 2] <= 0, axis=1)
     with np.errstate(all="ignore"):
-        residual = np.abs(camera.project(points_in_cam) - pixels).max()
-    return bool(residual <= MAX_P3P_RESIDUAL_PX)
+        residual = np.abs(camera.project(np.nan_to_num(points_in_cam.reshape(-1, 3))).reshape(
+            len(cam_from_node), -1, 2) - pixels).max(axis=(1, 2))
+        return finite & (behind | (residual <= MAX_P3P_RESIDUAL_PX))
 
 
 #: Pixel jitter (in units of the centroid σ) that brings back a pair of P3P roots the
@@ -151,10 +175,7 @@ def near_double_roots(
             for sign in (-1.0, 1.0):
                 jittered = pixels.copy()
                 jittered[k, axis] += sign * ROOT_RECOVERY_JITTER_SIGMAS * sigma_px[k]
-                n, rvecs, tvecs = cv2.solveP3P(leds, jittered.reshape(-1, 1, 2), camera.K, camera.dist,
-                                               flags=cv2.SOLVEPNP_P3P)
-                for r, t in zip(rvecs[:n], tvecs[:n]):
-                    seed = make_pose(cv2.Rodrigues(r)[0], t.ravel())
+                for seed in _solve_p3p(leds, jittered, camera):
                     if np.all(np.isfinite(seed)) and not _contains(found + seeds, seed):
                         seeds.append(seed)  # not a root the measured pixels have too
     for pose in _polish_all(seeds, leds, pixels, camera):
@@ -162,7 +183,7 @@ def near_double_roots(
             continue
         residual = camera.project(transform_points(pose, leds)) - pixels
         fit = float(np.sqrt(np.mean(np.sum(residual**2, axis=1) / sigma_px**2)))
-        if fit <= 3.0 and _reprojects(pose, leds, pixels, camera):  # a root's own contract too
+        if fit <= 3.0 and _reprojects(pose[None], leds, pixels, camera)[0]:  # a root's own contract too
             extra.append(pose)
             fits.append(fit)
     return [extra[i] for i in np.argsort(fits)[: 4 - len(found)]]
@@ -200,20 +221,23 @@ def _polish_all(
         jac = np.einsum("skab,sbc,kcd->skad", d_uv, poses[live, :3, :3], d_pn).reshape(live.size, 2 * count, 6)
         normal = np.einsum("sai,saj->sij", jac, jac) + 1e-9 * np.eye(6)
         step = np.linalg.solve(normal, -np.einsum("sai,sa->si", jac, residual)[:, :, None])[:, :, 0]
-        for n, index in enumerate(live):
-            poses[index] = poses[index] @ make_pose(cv2.Rodrigues(step[n, :3])[0], step[n, 3:])
+        poses[live] = poses[live] @ _poses(step[:, :3], step[:, 3:])
         if np.all(np.linalg.norm(step, axis=1) < 1e-8):
             break
     return [poses[k] if alive[k] else None for k in range(len(poses))]
 
 
 def _contains(poses: list[np.ndarray], pose: np.ndarray, within: tuple[float, float] | None = None) -> bool:
+    """True when one of ``poses`` is within (rotation angle, distance) of ``pose``."""
+    if not poses:
+        return False
     max_rad, max_m = within or (SAME_SOLUTION_RAD, SAME_SOLUTION_M)
-    for other in poses:
-        rot = np.linalg.norm(cv2.Rodrigues(other[:3, :3].T @ pose[:3, :3])[0])
-        if rot < max_rad and np.linalg.norm(other[:3, 3] - pose[:3, 3]) < max_m:
-            return True
-    return False
+    others = np.asarray(poses)
+    # angle of otherᵀ·pose: cos θ = (tr − 1)/2, tr(AᵀB) = Σ A_ij B_ij
+    cos_angle = (np.einsum("nij,ij->n", others[:, :3, :3], pose[:3, :3]) - 1.0) / 2.0
+    near = (np.arccos(np.clip(cos_angle, -1.0, 1.0)) < max_rad) & (
+        np.linalg.norm(others[:, :3, 3] - pose[:3, 3], axis=1) < max_m)
+    return bool(near.any())
 
 
 def p3p_degeneracy(leds_in_node: np.ndarray, pixels_uv: np.ndarray, camera: CameraModel) -> str:
@@ -359,7 +383,7 @@ def solve_triplet(
     degenerate = p3p_degeneracy(leds_in_node, pixels_uv, camera)
     if degenerate:
         return None, f"rejected: no P3P solution ({degenerate})"
-    solutions = p3p_solutions(leds_in_node, pixels_uv, camera)
+    solutions = _p3p_roots(leds_in_node, pixels_uv, camera)
     if recover_roots:
         solutions += near_double_roots(leds_in_node, pixels_uv, camera, np.asarray(sigma_px, float), solutions)
     if not solutions:
