@@ -5,7 +5,7 @@ Every component's numbers come from one pixel list (the pixels sorted by compone
 segment sums with `numpy.ufunc.reduceat`), so a window's blobs cost a few array
 operations, not a few per blob. Only a component with several local maxima goes
 through the per-component peak test and split (`significant_peaks`,
-`split_by_peaks`). `camchain.vision.detect` finds the components.
+`nearest_peak`). `camchain.vision.detect` finds the components.
 """
 
 from __future__ import annotations
@@ -120,14 +120,16 @@ def measure_window(pixels: WindowPixels, keep, tophats, sigma, raw, clipped, lev
         if len(peaks) > 1:
             rejected["split"] += 1
         segment = np.arange(starts[k], starts[k] + area[k])
-        part_of = part_index(in_blob, peaks, vv[segment] - v0, uu[segment] - u0)
-        for part in range(max(len(peaks), 1)):
-            mine = segment[part_of == part]
-            if len(mine) < cfg.min_area_px:
-                continue
-            measured = measure(vv[mine] + origin[0], uu[mine] + origin[1], pixels.weights[mine], sigma[mine],
-                               raw[mine], clipped[mine], np.zeros(1, int), cfg.model_sigma_px, cfg.size_sigma_px)
-            found.append(((c, int(pixels.first_v[k]), int(pixels.first_u[k]), part), _blob(measured, 0)))
+        part_of = nearest_peak(vv[segment] - v0, uu[segment] - u0, peaks)
+        order = np.argsort(part_of, kind="stable")  # each part's pixels stay in raster order
+        mine, part_of = segment[order], part_of[order]
+        part_starts = np.flatnonzero(np.concatenate([[True], part_of[1:] != part_of[:-1]]))
+        sizes = np.diff(np.append(part_starts, len(mine)))
+        measured = measure(vv[mine] + origin[0], uu[mine] + origin[1], pixels.weights[mine], sigma[mine], raw[mine],
+                           clipped[mine], part_starts, cfg.model_sigma_px, cfg.size_sigma_px)
+        for j, part in enumerate(part_of[part_starts]):
+            if sizes[j] >= cfg.min_area_px:
+                found.append(((c, int(pixels.first_v[k]), int(pixels.first_u[k]), int(part)), _blob(measured, j)))
     return found
 
 
@@ -149,14 +151,6 @@ def smoothed(tophat: np.ndarray, box: tuple[slice, slice], peak_separation_px: i
     local_max = smooth >= cv2.dilate(smooth, np.ones((k, k), np.uint8))
     inner = (slice(box[0].start - v0, box[0].stop - v0), slice(box[1].start - u0, box[1].stop - u0))
     return smooth[inner], local_max[inner]
-
-
-def part_index(in_blob: np.ndarray, peaks: list[tuple[float, float]], vv: np.ndarray, uu: np.ndarray) -> np.ndarray:
-    """Which part of `split_by_peaks` each pixel (vv, uu) of the component's box falls in."""
-    index = np.zeros(in_blob.shape, int)
-    for k, part in enumerate(split_by_peaks(in_blob, peaks)):
-        index[part] = k
-    return index[vv, uu]
 
 
 def segments(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -251,17 +245,11 @@ def significant_peaks(
 _LINE = np.linspace(0.0, 1.0, 12)
 
 
-def split_by_peaks(in_blob: np.ndarray, peaks: list[tuple[float, float]]) -> list[np.ndarray]:
-    """Split a component's mask among its peaks (nearest peak wins)."""
+def nearest_peak(vv: np.ndarray, uu: np.ndarray, peaks: list[tuple[float, float]]) -> np.ndarray:
+    """(N,) index of the peak (u, v) nearest each pixel (vv, uu): how a component is
+    split among its peaks (ties to the first); all 0 for one peak or none."""
     if len(peaks) <= 1:
-        return [in_blob]
-    vv, uu = np.nonzero(in_blob)
+        return np.zeros(len(vv), int)
     pu = np.array([p[0] for p in peaks])
     pv = np.array([p[1] for p in peaks])
-    owner = np.argmin((uu[:, None] - pu[None, :]) ** 2 + (vv[:, None] - pv[None, :]) ** 2, axis=1)
-    parts = []
-    for k in range(len(peaks)):
-        part = np.zeros_like(in_blob)
-        part[vv[owner == k], uu[owner == k]] = True
-        parts.append(part)
-    return parts
+    return np.argmin((uu[:, None] - pu[None, :]) ** 2 + (vv[:, None] - pv[None, :]) ** 2, axis=1)
