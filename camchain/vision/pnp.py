@@ -130,7 +130,9 @@ def _reprojects(cam_from_node: np.ndarray, leds: np.ndarray, pixels: np.ndarray,
     """(n,) True for each finite pose of (n, 4, 4) ``cam_from_node`` that puts the LEDs
     in front of the camera on their pixels, or behind it (not a reprojection question:
     solve_triplet rejects it)."""
-    finite = np.all(np.isfinite(cam_from_node.reshape(len(cam_from_node), -1)), axis=1)
+    if not len(cam_from_node):
+        return np.zeros(0, bool)
+    finite = np.all(np.isfinite(cam_from_node.reshape(len(cam_from_node), 16)), axis=1)
     points_in_cam = np.einsum("nij,kj->nki", cam_from_node[:, :3, :3], leds) + cam_from_node[:, None, :3, 3]
     behind = np.any(points_in_cam[:, :, 2] <= 0, axis=1)
     with np.errstate(all="ignore"):
