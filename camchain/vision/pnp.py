@@ -171,16 +171,26 @@ def near_double_roots(
     fits: list[float] = []
     if len(found) >= 4:
         return extra  # every root is real: none was lost
-    seeds: list[np.ndarray] = []  # one per cluster of the jittered problems' roots
+    rvecs, tvecs = [], []
     for k in range(3):
         for axis in range(2):
             for sign in (-1.0, 1.0):
                 jittered = pixels.copy()
                 jittered[k, axis] += sign * ROOT_RECOVERY_JITTER_SIGMAS * sigma_px[k]
-                for seed in _solve_p3p(leds, jittered, camera):
-                    if np.all(np.isfinite(seed)) and not _contains(found + seeds, seed):
-                        seeds.append(seed)  # not a root the measured pixels have too
-    for pose in _polish_all(seeds, leds, pixels, camera):
+                n, r, t = cv2.solveP3P(leds, jittered.reshape(-1, 1, 2), camera.K, camera.dist, flags=cv2.SOLVEPNP_P3P)
+                rvecs += r[:n]
+                tvecs += t[:n]
+    roots = _poses(np.reshape(rvecs, (-1, 3)), np.reshape(tvecs, (-1, 3)))
+    # One seed per cluster of the jittered problems' roots, none a root the measured
+    # pixels have too: a root joins unless it is the same solution as one found or kept.
+    roots = roots[np.all(np.isfinite(roots.reshape(len(roots), 16)), axis=1)]
+    same = _same_solutions(roots, roots)
+    new = ~_same_solutions(roots, np.asarray(found)).any(axis=1) if found else np.ones(len(roots), bool)
+    kept: list[int] = []
+    for i in np.flatnonzero(new):
+        if not same[i, kept].any():
+            kept.append(i)
+    for pose in _polish_all(list(roots[kept]), leds, pixels, camera):
         if pose is None or _contains(found + extra, pose):
             continue
         residual = camera.project(transform_points(pose, leds)) - pixels
@@ -229,17 +239,21 @@ def _polish_all(
     return [poses[k] if alive[k] else None for k in range(len(poses))]
 
 
-def _contains(poses: list[np.ndarray], pose: np.ndarray, within: tuple[float, float] | None = None) -> bool:
-    """True when one of ``poses`` is within (rotation angle, distance) of ``pose``."""
-    if not poses:
-        return False
+def _same_solutions(a: np.ndarray, b: np.ndarray, within: tuple[float, float] | None = None) -> np.ndarray:
+    """(len(a), len(b)) True where poses a[i] and b[j] (4×4 each) are one solution: within
+    (rotation angle, distance), ``SAME_SOLUTION_RAD`` and ``SAME_SOLUTION_M`` by default."""
     max_rad, max_m = within or (SAME_SOLUTION_RAD, SAME_SOLUTION_M)
-    others = np.asarray(poses)
-    # angle of otherᵀ·pose: cos θ = (tr − 1)/2, tr(AᵀB) = Σ A_ij B_ij
-    cos_angle = (np.einsum("nij,ij->n", others[:, :3, :3], pose[:3, :3]) - 1.0) / 2.0
-    near = (np.arccos(np.clip(cos_angle, -1.0, 1.0)) < max_rad) & (
-        np.linalg.norm(others[:, :3, 3] - pose[:3, 3], axis=1) < max_m)
-    return bool(near.any())
+    if not len(a) or not len(b):
+        return np.zeros((len(a), len(b)), bool)
+    # angle of aᵀ·b: cos θ = (tr − 1)/2, tr(AᵀB) = Σ A_ij B_ij
+    cos_angle = (np.einsum("nij,mij->nm", a[:, :3, :3], b[:, :3, :3]) - 1.0) / 2.0
+    distance = np.linalg.norm(a[:, None, :3, 3] - b[None, :, :3, 3], axis=2)
+    return (np.arccos(np.clip(cos_angle, -1.0, 1.0)) < max_rad) & (distance < max_m)
+
+
+def _contains(poses: list[np.ndarray], pose: np.ndarray, within: tuple[float, float] | None = None) -> bool:
+    """True when one of ``poses`` is the same solution as ``pose`` (`_same_solutions`)."""
+    return bool(poses) and bool(_same_solutions(np.asarray(poses), pose[None], within).any())
 
 
 def p3p_degeneracy(leds_in_node: np.ndarray, pixels_uv: np.ndarray, camera: CameraModel) -> str:
