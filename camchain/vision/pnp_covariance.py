@@ -62,10 +62,15 @@ def _whitener(
     pixel Jacobian of the LED's position (its calibration error seen through the lens)."""
     d_uv_d_pc = camera.project_jacobian(transform_points(cam_from_node, leds))
     d_uv_d_led = d_uv_d_pc @ cam_from_node[:3, :3]  # (K, 2, 3)
+    sigma = np.asarray(sigma_px, dtype=float)
+    cov = sigma[:, None, None] ** 2 * np.eye(2) + led_sigma_m**2 * d_uv_d_led @ d_uv_d_led.transpose(0, 2, 1)
+    # inverse of the 2×2 Cholesky factor [[l11, 0], [l21, l22]], per LED
+    l11 = np.sqrt(cov[:, 0, 0])
+    l21 = cov[:, 1, 0] / l11
+    l22 = np.sqrt(cov[:, 1, 1] - l21**2)
     whitener = np.zeros((2 * len(leds), 2 * len(leds)))
-    for k, sigma in enumerate(np.asarray(sigma_px, dtype=float)):
-        cov = sigma**2 * np.eye(2) + led_sigma_m**2 * d_uv_d_led[k] @ d_uv_d_led[k].T
-        whitener[2 * k:2 * k + 2, 2 * k:2 * k + 2] = np.linalg.inv(np.linalg.cholesky(cov))
+    for k in range(len(leds)):
+        whitener[2 * k:2 * k + 2, 2 * k:2 * k + 2] = [[1.0 / l11[k], 0.0], [-l21[k] / (l11[k] * l22[k]), 1.0 / l22[k]]]
     return whitener
 
 
@@ -86,9 +91,13 @@ def likelihood_extent_rad(u: np.ndarray, w: np.ndarray) -> np.ndarray:
     # α⁴|w|² + 2α³u·w + α²|u|² − 1 = 0, scaled monic: its companion matrix's eigenvalues.
     a4, a3, a2 = np.einsum("ij,ij->i", w, w), 2.0 * np.einsum("ij,ij->i", u, w), np.einsum("ij,ij->i", u, u)
     extents = np.full(len(u), PRIOR_SIGMA_ROT_RAD)
+    quartic = a4 > 1e-12 * np.maximum(a2, 1.0)
+    coefficients = np.stack([a3, a2, np.zeros_like(a2), -np.ones_like(a2)], axis=1)[quartic] / a4[quartic, None]
+    quartic_roots = iter(np.linalg.eigvals(np.array([_companion(c) for c in coefficients]))) if quartic.any() \
+        else iter(())
     for k in range(len(u)):
-        if a4[k] > 1e-12 * max(a2[k], 1.0):
-            roots = np.linalg.eigvals(_companion(np.array([a3[k], a2[k], 0.0, -1.0]) / a4[k]))
+        if quartic[k]:
+            roots = next(quartic_roots)
         elif a2[k] > 0:
             roots = np.array([1.0, -1.0]) / np.sqrt(a2[k])
         else:
