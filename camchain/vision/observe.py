@@ -16,7 +16,7 @@ from camchain.errors import DetectionError
 from camchain.frames import Frame
 from camchain.spec import ChainSpec
 from camchain.vision.detect import DetectorConfig, FrameDetections, detect_leds
-from camchain.vision.pnp import PnpSolution, solve_triplet
+from camchain.vision.pnp import PnpSolution, near_double_roots, p3p_degeneracy, p3p_solutions, solve_triplet
 from camchain.vision.triplets import Triplet, TripletConfig, select_triplets, triplet_candidates
 
 
@@ -146,20 +146,26 @@ def solve_candidates(
     node_from_cam = chain.nodes[cam_id].node_from_cam
     lens = camera.camera if isinstance(camera, Frame) else camera  # a Frame: older callers
 
-    def solve(trip: Triplet, recover: bool) -> tuple[PnpSolution | None, str]:
+    roots: dict[tuple[int, tuple[int, int, int]], list[np.ndarray]] = {}
+
+    def solve(trip: Triplet, extra: list[np.ndarray] | None = None) -> tuple[PnpSolution | None, str]:
         reach, nearest = range_bounds_m(chain, trip.node_id - cam_id, reach_slack, max_curvature_per_m)
         seen = chain.nodes[trip.node_id]
+        key = (trip.node_id, trip.blob_index)
+        if key not in roots:
+            roots[key] = p3p_solutions(seen.led_positions_in_node, trip.uv_px, lens)
         return solve_triplet(
             seen.led_positions_in_node, trip.uv_px, trip.sigma_px, lens, node_from_cam, reach, nearest,
             # The robot's body is not the node cylinder its spec describes: no test.
             body_m=(seen.body_radius_m, seen.body_length_m) if seen.has_camera else None,
-            spans=trip.node_id - cam_id, recover_roots=recover, led_sigma_m=seen.led_sigma_m,
+            spans=trip.node_id - cam_id, recover_roots=False, led_sigma_m=seen.led_sigma_m,
+            roots=roots[key] + (extra or []),
         )
 
     solved: dict[tuple[int, tuple[int, int, int]], PnpSolution] = {}
     failures: dict[int, str] = {}
     for trip in candidates:
-        solution, why = solve(trip, recover=False)
+        solution, why = solve(trip)
         if solution is None:
             failures.setdefault(trip.node_id, why)
         else:
@@ -172,10 +178,14 @@ def solve_candidates(
         if trip.node_id not in {t.node_id for t in chosen} and trip.node_id not in {k[0] for k in retry}:
             retry.add((trip.node_id, trip.blob_index))
     for trip in candidates:
-        if (trip.node_id, trip.blob_index) in retry:
-            solution, why = solve(trip, recover=True)
-            if solution is not None:
-                solved[(trip.node_id, trip.blob_index)] = solution
+        key = (trip.node_id, trip.blob_index)
+        leds = chain.nodes[trip.node_id].led_positions_in_node
+        if key in retry and not p3p_degeneracy(leds, trip.uv_px, lens):
+            extra = near_double_roots(leds, trip.uv_px, lens, np.asarray(trip.sigma_px, float), roots[key])
+            if extra:  # no root recovered: the first solve stands
+                solution, _ = solve(trip, extra)
+                if solution is not None:
+                    solved[key] = solution
     chosen = _choose(candidates, solved)
     solutions = {t.node_id: solved[(t.node_id, t.blob_index)] for t in chosen}
     notes = {j: why for j, why in failures.items() if j not in solutions}

@@ -378,6 +378,7 @@ def solve_triplet(
     spans: int | None = None,
     recover_roots: bool = True,
     led_sigma_m: float = 0.0,
+    roots: list[np.ndarray] | None = None,
 ) -> tuple[PnpSolution | None, str]:
     """Choose and return the pose of a triplet, or (None, reason).
 
@@ -387,6 +388,7 @@ def solve_triplet(
     ``spans``: how many node spacings apart the two nodes are, to tighten the bend gate
     where the view fixes the tilt (`MAX_BEND_ASYMMETRY_PER_SPAN_RAD`); None keeps 45°.
     ``recover_roots``: also try the roots noise made complex (`near_double_roots`).
+    ``roots``: these pixels' `p3p_solutions` when the caller has them already.
     ``led_sigma_m``: the LEDs' stated calibration σ (per axis), in the covariance, which
     is `pose_covariance` widened where the view is face-on (first order fails there).
     Invalid arguments (shapes, σ, LED positions, range bounds) raise `ConfigError`;
@@ -399,7 +401,7 @@ def solve_triplet(
     degenerate = p3p_degeneracy(leds_in_node, pixels_uv, camera)
     if degenerate:
         return None, f"rejected: no P3P solution ({degenerate})"
-    solutions = _p3p_roots(leds_in_node, pixels_uv, camera)
+    solutions = list(roots) if roots is not None else _p3p_roots(leds_in_node, pixels_uv, camera)
     if recover_roots:
         solutions += near_double_roots(leds_in_node, pixels_uv, camera, np.asarray(sigma_px, float), solutions)
     if not solutions:
