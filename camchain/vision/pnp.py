@@ -266,10 +266,13 @@ def p3p_degeneracy(leds_in_node: np.ndarray, pixels_uv: np.ndarray, camera: Came
     size = np.array([camera.width, camera.height], dtype=float)
     if np.any(pixels < -size) or np.any(pixels > 2.0 * size):
         return "LED pixels lie far outside the image"
-    sides = np.linalg.norm(pixels - np.roll(pixels, -1, axis=0), axis=1)
-    if sides.min() < MIN_PIXEL_SEPARATION_PX:
+    edges = pixels - pixels[_NEXT]
+    if np.sqrt(np.min(np.sum(edges * edges, axis=1))) < MIN_PIXEL_SEPARATION_PX:
         return "two LED pixels coincide"
     return ""
+
+
+_NEXT = [1, 2, 0]  # each corner's successor round the triangle
 
 
 def _check_p3p_input(leds_in_node: np.ndarray, pixels_uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -278,9 +281,11 @@ def _check_p3p_input(leds_in_node: np.ndarray, pixels_uv: np.ndarray) -> tuple[n
     pixels = _float_array(pixels_uv, (3, 2), "pixels_uv")
     if not np.all(np.isfinite(leds)):
         raise ConfigError("leds_in_node must be finite")
-    sides = np.linalg.norm(leds - np.roll(leds, -1, axis=0), axis=1)
-    area = 0.5 * np.linalg.norm(np.cross(leds[1] - leds[0], leds[2] - leds[0]))
-    if not area > 1e-3 * sides.max() ** 2:
+    edges = leds - leds[_NEXT]
+    a, b = leds[1] - leds[0], leds[2] - leds[0]
+    normal = np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+    area = 0.5 * np.sqrt(normal @ normal)
+    if not area > 1e-3 * np.max(np.sum(edges * edges, axis=1)):
         raise ConfigError("leds_in_node must form a triangle (they are coincident or collinear)")
     return leds, pixels
 
