@@ -167,6 +167,7 @@ def triplet_candidates(
     crosses = edge1[:, 0] * edge2[:, 1] - edge1[:, 1] * edge2[:, 0]
     median_side = np.median(sides, axis=1)
     letters = np.array([blobs[i].colour.letter for i in coloured])
+    own_flux = np.array([max(blobs[i].flux_rgb[blobs[i].colour.channel], 1e-3) for i in coloured])
     spelled = ["".join(w) for w in letters[tris]], ["".join(w) for w in letters[tris[:, [0, 2, 1]]]]
     candidates: list[Triplet] = []
     for t, tri in enumerate(tris):
@@ -183,7 +184,7 @@ def triplet_candidates(
             # The three LEDs share a range, so their brightness is alike (flux, not
             # peak: the nearest LEDs clip, their flux still grows); a faint
             # speck beside two bright LEDs is more likely a fringe than the third.
-            flux = np.array([max(blobs[i].flux_rgb[blobs[i].colour.channel], 1e-3) for i in idx])
+            flux = own_flux[leds_in_image]
             shape_score = float(sides[t].max() / sides[t].min() - 1.0) + cfg.brightness_weight * float(
                 np.abs(np.log(flux / flux.max())).sum()
             )
