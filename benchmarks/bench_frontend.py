@@ -1,7 +1,9 @@
 """Cost of the per-frame front end a node could run on board: LED detection, triplet
 identification and P3P, per 640×480 frame of a 31-node chain (s-curve).
 
-Prints, per turbidity, ms per frame (best of ``--repeat`` passes over the frames):
+Prints, per turbidity, ms per frame as process CPU time (best of ``--repeat`` passes
+over the frames; OpenCV on ``--threads`` threads, default 1, as on a node's one core:
+on a shared machine CPU time is steadier than the wall clock, which is printed too):
 
 - detection: the detector (windows round candidate pixels) against its whole-frame
   reference (``DetectorConfig(roi=False)``, the computation it replaces, run here on
@@ -10,7 +12,7 @@ Prints, per turbidity, ms per frame (best of ``--repeat`` passes over the frames
 - identification (triplet candidates from the blobs) and P3P (solve, physical prior,
   choice, covariances), with a floor: one bare cv2.solveP3P per candidate triplet.
 
-    python3 benchmarks/bench_frontend.py [--length 30] [--turbidity 0.3,1.0] [--repeat 3]
+    python3 benchmarks/bench_frontend.py [--length 30] [--turbidity 0.3,1.0] [--repeat 3] [--threads 1]
 """
 
 from __future__ import annotations
@@ -22,19 +24,23 @@ import cv2
 import numpy as np
 
 from camchain import ChainSpec, LocaliserConfig
-from camchain.vision import DetectorConfig, detect_leds, observe_detections, triplet_candidates
+from camchain.vision import DetectorConfig, detect_leds, solve_candidates, triplet_candidates
 from render import WaterModel, make_shape, simulate_chain
 
 
-def best_ms(run, frames, repeat: int) -> float:  # type: ignore[no-untyped-def]
-    """Best of ``repeat`` passes of ``run(frame)`` over ``frames``, ms per frame."""
-    best = float("inf")
+def best_ms(run, items, repeat: int) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+    """Best of ``repeat`` passes of ``run(item)`` over ``items``: (CPU, wall) ms per item."""
+    cpu = wall = float("inf")
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        for frame in frames:
-            run(frame)
-        best = min(best, time.perf_counter() - t0)
-    return best / len(frames) * 1e3
+        c0, w0 = time.process_time(), time.perf_counter()
+        for item in items:
+            run(item)
+        cpu, wall = min(cpu, time.process_time() - c0), min(wall, time.perf_counter() - w0)
+    return cpu / len(items) * 1e3, wall / len(items) * 1e3
+
+
+def fmt(ms: tuple[float, float]) -> str:
+    return f"{ms[0]:6.2f} ms/frame (wall {ms[1]:6.2f})"
 
 
 def same_blobs(a, b) -> bool:  # type: ignore[no-untyped-def]
@@ -56,22 +62,17 @@ def bench(length_m: float, turbidity: float, repeat: int) -> None:
     detections = [detect_leds(f.image_rgb, f.node_id, cfg.detector) for f in frames]
     same = all(same_blobs(d, detect_leds(f.image_rgb, f.node_id, reference)) for d, f in zip(detections, frames))
     pairs = list(zip(frames, detections))
-
-    def observe(pair):  # type: ignore[no-untyped-def]
-        frame, det = pair
-        return observe_detections(det, frame.camera, chain, frame.node_id, triplets=cfg.triplets,
-                                  reach_slack=cfg.reach_slack, max_curvature_per_m=cfg.max_curvature_per_m)
-
-    ident_s, pnp_s = np.inf, np.inf
-    for _ in range(repeat):
-        timings = [observe(pair).timings_s for pair in pairs]
-        ident_s = min(ident_s, sum(t["detect"] for t in timings))
-        pnp_s = min(pnp_s, sum(t["pnp"] for t in timings))
     candidates = [triplet_candidates(det, f.camera, chain, f.node_id, cfg.triplets) for f, det in pairs]
+    ident_ms = best_ms(lambda pair: triplet_candidates(pair[1], pair[0].camera, chain, pair[0].node_id, cfg.triplets),
+                       pairs, repeat)
+    pnp_ms = best_ms(lambda item: solve_candidates(item[1], chain, item[0].node_id, item[0].camera,
+                                                   reach_slack=cfg.reach_slack,
+                                                   max_curvature_per_m=cfg.max_curvature_per_m),
+                     list(zip(frames, candidates)), repeat)
     leds = {j: chain.nodes[j].led_positions_in_node for j in range(chain.node_count)}
 
-    def bare_p3p(pair):  # type: ignore[no-untyped-def]
-        frame, cands = pair
+    def bare_p3p(item):  # type: ignore[no-untyped-def]
+        frame, cands = item
         for trip in cands:
             cv2.solveP3P(leds[trip.node_id], trip.uv_px.reshape(-1, 1, 2), frame.camera.K, frame.camera.dist,
                          flags=cv2.SOLVEPNP_P3P)
@@ -80,13 +81,12 @@ def bench(length_m: float, turbidity: float, repeat: int) -> None:
     n = len(frames)
     print(
         f"{chain.node_count} nodes, {n} frames {frames[0].camera.width}×{frames[0].camera.height}, "
-        f"turbidity {turbidity:g}/m:\n"
-        f"  detection       {fast_ms:6.2f} ms/frame | whole-frame reference {reference_ms:6.2f} ms/frame "
-        f"({reference_ms / fast_ms:4.1f}×; same blobs: {'yes' if same else 'NO'}, "
-        f"{sum(len(d.blobs) for d in detections) / n:.1f} per frame) | bare 31×31 top-hat {tophat_ms:5.2f} ms\n"
-        f"  identification  {ident_s / n * 1e3:6.2f} ms/frame ({sum(map(len, candidates)) / n:.1f} candidate "
-        f"triplets per frame)\n"
-        f"  P3P             {pnp_s / n * 1e3:6.2f} ms/frame | bare cv2.solveP3P per candidate {bare_ms:5.2f} ms",
+        f"turbidity {turbidity:g}/m, OpenCV threads {cv2.getNumThreads()}:\n"
+        f"  detection       {fmt(fast_ms)} | whole-frame reference {fmt(reference_ms)}, "
+        f"{reference_ms[0] / fast_ms[0]:4.1f}× (same blobs: {'yes' if same else 'NO'}, "
+        f"{sum(len(d.blobs) for d in detections) / n:.1f} per frame) | bare 31×31 top-hat {fmt(tophat_ms)}\n"
+        f"  identification  {fmt(ident_ms)} ({sum(map(len, candidates)) / n:.1f} candidate triplets per frame)\n"
+        f"  P3P             {fmt(pnp_ms)} | bare cv2.solveP3P per candidate {fmt(bare_ms)}",
         flush=True,
     )
 
@@ -96,7 +96,9 @@ def main() -> None:
     p.add_argument("--length", type=float, default=30.0)
     p.add_argument("--turbidity", default="0.3,1.0")
     p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--threads", type=int, default=1, help="OpenCV threads (default 1: a node's one core)")
     args = p.parse_args()
+    cv2.setNumThreads(args.threads)
     for turbidity in (float(v) for v in args.turbidity.split(",")):
         bench(args.length, turbidity, args.repeat)
 
