@@ -116,7 +116,7 @@ def test_detector_ignores_memory_layout(height, width, seed, layout):
 @pytest.mark.parametrize("bad", [
     {"tophat_px": 0}, {"tophat_px": -31}, {"tophat_px": 3.5}, {"peak_separation_px": -1},
     {"min_area_px": 10, "max_area_px": 5}, {"threshold_sigma": float("nan")}, {"max_elongation": -1.0},
-    {"size_sigma_px": "0.1"},
+    {"size_sigma_px": "0.1"}, {"roi": 1}, {"roi": "yes"},
 ])
 def test_detector_config_is_checked(bad):
     with pytest.raises(ConfigError, match="DetectorConfig"):
