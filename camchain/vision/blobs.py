@@ -27,8 +27,9 @@ class WindowPixels:
     vv, uu : (N,) window pixel coordinates; colour : (N,) chroma channel index;
     weights : (N,) chroma top-hat, DN (float64); starts, area : (S,) where each
     component starts in the list and its pixel count; label : (S,) its label in its
-    colour's `connectedComponentsWithStats`; components : per colour, that call's
-    (labels, stats, (v, u) of the labels' corner, pixels) or None.
+    colour's `connectedComponentsWithStats`; first_v, first_u : (S,) its raster-first
+    pixel; components : per colour, that call's (labels, stats, (v, u) of the labels'
+    corner, pixels) or None.
     """
 
     vv: np.ndarray
@@ -38,6 +39,8 @@ class WindowPixels:
     starts: np.ndarray
     area: np.ndarray
     label: np.ndarray
+    first_v: np.ndarray
+    first_u: np.ndarray
     components: list
 
     @classmethod
@@ -61,17 +64,16 @@ class WindowPixels:
             mine = pc == c
             weights[mine] = tophats[c][pv[mine], pu[mine]]
         area = np.diff(np.append(starts, len(pv)))
-        return cls(pv, pu, pc, weights, starts, area, all_label[order][starts] & 0xFFFFFFFF, components)
+        return cls(pv, pu, pc, weights, starts, area, all_label[order][starts] & 0xFFFFFFFF, pv[starts], pu[starts],
+                   components)
 
     def first_pixels_kept(self, origin, owner, min_area_px: int, cell_px: int) -> np.ndarray:  # type: ignore[no-untyped-def]
         """(S,) bool: components of at least ``min_area_px`` whose raster-first pixel
         (frame coordinates: the window's ``origin`` added) lies in a cell the window
         owns (``owner``: (coarse label map, label), or None for every cell)."""
-        self.first_v = self.vv[self.starts] + origin[0]
-        self.first_u = self.uu[self.starts] + origin[1]
         keep = self.area >= min_area_px
         if owner is not None:
-            keep &= owner[0][self.first_v // cell_px, self.first_u // cell_px] == owner[1]
+            keep &= owner[0][(self.first_v + origin[0]) // cell_px, (self.first_u + origin[1]) // cell_px] == owner[1]
         return keep
 
     def elongation(self) -> np.ndarray:
@@ -105,7 +107,7 @@ def measure_window(pixels: WindowPixels, keep, tophats, sigma, raw, clipped, lev
                            clipped[mine], np.append(0, np.cumsum(area[whole])[:-1]), cfg.model_sigma_px,
                            cfg.size_sigma_px)
         for k, (c, v, u) in enumerate(zip(colour[whole], pixels.first_v[whole], pixels.first_u[whole])):
-            found.append(((int(c), int(v), int(u), 0), _blob(measured, k)))
+            found.append(((int(c), int(v) + origin[0], int(u) + origin[1], 0), _blob(measured, k)))
     (level_image, (lv0, lu0)), noise_sigma = level
     for k in np.flatnonzero(keep & ~whole):  # several local maxima: split at real dips
         c = int(colour[k])
@@ -129,7 +131,8 @@ def measure_window(pixels: WindowPixels, keep, tophats, sigma, raw, clipped, lev
                            clipped[mine], part_starts, cfg.model_sigma_px, cfg.size_sigma_px)
         for j, part in enumerate(part_of[part_starts]):
             if sizes[j] >= cfg.min_area_px:
-                found.append(((c, int(pixels.first_v[k]), int(pixels.first_u[k]), int(part)), _blob(measured, j)))
+                first = (int(pixels.first_v[k]) + origin[0], int(pixels.first_u[k]) + origin[1])
+                found.append(((c, *first, int(part)), _blob(measured, j)))
     return found
 
 
