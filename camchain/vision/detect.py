@@ -10,6 +10,11 @@ is fitted on the frame itself), connected components, a split of components that
 several significant peaks (LEDs of one colour merge at range in turbid water),
 intensity-weighted centroids and their noise. Grouping into triplets and identities is
 in `camchain.vision.triplets`.
+
+All of that runs only in windows round the pixels that could pass the threshold
+(`camchain.vision.roi`), with the noise model read off histograms: the same blobs as
+the whole-frame computation (``DetectorConfig(roi=False)``, kept as the reference the
+tests and benchmarks compare against) at a fraction of its cost.
 """
 
 from __future__ import annotations
@@ -22,6 +27,8 @@ import numpy as np
 
 from camchain.errors import ConfigError, DetectionError
 from camchain.spec import LedColour
+from camchain.vision import blobs
+from camchain.vision.roi import CELL_PX, candidate_windows, fit_noise_model_histogram, photon_transfer_fit
 
 log = logging.getLogger(__name__)
 
@@ -46,6 +53,8 @@ class DetectorConfig:
     size_sigma_px : a further floor per pixel of blob area: large (near, clipped,
         haloed) blobs are biased by asymmetric surroundings — measured on rendered
         frames: ≈ 0.2 px rms per axis for 50–70 px blobs, 0.04 px for 5–15 px ones
+    roi : work only in windows round candidate pixels (same blobs); False runs every
+        step on the whole frame, the reference
     """
 
     tophat_px: int = 31
@@ -58,8 +67,11 @@ class DetectorConfig:
     model_sigma_px: float = 0.05
     size_sigma_px: float = 0.0035
     peak_separation_px: int = 2
+    roi: bool = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.roi, bool):
+            raise ConfigError(f"DetectorConfig.roi must be True or False, got {self.roi!r}")
         for name in ("tophat_px", "max_area_px", "min_area_px", "peak_separation_px"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
@@ -113,7 +125,8 @@ def fit_noise_model(image_rgb: np.ndarray, bins: int = 12) -> tuple[float, float
 
     Horizontal neighbour differences cancel smooth structure; per level bin the
     median absolute difference gives σ robustly (sparse LEDs and edges are outliers).
-    Returns (σ_read in DN, g in DN).
+    Returns (σ_read in DN, g in DN). The reference computation: the detector reads the
+    same statistics off histograms (`camchain.vision.roi.fit_noise_model_histogram`).
     """
     img = image_rgb[::4, : image_rgb.shape[1] // 2 * 2].astype(np.float32)
     level = 0.5 * (img[:, 1::2] + img[:, 0::2]).reshape(-1)
@@ -131,18 +144,15 @@ def fit_noise_model(image_rgb: np.ndarray, bins: int = 12) -> tuple[float, float
         xs.append(float(np.median(level[sel])))
         ys.append(sigma**2)
         ws.append(float(sel.sum()))
-    if len(xs) < 2 or np.ptp(xs) < 5.0:
-        read = float(np.sqrt(max(np.average(ys, weights=ws) if ys else 0.25, 0.25)))
-        return read, 0.0
-    design = np.column_stack([np.ones(len(xs)), xs]) * np.sqrt(ws)[:, None]
-    a, g = np.linalg.lstsq(design, np.array(ys) * np.sqrt(ws), rcond=None)[0]
-    return float(np.sqrt(max(a, 0.25))), float(max(g, 0.0))
+    return photon_transfer_fit(xs, ys, ws)
 
 
 def detect_leds(image_rgb: np.ndarray, node_id: int = -1, config: DetectorConfig | None = None) -> FrameDetections:
     """Find LED blobs in an (H, W, 3) uint8 RGB image (any strides; H, W >= 1).
 
     An image of another type, shape or dtype, or an empty one, raises `DetectionError`.
+    Blobs come in chroma-channel order (R, G, B), then in raster order of their
+    connected component's first pixel, then in split order.
     """
     cfg = config or DetectorConfig()
     if not isinstance(image_rgb, np.ndarray):
@@ -151,148 +161,164 @@ def detect_leds(image_rgb: np.ndarray, node_id: int = -1, config: DetectorConfig
         raise DetectionError(f"expected an (H, W, 3) uint8 image, got {image_rgb.shape} {image_rgb.dtype}")
     if image_rgb.size == 0:
         raise DetectionError(f"empty image {image_rgb.shape}")
-    read_sigma, gain = fit_noise_model(image_rgb)
-    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (cfg.tophat_px, cfg.tophat_px))
-    r, g, b = cv2.split(image_rgb)
-    # Local level for the shot-noise term: the brightest channel's local opening.
-    level = cv2.morphologyEx(cv2.max(cv2.max(r, g), b), cv2.MORPH_OPEN, kernel).astype(np.float32)
-    # Chroma noise: a difference of two channels, each with σ²(level).
-    sigma_map = np.sqrt(2.0 * (read_sigma**2 + gain * level))
-    threshold_map = np.maximum(cfg.min_threshold_dn, cfg.threshold_sigma * sigma_map)
-    raw_tophat = cv2.morphologyEx(image_rgb, cv2.MORPH_TOPHAT, kernel).astype(np.float32)
-    saturated = cv2.max(cv2.max(r, g), b) >= SATURATION_DN
-    channels = (r, g, b)
+    noise = (fit_noise_model_histogram(image_rgb) if cfg.roi else None) or fit_noise_model(image_rgb)
+    read_sigma, gain = noise
+    height, width = image_rgb.shape[:2]
+    channels = tuple(cv2.extractChannel(image_rgb, c) for c in range(3))
+    brightest = cv2.max(cv2.max(channels[0], channels[1]), channels[2])
+    chromas = _filled_chromas(channels, brightest)
     rejected = {"area": 0, "shape": 0, "split": 0}
-    blobs: list[LedBlob] = []
-    k = 2 * cfg.peak_separation_px + 1
-    chromas = [
-        cv2.subtract(channels[c], cv2.max(channels[(c + 1) % 3], channels[(c + 2) % 3]))  # ≥ 0
-        for c in range(3)
-    ]
-    # A clipped LED core is white (every channel at full scale), so its chroma is a ring
-    # round a hole. Fill each clipped pixel from the strongest chroma ring around it, in
-    # that ring's colour only.
-    clipped = saturated
-    if clipped.any():
-        ring = np.ones((SATURATION_FILL_PX, SATURATION_FILL_PX), np.uint8)
-        dilated = np.stack([cv2.dilate(ch, ring) for ch in chromas])
-        winner = np.argmax(dilated, axis=0)
-        for c in range(3):
-            fill = clipped & (winner == c)
-            chromas[c] = np.where(fill, np.maximum(chromas[c], dilated[c]), chromas[c])
-            chromas[(c + 1) % 3] = np.where(fill, 0, chromas[(c + 1) % 3]).astype(np.uint8)
-            chromas[(c + 2) % 3] = np.where(fill, 0, chromas[(c + 2) % 3]).astype(np.uint8)
-    for c, colour in enumerate(COLOURS):
-        chroma = cv2.morphologyEx(chromas[c].astype(np.uint8), cv2.MORPH_TOPHAT, kernel).astype(np.float32)
-        mask = (chroma > threshold_map).astype(np.uint8)
-        if not mask.any():
-            continue
-        count, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-        smooth = cv2.GaussianBlur(chroma, (0, 0), 0.8)
-        local_max = (smooth >= cv2.dilate(smooth, np.ones((k, k), np.uint8))) & (mask > 0)
-        for label in range(1, count):
-            x0, y0, w, h, area = stats[label]
-            if area < cfg.min_area_px:
-                continue
-            if area > cfg.max_area_px:
-                rejected["area"] += 1
-                continue
-            sl = (slice(y0, y0 + h), slice(x0, x0 + w))
-            in_blob = labels[sl] == label
-            if area >= 8 and _elongation(in_blob, chroma[sl]) > cfg.max_elongation:
-                rejected["shape"] += 1
-                continue
-            peaks = _significant_peaks(local_max[sl] & in_blob, smooth[sl], sigma_map[sl], cfg.min_dip_sigma)
-            if len(peaks) > 1:
-                rejected["split"] += 1
-            for part in _split_by_peaks(in_blob, peaks):
-                blob = _measure(part, sl, chroma, raw_tophat, saturated, sigma_map, colour, cfg)
-                if blob is not None:
-                    blobs.append(blob)
+    found: list[tuple[tuple[int, int, int, int], LedBlob]] = []
+    if cfg.roi:
+        windows, owners = candidate_windows(chromas, _floor_dn(cfg, read_sigma), _context_px(cfg))
+    else:
+        windows, owners = [(0, height, 0, width)], None
+    for index, (y0, y1, x0, x1) in enumerate(windows):
+        crop = (slice(y0, y1), slice(x0, x1))
+        owner = None if owners is None else (owners, index + 1)
+        found += _detect_window([ch[crop] for ch in chromas], brightest[crop], image_rgb[crop], (y0, x0), owner,
+                                noise, cfg, rejected)
+    found.sort(key=lambda item: item[0])
     return FrameDetections(
-        node_id, tuple(blobs), read_sigma, float(cfg.threshold_sigma * np.sqrt(2.0) * read_sigma),
-        rejected, gain,
+        node_id, tuple(blob for _, blob in found), read_sigma,
+        float(cfg.threshold_sigma * np.sqrt(2.0) * read_sigma), rejected, gain,
     )
 
 
-def _elongation(mask: np.ndarray, values: np.ndarray) -> float:
-    """sqrt of the ratio of a blob's second-moment eigenvalues (1 = round)."""
-    vv, uu = np.nonzero(mask)
-    w = np.maximum(values[vv, uu].astype(float), 1e-6)
-    cu, cv = np.average(uu, weights=w), np.average(vv, weights=w)
-    cov = np.cov(np.stack([uu - cu, vv - cv]), aweights=w) + np.eye(2) * 1e-3
-    eig = np.linalg.eigvalsh(cov)
-    return float(np.sqrt(eig[1] / eig[0]))
+def _floor_dn(cfg: DetectorConfig, read_sigma: float) -> float:
+    """A level no threshold of the frame is below: the threshold at zero signal (less
+    0.1 %, for the float32 rounding of the threshold map)."""
+    return 0.999 * max(cfg.min_threshold_dn, cfg.threshold_sigma * np.sqrt(2.0) * read_sigma)
 
 
-def _significant_peaks(
-    local_max: np.ndarray, smooth: np.ndarray, sigma: np.ndarray, min_dip_sigma: float
-) -> list[tuple[float, float]]:
-    """Peaks (u, v) of one component that are separated by a real dip.
+def _context_px(cfg: DetectorConfig) -> int:
+    """How far from a pixel the detector looks (after the clipped-core fill) to decide
+    it: the top-hat's opening (an erosion then a dilation), the 0.8 px smoothing
+    (OpenCV's 7-tap kernel) and the local-maximum square."""
+    return 2 * (cfg.tophat_px // 2) + blobs.SMOOTH_RADIUS_PX + cfg.peak_separation_px + 1
 
-    Plateaus count once (connected regions of local maxima). Peaks are taken brightest
-    first; a weaker peak joins the set only if, on the straight line to every peak
-    already kept, the smoothed brightness falls ``min_dip_sigma``·σ below it.
+
+def _noise_sigma(level: np.ndarray, noise: tuple[float, float]) -> np.ndarray:
+    """Chroma noise σ, DN, at these local levels (uint8): a difference of two channels,
+    each with σ²(level) = σ_read² + g·level."""
+    read_sigma, gain = noise
+    return np.sqrt(2.0 * (read_sigma**2 + gain * level.astype(np.float32)))
+
+
+def _filled_chromas(channels: tuple[np.ndarray, ...], brightest: np.ndarray) -> list[np.ndarray]:
+    """The three chroma images, chroma_c = I_c − max(other channels) (≥ 0, uint8), with
+    clipped cores filled.
+
+    A clipped LED core is white (every channel at full scale), so its chroma is a ring
+    round a hole. Fill each clipped pixel (brightest channel ≥ SATURATION_DN) from the
+    strongest chroma ring around it, in that ring's colour only.
     """
-    n, lab = cv2.connectedComponents(local_max.astype(np.uint8))
-    cands = []
-    for m in range(1, n):
-        pv, pu = np.nonzero(lab == m)
-        u, v = float(pu.mean()), float(pv.mean())
-        cands.append((float(smooth[int(round(v)), int(round(u))]), u, v))
-    cands.sort(reverse=True)
-    kept: list[tuple[float, float, float]] = []
-    for value, u, v in cands:
-        ok = True
-        for _, ku, kv in kept:
-            t = np.linspace(0.0, 1.0, 12)
-            su = np.round(u + t * (ku - u)).astype(int)
-            sv = np.round(v + t * (kv - v)).astype(int)
-            dip = value - smooth[sv, su].min()
-            if dip < min_dip_sigma * float(sigma[int(round(v)), int(round(u))]):
-                ok = False
-                break
-        if ok:
-            kept.append((value, u, v))
-    return [(u, v) for _, u, v in kept]
+    chromas = [
+        cv2.subtract(channels[c], cv2.max(channels[(c + 1) % 3], channels[(c + 2) % 3]))
+        for c in range(3)
+    ]
+    _, clipped = cv2.threshold(brightest, SATURATION_DN - 1, 1, cv2.THRESH_BINARY)
+    x, y, w, h = cv2.boundingRect(clipped)  # of the clipped pixels
+    if w == 0:
+        return chromas
+    reach = SATURATION_FILL_PX // 2
+    box = (slice(max(y - reach, 0), y + h + reach), slice(max(x - reach, 0), x + w + reach))
+    ring = np.ones((SATURATION_FILL_PX, SATURATION_FILL_PX), np.uint8)
+    dilated = [cv2.dilate(ch[box], ring) for ch in chromas]  # ≥ the pixel's own chroma
+    strongest = cv2.max(cv2.max(dilated[0], dilated[1]), dilated[2])
+    # The ring's colour: the first channel that reaches the strongest (np.argmax's tie rule).
+    wins = [cv2.compare(d, strongest, cv2.CMP_EQ) for d in dilated]
+    wins[1] = cv2.bitwise_and(wins[1], cv2.bitwise_not(wins[0]))
+    wins[2] = cv2.bitwise_not(cv2.bitwise_or(wins[0], wins[1]))
+    inside = clipped[box].astype(bool)
+    for c in range(3):
+        np.copyto(chromas[c][box], cv2.bitwise_and(dilated[c], wins[c]), where=inside)
+    return chromas
 
 
-def _split_by_peaks(in_blob: np.ndarray, peaks: list[tuple[float, float]]) -> list[np.ndarray]:
-    """Split a component's mask among its peaks (nearest peak wins)."""
-    if len(peaks) <= 1:
-        return [in_blob]
-    vv, uu = np.nonzero(in_blob)
-    pu = np.array([p[0] for p in peaks])
-    pv = np.array([p[1] for p in peaks])
-    owner = np.argmin((uu[:, None] - pu[None, :]) ** 2 + (vv[:, None] - pv[None, :]) ** 2, axis=1)
-    parts = []
-    for k in range(len(peaks)):
-        part = np.zeros_like(in_blob)
-        part[vv[owner == k], uu[owner == k]] = True
-        parts.append(part)
-    return parts
+def _detect_window(chromas, brightest, image_rgb, origin, owner, noise, cfg, rejected):  # type: ignore[no-untyped-def]
+    """The blobs of one window of the frame (its filled chromas, brightest channel and
+    pixels), each with its sort key (colour, first pixel's v and u, part), as
+    (key, LedBlob); counts rejections into ``rejected``.
+
+    ``origin``: (v, u) of the window's corner in the frame. ``owner``: (coarse label
+    map, label) — only components whose first pixel lies in a cell of that label are
+    this window's (the rest belong to another window, or lie in its margin); None keeps
+    every component.
+    """
+    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (cfg.tophat_px, cfg.tophat_px))
+    tophats = [cv2.morphologyEx(chroma, cv2.MORPH_TOPHAT, kernel) for chroma in chromas]
+    points = [_floor_points(tophat, cfg, noise[0]) for tophat in tophats]
+    present = [p for p in points if p is not None]
+    if not present:
+        return []
+    # Local level for the shot-noise term: the brightest channel's local opening.
+    level = _morph_on(brightest, _bounding_box(np.concatenate([p[0] for p in present]),
+                                               np.concatenate([p[1] for p in present])), cv2.MORPH_OPEN, cfg)
+    components = [None if p is None else _components(tophats[c], p, level, noise, cfg) for c, p in enumerate(points)]
+    if all(comp is None for comp in components):
+        return []
+    pixels = blobs.WindowPixels.gather(components, tophats)
+    keep = pixels.first_pixels_kept(origin, owner, cfg.min_area_px, CELL_PX)
+    large = keep & (pixels.area > cfg.max_area_px)
+    line = keep & ~large & (pixels.area >= 8) & (pixels.elongation() > cfg.max_elongation)
+    rejected["area"] += int(large.sum())
+    rejected["shape"] += int(line.sum())
+    keep &= ~large & ~line
+    if not keep.any():
+        return []
+    vv, uu = pixels.vv, pixels.uu
+    sigma = _noise_sigma(level[0][vv - level[1][0], uu - level[1][1]], noise)
+    kept = np.repeat(keep, pixels.area)
+    raw_tophat, (rv, ru) = _morph_on(image_rgb, _bounding_box(vv[kept], uu[kept]), cv2.MORPH_TOPHAT, cfg)
+    raw = np.zeros((len(vv), 3), np.uint8)  # only the kept components' pixels are read
+    raw[kept] = raw_tophat[vv[kept] - rv, uu[kept] - ru]
+    measured = blobs.measure_window(pixels, keep, tophats, sigma, raw, brightest[vv, uu] >= SATURATION_DN,
+                                    (level, lambda lv: _noise_sigma(lv, noise)), origin, cfg, rejected)
+    return [(key, LedBlob(uv, sigma_px, COLOURS[key[0]], flux, peak, area, sat))
+            for key, (uv, sigma_px, flux, peak, area, sat) in measured]
 
 
-def _measure(part, sl, chroma, raw_tophat, saturated, sigma_map, colour, cfg):  # type: ignore[no-untyped-def]
-    """Centroid, noise and flux of one blob, or None if too small."""
-    vv, uu = np.nonzero(part)
-    if len(uu) < cfg.min_area_px:
+def _floor_points(tophat: np.ndarray, cfg: DetectorConfig, read_sigma: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """(vv, uu), in raster order, of the pixels whose top-hat clears the threshold's
+    floor (`_floor_dn`): the only ones the threshold map can pass. None: no pixel."""
+    _, above = cv2.threshold(tophat, _floor_dn(cfg, read_sigma), 1, cv2.THRESH_BINARY)
+    points = cv2.findNonZero(above)
+    if points is None:
         return None
-    weights = np.maximum(chroma[sl][vv, uu].astype(float), 0.0)
-    total = weights.sum()
-    if total <= 0:
+    points = points.reshape(-1, 2)  # (u, v) rows
+    return points[:, 1], points[:, 0]
+
+
+def _components(tophat: np.ndarray, points, level, noise: tuple[float, float], cfg: DetectorConfig):  # type: ignore[no-untyped-def]
+    """The ``points`` (`_floor_points`) above the threshold map, max(min_threshold_dn,
+    threshold_sigma·σ(level)), as 8-connected components: (labels, stats, (v, u) of the
+    labels' corner, (vv, uu) of the pixels in raster order), or None when none passes.
+    ``level``: (local level, (v, u) of its corner) over a box holding the points."""
+    vv, uu = points
+    level_at = level[0][vv - level[1][0], uu - level[1][1]]
+    threshold = np.maximum(cfg.min_threshold_dn, cfg.threshold_sigma * _noise_sigma(level_at, noise))
+    keep = tophat[vv, uu].astype(np.float32) > threshold
+    if not keep.any():
         return None
-    u = uu + sl[1].start
-    v = vv + sl[0].start
-    cu, cv = float((weights * u).sum() / total), float((weights * v).sum() / total)
-    du, dv = u - cu, v - cv
-    # var(ū) = Σ (u_i − ū)² σ_i² / (Σ w)²: weighted-centroid error propagation, with the
-    # chroma noise σ_i of each pixel from the frame's noise model plus its own shot noise.
-    pixel_var = sigma_map[sl][vv, uu].astype(float) ** 2 + weights
-    var_u = float(np.sum(du * du * pixel_var) / total**2)
-    var_v = float(np.sum(dv * dv * pixel_var) / total**2)
-    floor2 = cfg.model_sigma_px**2 + (cfg.size_sigma_px * len(uu)) ** 2
-    sigma = float(np.sqrt(0.5 * (var_u + var_v) + floor2))
-    flux = raw_tophat[sl][vv, uu].sum(axis=0).astype(float)
-    sat = bool(saturated[sl][vv, uu].any())
-    return LedBlob(np.array([cu, cv]), sigma, colour, flux, float(weights.max()), int(len(uu)), sat)
+    uu, vv = uu[keep], vv[keep]
+    v0, u0 = int(vv.min()), int(uu.min())
+    mask = np.zeros((int(vv.max()) - v0 + 1, int(uu.max()) - u0 + 1), np.uint8)
+    mask[vv - v0, uu - u0] = 1
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    return labels, stats, (v0, u0), (vv, uu)
+
+
+def _morph_on(image: np.ndarray, box: tuple[slice, slice], op: int, cfg: DetectorConfig):  # type: ignore[no-untyped-def]
+    """The morphological ``op`` (square of ``tophat_px``) of the window ``image`` as it
+    is inside ``box``: computed on the box grown by the operation's reach (clipped to
+    the window), so inside the box it equals the operation on the whole window.
+    Returns (the grown box's result, (v, u) of its corner)."""
+    reach = 2 * (cfg.tophat_px // 2)
+    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (cfg.tophat_px, cfg.tophat_px))
+    v0, u0 = max(box[0].start - reach, 0), max(box[1].start - reach, 0)
+    return cv2.morphologyEx(image[v0 : box[0].stop + reach, u0 : box[1].stop + reach], op, kernel), (v0, u0)
+
+
+def _bounding_box(vv: np.ndarray, uu: np.ndarray) -> tuple[slice, slice]:
+    return slice(int(vv.min()), int(vv.max()) + 1), slice(int(uu.min()), int(uu.max()) + 1)
