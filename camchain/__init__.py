@@ -13,6 +13,10 @@ Localise
     `localise(frames, chain, config, extra_factors=...)` → `Localisation` (its
     ``estimate`` is a `ChainEstimate`: poses and covariances); `LocaliserConfig`;
     `ExtraFactors` (your own gtsam factors, e.g. aiding sensors, in every solve).
+Stream
+    `Localiser` (frames in as they arrive, ``update()`` → `StreamEstimate`: every node
+    with its covariance, smoothed over a window of epochs, the mounts self-calibrated);
+    `EpochInput` (an epoch's measurements, e.g. LED pixels from the bus); `MotionModel`.
 Aiding sensors
     `AidingReadings` (accelerometer, depth, heading readings), `AidingKind`,
     `SensorModel`, `parse_aiding`, `aiding_factors(readings, chain, kinds)` → an
@@ -57,6 +61,8 @@ from camchain.io.camera_yaml import load_camera_model, save_camera_model
 from camchain.io.dataset import Dataset, load_dataset
 from camchain.io.node_yaml import load_node_spec, save_node_spec
 from camchain.pipeline import Localisation, LocaliserConfig, localise
+from camchain.streaming import EpochInput, Localiser, StreamEstimate
+from camchain.graph.stream_factors import MotionModel
 from camchain.spec import NODE_DESIGNS, ChainSpec, LedColour, NodeDesign, NodeSpec, default_node_spec, node_design
 from camchain.trials import format_trials, summarise_trials
 from camchain.design import format_design, markdown_design
@@ -69,5 +75,6 @@ __all__ = [
     "ConfigError", "Dataset", "DetectionError", "FlexError", "Frame", "LedColour", "Localisation",
     "LocaliserConfig", "NODE_DESIGNS", "NodeDesign", "NodeSpec", "RenderError", "SolveError", "TetherModelError", "__version__",
     "build_result", "default_node_spec", "format_table", "load_camera_model", "load_dataset",
+    "Localiser", "StreamEstimate", "EpochInput", "MotionModel",
     "load_node_spec", "localise", "node_design", "rpi_v2_camera", "save_camera_model", "save_node_spec", "score_nodes",
 ]

@@ -59,7 +59,7 @@ class LedObservation:
     sigma_px: float
 
 
-def _calibration(camera: CameraModel) -> gtsam.Cal3DS2:
+def gtsam_calibration(camera: CameraModel) -> gtsam.Cal3DS2:
     k1, k2, p1, p2, k3 = camera.dist[:5]
     if abs(k3) > 1e-12:
         log.warning("Cal3DS2 has no k3: ignoring k3 = %g in the joint refinement", k3)
@@ -154,7 +154,7 @@ def build_led_graph(
     are the values). The Cramér–Rao bound (camchain.graph.bound) linearises the same
     graph at the true poses, with ``unit_weights`` (no robust kernel anywhere)."""
     nodes = sorted(world_from_node)
-    cal = _calibration(camera)
+    cal = gtsam_calibration(camera)
     graph = gtsam.NonlinearFactorGraph()
     values = gtsam.Values()
     graph.add(gtsam.PriorFactorPose3(X(0), pose3(chain.world_from_base), gtsam.noiseModel.Isotropic.Sigma(6, BASE_SIGMA)))

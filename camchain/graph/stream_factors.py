@@ -1,0 +1,104 @@
+"""Factors and keys of the streaming localiser (`camchain.streaming`): one pose per
+node per epoch, and the chain's static calibration shared by every epoch.
+
+Keys. Per epoch k: X(k, i) the pose of node i, C(k, i) the world pose of node i's
+camera, L(k, 3i + j) the world position of LED j of node i. Static: M(i) node i's
+camera mount (node_from_cam), P(3i + j) LED j's position in its node's frame.
+
+A real node's mount and LEDs differ from their calibration by an error that is the
+same in every frame (a bias, not noise). The batch localiser can only widen each
+frame's factors by the stated σ; over a sequence, the same bias seen as the chain
+changes shape becomes observable, and holding it in one variable is what lets the
+smoother estimate it (self-calibration) instead of averaging it away as if it were
+noise (which would make the smoothed σ overconfident).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gtsam
+import numpy as np
+
+#: An epoch's keys are index + epoch · EPOCH_STRIDE (3 LEDs per node: 3·nodes < stride).
+EPOCH_STRIDE = 100_000
+#: σ of the rigid ties C = X·M and L = X·P (rad, m): far below any pixel's reach (1e-5 rad
+#: at 1 m is 0.005 px), so they act as constraints, yet the system stays well conditioned.
+RIGID_SIGMA = 1e-5
+
+
+def pose_key(epoch: int, node: int) -> int:
+    return gtsam.symbol("x", epoch * EPOCH_STRIDE + node)
+
+
+def camera_key(epoch: int, node: int) -> int:
+    return gtsam.symbol("c", epoch * EPOCH_STRIDE + node)
+
+
+def led_key(epoch: int, node: int, led: int) -> int:
+    return gtsam.symbol("l", epoch * EPOCH_STRIDE + 3 * node + led)
+
+
+def mount_key(node: int) -> int:
+    return gtsam.symbol("m", node)
+
+
+def offset_key(node: int, led: int) -> int:
+    return gtsam.symbol("p", 3 * node + led)
+
+
+@dataclass(frozen=True)
+class MotionModel:
+    """How far a node may move between epochs Δt apart: at most the robot's speed, and
+    its axis turns at most that speed times the tether's largest curvature (the
+    simulator's dynamic scenario drives at 0.2 m/s; `LocaliserConfig.max_curvature_per_m`
+    is 0.6 /m). Taken as the 1-σ of a per-axis displacement, σ = rate·Δt (a bounded
+    speed, not a random walk: the displacement grows as Δt, not √Δt), floored at
+    ``floor_s`` of motion (capture jitter, clock error)."""
+
+    speed_m_s: float = 0.2
+    turn_rad_s: float = 0.2 * 0.6
+    floor_s: float = 0.02
+
+    def sigmas(self, dt_s: float) -> np.ndarray:
+        dt = max(abs(float(dt_s)), self.floor_s)
+        return np.array([self.turn_rad_s * dt] * 3 + [self.speed_m_s * dt] * 3)
+
+    def noise(self, dt_s: float) -> gtsam.noiseModel.Base:
+        return gtsam.noiseModel.Diagonal.Sigmas(self.sigmas(dt_s))
+
+
+def motion_factor(key_a: int, key_b: int, dt_s: float, model: MotionModel) -> gtsam.BetweenFactorPose3:
+    """X(k−1, i) → X(k, i): no change expected, within the model's σ for Δt."""
+    return gtsam.BetweenFactorPose3(key_a, key_b, gtsam.Pose3(), model.noise(dt_s))
+
+
+def _mount_error(this: gtsam.CustomFactor, values: gtsam.Values, jacobians: list | None) -> np.ndarray:
+    """e = Log((X·M)⁻¹·C): the camera sits on its node through the mount."""
+    kx, km, kc = this.keys()
+    x, m, c = values.atPose3(kx), values.atPose3(km), values.atPose3(kc)
+    h_x, h_m = np.zeros((6, 6), order="F"), np.zeros((6, 6), order="F")
+    xm = x.compose(m, h_x, h_m)
+    h_a, h_c = np.zeros((6, 6), order="F"), np.zeros((6, 6), order="F")
+    rel = xm.between(c, h_a, h_c)
+    h_log = np.zeros((6, 6), order="F")
+    err = gtsam.Pose3.Logmap(rel, h_log)
+    if jacobians is not None:
+        jacobians[0] = h_log @ h_a @ h_x
+        jacobians[1] = h_log @ h_a @ h_m
+        jacobians[2] = h_log @ h_c
+    return np.asarray(err, dtype=float).ravel()
+
+
+def mount_tie(epoch: int, node: int) -> gtsam.CustomFactor:
+    """C(k, i) = X(k, i)·M(i), rigidly."""
+    return gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(6, RIGID_SIGMA),
+                              [pose_key(epoch, node), mount_key(node), camera_key(epoch, node)], _mount_error)
+
+
+def led_tie(epoch: int, node: int, led: int) -> gtsam.NonlinearFactor:
+    """L(k, 3i + j) = X(k, i)·P(3i + j), rigidly: gtsam's reference-frame factor, whose
+    error is trans·global − local (here X·P − L, in the world frame; C++, no Python
+    callback)."""
+    return gtsam.ReferenceFrameFactorPoint3Pose3(offset_key(node, led), pose_key(epoch, node), led_key(epoch, node, led),
+                                                 gtsam.noiseModel.Isotropic.Sigma(3, RIGID_SIGMA))

@@ -1,0 +1,364 @@
+"""A streaming localiser: node cameras' frames arrive one at a time, each with its capture
+time, and one incremental gtsam problem (iSAM2: Kaess et al., "iSAM2: Incremental
+smoothing and mapping using the Bayes tree", IJRR 31, 2012) holds every node's pose at
+every epoch, plus the chain's static calibration; the current estimate of every node,
+with its covariance, is there at any time.
+
+One `update` makes an epoch of the frames that arrived since the last:
+
+1. the epoch's own snapshot: the batch localiser (`camchain.localise`) on those frames
+   — detection, triplets, P3P, the consensus start, outlier rounds, the sheath fallback
+   and the partial views — decides which LED pixels are measurements and where the
+   nodes start; the snapshot is what a frame-by-frame localiser reports;
+2. the epoch's factors join the smoother: the surveyed base, the smooth-bend prior
+   (the σ the snapshot's data gave it), the sheath links, and every LED pixel it kept as
+   a projection factor from the camera C(k, i) to the LED L(k, ·) — each tied rigidly to
+   its node through the *static* mount M(i) and LED offset P(·) (`camchain.graph.stream_factors`):
+   calibration error is a bias shared by every epoch, estimated as the chain changes
+   shape (self-calibration), never averaged as noise;
+3. the motion model ties X(k−1, i) to X(k, i) (`MotionModel`); a node the epoch's
+   frames do not reach is held by it and by the bend prior.
+
+A frame captured before the last epoch (late) adds its LED pixels to the epoch nearest
+its time, each triplet gated first against that epoch's estimate. A camera with no
+frame in an epoch adds nothing. Aiding sensors enter the snapshot (``extra_factors``)
+but not the smoother yet.
+"""
+
+from __future__ import annotations
+
+import bisect
+import logging
+from dataclasses import dataclass, field
+
+import gtsam
+import numpy as np
+
+from camchain.errors import ConfigError
+from camchain.frames import Frame
+from camchain.geometry import invert_pose, transform_points
+from camchain.graph.bundle import LedObservation, MIN_SIGMA, gtsam_calibration
+from camchain.graph.solve import BASE_SIGMA, HUBER_K, Link, floored_covariance, pose3, relative_chi2
+from camchain.graph.stream_factors import (
+    EPOCH_STRIDE, MotionModel, camera_key, led_key, led_tie, motion_factor, mount_key, mount_tie, offset_key, pose_key,
+)
+from camchain.graph.tether_prior import smooth_bend_factor
+from camchain.pipeline import Localisation, LocaliserConfig, localise
+from camchain.spec import ChainSpec
+from camchain.vision import observe_camera
+
+log = logging.getLogger(__name__)
+
+#: A late triplet this far (χ², 6 pixel coordinates, 99.99 %) from the epoch's prediction
+#: is a wrong correspondence, not a measurement.
+GATE_CHI2 = 27.9
+#: iSAM2 relinearises a variable whose update exceeds this (rad, m).
+RELINEARIZE_THRESHOLD = 1e-4
+UPDATE_STEPS = 2  # each iSAM2 update is one Gauss–Newton step: one more for each new epoch
+#: Epochs kept in the smoother: 1 s at 10 Hz; the cost of an update grows with it (older
+#: epochs still move when the static calibration does).
+WINDOW_EPOCHS = 10
+
+
+@dataclass
+class EpochInput:
+    """What one epoch adds: its time, where its own solve put the nodes (the initial
+    values), the LED pixels that are measurements, the sheath-only relative poses and
+    the bend prior's σ per span the data gave (None: the config's)."""
+
+    time_s: float
+    world_from_node: dict[int, np.ndarray]
+    led_observations: list[LedObservation]
+    pose_links: list[Link] = field(default_factory=list)
+    bend_sigma_rad: float | None = None
+    snapshot: Localisation | None = None
+
+    @classmethod
+    def from_localisation(cls, loc: Localisation, time_s: float) -> "EpochInput":
+        return cls(float(time_s), dict(loc.estimate.world_from_node), list(loc.led_observations),
+                   list(loc.pose_links), loc.estimate.bend_sigma_rad, loc)
+
+
+@dataclass
+class StreamEstimate:
+    """The estimate at one epoch: node id -> (4, 4) world pose and 6×6 covariance
+    (gtsam tangent order ω, v, at the node), for the nodes the chain reaches; the
+    epoch's own snapshot (the frame-by-frame result), when it had one."""
+
+    epoch: int
+    time_s: float
+    world_from_node: dict[int, np.ndarray] = field(default_factory=dict)
+    covariance: dict[int, np.ndarray] = field(default_factory=dict)
+    snapshot: Localisation | None = None
+
+    def position_cov_world(self, node: int) -> np.ndarray:
+        rot = self.world_from_node[node][:3, :3]
+        return rot @ self.covariance[node][3:, 3:] @ rot.T
+
+
+class Localiser:
+    """Streaming localiser over a chain (see the module docstring).
+
+    ``add_frame`` queues one camera's frame; ``update`` makes an epoch of everything
+    queued and returns its estimate; ``estimate(epoch)`` is any epoch's estimate given
+    everything so far (smoothed); ``calibration()`` the self-calibrated mounts.
+    ``add_epoch`` takes an epoch's measurements directly (LED pixels from the bus, or a
+    snapshot already computed).
+    """
+
+    def __init__(self, chain: ChainSpec, config: LocaliserConfig | None = None, motion: MotionModel | None = None,
+                 *, window: int = WINDOW_EPOCHS):
+        if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
+            raise ConfigError(f"the smoother's window must be a whole number of epochs >= 1, got {window!r}")
+        self.chain = chain
+        self.config = config or LocaliserConfig()
+        self.motion = motion or MotionModel()
+        self.window = int(window)
+        params = gtsam.ISAM2Params()
+        params.setRelinearizeThreshold(RELINEARIZE_THRESHOLD)
+        params.relinearizeSkip = 1
+        # Fixed lag over epoch numbers (the keys' timestamps): an epoch more than `window`
+        # behind the latest is marginalised into a prior on what remains; the static
+        # calibration is always kept (its timestamp is renewed every update).
+        self._isam = gtsam.IncrementalFixedLagSmoother(float(window), params)
+        self._static: set[int] = set()
+        self._done: dict[int, StreamEstimate] = {}  # epochs marginalised out: their last estimate
+        self._cal = gtsam_calibration(chain.camera)
+        self._times: list[float] = []
+        self._placed: list[set[int]] = []
+        self._pending: list[Frame] = []
+        self._late: list[Frame] = []
+        self._values = gtsam.Values()  # the latest estimate of every variable
+        self.rejected: list[tuple[int, int, int]] = []  # (epoch, camera, node): late triplets gated out
+
+    # --- input ----------------------------------------------------------------------
+    def add_frame(self, frame: Frame) -> None:
+        """Queue ``frame`` (its ``timestamp_s`` is its capture time; None: now, the
+        latest epoch's time or 0) for the next `update`; a frame captured before the
+        last epoch is late and joins the epoch nearest its time."""
+        if not (0 <= frame.node_id < self.chain.node_count and self.chain.nodes[frame.node_id].has_camera):
+            raise ConfigError(f"frame of node {frame.node_id}, which has no camera in this chain")
+        t = frame.timestamp_s
+        if t is not None and not np.isfinite(t):
+            raise ConfigError(f"frame of node {frame.node_id}: capture time must be finite, got {t}")
+        if t is not None and self._times and t < self._times[-1] - 1e-9:
+            self._late.append(frame)
+        else:
+            self._pending.append(frame)
+
+    def update(self, time_s: float | None = None, *, extra_factors=None) -> StreamEstimate:  # type: ignore[no-untyped-def]
+        """A new epoch of the queued frames (one per camera: a camera's latest); its
+        time is ``time_s`` or the median of their capture times. Late frames join their
+        epochs first. ``extra_factors``: aiding factors for the snapshot."""
+        self._add_late_frames()
+        latest: dict[int, Frame] = {}
+        for frame in self._pending:
+            if frame.node_id not in latest or (frame.timestamp_s or 0.0) >= (latest[frame.node_id].timestamp_s or 0.0):
+                latest[frame.node_id] = frame
+        frames = [latest[k] for k in sorted(latest)]
+        self._pending = []
+        stamps = [f.timestamp_s for f in frames if f.timestamp_s is not None]
+        t = time_s if time_s is not None else (float(np.median(stamps)) if stamps else self._now())
+        if frames:
+            snapshot = localise(frames, self.chain, self.config, extra_factors=extra_factors)
+            return self.add_epoch(EpochInput.from_localisation(snapshot, t))
+        return self.add_epoch(EpochInput(t, {}, []))
+
+    def add_epoch(self, epoch_input: EpochInput) -> StreamEstimate:
+        """Add one epoch's measurements (see `EpochInput`) and return its estimate."""
+        t = float(epoch_input.time_s)
+        if not np.isfinite(t):
+            raise ConfigError(f"epoch time must be finite, got {t}")
+        if self._times and t < self._times[-1]:
+            raise ConfigError(f"epoch time {t} s is before the last epoch's {self._times[-1]} s")
+        epoch = len(self._times)
+        previous = self._epoch_poses(epoch - 1) if epoch else {}
+        start = {**previous, **epoch_input.world_from_node}
+        if not start:
+            start = {0: self.chain.world_from_base}
+        graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+        for node, pose in start.items():
+            values.insert(pose_key(epoch, node), pose3(pose))
+        graph.add(gtsam.PriorFactorPose3(pose_key(epoch, 0), pose3(self.chain.world_from_base),
+                                         gtsam.noiseModel.Isotropic.Sigma(6, BASE_SIGMA)))
+        self._add_bend(epoch, sorted(start), epoch_input, graph)
+        for link in epoch_input.pose_links:
+            if link.from_id in start and link.to_id in start:
+                graph.add(gtsam.BetweenFactorPose3(pose_key(epoch, link.from_id), pose_key(epoch, link.to_id),
+                                                   pose3(link.node_i_from_node_j),
+                                                   gtsam.noiseModel.Gaussian.Covariance(link.covariance)))
+        if epoch:
+            dt = t - self._times[-1]
+            for node in sorted(set(start) & self._placed[-1]):
+                graph.add(motion_factor(pose_key(epoch - 1, node), pose_key(epoch, node), dt, self.motion))
+        self._times.append(t)
+        self._placed.append(set(start))
+        obs = [o for o in epoch_input.led_observations if o.cam_id in start and o.node_id in start]
+        self._add_observations(epoch, obs, start, graph, values)
+        self._solve(graph, values)
+        est = self.estimate(epoch)
+        est.snapshot = epoch_input.snapshot
+        return est
+
+    # --- output ---------------------------------------------------------------------
+    @property
+    def epochs(self) -> int:
+        return len(self._times)
+
+    def estimate(self, epoch: int | None = None) -> StreamEstimate:
+        """Epoch ``epoch``'s estimate (default the latest) given everything so far."""
+        if not self._times:
+            raise ConfigError("no epoch yet: call update() after adding frames")
+        epoch = len(self._times) - 1 if epoch is None else int(epoch)
+        if not 0 <= epoch < len(self._times):
+            raise ConfigError(f"no epoch {epoch}: there are {len(self._times)}")
+        if epoch in self._done:
+            return self._done[epoch]
+        out = StreamEstimate(epoch, self._times[epoch])
+        for node in sorted(self._placed[epoch]):
+            key = pose_key(epoch, node)
+            out.world_from_node[node] = self._values.atPose3(key).matrix()
+            out.covariance[node] = np.asarray(self._isam.marginalCovariance(key))
+        return out
+
+    def calibration(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+        """Camera node id -> (estimated node_from_cam (4, 4), its 6×6 covariance), for
+        every camera that has contributed a pixel."""
+        out = {}
+        for node in range(self.chain.node_count):
+            key = mount_key(node)
+            if self._values.exists(key):
+                out[node] = (self._values.atPose3(key).matrix(), np.asarray(self._isam.marginalCovariance(key)))
+        return out
+
+    # --- internals ------------------------------------------------------------------
+    def _now(self) -> float:
+        return self._times[-1] if self._times else 0.0
+
+    def _epoch_poses(self, epoch: int) -> dict[int, np.ndarray]:
+        return {n: self._values.atPose3(pose_key(epoch, n)).matrix() for n in self._placed[epoch]}
+
+    def _add_bend(self, epoch: int, nodes: list[int], epoch_input: EpochInput, graph: gtsam.NonlinearFactorGraph) -> None:
+        """The smooth-bend prior between consecutive nodes (σ grows as span², as in the
+        batch refinement), none across a sheath span."""
+        sigma = epoch_input.bend_sigma_rad
+        if sigma is None:
+            sigma = self.config.span_bend_sigma_rad(self.chain.spacing_m)
+        if sigma is None:
+            return
+        sheath = {(ln.from_id, ln.to_id) for ln in epoch_input.pose_links}
+        for a, b in zip(nodes[:-1], nodes[1:]):
+            if (a, b) not in sheath:
+                graph.add(smooth_bend_factor(pose_key(epoch, a), pose_key(epoch, b), sigma * (b - a) ** 2))
+
+    def _exists(self, key: int, values: gtsam.Values) -> bool:
+        return values.exists(key) or self._values.exists(key)
+
+    def _add_observations(self, epoch: int, obs: list[LedObservation], poses: dict[int, np.ndarray],
+                          graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> None:
+        """Projection factors C(k, cam) → L(k, led) for ``obs``, with the camera and LED
+        variables (tied to their nodes through the static mount and offset) they need."""
+        for cam in sorted({o.cam_id for o in obs}):
+            spec = self.chain.nodes[cam]
+            if not self._exists(mount_key(cam), values):
+                sigmas = np.array([max(spec.mount_sigma_rad, MIN_SIGMA)] * 3 + [max(spec.mount_sigma_m, MIN_SIGMA)] * 3)
+                values.insert(mount_key(cam), pose3(spec.node_from_cam))
+                graph.add(gtsam.PriorFactorPose3(mount_key(cam), pose3(spec.node_from_cam),
+                                                 gtsam.noiseModel.Diagonal.Sigmas(sigmas)))
+            if not self._exists(camera_key(epoch, cam), values):
+                values.insert(camera_key(epoch, cam), pose3(poses[cam] @ self._static_pose(mount_key(cam), values)))
+                graph.add(mount_tie(epoch, cam))
+        for node, k in sorted({(o.node_id, o.led_index) for o in obs}):
+            spec = self.chain.nodes[node]
+            if not self._exists(offset_key(node, k), values):
+                nominal = np.asarray(spec.led_positions_in_node[k], dtype=float)
+                values.insertPoint3(offset_key(node, k), nominal)
+                graph.add(gtsam.PriorFactorPoint3(offset_key(node, k), nominal,
+                                                  gtsam.noiseModel.Isotropic.Sigma(3, max(spec.led_sigma_m, MIN_SIGMA))))
+            if not self._exists(led_key(epoch, node, k), values):
+                offset = (values if values.exists(offset_key(node, k)) else self._values).atPoint3(offset_key(node, k))
+                values.insertPoint3(led_key(epoch, node, k), transform_points(poses[node], np.asarray(offset)[None])[0])
+                graph.add(led_tie(epoch, node, k))
+        huber = gtsam.noiseModel.mEstimator.Huber.Create(HUBER_K)
+        for o in obs:
+            noise = gtsam.noiseModel.Isotropic.Sigma(2, float(o.sigma_px))
+            if self.config.robust:
+                noise = gtsam.noiseModel.Robust.Create(huber, noise)
+            graph.add(gtsam.GenericProjectionFactorCal3DS2(np.asarray(o.uv_px, dtype=float), noise,
+                                                           camera_key(epoch, o.cam_id),
+                                                           led_key(epoch, o.node_id, o.led_index), self._cal))
+
+    def _static_pose(self, key: int, values: gtsam.Values) -> np.ndarray:
+        return (values if values.exists(key) else self._values).atPose3(key).matrix()
+
+    def _solve(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> None:
+        """One smoother update: each new key stamped with its epoch, the static keys
+        renewed; epochs falling out of the window are kept as their last estimate."""
+        latest = len(self._times) - 1
+        for epoch in range(len(self._done), latest - self.window):  # keys stamped < latest − window go
+            self._done[epoch] = self.estimate(epoch)
+        stamps: dict[int, float] = {}
+        for key in values.keys():
+            if gtsam.Symbol(key).chr() in (ord("m"), ord("p")):
+                self._static.add(key)
+            else:
+                stamps[key] = float(gtsam.Symbol(key).index() // EPOCH_STRIDE)
+        stamps.update({key: float(latest) for key in self._static})
+        self._isam.update(graph, values, stamps)
+        for _ in range(UPDATE_STEPS):
+            self._isam.update()
+        self._values = self._isam.calculateEstimate()
+
+    def _add_late_frames(self) -> None:
+        """Each queued late frame, observed (detection, triplets, P3P), through `add_late`."""
+        late, self._late = self._late, []
+        cfg = self.config
+        for frame in late:
+            obs = observe_camera(frame, self.chain, frame.node_id, detector=cfg.detector, triplets=cfg.triplets,
+                                 reach_slack=cfg.reach_slack, max_curvature_per_m=cfg.max_curvature_per_m)
+            leds = [LedObservation(frame.node_id, trip.node_id, k, trip.uv_px[k], float(trip.sigma_px[k]))
+                    for trip in obs.triplets for k in range(3)]
+            links = [Link(frame.node_id, j, s.node_i_from_node_j, s.covariance) for j, s in obs.solutions.items()]
+            self.add_late(float(frame.timestamp_s), leds, links)
+
+    def add_late(self, time_s: float, observations: list[LedObservation], links: list[Link]) -> int:
+        """A late frame's LED pixels (one camera's), joining the epoch nearest ``time_s``:
+        each observed node's pixels are kept if its relative-pose ``link`` (that
+        triplet's P3P) agrees with the epoch's estimate (`GATE_CHI2`). Returns how many
+        nodes' pixels joined."""
+        if not self._times:
+            raise ConfigError("a late frame needs an epoch to join: none yet")
+        epoch = self._nearest_epoch(float(time_s))
+        if epoch in self._done:  # out of the smoother's window: too late to use
+            self.rejected += [(epoch, o.cam_id, n) for n, o in {o.node_id: o for o in observations}.items()]
+            return 0
+        poses = self._epoch_poses(epoch)
+        by_node = {ln.to_id: ln for ln in links}
+        kept: list[LedObservation] = []
+        for node in sorted({o.node_id for o in observations}):
+            mine = [o for o in observations if o.node_id == node]
+            link = by_node.get(node)
+            cam = mine[0].cam_id
+            if cam in poses and node in poses and link is not None and self._late_chi2(epoch, link, poses) < GATE_CHI2:
+                kept += mine
+            else:
+                self.rejected.append((epoch, cam, node))
+        if kept:
+            graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+            self._add_observations(epoch, kept, poses, graph, values)
+            self._solve(graph, values)
+        return len({o.node_id for o in kept})
+
+    def _late_chi2(self, epoch: int, link: Link, poses: dict[int, np.ndarray]) -> float:
+        """χ² (6 dof) of a late triplet's P3P relative pose against the epoch's estimate,
+        the link's floored covariance widened by both nodes' marginal covariances (their
+        correlation ignored: a lenient gate, for wrong correspondences only)."""
+        cam, node = link.from_id, link.to_id
+        widened = floored_covariance(link) + (np.asarray(self._isam.marginalCovariance(pose_key(epoch, cam)))
+                                              + np.asarray(self._isam.marginalCovariance(pose_key(epoch, node))))
+        return relative_chi2(link.node_i_from_node_j, widened, invert_pose(poses[cam]) @ poses[node])
+
+    def _nearest_epoch(self, time_s: float) -> int:
+        k = bisect.bisect_left(self._times, time_s)
+        candidates = [c for c in (k - 1, k) if 0 <= c < len(self._times)]
+        return min(candidates, key=lambda c: abs(self._times[c] - time_s))

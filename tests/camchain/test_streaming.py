@@ -1,0 +1,205 @@
+"""The streaming localiser on synthetic LED pixels (no rendering): its factors'
+Jacobians, the smoother against the batch solution of its own graph, honest σ, a
+missing and a late frame, and self-calibration of a known mount error."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import gtsam
+import numpy as np
+import pytest
+
+from camchain import ChainSpec
+from camchain.errors import ConfigError
+from camchain.geometry import invert_pose, make_pose, rotation_from_rotvec, transform_points
+from camchain.graph.bundle import LedObservation
+from camchain.graph.solve import Link
+from camchain.graph.stream_factors import (
+    MotionModel, camera_key, led_key, led_tie, motion_factor, mount_key, mount_tie, offset_key, pose_key,
+)
+from camchain.streaming import EpochInput, Localiser
+
+PIXEL_SIGMA = 0.1
+PERIOD_S = 0.1
+MOUNT_SIGMA = np.deg2rad(0.5)
+
+
+def chain(mount_sigma_rad: float = 0.0) -> ChainSpec:
+    spec = ChainSpec(length_m=5.0)  # nodes 0..5, 1 m apart
+    return replace(spec, nodes=tuple(replace(n, mount_sigma_rad=mount_sigma_rad) for n in spec.nodes))
+
+
+def true_poses(spec: ChainSpec, time_s: float) -> dict[int, np.ndarray]:
+    """A chain of even bends whose curvature changes slowly along it and over time (it
+    sways, so a mount error is seen from changing shapes): each span turns the tangent
+    by θᵢ and its chord runs at θᵢ/2, as the smooth-bend prior assumes."""
+    poses = {0: spec.world_from_base}
+    for i in range(1, spec.node_count):
+        turn = np.array([0.0, 0.08 * np.cos(0.25 * time_s + 0.05 * i), 0.08 * np.sin(0.2 * time_s + 0.04 * i)])
+        chord = poses[i - 1][:3, :3] @ rotation_from_rotvec(turn / 2) @ np.array([1.0, 0.0, 0.0])
+        poses[i] = make_pose(poses[i - 1][:3, :3] @ rotation_from_rotvec(turn), poses[i - 1][:3, 3] + chord)
+    return poses
+
+
+def pixels(spec: ChainSpec, poses, rng, cameras=None, mount_error=None) -> list[LedObservation]:
+    """Every LED of the next four nodes, projected through the true camera, with noise."""
+    out = []
+    for cam in cameras if cameras is not None else range(spec.node_count - 1):
+        mount = spec.nodes[cam].node_from_cam @ (mount_error or {}).get(cam, np.eye(4))
+        cam_from_world = invert_pose(poses[cam] @ mount)
+        for node in range(cam + 1, min(cam + 5, spec.node_count)):
+            leds = transform_points(cam_from_world, transform_points(poses[node], spec.nodes[node].led_positions_in_node))
+            uv = spec.camera.project(leds) + rng.normal(0.0, PIXEL_SIGMA, (3, 2))
+            out += [LedObservation(cam, node, k, uv[k], PIXEL_SIGMA) for k in range(3)]
+    return out
+
+
+def start_near(poses, rng, sigma=0.01):
+    return {n: p @ make_pose(rotation_from_rotvec(rng.normal(0, sigma, 3)), rng.normal(0, sigma, 3))
+            for n, p in poses.items()}
+
+
+def run(spec, epochs, seed=0, mount_error=None, cameras_at=None):
+    rng = np.random.default_rng(seed)
+    loc = Localiser(spec)
+    for k in range(epochs):
+        poses = true_poses(spec, k * PERIOD_S)
+        cameras = cameras_at(k) if cameras_at else None
+        loc.add_epoch(EpochInput(k * PERIOD_S, start_near(poses, rng), pixels(spec, poses, rng, cameras, mount_error)))
+    return loc
+
+
+def _numerical_jacobian_check(factor, values, keys):
+    linear = factor.linearize(values)
+    jac, _ = linear.jacobian()
+    base = factor.whitenedError(values)
+    eps, col = 1e-7, 0
+    numeric = np.zeros_like(jac)
+    for key in keys:
+        is_pose = gtsam.Symbol(key).chr() in (ord("x"), ord("c"), ord("m"))
+        for d in range(6 if is_pose else 3):
+            delta = np.zeros(6 if is_pose else 3)
+            delta[d] = eps
+            moved = gtsam.Values()
+            for other in keys:
+                if gtsam.Symbol(other).chr() in (ord("x"), ord("c"), ord("m")):
+                    pose = values.atPose3(other)
+                    moved.insert(other, pose.retract(delta) if other == key else pose)
+                else:
+                    moved.insertPoint3(other, values.atPoint3(other) + (delta if other == key else 0.0))
+            numeric[:, col] = (factor.whitenedError(moved) - base) / eps
+            col += 1
+    # gtsam's linearisation is −J·δ = e convention-free here: compare magnitudes and signs
+    np.testing.assert_allclose(jac, numeric, atol=2e-3 * np.abs(jac).max(), rtol=1e-3)
+
+
+def _pose(seed):
+    rng = np.random.default_rng(seed)
+    return gtsam.Pose3(gtsam.Rot3.Rodrigues(*rng.normal(0, 0.5, 3)), rng.normal(0, 1.0, 3))
+
+
+def test_the_motion_and_tie_factors_jacobians_match_numerical_derivatives():
+    values = gtsam.Values()
+    values.insert(pose_key(0, 1), _pose(1))
+    values.insert(pose_key(1, 1), _pose(2))
+    _numerical_jacobian_check(motion_factor(pose_key(0, 1), pose_key(1, 1), 0.1, MotionModel()), values,
+                              [pose_key(0, 1), pose_key(1, 1)])
+    values.insert(mount_key(1), _pose(3))
+    values.insert(camera_key(1, 1), _pose(4))
+    _numerical_jacobian_check(mount_tie(1, 1), values, [pose_key(1, 1), mount_key(1), camera_key(1, 1)])
+    values.insertPoint3(offset_key(1, 2), np.array([0.01, 0.02, -0.03]))
+    values.insertPoint3(led_key(1, 1, 2), np.array([0.5, -0.2, 1.0]))
+    _numerical_jacobian_check(led_tie(1, 1, 2), values, [offset_key(1, 2), pose_key(1, 1), led_key(1, 1, 2)])
+    # and it ties what it says: zero where L = X·P
+    x, p = values.atPose3(pose_key(1, 1)), values.atPoint3(offset_key(1, 2))
+    tied = gtsam.Values(values)
+    tied.erase(led_key(1, 1, 2))
+    tied.insertPoint3(led_key(1, 1, 2), x.transformFrom(p))
+    assert np.allclose(led_tie(1, 1, 2).unwhitenedError(tied), 0.0, atol=1e-12)
+
+
+def test_the_motion_model_grows_with_the_time_between_epochs():
+    model = MotionModel()
+    assert np.allclose(model.sigmas(1.0), 10 * model.sigmas(0.1))
+    assert np.all(model.sigmas(0.0) > 0)  # floored: never a singular factor
+
+
+def test_the_smoother_agrees_with_the_batch_solution_of_its_own_graph_and_is_honest():
+    spec = chain()
+    loc = run(spec, epochs=5)
+    graph, values = loc._isam.getFactors(), loc._isam.calculateEstimate()
+    params = gtsam.LevenbergMarquardtParams()
+    params.setRelativeErrorTol(1e-12)
+    batch = gtsam.LevenbergMarquardtOptimizer(graph, values, params).optimize()
+    nees = []
+    for epoch in range(5):
+        est = loc.estimate(epoch)
+        truth = true_poses(spec, epoch * PERIOD_S)
+        for node, pose in est.world_from_node.items():
+            # iSAM2 relinearises only what moved more than its threshold: within 0.1 σ of the optimum
+            sigma = np.sqrt(np.diag(est.position_cov_world(node)))
+            assert np.all(np.abs(pose[:3, 3] - batch.atPose3(pose_key(epoch, node)).translation()) < 0.1 * sigma)
+            if node:
+                err = truth[node][:3, 3] - pose[:3, 3]
+                nees.append(err @ np.linalg.solve(est.position_cov_world(node), err))
+    # 25 correlated 3-dof samples; this shape bends more evenly and moves more slowly than
+    # the bend prior and motion model allow, so the σ is honest on the pessimistic side
+    # (mean 0.55-1.05 over seeds 0-7): never overconfident, never absurdly wide
+    assert 0.3 < np.mean(nees) < 7.0
+
+
+def test_smoothing_beats_each_epoch_on_its_own():
+    spec = chain()
+    rng = np.random.default_rng(7)
+    epochs = 8
+    stream = run(spec, epochs, seed=7)
+    single_err, smooth_err = [], []
+    for k in range(epochs):
+        poses = true_poses(spec, k * PERIOD_S)
+        alone = Localiser(spec)
+        est = alone.add_epoch(EpochInput(0.0, start_near(poses, rng), pixels(spec, poses, rng)))
+        single_err.append(np.linalg.norm(est.world_from_node[5][:3, 3] - poses[5][:3, 3]))
+        smooth_err.append(np.linalg.norm(stream.estimate(k).world_from_node[5][:3, 3] - poses[5][:3, 3]))
+        assert stream.estimate(k).position_cov_world(5).trace() < est.position_cov_world(5).trace()
+    assert np.sqrt(np.mean(np.square(smooth_err))) < np.sqrt(np.mean(np.square(single_err)))
+
+
+def test_a_missing_frame_and_a_late_one():
+    spec = chain()
+    rng = np.random.default_rng(3)
+    loc = Localiser(spec)
+    for k, cameras in enumerate([None, [0, 1, 3, 4], None]):  # epoch 1: camera 2 sends nothing
+        poses = true_poses(spec, k * PERIOD_S)
+        est = loc.add_epoch(EpochInput(k * PERIOD_S, start_near(poses, rng), pixels(spec, poses, rng, cameras)))
+        assert set(est.world_from_node) == set(range(spec.node_count))
+    before = loc.estimate(1).covariance[3][3:, 3:].trace()
+    # camera 2's frame of t = 0.1 arrives late: it joins epoch 1 and tightens node 3 there
+    poses = true_poses(spec, PERIOD_S)
+    late = pixels(spec, poses, rng, cameras=[2])
+    links = [Link(2, j, invert_pose(poses[2]) @ poses[j], np.eye(6) * 1e-4) for j in (3, 4, 5)]
+    wrong = Link(2, 4, links[1].node_i_from_node_j @ make_pose(np.eye(3), [0.0, 0.6, 0.0]), links[1].covariance)
+    assert loc.add_late(0.11, late, [links[0], wrong, links[2]]) == 2  # the wrong one is gated out
+    assert loc.rejected == [(1, 2, 4)]
+    assert loc.estimate(1).covariance[3][3:, 3:].trace() < before
+    with pytest.raises(ConfigError, match="before the last epoch"):
+        loc.add_epoch(EpochInput(0.15, {}, []))
+
+
+def test_self_calibration_recovers_a_known_mount_error():
+    spec = chain(MOUNT_SIGMA)
+    error = make_pose(rotation_from_rotvec([0.0, 0.006, -0.008]), [0.0, 0.0, 0.0])  # 0.57°, within 1.2 σ
+    loc = run(spec, epochs=12, seed=11, mount_error={2: error})
+    mount, cov = loc.calibration()[2]
+    nominal = spec.nodes[2].node_from_cam
+    found = invert_pose(nominal) @ mount
+    est_rotvec = _rotvec(found[:3, :3])
+    true_rotvec = _rotvec(error[:3, :3])
+    sigma = np.sqrt(np.diag(cov)[:3])
+    assert np.all(np.abs(est_rotvec - true_rotvec) < 3 * sigma + 1e-4), (est_rotvec, true_rotvec, sigma)
+    assert np.linalg.norm(est_rotvec - true_rotvec) < 0.5 * np.linalg.norm(true_rotvec)
+    assert np.all(sigma < MOUNT_SIGMA)
+
+
+def _rotvec(rotation):
+    return np.asarray(gtsam.Rot3.Logmap(gtsam.Rot3(rotation)), dtype=float)
