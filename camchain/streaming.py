@@ -75,8 +75,16 @@ class EpochInput:
 
     @classmethod
     def from_localisation(cls, loc: Localisation, time_s: float) -> "EpochInput":
-        return cls(float(time_s), dict(loc.estimate.world_from_node), list(loc.led_observations),
-                   list(loc.pose_links), loc.estimate.bend_sigma_rad, loc)
+        """The snapshot's measurements, without the nodes it does not vouch for (status
+        "inconsistent": a link contradicts its chain, or a node is beyond the tether's
+        reach): the smoother holds those by the motion model instead of taking in
+        pixels the snapshot itself doubts."""
+        est = loc.estimate
+        doubted = {n for n, status in est.status.items() if status.startswith("inconsistent")}
+        poses = {n: p for n, p in est.world_from_node.items() if n not in doubted}
+        leds = [o for o in loc.led_observations if o.cam_id not in doubted and o.node_id not in doubted]
+        links = [ln for ln in loc.pose_links if ln.from_id not in doubted and ln.to_id not in doubted]
+        return cls(float(time_s), poses, leds, links, est.bend_sigma_rad, loc)
 
 
 @dataclass
@@ -177,8 +185,13 @@ class Localiser:
         if not start:
             start = {0: self.chain.world_from_base}
         graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+        # Very weak priors at the start (σ 10 rad, 100 m: the batch solve's last resort): a
+        # node seen only through a partial view (one or two LEDs) and the bend prior has a
+        # direction nothing measures, and iSAM2's elimination must not fail on it.
+        weak = gtsam.noiseModel.Diagonal.Sigmas(np.array([10.0] * 3 + [100.0] * 3))
         for node, pose in start.items():
             values.insert(pose_key(epoch, node), pose3(pose))
+            graph.add(gtsam.PriorFactorPose3(pose_key(epoch, node), pose3(pose), weak))
         graph.add(gtsam.PriorFactorPose3(pose_key(epoch, 0), pose3(self.chain.world_from_base),
                                          gtsam.noiseModel.Isotropic.Sigma(6, BASE_SIGMA)))
         self._add_bend(epoch, sorted(start), epoch_input, graph)

@@ -28,11 +28,13 @@ from camchain.io.camera_yaml import load_camera_model
 from camchain.io.node_yaml import chain_with_node_specs
 from camchain.pipeline import Localisation, LocaliserConfig, localise
 from camchain.spec import DEFAULT_DESIGN, ChainSpec
+from camchain.streaming import Localiser, StreamEstimate
 from render.faults import Fault, FaultPlan, plan_faults
 from render.hardware import HardwareError, built_cameras, built_chain, clamp_errors
 from render.sensors import SensorBiases, draw_biases, simulate_readings
 from render.shapes import TetherShape, make_shape
 from render.simulate import SimulatedChain, simulate_chain
+from render.smoothing import smoothing_record, stream_update
 from render.water import WaterModel
 
 log = logging.getLogger(__name__)
@@ -60,6 +62,7 @@ class RunOutput:
     chain: ChainSpec | None = None
     aiding: AidingReadings | None = None
     time_s: float | None = None
+    stream: StreamEstimate | None = None  # a sequence's filtered estimate of this frame set
 
 
 def run_closed_loop(
@@ -131,9 +134,16 @@ def run_closed_loop(
     kinds = parse_aiding(aiding)
     config["aiding"] = {"sensors": [k.value for k in kinds], "sigma": SENSOR_MODEL.to_json(kinds)}
     sensors = (kinds, draw_biases(chain.node_count, np.random.default_rng([seed, 14]))) if kinds else None
+    # A sequence is localised by the streaming smoother too (each frame set's snapshot is
+    # the frame-by-frame result); without a clock, frame sets are 1 s apart.
+    stream = Localiser(surveyed, localiser) if len(shapes) > 1 else None
+    filtered, truths = [], []
     for index, shape in enumerate(shapes):
         output = _one_frame(world, surveyed, shape, water, rng, localiser, config, seed, progress, plan, index, clamps,
-                            sensors, cameras, time_s=None if times_s is None else float(times_s[index]))
+                            sensors, cameras, time_s=None if times_s is None else float(times_s[index]), stream=stream)
+        if output.stream is not None:
+            filtered.append(output.stream)
+            truths.append(output.truth)
         if on_frame is not None:
             on_frame(index, output)
         per_frame.append(_frame_summary(index, output.result))
@@ -145,7 +155,16 @@ def run_closed_loop(
     if len(shapes) > 1:
         output.result["frames"] = per_frame
         output.frame_images = images
+    if stream is not None:
+        output.result["stream"] = smoothing_record(stream, filtered, truths, world, surveyed)
+        rms = output.result["stream"]["robot_rms_m"]
+        log.info("robot RMS over %d frames: frame by frame %s, smoothed %s", len(shapes), _m(rms["snapshot"]),
+                 _m(rms["smoothed"]))
     return output
+
+
+def _m(value: float | None) -> str:
+    return "lost" if value is None else f"{value:.3f} m"
 
 
 def bend_sigma_setting(bend_sigma_deg: float | None) -> float | str | None:
@@ -216,6 +235,7 @@ def _one_frame(
     sensors: tuple[tuple[AidingKind, ...], SensorBiases] | None = None,
     cameras: dict[int, CameraModel] | None = None,
     time_s: float | None = None,
+    stream: Localiser | None = None,
 ) -> RunOutput:
     """Render the world's ``chain`` (with its faults), localise it with what the
     localiser believes (``surveyed``: the calibrated specs and the surveyed base pose),
@@ -229,7 +249,11 @@ def _one_frame(
     if sensors is not None:  # the readings only: the localiser never sees the truth
         readings = simulate_readings(sim.truth, sensors[0], sensors[1], np.random.default_rng([seed, 15, index]))
         aiding_hook = aiding_factors(readings, surveyed, sensors[0])
-    loc = localise(frames, surveyed, localiser, progress=progress, extra_factors=aiding_hook)
+    filtered = None
+    if stream is None:
+        loc = localise(frames, surveyed, localiser, progress=progress, extra_factors=aiding_hook)
+    else:
+        loc, filtered = stream_update(stream, frames, time_s if time_s is not None else float(index), aiding_hook)
     timings = {"render": float(sim.timings_s.get("render", 0.0)), **loc.timings_s}
     extra: dict[str, Any] = {}
     flex = flex_comparison(shape, seed)
@@ -238,7 +262,8 @@ def _one_frame(
     extra["bound"] = bound_record(loc, sim.truth, surveyed, localiser, extra_factors=aiding_hook)
     result = build_result(config, loc, sim.truth, timings, truth_reasons=dict(sim.link_truth),
                           extra=extra, truth_leds_visible=leds_visible(sim))
-    return RunOutput(result, loc, frames, sim.truth, shape, chain=surveyed, aiding=readings, time_s=time_s)
+    return RunOutput(result, loc, frames, sim.truth, shape, chain=surveyed, aiding=readings, time_s=time_s,
+                     stream=filtered)
 
 
 def bound_record(

@@ -22,9 +22,12 @@ import numpy as np
 
 #: An epoch's keys are index + epoch · EPOCH_STRIDE (3 LEDs per node: 3·nodes < stride).
 EPOCH_STRIDE = 100_000
-#: σ of the rigid ties C = X·M and L = X·P (rad, m): far below any pixel's reach (1e-5 rad
-#: at 1 m is 0.005 px), so they act as constraints, yet the system stays well conditioned.
-RIGID_SIGMA = 1e-5
+#: σ of the ties C = X·M and L = X·P (rad and m): how much a mount or an LED may flex from
+#: one epoch to the next (vibration, heat): 1e-4 rad is 0.006° and 0.05 px at 500 px focal
+#: length, 1e-4 m a tenth of a millimetre, far below the calibration σ the static variables
+#: carry (0.2°, 0.5 mm). Tighter ties (1e-5, 3e-5) made the marginal covariances of
+#: rendered sequences fail as ill-conditioned.
+TIE_SIGMA = 1e-4
 
 
 def pose_key(epoch: int, node: int) -> int:
@@ -91,14 +94,14 @@ def _mount_error(this: gtsam.CustomFactor, values: gtsam.Values, jacobians: list
 
 
 def mount_tie(epoch: int, node: int) -> gtsam.CustomFactor:
-    """C(k, i) = X(k, i)·M(i), rigidly."""
-    return gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(6, RIGID_SIGMA),
+    """C(k, i) = X(k, i)·M(i), to `TIE_SIGMA`."""
+    return gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(6, TIE_SIGMA),
                               [pose_key(epoch, node), mount_key(node), camera_key(epoch, node)], _mount_error)
 
 
 def led_tie(epoch: int, node: int, led: int) -> gtsam.NonlinearFactor:
-    """L(k, 3i + j) = X(k, i)·P(3i + j), rigidly: gtsam's reference-frame factor, whose
+    """L(k, 3i + j) = X(k, i)·P(3i + j), to `TIE_SIGMA`: gtsam's reference-frame factor, whose
     error is trans·global − local (here X·P − L, in the world frame; C++, no Python
     callback)."""
     return gtsam.ReferenceFrameFactorPoint3Pose3(offset_key(node, led), pose_key(epoch, node), led_key(epoch, node, led),
-                                                 gtsam.noiseModel.Isotropic.Sigma(3, RIGID_SIGMA))
+                                                 gtsam.noiseModel.Isotropic.Sigma(3, TIE_SIGMA))
