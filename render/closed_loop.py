@@ -253,7 +253,8 @@ def _one_frame(
     if stream is None:
         loc = localise(frames, surveyed, localiser, progress=progress, extra_factors=aiding_hook)
     else:
-        loc, filtered = stream_update(stream, frames, time_s if time_s is not None else float(index), aiding_hook)
+        loc, filtered = stream_update(stream, frames, time_s if time_s is not None else float(index), aiding_hook,
+                                      stamp=time_s is None)
     timings = {"render": float(sim.timings_s.get("render", 0.0)), **loc.timings_s}
     extra: dict[str, Any] = {}
     flex = flex_comparison(shape, seed)

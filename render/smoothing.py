@@ -21,12 +21,13 @@ from camchain.spec import ChainSpec
 from camchain.streaming import Localiser, StreamEstimate
 
 
-def stream_update(stream: Localiser, frames: list[Frame], time_s: float, extra_factors=None,  # type: ignore[no-untyped-def]
-                  ) -> tuple[Localisation, StreamEstimate]:
-    """One frame set into ``stream`` at ``time_s`` (frames without a capture time get
-    it); returns the epoch's snapshot and its filtered estimate."""
+def stream_update(stream: Localiser, frames: list[Frame], time_s: float, extra_factors=None, *,  # type: ignore[no-untyped-def]
+                  stamp: bool = False) -> tuple[Localisation, StreamEstimate]:
+    """One frame set into ``stream`` at ``time_s`` (``stamp``: the run has no clock, so
+    each frame's capture time is set to it); returns the epoch's snapshot and its
+    filtered estimate."""
     for frame in frames:
-        stream.add_frame(frame if frame.timestamp_s is not None else _stamped(frame, time_s))
+        stream.add_frame(_stamped(frame, time_s) if stamp else frame)
     est = stream.update(time_s, extra_factors=extra_factors)
     assert est.snapshot is not None
     return est.snapshot, est

@@ -14,7 +14,7 @@ import numpy as np
 from camchain.camera import CameraModel
 from camchain.frames import Frame
 from camchain.geometry import invert_pose, transform_points
-from camchain.graph.bundle import LedObservation, _calibration
+from camchain.graph.bundle import LedObservation, gtsam_calibration
 from camchain.graph.solve import pose3
 from camchain.spec import ChainSpec, LedColour
 
@@ -100,7 +100,7 @@ def true_pixels(
     has it in front and inside the image (gtsam's own camera model, so the model is
     exact); the LEDs sit ``led_offsets`` ((N, 3, 3), m) off their calibrated place and the
     cameras on ``mounts`` (node id -> node_from_cam) instead of their spec's."""
-    cal = _calibration(chain.camera)
+    cal = gtsam_calibration(chain.camera)
     out = []
     for cam in chain.camera_ids():
         mount = (mounts or {}).get(cam, chain.nodes[cam].node_from_cam)

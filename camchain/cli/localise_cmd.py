@@ -7,7 +7,9 @@ import json
 import time
 
 from camchain.aiding import AIDING_HELP, SENSOR_MODEL, parse_aiding
-from camchain.cli.common import non_negative_float, out_path, prepare_out_dir, staged_output, write_json_atomic
+from camchain.cli.common import (
+    non_negative_float, out_path, prepare_out_dir, staged_output, write_atomic, write_json_atomic,
+)
 from camchain.cli.recordings import add_recording_options, check_recording_options, open_recordings, scene_frame
 from camchain.io.dataset import load_dataset
 from camchain.io.results import write_run_report
@@ -15,6 +17,7 @@ from camchain.errors import ConfigError
 from camchain.evaluate import build_result, format_table
 from camchain.graph.aiding import aiding_factors
 from camchain.pipeline import LocaliserConfig, localise
+from camchain.streaming import Localiser, robot_tum, stream_record
 
 HELP = """\
 Localise the chain from a dataset folder: DIR/dataset.json (chain length, spacing, the
@@ -31,6 +34,12 @@ absolute path, no '..', no symlink leading out; --allow-outside lifts this), mus
 regular files (no FIFO or device), and text files may be at most 1 MB; an image larger
 than the camera model says is not decoded. --out must not be DIR itself, and a folder
 holding another run is refused unless --force.
+
+A sequence dataset (dataset.json's "sequence": frame sets oldest first, each with its
+images and capture times; `camchain run --scenario dynamic --frames N --out DIR`
+writes one) runs through the streaming smoother (camchain.Localiser): result.json's
+"stream" holds every epoch's smoothed robot position and σ and the self-calibrated
+mounts; --out adds robot_smoothed.tum. The table is the last frame set's own solve.
 
 --rerun FILE.rrd / --mcap FILE.mcap: the localised frame as a recording for the rerun
 viewer / Foxglove (pip install 'camchain[viz]').
@@ -74,12 +83,18 @@ def _main(args: argparse.Namespace) -> int:
         if data.aiding is None:
             raise ConfigError(f"--aiding {args.aiding}: {args.dataset}/dataset.json has no aiding readings")
         extra = aiding_factors(data.aiding, data.chain, kinds)
-    loc = localise(data.frames, data.chain, LocaliserConfig(bend_sigma_rad=bend), progress=not args.no_progress,
-                   extra_factors=extra)
+    stream = None
+    if data.sequence:  # a sequence: the streaming smoother over its frame sets, oldest first
+        loc, stream = _localise_sequence(data, LocaliserConfig(bend_sigma_rad=bend), extra, not args.no_progress)
+    else:
+        loc = localise(data.frames, data.chain, LocaliserConfig(bend_sigma_rad=bend), progress=not args.no_progress,
+                       extra_factors=extra)
     config = {"dataset": str(args.dataset), "bend_sigma_deg": args.bend_sigma_deg, "skipped_images": data.problems,
               "dataset_defaults": data.defaults,
               "aiding": {"sensors": [k.value for k in kinds], "sigma": SENSOR_MODEL.to_json(kinds)}}
     result = build_result(config, loc, None, {**loc.timings_s, "total": time.perf_counter() - t0})
+    if stream is not None:
+        result["stream"] = stream_record(stream)
     if args.json:
         print(json.dumps(result, indent=2))
     else:
@@ -87,6 +102,8 @@ def _main(args: argparse.Namespace) -> int:
     if out_dir is not None:  # after the table: a write error must not lose the result
         with staged_output(out_dir) as stage:
             write_json_atomic(stage / "result.json", result)
+            if stream is not None:
+                write_atomic(stage / "robot_smoothed.tum", robot_tum(stream))
             write_run_report(stage)
         if not args.json:
             print(f"wrote {out_dir / 'result.json'} and {out_dir / 'report.html'}")
@@ -97,3 +114,22 @@ def _main(args: argparse.Namespace) -> int:
         if getattr(args, option) and not args.json:
             print(f"wrote {getattr(args, option)}")
     return 0
+
+
+def _localise_sequence(data, config: LocaliserConfig, extra, progress: bool):  # type: ignore[no-untyped-def]
+    """Every frame set through the streaming `Localiser`; the last epoch's snapshot is the
+    table's localisation. Frame sets without capture times are taken 1 s apart. Aiding
+    readings (the last frame set's) enter the last epoch only."""
+    from dataclasses import replace
+
+    from tqdm import tqdm
+
+    stream = Localiser(data.chain, config)
+    est = None
+    clockless = not any(f.timestamp_s for frame_set in data.sequence for f in frame_set)  # no capture time at all
+    for k, frame_set in enumerate(tqdm(data.sequence, desc="frame sets", unit="set", disable=not progress)):
+        for frame in frame_set:
+            stream.add_frame(replace(frame, timestamp_s=float(k)) if clockless else frame)
+        est = stream.update(extra_factors=extra if k == len(data.sequence) - 1 else None)
+    assert est is not None and est.snapshot is not None
+    return est.snapshot, stream

@@ -87,15 +87,19 @@ class Dataset:
     problems: dict[str, str] = field(default_factory=dict)
     aiding: AidingReadings | None = None
     defaults: list[str] = field(default_factory=list)  # the manifest's defaults taken (camchain.io.manifest)
+    # A sequence dataset's frame sets, oldest first (``frames`` is the last); empty for one set.
+    sequence: list[list[Frame]] = field(default_factory=list)
 
 
 def dataset_record(chain: ChainSpec, camera_file: str = "camera.yaml", images: str = "images",
                    node_specs: dict[int, str] | None = None,
                    aiding: AidingReadings | None = None,
-                   capture_times_s: dict[int, float] | None = None) -> dict[str, Any]:
+                   capture_times_s: dict[int, float] | None = None,
+                   sequence: list[tuple[str, dict[int, float] | None]] | None = None) -> dict[str, Any]:
     """The dataset.json record describing ``chain`` (camera stored in ``camera_file``;
     ``node_specs``: node id -> spec file, for the nodes not built to the design;
-    ``capture_times_s``: node id -> its frame's capture time)."""
+    ``capture_times_s``: node id -> its frame's capture time; ``sequence``: every frame
+    set of a sequence, oldest first, as (images folder, capture times))."""
     record: dict[str, Any] = {
         "schema": DATASET_SCHEMA,
         "length_m": float(chain.length_m),
@@ -111,6 +115,9 @@ def dataset_record(chain: ChainSpec, camera_file: str = "camera.yaml", images: s
         record["aiding"] = readings_to_json(aiding)
     if capture_times_s:
         record["capture_times_s"] = {str(k): float(v) for k, v in sorted(capture_times_s.items())}
+    if sequence:
+        record["sequence"] = [{"images": folder, **({"capture_times_s": {str(k): float(v) for k, v in sorted(t.items())}}
+                                                    if t else {})} for folder, t in sequence]
     return record
 
 
@@ -252,10 +259,20 @@ def load_dataset(path: str | Path, *, allow_outside: bool = False) -> Dataset:
     if manifest.defaults:
         log.info("%s: defaults used: %s", manifest.path.name, "; ".join(manifest.defaults))
     frames, problems = read_frames(manifest.images, chain, camera, root=root, allow_outside=allow_outside)
-    if manifest.capture_times_s:  # each frame's capture time, where the dataset records it
-        frames = [dataclasses.replace(f, timestamp_s=manifest.capture_times_s.get(f.node_id, f.timestamp_s))
-                  for f in frames]
-    return Dataset(chain, frames, problems, aiding, manifest.defaults)
+    frames = _timed(frames, manifest.capture_times_s)
+    sequence = []
+    for k, (images, times) in enumerate(manifest.sequence):
+        frame_set, more = read_frames(images, chain, camera, root=root, allow_outside=allow_outside)
+        problems.update({f"sequence[{k}] {name}": why for name, why in more.items()})
+        sequence.append(_timed(frame_set, times))
+    return Dataset(chain, frames, problems, aiding, manifest.defaults, sequence)
+
+
+def _timed(frames: list[Frame], times: dict[int, float]) -> list[Frame]:
+    """Each frame with its capture time, where the dataset records it."""
+    if not times:
+        return frames
+    return [dataclasses.replace(f, timestamp_s=times.get(f.node_id, f.timestamp_s)) for f in frames]
 
 
 def _with_node_specs(chain: ChainSpec, files: dict[int, Path]) -> ChainSpec:

@@ -52,7 +52,7 @@ MAX_NODES = 1000
 MAX_TETHER_LENGTH_M = 2000.0
 RIGID_TOLERANCE = 1e-6  # orthonormality and det of a pose's rotation
 KNOWN_KEYS = ("schema", "length_m", "spacing_m", "camera", "images", "world_from_base", "node_design",
-              "node_specs", "aiding", "capture_times_s", "description")
+              "node_specs", "aiding", "capture_times_s", "sequence", "description")
 ALLOW_HINT = "; pass --allow-outside to allow it"
 
 
@@ -73,6 +73,8 @@ class Manifest:
     aiding: Any = None
     defaults: list[str] = field(default_factory=list)
     capture_times_s: dict[int, float] = field(default_factory=dict)
+    # A sequence's frame sets, oldest first: (images, capture times) each; empty for one set.
+    sequence: list[tuple[Path | dict[int, Path], dict[int, float]]] = field(default_factory=list)
 
 
 def check_chain_size(length_m: float, spacing_m: float) -> int:
@@ -225,10 +227,32 @@ def parse_manifest(root: Path, *, allow_outside: bool = False,
     images = take(images_entry, root, _given(meta, "images", "images", defaults, "node_NNN.png / .jpg"), count,
                   allow_outside)
     times = take(capture_times, meta.get("capture_times_s"), count)
+    sequence = take(sequence_entry, root, meta.get("sequence"), count, allow_outside)
     if problems:
         return None, problems, path
     return Manifest(path, length, spacing, count, camera, base, design, specs, images, meta.get("aiding"),
-                    defaults, times or {}), [], path
+                    defaults, times or {}, sequence or []), [], path
+
+
+def sequence_entry(root: Path, value: Any, node_count: int | None,
+                   allow_outside: bool) -> list[tuple[Path | dict[int, Path], dict[int, float]]]:
+    """The optional ``sequence``: a list of frame sets, oldest first, each a mapping with
+    ``images`` (as the top-level key) and optional ``capture_times_s``."""
+    if value is None:
+        return []
+    if not isinstance(value, list) or not value:
+        raise ConfigError(f"sequence must be a non-empty list of frame sets, got {str(value)[:40]!r}")
+    out = []
+    for k, entry in enumerate(value):
+        if not isinstance(entry, dict) or "images" not in entry or set(entry) - {"images", "capture_times_s"}:
+            raise ConfigError(f"sequence[{k}] must be a mapping with 'images' and optional 'capture_times_s', "
+                              f"got {str(entry)[:60]!r}")
+        try:
+            out.append((images_entry(root, entry["images"], node_count, allow_outside),
+                        capture_times(entry.get("capture_times_s"), node_count)))
+        except ConfigError as exc:
+            raise ConfigError(f"sequence[{k}]: {exc}") from None
+    return out
 
 
 def capture_times(value: Any, node_count: int | None) -> dict[int, float]:

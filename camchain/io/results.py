@@ -104,9 +104,10 @@ def save_run(
     save_camera_model(frames[0].camera, out_dir / "camera.yaml", fmt="ros")
     last = f"images/frame_{len(frame_sequence) - 1:03d}" if frame_sequence else "images"
     node_specs = write_node_specs(out_dir, chain)
-    times = {f.node_id: float(f.timestamp_s) for f in frames} if any(f.timestamp_s for f in frames) else None
+    sequence = [(str(folder.relative_to(out_dir)), _times(fs)) for folder, fs in sets] if frame_sequence else None
     write_json_atomic(out_dir / "dataset.json", dataset_record(chain, images=last, node_specs=node_specs,
-                                                                   aiding=aiding, capture_times_s=times))
+                                                                   aiding=aiding, capture_times_s=_times(frames),
+                                                                   sequence=sequence))
     write_atomic(out_dir / "estimate.tum", tum_text(result, "estimate"))
     write_atomic(out_dir / "truth.tum", tum_text(result, "truth"))
     try:
@@ -118,6 +119,11 @@ def save_run(
         log.warning("matplotlib missing: no chain.png (pip install matplotlib)")
     write_json_atomic(out_dir / "result.json", result)
     write_run_report(out_dir)
+
+
+def _times(frames: Sequence[Frame]) -> dict[int, float] | None:
+    """node id -> capture time of the frames, None for a still run (every time 0)."""
+    return {f.node_id: float(f.timestamp_s) for f in frames} if any(f.timestamp_s for f in frames) else None
 
 
 def write_run_report(out_dir: Path) -> None:
