@@ -27,7 +27,7 @@ from camchain.graph.visibility import diagnose_unseen
 from camchain.partial_views import PartialViews, find_partial_views
 from camchain.spec import ChainSpec
 from camchain.vision.detect import DetectorConfig, FrameDetections
-from camchain.vision.observe import CameraObservation, observe_camera
+from camchain.vision.observe import CameraObservation, observe_camera, observe_detections
 from camchain.vision.pnp import PnpSolution
 from camchain.vision.sheath import fit_sheath
 from camchain.vision.triplets import Triplet, TripletConfig
@@ -129,8 +129,13 @@ def localise(
     *,
     progress: bool = False,
     extra_factors: ExtraFactors | None = None,
+    detections: dict[int, FrameDetections] | None = None,
 ) -> Localisation:
     """Localise every node of ``chain`` that the frames connect to the base.
+
+    ``detections``: camera node id -> its blobs, for cameras that sent detections
+    instead of a frame (the bus message, `camchain.vision.decode_detections`, detected
+    on the node); they have no image, so no sheath fit.
 
     A frame the localiser cannot use (a `CamchainError` from detection: a bad image) is
     recorded in ``failed_frames`` and its links reported as unused; the sequence goes
@@ -141,7 +146,7 @@ def localise(
     timings = {"detect": 0.0, "pnp": 0.0, "solve": 0.0}
     by_node = {f.node_id: f for f in frames}
     reports: dict[tuple[int, int], LinkReport] = {}
-    observations, failed = _observe_all(chain, by_node, cfg, reports, timings, progress)
+    observations, failed = _observe_all(chain, by_node, cfg, reports, timings, progress, detections or {})
     links = _links_from(observations, reports)
     t0 = time.perf_counter()
     estimate, rejected = _solve(chain, links, cfg, extra_factors)
@@ -178,6 +183,7 @@ def _observe_all(
     reports: dict[tuple[int, int], LinkReport],
     timings: dict[str, float],
     progress: bool,
+    detections: dict[int, FrameDetections],
 ) -> tuple[dict[int, CameraObservation], dict[int, str]]:
     """Every camera's observation; a report per candidate link; the frames that failed."""
     observations: dict[int, CameraObservation] = {}
@@ -191,6 +197,12 @@ def _observe_all(
         for j in candidate_pairs(chain, cam_id):
             reports[(cam_id, j)] = LinkReport(cam_id, j)
         frame = by_node.get(cam_id)
+        if frame is None and cam_id in detections:
+            obs = observe_detections(detections[cam_id], chain.camera, chain, cam_id, triplets=cfg.triplets,
+                                     reach_slack=cfg.reach_slack, max_curvature_per_m=cfg.max_curvature_per_m)
+            timings["pnp"] += obs.timings_s["pnp"]
+            observations[cam_id] = obs
+            continue
         if frame is None:
             failed[cam_id] = "no frame"
             for j in candidate_pairs(chain, cam_id):
@@ -363,7 +375,8 @@ def _finish_reports(
             blobs = observations[report.from_id].detections.blobs
             blob_uv = np.array([b.uv_px for b in blobs]) if blobs else np.zeros((0, 2))
             report.leds_detected, report.reason = diagnose_unseen(
-                report.from_id, report.to_id, chain, estimate, by_node[report.from_id].camera, blob_uv
+                report.from_id, report.to_id, chain, estimate,
+                by_node[report.from_id].camera if report.from_id in by_node else chain.camera, blob_uv
             )
 
 

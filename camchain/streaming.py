@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import bisect
 import logging
+import time
 from dataclasses import dataclass, field
 
 import gtsam
@@ -45,7 +46,8 @@ from camchain.graph.stream_factors import (
 from camchain.graph.tether_prior import smooth_bend_factor
 from camchain.pipeline import Localisation, LocaliserConfig, localise
 from camchain.spec import ChainSpec
-from camchain.vision import observe_camera
+from camchain.vision import decode_detections, observe_camera
+from camchain.vision.detect import FrameDetections
 
 log = logging.getLogger(__name__)
 
@@ -98,6 +100,7 @@ class StreamEstimate:
     world_from_node: dict[int, np.ndarray] = field(default_factory=dict)
     covariance: dict[int, np.ndarray] = field(default_factory=dict)
     snapshot: Localisation | None = None
+    timings_s: dict[str, float] = field(default_factory=dict)  # its update's: snapshot, smoother (s)
 
     def position_cov_world(self, node: int) -> np.ndarray:
         rot = self.world_from_node[node][:3, :3]
@@ -135,9 +138,11 @@ class Localiser:
         self._times: list[float] = []
         self._placed: list[set[int]] = []
         self._pending: list[Frame] = []
+        self._messages: list[tuple[float, FrameDetections]] = []
         self._late: list[Frame] = []
         self._values = gtsam.Values()  # the latest estimate of every variable
         self.rejected: list[tuple[int, int, int]] = []  # (epoch, camera, node): late triplets gated out
+        self.timings_s: dict[str, float] = {}  # the last update's: snapshot (batch localise), smoother
 
     # --- input ----------------------------------------------------------------------
     def add_frame(self, frame: Frame) -> None:
@@ -154,6 +159,17 @@ class Localiser:
         else:
             self._pending.append(frame)
 
+    def add_message(self, message: bytes) -> None:
+        """Queue one camera's bus message (`camchain.vision.encode_detections`: its blobs,
+        detected on the node, with its capture time) for the next `update`."""
+        det, time_s, _exposure = decode_detections(message)
+        if not (0 <= det.node_id < self.chain.node_count and self.chain.nodes[det.node_id].has_camera):
+            raise ConfigError(f"bus message of node {det.node_id}, which has no camera in this chain")
+        if self._times and time_s < self._times[-1] - 1e-9:
+            raise ConfigError(f"bus message of node {det.node_id} at {time_s} s is older than the last epoch "
+                              f"({self._times[-1]} s): late detections are not taken yet, only late frames")
+        self._messages.append((time_s, det))
+
     def update(self, time_s: float | None = None, *, extra_factors=None) -> StreamEstimate:  # type: ignore[no-untyped-def]
         """A new epoch of the queued frames (one per camera: a camera's latest); its
         time is ``time_s`` or the median of their capture times. Late frames join their
@@ -164,13 +180,17 @@ class Localiser:
             if frame.node_id not in latest or (frame.timestamp_s or 0.0) >= (latest[frame.node_id].timestamp_s or 0.0):
                 latest[frame.node_id] = frame
         frames = [latest[k] for k in sorted(latest)]
-        self._pending = []
-        stamps = [f.timestamp_s for f in frames if f.timestamp_s is not None]
+        detections = {det.node_id: det for _, det in sorted(self._messages, key=lambda m: m[0]) if det.node_id not in latest}
+        stamps = [f.timestamp_s for f in frames] + [t for t, det in self._messages if det.node_id not in latest]
+        self._pending, self._messages = [], []
         t = time_s if time_s is not None else (float(np.median(stamps)) if stamps else self._now())
-        if frames:
-            snapshot = localise(frames, self.chain, self.config, extra_factors=extra_factors)
-            return self.add_epoch(EpochInput.from_localisation(snapshot, t))
-        return self.add_epoch(EpochInput(t, {}, []))
+        t0 = time.perf_counter()
+        snapshot = (localise(frames, self.chain, self.config, extra_factors=extra_factors, detections=detections)
+                    if frames or detections else None)
+        snapshot_s = time.perf_counter() - t0
+        est = self.add_epoch(EpochInput.from_localisation(snapshot, t) if snapshot else EpochInput(t, {}, []))
+        self.timings_s["snapshot"] = snapshot_s
+        return est
 
     def add_epoch(self, epoch_input: EpochInput) -> StreamEstimate:
         """Add one epoch's measurements (see `EpochInput`) and return its estimate."""
@@ -179,6 +199,7 @@ class Localiser:
             raise ConfigError(f"epoch time must be finite, got {t}")
         if self._times and t < self._times[-1]:
             raise ConfigError(f"epoch time {t} s is before the last epoch's {self._times[-1]} s")
+        t0 = time.perf_counter()
         epoch = len(self._times)
         previous = self._epoch_poses(epoch - 1) if epoch else {}
         start = {**previous, **epoch_input.world_from_node}
@@ -211,6 +232,7 @@ class Localiser:
         self._solve(graph, values)
         est = self.estimate(epoch)
         est.snapshot = epoch_input.snapshot
+        self.timings_s = {"smoother": time.perf_counter() - t0}
         return est
 
     # --- output ---------------------------------------------------------------------

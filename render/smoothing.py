@@ -29,6 +29,7 @@ def stream_update(stream: Localiser, frames: list[Frame], time_s: float, extra_f
     for frame in frames:
         stream.add_frame(_stamped(frame, time_s) if stamp else frame)
     est = stream.update(time_s, extra_factors=extra_factors)
+    est.timings_s = dict(stream.timings_s)
     assert est.snapshot is not None
     return est.snapshot, est
 
@@ -68,7 +69,8 @@ def smoothing_record(
             snap_est = StreamEstimate(k, filt.time_s, {robot: snap.estimate.world_from_node[robot]},
                                       {robot: snap.estimate.covariance[robot]})
         per_epoch.append({"epoch": k, "time_s": filt.time_s, "snapshot": _robot(snap_est, truth, robot),
-                          "filtered": _robot(filt, truth, robot), "smoothed": _robot(smooth, truth, robot)})
+                          "filtered": _robot(filt, truth, robot), "smoothed": _robot(smooth, truth, robot),
+                          "timings_s": filt.timings_s})
         smoothed_nees += _node_nees(smooth, truth)
     return {
         "window_epochs": stream.window,

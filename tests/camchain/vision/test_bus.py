@@ -6,8 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from camchain import ChainSpec, LocaliserConfig
-from camchain.errors import DetectionError
+from dataclasses import replace
+
+from camchain import ChainSpec, Localiser, LocaliserConfig
+from camchain.errors import ConfigError, DetectionError
 from camchain.graph.solve import relative_chi2
 from camchain.vision import bus_load, decode_detections, detect_leds, encode_detections, observe_detections
 from camchain.vision.bus import BLOB_BYTES, HEADER_BYTES, can_frame_bits, message_bits_on_can
@@ -65,3 +67,22 @@ def test_the_can_arithmetic():
     load = bus_load([20, 20], rate_hz=10.0)
     assert load["chain_kbps"] == pytest.approx(2 * message_bits_on_can(20) * 10 / 1e3)
     assert load["utilisation"] == pytest.approx(load["chain_kbps"] * 1e3 / 1e6)
+
+
+def test_the_streaming_localiser_takes_bus_messages_as_it_takes_frames(frames):
+    chain, shots = frames
+    cfg = LocaliserConfig()
+    from_frames, from_bus = Localiser(chain, cfg), Localiser(chain, cfg)
+    for frame in shots:
+        from_frames.add_frame(replace(frame, timestamp_s=2.0))
+        det = detect_leds(frame.image_rgb, frame.node_id, cfg.detector)
+        from_bus.add_message(encode_detections(det, capture_time_s=2.0, exposure_s=0.004))
+    a, b = from_frames.update(), from_bus.update()
+    assert a.time_s == b.time_s == pytest.approx(2.0)
+    robot = chain.node_count - 1
+    assert set(b.world_from_node) == set(a.world_from_node) and robot in b.world_from_node
+    sigma = np.sqrt(np.diag(a.position_cov_world(robot)))
+    # the same blobs to 1/32 px (a quantisation of up to 0.17 σ_px): the same robot, well inside its σ
+    assert np.all(np.abs(b.world_from_node[robot][:3, 3] - a.world_from_node[robot][:3, 3]) < 0.5 * sigma)
+    with pytest.raises(ConfigError, match="older than the last epoch"):
+        from_bus.add_message(encode_detections(det, capture_time_s=1.0, exposure_s=0.004))
