@@ -43,11 +43,12 @@ def main() -> None:
                               progress=False, **extra)
         s = out.result["stream"]
         times = [e["timings_s"] for e in s["epochs"]]
-        rows.append((seed, s["robot_rms_m"], s["robot_mean_nees"], s["nodes_mean_nees_smoothed"], s["mounts"],
+        rows.append((seed, s["robot_rms_common_m"], s["robot_mean_nees"], s["nodes_mean_nees_smoothed"], s["mounts"],
                      float(np.median([t.get("snapshot", np.nan) for t in times])),
                      float(np.median([t.get("smoother", np.nan) for t in times]))))
-        rms, nees = s["robot_rms_m"], s["robot_mean_nees"]
-        print(f"seed {seed}: robot RMS frame-by-frame {_f(rms['snapshot'])} filtered {_f(rms['filtered'])} "
+        rms, nees, lost = s["robot_rms_common_m"], s["robot_mean_nees"], s["robot_lost"]
+        print(f"seed {seed}: lost {lost['snapshot']} / {lost['filtered']} / {lost['smoothed']} of {args.frames}; "
+              f"robot RMS where none is lost: frame-by-frame {_f(rms['snapshot'])} filtered {_f(rms['filtered'])} "
               f"smoothed {_f(rms['smoothed'])} m; NEES {_f(nees['snapshot'], 1)} / {_f(nees['filtered'], 1)} / "
               f"{_f(nees['smoothed'], 1)}; mounts {_f(s['mounts']['rms_calibrated_deg'])}° -> "
               f"{_f(s['mounts']['rms_self_calibrated_deg'])}°; update {rows[-1][5]:.2f} s batch + "

@@ -21,6 +21,9 @@ from camchain.spec import ChainSpec
 from camchain.streaming import Localiser, StreamEstimate
 
 
+NAMES = ("snapshot", "filtered", "smoothed")
+
+
 def stream_update(stream: Localiser, frames: list[Frame], time_s: float, extra_factors=None, *,  # type: ignore[no-untyped-def]
                   stamp: bool = False) -> tuple[Localisation, StreamEstimate]:
     """One frame set into ``stream`` at ``time_s`` (``stamp``: the run has no clock, so
@@ -76,8 +79,13 @@ def smoothing_record(
         "window_epochs": stream.window,
         "motion_model": {"speed_m_s": stream.motion.speed_m_s, "turn_rad_s": stream.motion.turn_rad_s},
         "epochs": per_epoch,
-        "robot_rms_m": {name: _rms([e[name]["error_m"] for e in per_epoch]) for name in ("snapshot", "filtered", "smoothed")},
-        "robot_mean_nees": {name: _mean([e[name]["nees"] for e in per_epoch]) for name in ("snapshot", "filtered", "smoothed")},
+        "robot_rms_m": {name: _rms([e[name]["error_m"] for e in per_epoch]) for name in NAMES},
+        # over the epochs where every one of them has the robot (the others can differ in
+        # which epochs they lose, and lost epochs are the hard ones)
+        "robot_rms_common_m": {name: _rms([e[name]["error_m"] for e in per_epoch if all(
+            e[other]["error_m"] is not None for other in NAMES)]) for name in NAMES},
+        "robot_lost": {name: sum(e[name]["error_m"] is None for e in per_epoch) for name in NAMES},
+        "robot_mean_nees": {name: _mean([e[name]["nees"] for e in per_epoch]) for name in NAMES},
         "nodes_mean_nees_smoothed": _mean(smoothed_nees),
         "mounts": mount_errors(stream, world, believed),
     }
