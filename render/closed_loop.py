@@ -9,16 +9,16 @@ the truth is used to score only.
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from camchain import constants
 from camchain.aiding import SENSOR_MODEL, AidingKind, AidingReadings, parse_aiding
 from camchain.camera import CameraModel, rpi_v2_camera
-from camchain.errors import FlexError
+from camchain.errors import ConfigError, FlexError
 from camchain.evaluate import build_result
 from camchain.flex.comparison import flex_monte_carlo
 from camchain.graph.bound import cramer_rao_bound
@@ -28,12 +28,16 @@ from camchain.io.camera_yaml import load_camera_model
 from camchain.io.node_yaml import chain_with_node_specs
 from camchain.pipeline import Localisation, LocaliserConfig, localise
 from camchain.spec import DEFAULT_DESIGN, ChainSpec
+from render.capture import capture_schedule, check_capture
 from render.faults import Fault, FaultPlan, plan_faults
 from render.hardware import HardwareError, built_cameras, built_chain, clamp_errors
 from render.sensors import SensorBiases, draw_biases, simulate_readings
 from render.shapes import TetherShape, make_shape
 from render.simulate import SimulatedChain, simulate_chain
 from render.water import WaterModel
+
+if TYPE_CHECKING:  # the lumped-mass model is imported when a dynamic run needs it
+    from render.dynamics.scenario import DynamicRun
 
 log = logging.getLogger(__name__)
 
@@ -48,7 +52,10 @@ class RunOutput:
     result : the result.json record (schema camchain.result/1)
     chain : the `ChainSpec` the localiser was given (with the known base pose)
     aiding : the aiding sensors' readings it was given (last frame), or None
-    time_s : the frames' capture time, s (the dynamic scenario's clock), or None
+    time_s : the frames' capture time, s (the dynamic scenario's clock; with
+        asynchronous capture the frame set's reference time, `render.capture`), or None
+    camera_truth : with asynchronous capture, camera node id -> the chain's truth at
+        that camera's own capture time (``truth`` is at the reference time); else {}
     """
 
     result: dict[str, Any]
@@ -60,6 +67,7 @@ class RunOutput:
     chain: ChainSpec | None = None
     aiding: AidingReadings | None = None
     time_s: float | None = None
+    camera_truth: dict[int, ChainTruth] = field(default_factory=dict)
 
 
 def run_closed_loop(
@@ -83,6 +91,8 @@ def run_closed_loop(
     config: dict[str, Any] | None = None,
     aiding: str | Sequence[str] | None = None,
     on_frame: Callable[[int, RunOutput], None] | None = None,
+    capture_period_s: float | None = None,
+    capture_jitter_s: float = 0.0,
 ) -> RunOutput:
     """Render → detect → PnP → solve → score, for one simulated chain per frame.
 
@@ -91,11 +101,14 @@ def run_closed_loop(
     result.json as the run's parameters. ``aiding`` ("accel,depth,heading,chord", a
     sequence of those names, or None: cameras only) simulates those sensors
     (`render.sensors`) and gives the localiser their readings as factors.
-    ``bend_sigma_deg``: the smooth-bend prior's σ
-    per span (None: from the tether's physics, `LocaliserConfig`; 0: off).
+    ``bend_sigma_deg``: the smooth-bend prior's σ per span (None: from physics; 0: off).
     ``node_design`` (`camchain.NODE_DESIGNS`) is the LED layout the nodes are built to,
     in the simulator and in the localiser's spec. ``on_frame(index, output)`` sees each
     frame's own output as it is made (a recording of every frame: `camchain.cli.recordings`).
+    ``capture_period_s`` (dynamic scenario; None: all cameras at once, frames spread over
+    the drive): asynchronous capture (`render.capture`, jitter ±``capture_jitter_s``),
+    each view rendered at and stamped with its own time; the batch localiser still solves
+    a frame set as one snapshot, scored against the truth at the set's reference time.
     """
     camera = _camera(camera_file, resolution_px)
     chain = ChainSpec(length_m=length_m, spacing_m=spacing_m, camera=camera, design=node_design)
@@ -104,14 +117,13 @@ def run_closed_loop(
     plan = plan_faults(list(faults), chain.node_count)
     water = WaterModel(turbidity_per_m=turbidity_per_m, water_type=water_type)
     config = dict(config or {})
-    config["camera_model"] = {
-        "name": camera.name, "width": camera.width, "height": camera.height,
-        "fx": camera.fx, "fy": camera.fy, "cx": camera.cx, "cy": camera.cy,
-        "dist_k1_k2_p1_p2_k3": [float(v) for v in camera.dist[:5]],
-    }
+    config["camera_model"] = _camera_record(camera)
     config["faults"] = plan.specs
     config["node_design"] = chain.design
-    shapes, times_s = _shapes(scenario, length_m, spacing_m, frames, seed, shape_seed)
+    shapes, times_s, dynamic = _shapes(scenario, length_m, spacing_m, frames, seed, shape_seed, chain,
+                                       capture_period_s, capture_jitter_s)
+    if dynamic is not None and dynamic.capture is not None:
+        config["capture"] = dynamic.capture.to_json()
     rng = np.random.default_rng(seed)
     localiser = LocaliserConfig(bend_sigma_rad=bend_sigma_setting(bend_sigma_deg))
     per_frame: list[dict[str, Any]] = []
@@ -122,21 +134,18 @@ def run_closed_loop(
     surveyed = replace(chain, world_from_base=chain.world_from_base @ shapes[0].node_poses(chain.arc_lengths_m[:1])[0])
     hardware = HardwareError.parse(hardware_error) if isinstance(hardware_error, str) else hardware_error
     config["hardware_error"] = hardware.to_json() if hardware is not None else None
-    if hardware is not None:  # the localiser knows the tolerance its nominal specs hold to
-        surveyed = stated_tolerance(surveyed, hardware)
-    world = chain if hardware is None else built_chain(chain, hardware, np.random.default_rng([seed, 12]))
-    clamps = None if hardware is None else clamp_errors(chain.node_count, hardware, np.random.default_rng([seed, 13]))
-    cameras = {} if hardware is None else built_cameras(chain, hardware, np.random.default_rng([seed, 16]))
-    world = plan.world_chain(world)  # the chain as it is; the localiser believes `surveyed`
+    world, surveyed, clamps, cameras = _as_built(chain, surveyed, hardware, plan, seed)
     kinds = parse_aiding(aiding)
     config["aiding"] = {"sensors": [k.value for k in kinds], "sigma": SENSOR_MODEL.to_json(kinds)}
     sensors = (kinds, draw_biases(chain.node_count, np.random.default_rng([seed, 14]))) if kinds else None
     for index, shape in enumerate(shapes):
+        own, stamps = _own_captures(dynamic, index)
         output = _one_frame(world, surveyed, shape, water, rng, localiser, config, seed, progress, plan, index, clamps,
-                            sensors, cameras, time_s=None if times_s is None else float(times_s[index]))
+                            sensors, cameras, time_s=None if times_s is None else float(times_s[index]),
+                            camera_shapes=own, capture_times_s=stamps)
         if on_frame is not None:
             on_frame(index, output)
-        per_frame.append(_frame_summary(index, output.result))
+        per_frame.append(_frame_summary(index, output.result, output.time_s, stamps))
         images.append(output.frames)
         if len(shapes) > 1:
             err = output.result["robot"]["error_m"]
@@ -146,6 +155,36 @@ def run_closed_loop(
         output.result["frames"] = per_frame
         output.frame_images = images
     return output
+
+
+def _camera_record(camera: CameraModel) -> dict[str, Any]:
+    """result.json's ``config.camera_model``."""
+    return {
+        "name": camera.name, "width": camera.width, "height": camera.height,
+        "fx": camera.fx, "fy": camera.fy, "cx": camera.cx, "cy": camera.cy,
+        "dist_k1_k2_p1_p2_k3": [float(v) for v in camera.dist[:5]],
+    }
+
+
+def _as_built(
+    chain: ChainSpec, surveyed: ChainSpec, hardware: HardwareError | None, plan: FaultPlan, seed: int
+) -> tuple[ChainSpec, ChainSpec, tuple[np.ndarray, np.ndarray] | None, dict[int, CameraModel]]:
+    """The chain as built (hardware error, faults), what the localiser believes, the
+    clamps' errors and the cameras as built."""
+    if hardware is not None:  # the localiser knows the tolerance its nominal specs hold to
+        surveyed = stated_tolerance(surveyed, hardware)
+    world = chain if hardware is None else built_chain(chain, hardware, np.random.default_rng([seed, 12]))
+    clamps = None if hardware is None else clamp_errors(chain.node_count, hardware, np.random.default_rng([seed, 13]))
+    cameras = {} if hardware is None else built_cameras(chain, hardware, np.random.default_rng([seed, 16]))
+    return plan.world_chain(world), surveyed, clamps, cameras  # the chain as it is; the localiser believes `surveyed`
+
+
+def _own_captures(dynamic: DynamicRun | None, index: int) -> tuple[dict[int, TetherShape], dict[int, float] | None]:
+    """Frame set ``index`` with asynchronous capture: each camera's tether and capture
+    time, s; ({}, None) otherwise."""
+    if dynamic is None or dynamic.capture is None:
+        return {}, None
+    return dynamic.camera_shapes(index), dynamic.capture.frame_times(index)
 
 
 def bend_sigma_setting(bend_sigma_deg: float | None) -> float | str | None:
@@ -188,16 +227,27 @@ def _camera(camera_file: str | None, resolution_px: tuple[int, int] | None) -> C
 
 
 def _shapes(
-    scenario: str, length_m: float, spacing_m: float, frames: int, seed: int, shape_seed: int
-) -> tuple[list[TetherShape], np.ndarray | None]:
+    scenario: str, length_m: float, spacing_m: float, frames: int, seed: int, shape_seed: int,
+    chain: ChainSpec | None = None, capture_period_s: float | None = None, capture_jitter_s: float = 0.0,
+) -> tuple[list[TetherShape], np.ndarray | None, DynamicRun | None]:
     """One tether shape per frame: the lumped-mass model for ``dynamic`` (with each
-    frame's time, s), else the same kinematic shape every frame (no time)."""
+    frame's time, s, and the run: each camera's own shape with asynchronous capture),
+    else the same kinematic shape every frame (no time, no run)."""
+    if capture_period_s is not None and scenario != "dynamic":
+        raise ConfigError(f"asynchronous capture needs a moving tether (scenario 'dynamic'), not {scenario!r}")
+    check_capture(capture_period_s, capture_jitter_s)
     if scenario == "dynamic":
-        from render.dynamics.scenario import run_dynamic
+        from render.dynamics.scenario import RAMP_S, run_dynamic
 
-        run = run_dynamic(length_m, frames, rng=np.random.default_rng([seed, 5]), spacing_m=spacing_m)
-        return run.shapes, np.asarray(run.times_s, dtype=float)
-    return [make_shape(scenario, length_m, shape_seed=shape_seed)] * frames, None
+        capture = None
+        if capture_period_s is not None:  # the cameras' clocks: a stream of their own
+            assert chain is not None
+            capture = capture_schedule(chain.camera_ids(), frames, period_s=capture_period_s,
+                                       jitter_s=capture_jitter_s, rng=np.random.default_rng([seed, 17]),
+                                       start_s=RAMP_S)
+        run = run_dynamic(length_m, frames, rng=np.random.default_rng([seed, 5]), spacing_m=spacing_m, capture=capture)
+        return run.shapes, np.asarray(run.times_s, dtype=float), run
+    return [make_shape(scenario, length_m, shape_seed=shape_seed)] * frames, None, None
 
 
 def _one_frame(
@@ -216,15 +266,20 @@ def _one_frame(
     sensors: tuple[tuple[AidingKind, ...], SensorBiases] | None = None,
     cameras: dict[int, CameraModel] | None = None,
     time_s: float | None = None,
+    camera_shapes: dict[int, TetherShape] | None = None,
+    capture_times_s: dict[int, float] | None = None,
 ) -> RunOutput:
     """Render the world's ``chain`` (with its faults), localise it with what the
     localiser believes (``surveyed``: the calibrated specs and the surveyed base pose),
-    score it. ``time_s``: the frames' capture time, when the scenario has one."""
+    score it. ``time_s``: the frames' capture time, when the scenario has one (with
+    ``camera_shapes``/``capture_times_s``, asynchronous capture: the reference time, and
+    each camera's own tether and capture time)."""
     sim = simulate_chain(chain, shape, water, rng, progress=progress, faults=plan, fault_seed=seed, clamp_errors=clamps,
-                         node_cameras=cameras)
+                         node_cameras=cameras, camera_shapes=camera_shapes or None)
     frames = plan.apply_to_frames(sim.frames, np.random.default_rng([seed, 8, index]))
     if time_s is not None:
-        frames = [replace(f, timestamp_s=time_s) for f in frames]
+        stamps = capture_times_s or {}
+        frames = [replace(f, timestamp_s=stamps.get(f.node_id, time_s)) for f in frames]
     aiding_hook, readings = None, None
     if sensors is not None:  # the readings only: the localiser never sees the truth
         readings = simulate_readings(sim.truth, sensors[0], sensors[1], np.random.default_rng([seed, 15, index]))
@@ -238,7 +293,8 @@ def _one_frame(
     extra["bound"] = bound_record(loc, sim.truth, surveyed, localiser, extra_factors=aiding_hook)
     result = build_result(config, loc, sim.truth, timings, truth_reasons=dict(sim.link_truth),
                           extra=extra, truth_leds_visible=leds_visible(sim))
-    return RunOutput(result, loc, frames, sim.truth, shape, chain=surveyed, aiding=readings, time_s=time_s)
+    return RunOutput(result, loc, frames, sim.truth, shape, chain=surveyed, aiding=readings, time_s=time_s,
+                     camera_truth=sim.camera_truth)
 
 
 def bound_record(
@@ -274,10 +330,15 @@ def _bounds(loc, placed, chain, localiser, extra_factors):  # type: ignore[no-un
     }
 
 
-def _frame_summary(index: int, result: dict[str, Any]) -> dict[str, Any]:
-    """One frame of a sequence in result["frames"]."""
+def _frame_summary(index: int, result: dict[str, Any], time_s: float | None = None,
+                   capture_times_s: dict[int, float] | None = None) -> dict[str, Any]:
+    """One frame of a sequence in result["frames"]: with asynchronous capture, its
+    reference time (where the truth is taken) and every camera's capture time, s."""
+    capture = {} if capture_times_s is None else {
+        "time_s": time_s, "capture_times_s": {str(k): v for k, v in sorted(capture_times_s.items())}}
     return {
         "index": index,
+        **capture,
         "robot": result["robot"],
         "robot_bound_m": result["bound"]["robot_with_priors_m"],
         "nodes_localised": sum(1 for n in result["nodes"] if n["estimate"] is not None),

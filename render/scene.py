@@ -382,19 +382,29 @@ class ChainScene:
         )
 
     def _build_chain(self, pyrender) -> None:  # type: ignore[no-untyped-def]
-        """Chain meshes as detached pyrender nodes with bounding spheres, for culling."""
-        self._chain_nodes = []  # pyrender.Node, not yet in the scene
-        centres, radii = [], []
-        materials = {name: _material(pyrender, name) for name in ("node", "robot", "sheath")}
+        """Chain meshes as detached pyrender nodes with bounding spheres, for culling: the
+        node bodies once, the tether tube along the current shape (`_place_tether`)."""
+        self._chain_nodes = []  # pyrender.Node, not yet in the scene: the bodies, then the tube's pieces
+        self._body_spheres = []  # (centre in the node's frame, radius)
+        self._materials = {name: _material(pyrender, name) for name in ("node", "robot", "sheath")}
         for k, node in enumerate(self.chain.nodes):
             is_robot = k == self.chain.robot_id
             body = _node_body_mesh(node, is_robot)
-            mesh = pyrender.Mesh.from_trimesh(body, material=materials["robot" if is_robot else "node"], smooth=False)
+            mesh = pyrender.Mesh.from_trimesh(body, material=self._materials["robot" if is_robot else "node"], smooth=False)
             self._chain_nodes.append(pyrender.Node(mesh=mesh, matrix=self.world_from_node[k]))
-            centre_in_node = body.bounding_sphere.primitive.center
-            centres.append(self.world_from_node[k][:3, :3] @ centre_in_node + self.world_from_node[k][:3, 3])
-            radii.append(float(body.bounding_sphere.primitive.radius))
-        # Tether tube, ~1 m pieces, rings every TETHER_RING_STEP_M with rotation-minimising frames.
+            self._body_spheres.append((body.bounding_sphere.primitive.center, float(body.bounding_sphere.primitive.radius)))
+        self._in_scene = np.zeros(len(self._chain_nodes), dtype=bool)
+        self._place_tether()
+
+    def _place_tether(self) -> None:
+        """The tether tube along ``self.shape`` in ~1 m pieces (rings every
+        TETHER_RING_STEP_M, rotation-minimising frames), and every culling sphere."""
+        pyrender, bodies = self._pyrender, self.chain.node_count
+        for k in np.flatnonzero(self._in_scene[bodies:]):  # the old tube leaves the scene
+            self._scene.remove_node(self._chain_nodes[bodies + k])
+        del self._chain_nodes[bodies:]
+        centres = [pose[:3, :3] @ c + pose[:3, 3] for pose, (c, _) in zip(self.world_from_node, self._body_spheres)]
+        radii = [r for _, r in self._body_spheres]
         length = self.shape.length_m
         pieces = max(1, int(round(length / TETHER_SEGMENT_M)))
         edges = np.linspace(0.0, length, pieces + 1)
@@ -405,14 +415,32 @@ class ChainScene:
             frames = frames_all[p * per_piece:(p + 1) * per_piece]
             points = frames[:, :3, 3]
             tube = _tube_mesh(points, frames, constants.TETHER_RADIUS_M)
-            mesh = pyrender.Mesh.from_trimesh(tube, material=materials["sheath"], smooth=True)
+            mesh = pyrender.Mesh.from_trimesh(tube, material=self._materials["sheath"], smooth=True)
             self._chain_nodes.append(pyrender.Node(mesh=mesh, matrix=np.eye(4)))
             centre = points.mean(axis=0)
             centres.append(centre)
             radii.append(float(np.linalg.norm(points - centre, axis=1).max()) + constants.TETHER_RADIUS_M)
         self._chain_centres = np.array(centres)
         self._chain_radii = np.array(radii)
-        self._in_scene = np.zeros(len(self._chain_nodes), dtype=bool)
+        self._in_scene = np.concatenate([self._in_scene[:bodies], np.zeros(pieces, dtype=bool)])
+
+    def move_chain(self, shape: TetherShape, world_from_node: np.ndarray) -> None:
+        """Put the chain on another shape: the same chain at another time (asynchronous
+        capture renders each camera at its own, `render.simulate.simulate_chain`). The
+        pillars and vessel stay; the node bodies move, the tether tube is rebuilt.
+
+        world_from_node : (N, 4, 4) float, every node's pose on ``shape``, metres
+        """
+        world_from_node = np.asarray(world_from_node, dtype=float)
+        if world_from_node.shape != (self.chain.node_count, 4, 4):
+            raise ConfigError(f"world_from_node must be ({self.chain.node_count}, 4, 4), got {world_from_node.shape}")
+        self.shape, self.world_from_node = shape, world_from_node
+        for k, pose in enumerate(world_from_node):
+            if self._in_scene[k]:
+                self._scene.set_pose(self._chain_nodes[k], pose)
+            else:
+                self._chain_nodes[k].matrix = pose
+        self._place_tether()
 
     # --- rendering --------------------------------------------------------------------
     def world_from_cam(self, node_id: int) -> np.ndarray:

@@ -111,6 +111,9 @@ class SimulatedChain:
         against are absent.
     timings_s : {"render": total seconds, "raster": GL + warp, "water": water + LEDs +
         sensor}
+    camera_truth : camera node id -> the chain's truth when that camera captured, for
+        the cameras rendered on a shape of their own (``simulate_chain(camera_shapes=)``:
+        asynchronous capture); ``truth`` is then the chain at the frame set's reference time
     """
 
     frames: list[Frame]
@@ -118,6 +121,7 @@ class SimulatedChain:
     led_truth: dict[int, LedTruth]
     timings_s: dict[str, float] = field(default_factory=dict)
     link_truth: dict[tuple[int, int], str] = field(default_factory=dict)
+    camera_truth: dict[int, ChainTruth] = field(default_factory=dict)
 
 
 def leds_in_view(
@@ -284,6 +288,7 @@ def simulate_chain(
     fault_seed: int = 0,
     clamp_errors: tuple[np.ndarray, np.ndarray] | None = None,
     node_cameras: dict[int, CameraModel] | None = None,
+    camera_shapes: dict[int, TetherShape] | None = None,
 ) -> SimulatedChain:
     """Render every node camera of ``chain`` on ``shape`` through ``water``.
 
@@ -303,6 +308,9 @@ def simulate_chain(
     node_cameras : node id -> that node's camera as built (render.hardware.built_cameras):
         its view is rendered through it, while its frame carries ``chain.camera``, the
         calibration the localiser believes; None: every node is ``chain.camera``
+    camera_shapes : camera node id -> the tether at that camera's own capture time
+        (asynchronous capture): its pose and all it sees are rendered on that shape, one
+        camera per shape; ``shape`` is then the reference time's (``truth``) and the rest's
 
     Returns
     -------
@@ -317,27 +325,24 @@ def simulate_chain(
     from tqdm import tqdm
 
     t_start = time.perf_counter()
-    if clamp_errors is None:
-        world_from_node = chain.world_from_base @ shape.node_poses(chain.arc_lengths_m)
-    else:
-        offsets, roll = clamp_errors
-        arc = np.clip(chain.arc_lengths_m + offsets, 0.0, shape.length_m)
-        rolled = [make_pose(rotation_from_rotvec(np.array([r, 0.0, 0.0])), np.zeros(3)) for r in roll]
-        world_from_node = chain.world_from_base @ shape.node_poses(arc) @ np.array(rolled)
+    world_from_node = node_poses_on(chain, shape, clamp_errors)
     truth = ChainTruth(world_from_node=world_from_node, arc_lengths_m=chain.arc_lengths_m)
     cameras = chain.camera_ids() if camera_ids is None else list(camera_ids)
-    for k in cameras:
-        if not (0 <= k < chain.node_count and chain.nodes[k].has_camera):
-            raise ConfigError(f"node {k} has no camera")
+    _check_cameras(chain, cameras)
     frames: list[Frame] = []
     led_truth: dict[int, LedTruth] = {}
     link_truth: dict[tuple[int, int], str] = {}
     timings = {"raster": 0.0, "water": 0.0}
+    camera_truth: dict[int, ChainTruth] = {}
     with ChainScene(chain, shape, world_from_node, cameras=node_cameras) as scene:
         for k in tqdm(cameras, desc="render", unit="view", disable=not progress):
+            if camera_shapes and k in camera_shapes:  # this camera's own capture time
+                own = node_poses_on(chain, camera_shapes[k], clamp_errors)
+                scene.move_chain(camera_shapes[k], own)
+                camera_truth[k] = ChainTruth(world_from_node=own, arc_lengths_m=chain.arc_lengths_m)
             view = faults.view(k, water) if faults is not None else None
             if view is not None and view.hide_sheath:
-                split = sheath_split_u(shape, scene.world_from_cam(k), chain.camera, float(chain.arc_lengths_m[k]),
+                split = sheath_split_u(scene.shape, scene.world_from_cam(k), chain.camera, float(chain.arc_lengths_m[k]),
                                        chain.spacing_m)
                 view = dataclasses.replace(view, hidden_from_u=split)
             image, leds, times = render_view(scene, k, water, rng, view=view,
@@ -353,5 +358,24 @@ def simulate_chain(
         len(frames), timings["render"], timings["raster"], timings["water"],
     )
     return SimulatedChain(
-        frames=frames, truth=truth, led_truth=led_truth, timings_s=timings, link_truth=link_truth
+        frames=frames, truth=truth, led_truth=led_truth, timings_s=timings, link_truth=link_truth,
+        camera_truth=camera_truth,
     )
+
+
+def _check_cameras(chain: ChainSpec, cameras: list[int]) -> None:
+    for k in cameras:
+        if not (0 <= k < chain.node_count and chain.nodes[k].has_camera):
+            raise ConfigError(f"node {k} has no camera")
+
+
+def node_poses_on(chain: ChainSpec, shape: TetherShape, clamp_errors: tuple[np.ndarray, np.ndarray] | None = None
+                  ) -> np.ndarray:
+    """(N, 4, 4) ``world_from_node`` of every node clamped on ``shape``, with each
+    clamp's arc-length offset and roll (`simulate_chain`'s ``clamp_errors``) if given."""
+    if clamp_errors is None:
+        return chain.world_from_base @ shape.node_poses(chain.arc_lengths_m)
+    offsets, roll = clamp_errors
+    arc = np.clip(chain.arc_lengths_m + offsets, 0.0, shape.length_m)
+    rolled = [make_pose(rotation_from_rotvec(np.array([r, 0.0, 0.0])), np.zeros(3)) for r in roll]
+    return chain.world_from_base @ shape.node_poses(arc) @ np.array(rolled)

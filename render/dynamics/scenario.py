@@ -23,6 +23,7 @@ import numpy as np
 
 from camchain import constants
 from camchain.errors import TetherModelError
+from render.capture import CaptureSchedule, interpolate_records
 from render.dynamics.integrate import EndPath, SimulationResult, build_model, simulate, to_tether_shape
 from render.dynamics.params import ModelConfig, camera_node_bodies
 from render.shapes import Pillar, TetherShape, vessel_around
@@ -35,6 +36,9 @@ SEGMENT_M = 0.1  # default model segment length
 VESSEL_MARGIN_M = 2.5
 PILLAR_RADIUS_M = 0.3
 FILLET_M = 1.0  # corner radius of the robot's path
+#: Record spacing for asynchronous capture: a camera's shape is interpolated linearly
+#: between the two records around its capture time (2 steps of the 5 ms implicit step).
+CAPTURE_RECORD_S = 0.01
 
 
 @dataclass(frozen=True)
@@ -92,7 +96,10 @@ class DynamicRun:
     robot_positions_m : (F, 3) the robot end at each frame, world frame
     robot_pull_n : (F, 3) force the tether exerts on the robot, N
     path : the robot's path
-    simulation : the model's recorded states (one per frame)
+    simulation : the model's recorded states (one per frame; every CAPTURE_RECORD_S
+        with ``capture``)
+    capture : the cameras' capture times (asynchronous capture), or None: every camera
+        captures each frame at ``times_s`` (then the frame sets' reference times)
     """
 
     shapes: list[TetherShape]
@@ -101,6 +108,21 @@ class DynamicRun:
     robot_pull_n: np.ndarray
     path: RobotPath
     simulation: SimulationResult
+    capture: CaptureSchedule | None = None
+
+    def shape_at(self, time_s: float) -> TetherShape:
+        """The tether at ``time_s`` (inside the simulated run): the model's node
+        positions interpolated linearly between the two records around it (≤
+        CAPTURE_RECORD_S apart with ``capture``), base clamped as in ``shapes``."""
+        sim = self.simulation
+        return _shape(interpolate_records(sim.times_s, sim.positions_m, float(time_s)), sim, self.shapes[0].base_pose)
+
+    def camera_shapes(self, index: int) -> dict[int, TetherShape]:
+        """Frame set ``index``: camera node id -> the tether at its capture time ({}
+        without ``capture``: every camera sees ``shapes[index]``)."""
+        if self.capture is None:
+            return {}
+        return {cam: self.shape_at(t) for cam, t in self.capture.frame_times(index).items()}
 
 
 def _fillet(corners_m: np.ndarray, radius_m: float) -> np.ndarray:
@@ -159,6 +181,7 @@ def run_dynamic(
     spacing_m: float = constants.DEFAULT_SPACING_M,
     dt_s: float | None = None,
     config: ModelConfig | None = None,
+    capture: CaptureSchedule | None = None,
 ) -> DynamicRun:
     """Simulate the dynamic scenario and return its frames.
 
@@ -166,6 +189,7 @@ def run_dynamic(
     ----------
     length_m : tether length, m
     frames : number of frames, spread evenly from the start to the end of the drive
+        (without ``capture``)
     rng : jitters the waypoints (None: the nominal path)
     segments : model segments (default one per 0.1 m, at least 20)
     speed_m_s : robot cruising speed
@@ -173,6 +197,10 @@ def run_dynamic(
     dt_s : integration step (default: the model's, 5 ms)
     config : physical parameters (default: the 16 mm neutrally buoyant umbilical in
         fresh water); node bodies are added unless ``config.bodies`` is set
+    capture : every camera's capture times (`render.capture`; its frame count replaces
+        ``frames``): the model is recorded every CAPTURE_RECORD_S up to the last
+        capture, the frames' shapes are at the sets' reference times and
+        `DynamicRun.camera_shapes` gives each camera's own
     """
     if not (math.isfinite(length_m) and length_m > 0):
         raise TetherModelError(f"tether length must be positive, got {length_m}")
@@ -193,17 +221,15 @@ def run_dynamic(
     # whatever the robot does (a pinned base would swing and the localiser's known base
     # would then be a fiction).
     model = build_model(length_m, segments, config, pillars=(pillar,), vessel=vessel, base_direction=x0[1] - x0[0])
-    duration = path.duration_s
-    interval = duration / max(frames - 1, 1)
-    result = simulate(
-        model,
-        x0,
-        EndPath(path.position_m),
-        interval * max(frames - 1, 1),
-        record_interval_s=interval,
-        dt_s=dt_s,
-    )
-    return _frames(result, frames, path)
+    if capture is None:
+        interval = path.duration_s / max(frames - 1, 1)
+        duration = interval * max(frames - 1, 1)
+    else:  # the drive goes on (the robot at its last waypoint) until the last capture
+        interval = CAPTURE_RECORD_S
+        last = max(float(capture.times_s.max()), float(capture.reference_times_s.max()))
+        duration = interval * (math.ceil(last / interval + 1e-9) + 1)
+    result = simulate(model, x0, EndPath(path.position_m), duration, record_interval_s=interval, dt_s=dt_s)
+    return _frames(result, frames, path, capture)
 
 
 def _robot_path(
@@ -235,20 +261,30 @@ def _pillar_inside_turn(corners_m: np.ndarray, length_m: float, z_min_m: float) 
     return Pillar(centre_xy_m=pillar_xy, radius_m=PILLAR_RADIUS_M, z_min_m=z_min_m, z_max_m=3.0)
 
 
-def _frames(result: SimulationResult, frames: int, path: RobotPath) -> DynamicRun:
-    """The first ``frames`` records of ``result`` as a `DynamicRun` (shapes, robot positions, pull)."""
+def _shape(positions_m: np.ndarray, result: SimulationResult, base_pose: np.ndarray | None) -> TetherShape:
+    """(n, 3) model node positions -> the `TetherShape` the renderer draws."""
     model = result.model
-    positions = result.positions_m[:frames]
-    material = model.rest_length_m * np.arange(model.n_nodes)
-    shapes = [
-        to_tether_shape(p, scenario=SCENARIO_NAME, pillars=model.pillars, vessel=model.vessel, material_arc_m=material)
-        for p in positions
-    ]
+    shape = to_tether_shape(positions_m, scenario=SCENARIO_NAME, pillars=model.pillars, vessel=model.vessel,
+                            material_arc_m=model.rest_length_m * np.arange(model.n_nodes))
+    return shape if base_pose is None else dataclasses.replace(shape, base_pose=base_pose)
+
+
+def _frames(result: SimulationResult, frames: int, path: RobotPath, capture: CaptureSchedule | None = None
+            ) -> DynamicRun:
+    """The first ``frames`` records of ``result`` (with ``capture``: the states at its
+    reference times) as a `DynamicRun` (shapes, robot positions, pull)."""
+    model = result.model
+    if capture is None:
+        times, positions, tensions = result.times_s[:frames], result.positions_m[:frames], result.tensions_n[:frames]
+    else:
+        times, frames = capture.reference_times_s, capture.frame_count
+        positions = interpolate_records(result.times_s, result.positions_m, times)
+        tensions = interpolate_records(result.times_s, result.tensions_n, times)
     # The base node is rigidly clamped: its pose is the resting shape's, every frame.
-    clamp = shapes[0].node_poses(np.array([0.0]))[0]
-    shapes = [dataclasses.replace(shape, base_pose=clamp) for shape in shapes]
+    clamp = _shape(result.positions_m[0], result, None).node_poses(np.array([0.0]))[0]
+    shapes = [_shape(p, result, clamp) for p in positions]
     last = positions[:, -2] - positions[:, -1]
-    pull = result.tensions_n[:frames, -1:] * last / np.linalg.norm(last, axis=1, keepdims=True)
+    pull = tensions[:, -1:] * last / np.linalg.norm(last, axis=1, keepdims=True)
     log.info(
         "dynamic scenario: %d frames over %.1f s, %d segments, %.1fx real time",
         frames,
@@ -258,11 +294,12 @@ def _frames(result: SimulationResult, frames: int, path: RobotPath) -> DynamicRu
     )
     return DynamicRun(
         shapes=shapes,
-        times_s=result.times_s[:frames],
+        times_s=np.asarray(times, dtype=float),
         robot_positions_m=positions[:, -1].copy(),
         robot_pull_n=pull,
         path=path,
         simulation=result,
+        capture=capture,
     )
 
 
