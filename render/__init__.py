@@ -13,6 +13,10 @@ The stable public API (scripts and notebooks import these names from ``render``)
 - `design_grid` → `DesignCell` list and `run_design_study(cells, ...)`: node designs
   side by side over spacing, resolution and turbidity, with each cell's power (thesis
   eq. 5.1) and cost (what ``camchain design`` does; `camchain.format_design` prints it);
+- `capture_schedule(camera_ids, frames, period_s=, jitter_s=, rng=)` → `CaptureSchedule`:
+  asynchronous capture, each camera on its own free-running clock (`run_closed_loop`'s
+  ``capture_period_s``/``capture_jitter_s``; `ChainScene.move_chain` renders a camera
+  on its own capture time's tether);
 - `render.dynamics`: the lumped-mass tether model and its cases.
 
 Imports camchain's data model and localiser; camchain's core never imports render.
@@ -23,6 +27,7 @@ import os
 # Headless rendering: pyrender must see the platform before PyOpenGL is first imported.
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
+from render.capture import CaptureSchedule, capture_schedule  # noqa: E402
 from render.closed_loop import RunOutput, run_closed_loop  # noqa: E402
 from render.evaluation import Trial, make_trials, run_trials  # noqa: E402
 from render.design_study import DesignCell, design_grid, run_design_study  # noqa: E402
@@ -32,6 +37,6 @@ from render.simulate import SimulatedChain, render_view, simulate_chain  # noqa:
 from render.water import WaterModel, WaterType  # noqa: E402
 
 __all__ = [
-    "ChainScene", "Pillar", "RunOutput", "Scenario", "SimulatedChain", "TetherShape", "Vessel", "WaterModel", "WaterType",
-    "Trial", "DesignCell", "design_grid", "run_design_study", "make_shape", "make_trials", "render_view", "run_closed_loop", "run_trials", "simulate_chain",
+    "CaptureSchedule", "ChainScene", "Pillar", "RunOutput", "Scenario", "SimulatedChain", "TetherShape", "Vessel", "WaterModel", "WaterType",
+    "Trial", "DesignCell", "capture_schedule", "design_grid", "run_design_study", "make_shape", "make_trials", "render_view", "run_closed_loop", "run_trials", "simulate_chain",
 ]

@@ -34,6 +34,7 @@ class CaptureSchedule:
     ----------
     period_s : T, the capture period, s
     jitter_s : J, the bound of each capture's time offset, s
+    free_running : each camera on its own clock (else a shared trigger: φ_i = T/2)
     camera_ids : (C,) the node ids of the cameras, in the columns' order
     phase_s : (C,) float, each camera's clock phase φ_i in [0, T), s
     times_s : (F, C) float, t_{i,k}: camera column i's capture of frame set k, s
@@ -42,6 +43,7 @@ class CaptureSchedule:
 
     period_s: float
     jitter_s: float
+    free_running: bool
     camera_ids: tuple[int, ...]
     phase_s: np.ndarray
     times_s: np.ndarray
@@ -59,6 +61,7 @@ class CaptureSchedule:
         """result.json's ``capture`` record (the per-frame times are in ``frames``)."""
         return {
             "period_s": self.period_s, "jitter_s": self.jitter_s, "jitter": "uniform ±jitter_s",
+            "clocks": "free-running" if self.free_running else "shared trigger",
             "phase_s": {str(c): float(p) for c, p in zip(self.camera_ids, self.phase_s)},
             "reference": "the frame set's mean capture time t0 + (k + 1/2)·period",
         }
@@ -87,6 +90,7 @@ def capture_schedule(
     jitter_s: float = 0.0,
     rng: np.random.Generator,
     start_s: float = 0.0,
+    free_running: bool = True,
 ) -> CaptureSchedule:
     """Draw every camera's capture times (the module's t_{i,k}).
 
@@ -97,17 +101,20 @@ def capture_schedule(
     period_s, jitter_s : T and J, s (`check_capture`)
     rng : draws the phases, then the jitters: same seed, same schedule
     start_s : t_0, s
+    free_running : each camera on its own clock (phase φ_i); False: a shared trigger,
+        every φ_i = T/2 (all cameras at the reference time up to their jitter: the
+        synchronous baseline at the same times)
     """
     check_capture(period_s, jitter_s)
     if int(frames) != frames or frames < 1:
         raise ConfigError(f"frames must be a positive integer, got {frames}")
     cams = tuple(int(c) for c in camera_ids)
-    phase = rng.uniform(0.0, period_s, size=len(cams))
+    phase = rng.uniform(0.0, period_s, size=len(cams)) if free_running else np.full(len(cams), 0.5 * period_s)
     jitter = rng.uniform(-jitter_s, jitter_s, size=(int(frames), len(cams))) if jitter_s > 0 else \
         np.zeros((int(frames), len(cams)))
     epochs = start_s + period_s * np.arange(int(frames), dtype=float)
     times = epochs[:, None] + phase[None, :] + jitter
-    return CaptureSchedule(float(period_s), float(jitter_s), cams, phase, times, epochs + 0.5 * period_s)
+    return CaptureSchedule(float(period_s), float(jitter_s), bool(free_running), cams, phase, times, epochs + 0.5 * period_s)
 
 
 def interpolate_records(times_s: np.ndarray, values: np.ndarray, at_s: np.ndarray | float) -> np.ndarray:

@@ -93,6 +93,7 @@ def run_closed_loop(
     on_frame: Callable[[int, RunOutput], None] | None = None,
     capture_period_s: float | None = None,
     capture_jitter_s: float = 0.0,
+    capture_free_running: bool = True,
 ) -> RunOutput:
     """Render → detect → PnP → solve → score, for one simulated chain per frame.
 
@@ -106,7 +107,8 @@ def run_closed_loop(
     in the simulator and in the localiser's spec. ``on_frame(index, output)`` sees each
     frame's own output as it is made (a recording of every frame: `camchain.cli.recordings`).
     ``capture_period_s`` (dynamic scenario; None: all cameras at once, frames spread over
-    the drive): asynchronous capture (`render.capture`, jitter ±``capture_jitter_s``),
+    the drive): asynchronous capture (`render.capture`, jitter ±``capture_jitter_s``;
+    ``capture_free_running`` False: one shared trigger, the synchronous baseline),
     each view rendered at and stamped with its own time; the batch localiser still solves
     a frame set as one snapshot, scored against the truth at the set's reference time.
     """
@@ -121,7 +123,7 @@ def run_closed_loop(
     config["faults"] = plan.specs
     config["node_design"] = chain.design
     shapes, times_s, dynamic = _shapes(scenario, length_m, spacing_m, frames, seed, shape_seed, chain,
-                                       capture_period_s, capture_jitter_s)
+                                       capture_period_s, capture_jitter_s, capture_free_running)
     if dynamic is not None and dynamic.capture is not None:
         config["capture"] = dynamic.capture.to_json()
     rng = np.random.default_rng(seed)
@@ -145,7 +147,7 @@ def run_closed_loop(
                             camera_shapes=own, capture_times_s=stamps)
         if on_frame is not None:
             on_frame(index, output)
-        per_frame.append(_frame_summary(index, output.result, output.time_s, stamps))
+        per_frame.append(_frame_summary(index, output.result))
         images.append(output.frames)
         if len(shapes) > 1:
             err = output.result["robot"]["error_m"]
@@ -229,6 +231,7 @@ def _camera(camera_file: str | None, resolution_px: tuple[int, int] | None) -> C
 def _shapes(
     scenario: str, length_m: float, spacing_m: float, frames: int, seed: int, shape_seed: int,
     chain: ChainSpec | None = None, capture_period_s: float | None = None, capture_jitter_s: float = 0.0,
+    free_running: bool = True,
 ) -> tuple[list[TetherShape], np.ndarray | None, DynamicRun | None]:
     """One tether shape per frame: the lumped-mass model for ``dynamic`` (with each
     frame's time, s, and the run: each camera's own shape with asynchronous capture),
@@ -244,7 +247,7 @@ def _shapes(
             assert chain is not None
             capture = capture_schedule(chain.camera_ids(), frames, period_s=capture_period_s,
                                        jitter_s=capture_jitter_s, rng=np.random.default_rng([seed, 17]),
-                                       start_s=RAMP_S)
+                                       start_s=RAMP_S, free_running=free_running)
         run = run_dynamic(length_m, frames, rng=np.random.default_rng([seed, 5]), spacing_m=spacing_m, capture=capture)
         return run.shapes, np.asarray(run.times_s, dtype=float), run
     return [make_shape(scenario, length_m, shape_seed=shape_seed)] * frames, None, None
@@ -287,6 +290,9 @@ def _one_frame(
     loc = localise(frames, surveyed, localiser, progress=progress, extra_factors=aiding_hook)
     timings = {"render": float(sim.timings_s.get("render", 0.0)), **loc.timings_s}
     extra: dict[str, Any] = {}
+    if capture_times_s is not None:  # where the truth is taken, and when each camera captured
+        extra["capture"] = {"reference_time_s": time_s,
+                            "capture_times_s": {str(k): v for k, v in sorted(capture_times_s.items())}}
     flex = flex_comparison(shape, seed)
     if flex is not None:
         extra["flex"] = flex
@@ -330,15 +336,11 @@ def _bounds(loc, placed, chain, localiser, extra_factors):  # type: ignore[no-un
     }
 
 
-def _frame_summary(index: int, result: dict[str, Any], time_s: float | None = None,
-                   capture_times_s: dict[int, float] | None = None) -> dict[str, Any]:
-    """One frame of a sequence in result["frames"]: with asynchronous capture, its
-    reference time (where the truth is taken) and every camera's capture time, s."""
-    capture = {} if capture_times_s is None else {
-        "time_s": time_s, "capture_times_s": {str(k): v for k, v in sorted(capture_times_s.items())}}
+def _frame_summary(index: int, result: dict[str, Any]) -> dict[str, Any]:
+    """One frame of a sequence in result["frames"] (with asynchronous capture, its times)."""
     return {
         "index": index,
-        **capture,
+        **({"capture": result["capture"]} if "capture" in result else {}),
         "robot": result["robot"],
         "robot_bound_m": result["bound"]["robot_with_priors_m"],
         "nodes_localised": sum(1 for n in result["nodes"] if n["estimate"] is not None),

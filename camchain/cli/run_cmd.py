@@ -30,6 +30,7 @@ from camchain.io.dataset import MAX_NODES, MAX_TETHER_LENGTH_M, check_chain_size
 from camchain.io.results import save_run
 from camchain.spec import DEFAULT_DESIGN, NODE_DESIGNS
 from render.closed_loop import SCENARIOS, WATER_TYPES, run_closed_loop
+from render.capture import check_capture
 from render.faults import FAULT_HELP
 
 log = logging.getLogger(__name__)
@@ -88,6 +89,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
                    help="localise N frames, each on its own (default 1; 6 for --scenario dynamic, "
                         "where the robot drives through the vessel at 0.2 m/s and the tether "
                         "follows the lumped-mass model)")
+    p.add_argument("--capture-period", type=positive_float, default=None, metavar="S",
+                   help="asynchronous capture, --scenario dynamic only: from when the robot reaches cruising "
+                        "speed (2 s), every node camera captures every S seconds (0.1 = 10 Hz) on its own "
+                        "free-running clock (a phase drawn in [0, S) per node), while the tether moves; each "
+                        "view is rendered at its own capture time and its frame carries that time. The batch "
+                        "localiser solves each frame set as one snapshot (the asynchrony is an error it does "
+                        "not model), scored against the truth at the set's mean capture time. Default: every "
+                        "camera at once, the frames spread over the whole drive")
+    p.add_argument("--capture-jitter", type=non_negative_float, default=0.0, metavar="S",
+                   help="with --capture-period: each capture is off its clock's tick by up to ±S seconds "
+                        "(uniform, drawn per node per frame; below half the period, e.g. 0.02; default 0)")
+    p.add_argument("--capture-sync", action="store_true",
+                   help="with --capture-period: one shared trigger instead of free-running clocks (every "
+                        "camera at the frame set's reference time, up to its jitter): the synchronous "
+                        "baseline at the same times")
     p.add_argument("--seed", type=non_negative_int, default=1,
                    help="random seed of the sensor noise, an integer >= 0 (default 1)")
     p.add_argument("--hardware-error", default=None,
@@ -144,7 +160,22 @@ def build_config(args: argparse.Namespace) -> dict[str, Any]:
         "node_specs": list(args.node_spec),
         "views_ahead": constants.VIEWS_AHEAD,
         "bend_sigma_deg": args.bend_sigma_deg,
+        "capture_period_s": args.capture_period,
+        "capture_jitter_s": args.capture_jitter,
+        "capture_free_running": not args.capture_sync,
     }
+
+
+def check_capture_options(args: argparse.Namespace) -> None:
+    """Refuse capture options that cannot apply, before any rendering (`ConfigError`)."""
+    if args.capture_period is None and (args.capture_jitter or args.capture_sync):
+        raise ConfigError("--capture-jitter and --capture-sync need --capture-period S (e.g. 0.1 for 10 Hz)")
+    if args.capture_period is not None and args.scenario != "dynamic":
+        raise ConfigError(f"--capture-period needs a moving tether (--scenario dynamic), not --scenario {args.scenario}")
+    try:
+        check_capture(args.capture_period, args.capture_jitter)
+    except ConfigError as exc:
+        raise ConfigError(str(exc).replace("the capture jitter", "--capture-jitter")) from None
 
 
 def parse_node_specs(items: list[str]) -> dict[int, str]:
@@ -186,6 +217,7 @@ def _camera_size(camera_file: str | None) -> tuple[int, int] | None:
 def _main(args: argparse.Namespace) -> int:
     config = build_config(args)
     aiding = parse_aiding(args.aiding)  # a bad sensor name fails before any rendering
+    check_capture_options(args)
     check_run_size(args, config["frames"])
     check_recording_options(args)
     out_dir = prepare_out_dir(args.out, force=args.force) if args.out is not None else None
@@ -225,6 +257,8 @@ def _run(args: argparse.Namespace, config: dict[str, Any], aiding: Any, on_frame
         node_spec_files=parse_node_specs(args.node_spec), bend_sigma_deg=args.bend_sigma_deg,
         frames=config["frames"], faults=args.fault,
         progress=not args.no_progress, config=config, aiding=[k.value for k in aiding], on_frame=on_frame,
+        capture_period_s=args.capture_period, capture_jitter_s=args.capture_jitter,
+        capture_free_running=not args.capture_sync,
     )
 
 
