@@ -399,7 +399,7 @@ class ChainScene:
     def _place_tether(self) -> None:
         """The tether tube along ``self.shape`` in ~1 m pieces (rings every
         TETHER_RING_STEP_M, rotation-minimising frames), and every culling sphere."""
-        pyrender, bodies = self._pyrender, self.chain.node_count
+        bodies = self.chain.node_count
         for k in np.flatnonzero(self._in_scene[bodies:]):  # the old tube leaves the scene
             self._scene.remove_node(self._chain_nodes[bodies + k])
         del self._chain_nodes[bodies:]
@@ -411,12 +411,10 @@ class ChainScene:
         per_piece = max(2, int(math.ceil((edges[1] - edges[0]) / TETHER_RING_STEP_M)) + 1)
         s_all = np.concatenate([np.linspace(a, b, per_piece) for a, b in zip(edges[:-1], edges[1:])])
         frames_all = self.shape.node_poses(s_all)
-        for p in range(pieces):
-            frames = frames_all[p * per_piece:(p + 1) * per_piece]
+        self._tube_frames = [frames_all[p * per_piece:(p + 1) * per_piece] for p in range(pieces)]
+        for frames in self._tube_frames:  # each piece's mesh is built when a camera first sees it (`_cull`)
+            self._chain_nodes.append(None)
             points = frames[:, :3, 3]
-            tube = _tube_mesh(points, frames, constants.TETHER_RADIUS_M)
-            mesh = pyrender.Mesh.from_trimesh(tube, material=self._materials["sheath"], smooth=True)
-            self._chain_nodes.append(pyrender.Node(mesh=mesh, matrix=np.eye(4)))
             centre = points.mean(axis=0)
             centres.append(centre)
             radii.append(float(np.linalg.norm(points - centre, axis=1).max()) + constants.TETHER_RADIUS_M)
@@ -472,6 +470,11 @@ class ChainScene:
         wanted = distance <= self.cull_radius_m
         for k in np.flatnonzero(wanted != self._in_scene):
             if wanted[k]:
+                if self._chain_nodes[k] is None:  # a tether piece not built yet
+                    tube = _tube_mesh(self._tube_frames[k - self.chain.node_count][:, :3, 3],
+                                      self._tube_frames[k - self.chain.node_count], constants.TETHER_RADIUS_M)
+                    mesh = self._pyrender.Mesh.from_trimesh(tube, material=self._materials["sheath"], smooth=True)
+                    self._chain_nodes[k] = self._pyrender.Node(mesh=mesh, matrix=np.eye(4))
                 self._scene.add_node(self._chain_nodes[k])
             else:
                 self._scene.remove_node(self._chain_nodes[k])

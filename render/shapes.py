@@ -9,13 +9,13 @@ rotation-minimising frame allows (so roll does not spin along a helix).
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from camchain import constants
 from camchain.errors import ConfigError, parse_choice
-from camchain.geometry import make_pose
 
 SAMPLE_STEP_M = 0.005  # dense polyline step used to build every curve
 
@@ -54,6 +54,38 @@ class Vessel:
     y_range_m: tuple[float, float]
     floor_z_m: float
     ceiling_z_m: float
+
+
+def _rmf_normals(x: np.ndarray, t: np.ndarray, r0: np.ndarray) -> np.ndarray:
+    """(K, 3) the frame's normal at each of the (K, 3) points ``x`` with unit tangents
+    ``t``, propagated from ``r0`` by the double-reflection rotation-minimising frame
+    (Wang, Jüttler, Zheng & Liu, ACM TOG 27(1), 2008, algorithm 1). Plain floats in the
+    loop: the recursion is sequential and numpy's per-call cost would dominate."""
+    xs, ts = x.tolist(), t.tolist()
+    r = [float(v) for v in r0]
+    out = [r]
+    for i in range(len(xs) - 1):
+        (xa, ya, za), (xb, yb, zb) = xs[i], xs[i + 1]
+        v1 = (xb - xa, yb - ya, zb - za)
+        c1 = v1[0] * v1[0] + v1[1] * v1[1] + v1[2] * v1[2]
+        if c1 < 1e-18:
+            out.append(r)
+            continue
+        k = 2.0 / c1 * (v1[0] * r[0] + v1[1] * r[1] + v1[2] * r[2])
+        r_l = [r[j] - k * v1[j] for j in range(3)]
+        ti, tn = ts[i], ts[i + 1]
+        k = 2.0 / c1 * (v1[0] * ti[0] + v1[1] * ti[1] + v1[2] * ti[2])
+        v2 = [tn[j] - (ti[j] - k * v1[j]) for j in range(3)]
+        c2 = v2[0] * v2[0] + v2[1] * v2[1] + v2[2] * v2[2]
+        if c2 > 1e-18:
+            k = 2.0 / c2 * (v2[0] * r_l[0] + v2[1] * r_l[1] + v2[2] * r_l[2])
+            r_l = [r_l[j] - k * v2[j] for j in range(3)]
+        k = r_l[0] * tn[0] + r_l[1] * tn[1] + r_l[2] * tn[2]
+        r = [r_l[j] - k * tn[j] for j in range(3)]
+        n = math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+        r = [v / n for v in r]
+        out.append(r)
+    return np.array(out, dtype=float)
 
 
 @dataclass(frozen=True)
@@ -111,30 +143,12 @@ class TetherShape:
         up = self.up_world - np.dot(self.up_world, t[0]) * t[0]
         if np.linalg.norm(up) < 1e-6:  # base tangent vertical: any normal will do
             up = np.cross(t[0], [1.0, 0.0, 0.0])
-        r = up / np.linalg.norm(up)  # the frame's z axis, propagated
-        normals = np.empty_like(t)
-        normals[0] = r
-        for i in range(len(s_dense) - 1):
-            v1 = x[i + 1] - x[i]
-            c1 = v1 @ v1
-            if c1 < 1e-18:
-                normals[i + 1] = r
-                continue
-            r_l = r - (2.0 / c1) * (v1 @ r) * v1
-            t_l = t[i] - (2.0 / c1) * (v1 @ t[i]) * v1
-            v2 = t[i + 1] - t_l
-            c2 = v2 @ v2
-            r = r_l - (2.0 / c2) * (v2 @ r_l) * v2 if c2 > 1e-18 else r_l
-            r = r - (r @ t[i + 1]) * t[i + 1]
-            r /= np.linalg.norm(r)
-            normals[i + 1] = r
+        normals = _rmf_normals(x, t, up / np.linalg.norm(up))  # the frame's z axis, propagated
         index = np.searchsorted(s_dense, s_nodes)
-        poses = np.empty((len(s_nodes), 4, 4))
-        for k, i in enumerate(index):
-            x_axis = t[i]
-            z_axis = normals[i]
-            y_axis = np.cross(z_axis, x_axis)
-            poses[k] = make_pose(np.column_stack([x_axis, y_axis, z_axis]), x[i])
+        x_axis, z_axis = t[index], normals[index]
+        poses = np.zeros((len(s_nodes), 4, 4))
+        poses[:, :3, 0], poses[:, :3, 1], poses[:, :3, 2] = x_axis, np.cross(z_axis, x_axis), z_axis
+        poses[:, :3, 3], poses[:, 3, 3] = x[index], 1.0
         if self.base_pose is not None:
             poses[s_nodes <= 0.0] = self.base_pose
         return poses

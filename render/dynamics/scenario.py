@@ -227,6 +227,10 @@ def run_dynamic(
     else:  # the drive goes on (the robot at its last waypoint) until the last capture
         interval = CAPTURE_RECORD_S
         last = max(float(capture.times_s.max()), float(capture.reference_times_s.max()))
+        if last > path.duration_s or float(capture.times_s.min()) < 0.0:
+            raise TetherModelError(f"the captures run from {float(capture.times_s.min()):.2f} s to {last:.2f} s, "
+                                   f"outside the robot's drive (0 to {path.duration_s:.1f} s): fewer frames or a "
+                                   "shorter capture period")
         duration = interval * (math.ceil(last / interval + 1e-9) + 1)
     result = simulate(model, x0, EndPath(path.position_m), duration, record_interval_s=interval, dt_s=dt_s)
     return _frames(result, frames, path, capture)

@@ -164,3 +164,9 @@ def test_a_run_records_and_its_dataset_keeps_every_frames_capture_time(tmp_path,
         assert float(first["capture_times_s"][str(cam)]) == pytest.approx(t - 0.1, abs=0.04)
     dataset = load_dataset(out)
     assert {f.node_id: f.timestamp_s for f in dataset.frames} == pytest.approx(stamps, abs=1e-9)
+
+
+def test_captures_past_the_end_of_the_drive_are_refused(capsys):
+    assert main([*RUN, "--frames", "100", "--capture-period", "1.0", "--seed", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "outside the robot's drive" in err
