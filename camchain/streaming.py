@@ -41,9 +41,8 @@ from camchain.geometry import invert_pose, rotation_angle_rad, transform_points
 from camchain.graph.bundle import LedObservation, MIN_SIGMA, gtsam_calibration
 from camchain.graph.solve import BASE_SIGMA, HUBER_K, Link, floored_covariance, pose3, relative_chi2
 from camchain.graph.stream_factors import (
-    EPOCH_STRIDE, MotionModel, camera_key, led_key, led_tie, motion_factor, mount_key, mount_tie, offset_key, pose_key,
+    EPOCH_STRIDE, MotionModel, bend_key, bend_offset_drift, bend_offset_prior, bend_tie, camera_key, led_key, led_tie, motion_factor, mount_key, mount_tie, offset_key, pose_key,
 )
-from camchain.graph.tether_prior import smooth_bend_factor
 from camchain.pipeline import Localisation, LocaliserConfig, localise
 from camchain.spec import ChainSpec
 from camchain.vision import decode_detections, observe_camera
@@ -134,6 +133,7 @@ class Localiser:
         self._isam = gtsam.IncrementalFixedLagSmoother(float(window), params)
         self._static: set[int] = set()
         self._done: dict[int, StreamEstimate] = {}  # epochs marginalised out: their last estimate
+        self._spans: list[dict[int, int]] = []  # per epoch, the spans with a bend residual B: i -> j
         self._cal = gtsam_calibration(chain.camera)
         self._times: list[float] = []
         self._placed: list[set[int]] = []
@@ -215,7 +215,10 @@ class Localiser:
             graph.add(gtsam.PriorFactorPose3(pose_key(epoch, node), pose3(pose), weak))
         graph.add(gtsam.PriorFactorPose3(pose_key(epoch, 0), pose3(self.chain.world_from_base),
                                          gtsam.noiseModel.Isotropic.Sigma(6, BASE_SIGMA)))
-        self._add_bend(epoch, sorted(start), epoch_input, graph)
+        self._spans.append({})
+        self._times.append(t)
+        self._add_bend(epoch, sorted(start), epoch_input, graph, values)
+        self._times.pop()
         for link in epoch_input.pose_links:
             if link.from_id in start and link.to_id in start:
                 graph.add(gtsam.BetweenFactorPose3(pose_key(epoch, link.from_id), pose_key(epoch, link.to_id),
@@ -273,18 +276,31 @@ class Localiser:
     def _epoch_poses(self, epoch: int) -> dict[int, np.ndarray]:
         return {n: self._values.atPose3(pose_key(epoch, n)).matrix() for n in self._placed[epoch]}
 
-    def _add_bend(self, epoch: int, nodes: list[int], epoch_input: EpochInput, graph: gtsam.NonlinearFactorGraph) -> None:
+    def _add_bend(self, epoch: int, nodes: list[int], epoch_input: EpochInput, graph: gtsam.NonlinearFactorGraph,
+                  values: gtsam.Values) -> None:
         """The smooth-bend prior between consecutive nodes (σ grows as span², as in the
-        batch refinement), none across a sheath span."""
+        batch refinement), none across a sheath span. Its residual is a property of the
+        shape, the same in frames taken a moment apart: each span's residual is a variable
+        B(k, i) (`stream_factors.bend_tie`), carried from epoch to epoch as the shape
+        changes (`bend_offset_drift`), with the prior's σ where it first enters."""
         sigma = epoch_input.bend_sigma_rad
         if sigma is None:
             sigma = self.config.span_bend_sigma_rad(self.chain.spacing_m)
         if sigma is None:
             return
         sheath = {(ln.from_id, ln.to_id) for ln in epoch_input.pose_links}
+        dt = self._times[-1] - self._times[-2] if epoch else 0.0
         for a, b in zip(nodes[:-1], nodes[1:]):
-            if (a, b) not in sheath:
-                graph.add(smooth_bend_factor(pose_key(epoch, a), pose_key(epoch, b), sigma * (b - a) ** 2))
+            if (a, b) in sheath:
+                continue
+            span_sigma = sigma * (b - a) ** 2
+            previous = self._spans[-2].get(a) if epoch and len(self._spans) > 1 else None
+            drift = bend_offset_drift(epoch, a, dt, span_sigma) if previous == b else None
+            start = self._values.atPoint3(bend_key(epoch - 1, a)) if drift is not None else np.zeros(3)
+            values.insertPoint3(bend_key(epoch, a), np.asarray(start, dtype=float))
+            graph.add(bend_tie(epoch, a, b))
+            graph.add(drift if drift is not None else bend_offset_prior(epoch, a, span_sigma))
+            self._spans[-1][a] = b
 
     def _exists(self, key: int, values: gtsam.Values) -> bool:
         return values.exists(key) or self._values.exists(key)

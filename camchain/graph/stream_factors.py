@@ -20,6 +20,8 @@ from dataclasses import dataclass
 import gtsam
 import numpy as np
 
+from camchain.graph.tether_prior import BEND_SIGMA_FLOOR_RAD, bend_residual
+
 #: An epoch's keys are index + epoch · EPOCH_STRIDE (3 LEDs per node: 3·nodes < stride).
 EPOCH_STRIDE = 100_000
 #: σ of the ties C = X·M and L = X·P (rad and m): how much a mount or an LED may flex from
@@ -105,3 +107,57 @@ def led_tie(epoch: int, node: int, led: int) -> gtsam.NonlinearFactor:
     callback)."""
     return gtsam.ReferenceFrameFactorPoint3Pose3(offset_key(node, led), pose_key(epoch, node), led_key(epoch, node, led),
                                                  gtsam.noiseModel.Isotropic.Sigma(3, TIE_SIGMA))
+
+
+def bend_key(epoch: int, node: int) -> int:
+    """B(k, i): the span from node i's bend residual at epoch k (a Point3)."""
+    return gtsam.symbol("b", epoch * EPOCH_STRIDE + node)
+
+
+#: How long the tether's bend stays the same: the curvature changes over its correlation
+#: length (`camchain.graph.tether_prior.CURVATURE_LENGTH_M`, 3.5 m) and the tether moves
+#: at most at the robot's speed (0.2 m/s): 17.5 s. A span's bend residual (the shape's
+#: departure from an even bend, what the smooth-bend prior's σ describes) is a property
+#: of the shape, so frames 0.1 s apart see the same residual, not a new draw of it.
+SHAPE_TIME_S = 3.5 / 0.2
+
+
+def _bend_offset_error(this: gtsam.CustomFactor, values: gtsam.Values, jacobians: list | None) -> np.ndarray:
+    """e = r(X_i, X_j) − B: the span's bend residual (`tether_prior.bend_residual`) is B."""
+    key_i, key_j, key_b = this.keys()
+    pose_i, pose_j = values.atPose3(key_i), values.atPose3(key_j)
+    r, jac_i, jac_j = bend_residual(pose_i.rotation().matrix(), pose_i.translation(),
+                                    pose_j.rotation().matrix(), pose_j.translation())
+    if jacobians is not None:
+        jacobians[0] = jac_i
+        jacobians[1] = jac_j
+        jacobians[2] = -np.eye(3)
+    return r - np.asarray(values.atPoint3(key_b), dtype=float).ravel()
+
+
+def bend_tie(epoch: int, node_i: int, node_j: int) -> gtsam.CustomFactor:
+    """The span's bend residual at epoch k is B(k, i), to the clamps' coaxiality
+    (`BEND_SIGMA_FLOOR_RAD`); B carries the smooth-bend prior's σ (`bend_offset_prior`)
+    and changes between epochs only as the shape does (`bend_offset_drift`)."""
+    return gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(3, BEND_SIGMA_FLOOR_RAD),
+                              [pose_key(epoch, node_i), pose_key(epoch, node_j), bend_key(epoch, node_i)],
+                              _bend_offset_error)
+
+
+def bend_offset_prior(epoch: int, node: int, sigma_rad: float) -> gtsam.NonlinearFactor:
+    """B ~ N(0, σ²) where a span's residual first enters (robust, as the batch prior: a
+    genuine kink is fought only linearly beyond 5σ)."""
+    noise = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(5.0),
+                                           gtsam.noiseModel.Isotropic.Sigma(3, sigma_rad))
+    return gtsam.PriorFactorPoint3(bend_key(epoch, node), np.zeros(3), noise)
+
+
+def bend_offset_drift(epoch: int, node: int, dt_s: float, sigma_rad: float) -> gtsam.NonlinearFactor | None:
+    """B(k−1, i) → B(k, i): the residual of a process of correlation time `SHAPE_TIME_S`
+    and stationary σ changes by σ·√(2Δt/τ) (an Ornstein–Uhlenbeck step with ρ ≈ 1); None
+    when Δt ≥ τ/2 (the shape has changed: a new, independent residual)."""
+    if dt_s >= SHAPE_TIME_S / 2:
+        return None
+    step = sigma_rad * np.sqrt(2.0 * max(dt_s, 1e-3) / SHAPE_TIME_S)
+    return gtsam.BetweenFactorPoint3(bend_key(epoch - 1, node), bend_key(epoch, node), np.zeros(3),
+                                     gtsam.noiseModel.Isotropic.Sigma(3, step))

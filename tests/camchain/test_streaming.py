@@ -16,7 +16,7 @@ from camchain.geometry import invert_pose, make_pose, rotation_from_rotvec, tran
 from camchain.graph.bundle import LedObservation
 from camchain.graph.solve import Link
 from camchain.graph.stream_factors import (
-    MotionModel, camera_key, led_key, led_tie, motion_factor, mount_key, mount_tie, offset_key, pose_key,
+    MotionModel, bend_key, bend_tie, camera_key, led_key, led_tie, motion_factor, mount_key, mount_tie, offset_key, pose_key,
 )
 from camchain.streaming import EpochInput, Localiser
 
@@ -108,6 +108,9 @@ def test_the_motion_and_tie_factors_jacobians_match_numerical_derivatives():
     values.insert(mount_key(1), _pose(3))
     values.insert(camera_key(1, 1), _pose(4))
     _numerical_jacobian_check(mount_tie(1, 1), values, [pose_key(1, 1), mount_key(1), camera_key(1, 1)])
+    values.insert(pose_key(1, 2), _pose(5))
+    values.insertPoint3(bend_key(1, 1), np.array([0.01, -0.02, 0.005]))
+    _numerical_jacobian_check(bend_tie(1, 1, 2), values, [pose_key(1, 1), pose_key(1, 2), bend_key(1, 1)])
     values.insertPoint3(offset_key(1, 2), np.array([0.01, 0.02, -0.03]))
     values.insertPoint3(led_key(1, 1, 2), np.array([0.5, -0.2, 1.0]))
     _numerical_jacobian_check(led_tie(1, 1, 2), values, [offset_key(1, 2), pose_key(1, 1), led_key(1, 1, 2)])
