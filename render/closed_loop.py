@@ -106,12 +106,9 @@ def run_closed_loop(
     ``node_design`` (`camchain.NODE_DESIGNS`) is the LED layout the nodes are built to,
     in the simulator and in the localiser's spec. ``on_frame(index, output)`` sees each
     frame's own output as it is made (a recording of every frame: `camchain.cli.recordings`).
-    ``capture_period_s`` (dynamic scenario; None: all cameras at once, frames spread over
-    the drive): asynchronous capture (`render.capture`, jitter ±``capture_jitter_s``;
-    ``capture_free_running`` False: one shared trigger, the synchronous baseline),
-    each view rendered at and stamped with its own time; the batch localiser still solves
-    a frame set as one snapshot, scored against the truth at the set's reference time.
-    """
+    ``capture_period_s`` (dynamic; None: all cameras at once): asynchronous capture
+    (`render.capture`: jitter ±``capture_jitter_s``; not ``capture_free_running``: one
+    shared trigger), each view at its own time, scored at the set's reference time."""
     camera = _camera(camera_file, resolution_px)
     chain = ChainSpec(length_m=length_m, spacing_m=spacing_m, camera=camera, design=node_design)
     if node_spec_files:
