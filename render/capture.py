@@ -12,6 +12,10 @@ one camera's captures in order, each inside its own period). The frame set's ref
 time, where the truth it is scored against is taken, is the set's mean capture time
 t_k = t_0 + (k + ½)·T (E[φ_i] = T/2, E[ε] = 0): the error measured is then the
 asynchrony's, not a constant lag.
+
+The batch localiser (`camchain.localise`) solves a frame set as one snapshot and ignores
+the frames' times, so the asynchrony is an error it does not model; a streaming
+localiser that puts each frame at its own time (`Frame.timestamp_s`) can remove it.
 """
 
 from __future__ import annotations

@@ -278,5 +278,7 @@ def _print(args: argparse.Namespace, output: Any) -> None:
             robot = frame["robot"]
             detail = "not localised" if err is None else (
                 f"{err:.3f} m (σ {robot['sigma_m']:.3f} m, {robot.get('verdict') or '-'})")
+            stamps = list((frame.get("capture") or {}).get("capture_times_s", {}).values())
+            when = f", captured {min(stamps):.3f}–{max(stamps):.3f} s" if stamps else ""
             print(f"frame {frame['index']}: robot error {detail}, "
-                  f"{frame['nodes_localised']} nodes localised, {frame['links_used']} links used")
+                  f"{frame['nodes_localised']} nodes localised, {frame['links_used']} links used{when}")

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 
 import numpy as np
 import pytest
@@ -150,7 +151,9 @@ def test_bad_capture_options_are_one_line(argv, message, capsys):
 def test_a_run_records_and_its_dataset_keeps_every_frames_capture_time(tmp_path, capsys):
     out = tmp_path / "out"
     assert main([*RUN, "--frames", "2", "--capture-period", "0.1", "--capture-jitter", "0.02", "--seed", "1",
-                 "--out", str(out), "--json"]) == 0
+                 "--out", str(out)]) == 0
+    table = capsys.readouterr().out
+    assert re.search(r"frame 1: robot error .* links used, captured 2\.\d{3}–2\.\d{3} s", table), table
     result = json.loads((out / "result.json").read_text())
     assert result["config"]["capture"]["period_s"] == 0.1 and result["config"]["capture_jitter_s"] == 0.02
     first, last = (f["capture"] for f in result["frames"])
