@@ -6,7 +6,7 @@ mean robot NEES of each, the mounts' error before and after self-calibration, an
 time per update (snapshot = the batch solve; smoother = the iSAM2 part).
 
     python3 benchmarks/stream_vs_batch.py [--seeds 10] [--length 10] [--frames 8]
-        [--hardware-error default] [--capture-period S]
+        [--hardware-error default] [--capture-period S [--capture-jitter S] [--capture-sync]]
 
 Public API only (`render.run_closed_loop`).
 """
@@ -14,7 +14,6 @@ Public API only (`render.run_closed_loop`).
 from __future__ import annotations
 
 import argparse
-import inspect
 
 import numpy as np
 
@@ -29,13 +28,14 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=8)
     parser.add_argument("--hardware-error", default="default")
     parser.add_argument("--capture-period", type=float, default=None,
-                        help="s between frame sets (if the simulator has the option; default: spread over the drive)")
+                        help="s between frame sets (default: spread over the drive)")
+    parser.add_argument("--capture-jitter", type=float, default=0.0, help="± s per capture")
+    parser.add_argument("--capture-sync", action="store_true", help="one shared trigger instead of free-running clocks")
     args = parser.parse_args()
     extra = {}
     if args.capture_period is not None:
-        if "capture_period_s" not in inspect.signature(run_closed_loop).parameters:
-            raise SystemExit("this simulator has no capture period option")
-        extra["capture_period_s"] = args.capture_period
+        extra = {"capture_period_s": args.capture_period, "capture_jitter_s": args.capture_jitter,
+                 "capture_free_running": not args.capture_sync}
     rows = []
     for seed in range(args.first_seed, args.first_seed + args.seeds):
         out = run_closed_loop(scenario="dynamic", length_m=args.length, frames=args.frames, seed=seed,
