@@ -109,16 +109,9 @@ def run_closed_loop(
     ``node_design`` (`camchain.NODE_DESIGNS`) is the LED layout the nodes are built to,
     in the simulator and in the localiser's spec. ``on_frame(index, output)`` sees each
     frame's own output as it is made (a recording of every frame: `camchain.cli.recordings`).
-<<<<<<< HEAD
-    ``capture_period_s`` / ``capture_jitter_s`` / ``capture_free_running``: asynchronous
-    capture in the dynamic scenario (`render.capture`). A sequence (frames > 1) is also
-    localised by the streaming smoother (`render.smoothing`: result["stream"]).
-    """
-=======
     ``capture_period_s`` (dynamic; None: all cameras at once): asynchronous capture
     (`render.capture`: jitter ±``capture_jitter_s``; not ``capture_free_running``: one
-    shared trigger), each view at its own time, scored at the set's reference time."""
->>>>>>> async
+    shared trigger). A sequence is also smoothed (`render.smoothing`: result["stream"])."""
     camera = _camera(camera_file, resolution_px)
     chain = ChainSpec(length_m=length_m, spacing_m=spacing_m, camera=camera, design=node_design)
     if node_spec_files:
