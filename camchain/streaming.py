@@ -38,10 +38,10 @@ import numpy as np
 from camchain.errors import ConfigError
 from camchain.frames import Frame
 from camchain.geometry import invert_pose, rotation_angle_rad, transform_points
-from camchain.graph.bundle import LedObservation, MIN_SIGMA, gtsam_calibration
+from camchain.graph.bundle import LedObservation, gtsam_calibration
 from camchain.graph.solve import BASE_SIGMA, HUBER_K, Link, floored_covariance, pose3, relative_chi2
 from camchain.graph.stream_factors import (
-    EPOCH_STRIDE, MotionModel, bend_key, bend_offset_drift, bend_offset_prior, bend_tie, camera_key, led_key, led_tie, motion_factor, mount_key, mount_tie, offset_key, pose_key,
+    EPOCH_STRIDE, TIE_SIGMA, MotionModel, bend_key, bend_offset_drift, bend_offset_prior, bend_tie, camera_key, led_key, led_tie, motion_factor, mount_key, mount_tie, offset_key, pose_key,
 )
 from camchain.pipeline import Localisation, LocaliserConfig, localise
 from camchain.spec import ChainSpec
@@ -256,7 +256,7 @@ class Localiser:
         for node in sorted(self._placed[epoch]):
             key = pose_key(epoch, node)
             out.world_from_node[node] = self._values.atPose3(key).matrix()
-            out.covariance[node] = np.asarray(self._isam.marginalCovariance(key))
+            out.covariance[node] = self._marginal(key)
         return out
 
     def calibration(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
@@ -266,10 +266,21 @@ class Localiser:
         for node in range(self.chain.node_count):
             key = mount_key(node)
             if self._values.exists(key):
-                out[node] = (self._values.atPose3(key).matrix(), np.asarray(self._isam.marginalCovariance(key)))
+                out[node] = (self._values.atPose3(key).matrix(), self._marginal(key))
         return out
 
     # --- internals ------------------------------------------------------------------
+    def _marginal(self, key: int) -> np.ndarray:
+        """The marginal covariance of ``key``; NaN (and a warning) where the smoother's
+        elimination cannot give one (an ill-conditioned system): a σ it cannot state is
+        no σ, never a guess."""
+        try:
+            return np.asarray(self._isam.marginalCovariance(key))
+        except RuntimeError as exc:
+            log.warning("no covariance for %s: %s", gtsam.DefaultKeyFormatter(key),
+                        str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__)
+            return np.full((6, 6), np.nan)
+
     def _now(self) -> float:
         return self._times[-1] if self._times else 0.0
 
@@ -310,26 +321,9 @@ class Localiser:
         """Projection factors C(k, cam) → L(k, led) for ``obs``, with the camera and LED
         variables (tied to their nodes through the static mount and offset) they need."""
         for cam in sorted({o.cam_id for o in obs}):
-            spec = self.chain.nodes[cam]
-            if not self._exists(mount_key(cam), values):
-                sigmas = np.array([max(spec.mount_sigma_rad, MIN_SIGMA)] * 3 + [max(spec.mount_sigma_m, MIN_SIGMA)] * 3)
-                values.insert(mount_key(cam), pose3(spec.node_from_cam))
-                graph.add(gtsam.PriorFactorPose3(mount_key(cam), pose3(spec.node_from_cam),
-                                                 gtsam.noiseModel.Diagonal.Sigmas(sigmas)))
-            if not self._exists(camera_key(epoch, cam), values):
-                values.insert(camera_key(epoch, cam), pose3(poses[cam] @ self._static_pose(mount_key(cam), values)))
-                graph.add(mount_tie(epoch, cam))
+            self._add_camera(epoch, cam, poses, graph, values)
         for node, k in sorted({(o.node_id, o.led_index) for o in obs}):
-            spec = self.chain.nodes[node]
-            if not self._exists(offset_key(node, k), values):
-                nominal = np.asarray(spec.led_positions_in_node[k], dtype=float)
-                values.insertPoint3(offset_key(node, k), nominal)
-                graph.add(gtsam.PriorFactorPoint3(offset_key(node, k), nominal,
-                                                  gtsam.noiseModel.Isotropic.Sigma(3, max(spec.led_sigma_m, MIN_SIGMA))))
-            if not self._exists(led_key(epoch, node, k), values):
-                offset = (values if values.exists(offset_key(node, k)) else self._values).atPoint3(offset_key(node, k))
-                values.insertPoint3(led_key(epoch, node, k), transform_points(poses[node], np.asarray(offset)[None])[0])
-                graph.add(led_tie(epoch, node, k))
+            self._add_led(epoch, node, k, poses, graph, values)
         huber = gtsam.noiseModel.mEstimator.Huber.Create(HUBER_K)
         for o in obs:
             noise = gtsam.noiseModel.Isotropic.Sigma(2, float(o.sigma_px))
@@ -338,6 +332,51 @@ class Localiser:
             graph.add(gtsam.GenericProjectionFactorCal3DS2(np.asarray(o.uv_px, dtype=float), noise,
                                                            camera_key(epoch, o.cam_id),
                                                            led_key(epoch, o.node_id, o.led_index), self._cal))
+
+    def _add_camera(self, epoch: int, cam: int, poses: dict[int, np.ndarray], graph: gtsam.NonlinearFactorGraph,
+                    values: gtsam.Values) -> None:
+        """C(k, cam), tied to its node through the static mount M(cam) (prior: the stated
+        σ, floored at `TIE_SIGMA`), or through the nominal mount when the spec states it
+        exact (σ 0: a variable would only make the system ill-conditioned)."""
+        if self._exists(camera_key(epoch, cam), values):
+            return
+        spec = self.chain.nodes[cam]
+        if spec.mount_sigma_rad <= 0 and spec.mount_sigma_m <= 0:
+            values.insert(camera_key(epoch, cam), pose3(poses[cam] @ spec.node_from_cam))
+            graph.add(gtsam.BetweenFactorPose3(pose_key(epoch, cam), camera_key(epoch, cam), pose3(spec.node_from_cam),
+                                               gtsam.noiseModel.Isotropic.Sigma(6, TIE_SIGMA)))
+            return
+        if not self._exists(mount_key(cam), values):
+            sigmas = np.array([max(spec.mount_sigma_rad, TIE_SIGMA)] * 3 + [max(spec.mount_sigma_m, TIE_SIGMA)] * 3)
+            values.insert(mount_key(cam), pose3(spec.node_from_cam))
+            graph.add(gtsam.PriorFactorPose3(mount_key(cam), pose3(spec.node_from_cam),
+                                             gtsam.noiseModel.Diagonal.Sigmas(sigmas)))
+        values.insert(camera_key(epoch, cam), pose3(poses[cam] @ self._static_pose(mount_key(cam), values)))
+        graph.add(mount_tie(epoch, cam))
+
+    def _add_led(self, epoch: int, node: int, k: int, poses: dict[int, np.ndarray], graph: gtsam.NonlinearFactorGraph,
+                 values: gtsam.Values) -> None:
+        """L(k, ·), tied to its node through the static offset P (prior: the stated σ,
+        floored at `TIE_SIGMA`), or at its nominal place when the spec states it exact."""
+        if self._exists(led_key(epoch, node, k), values):
+            return
+        spec = self.chain.nodes[node]
+        nominal = np.asarray(spec.led_positions_in_node[k], dtype=float)
+        if spec.led_sigma_m <= 0:
+            values.insertPoint3(led_key(epoch, node, k), transform_points(poses[node], nominal[None])[0])
+            rng = float(np.linalg.norm(nominal))
+            graph.add(gtsam.BearingRangeFactor3D(pose_key(epoch, node), led_key(epoch, node, k),
+                                                 gtsam.Unit3(gtsam.Point3(*nominal)), rng,
+                                                 gtsam.noiseModel.Diagonal.Sigmas(
+                                                     np.array([TIE_SIGMA / rng] * 2 + [TIE_SIGMA]))))
+            return
+        if not self._exists(offset_key(node, k), values):
+            values.insertPoint3(offset_key(node, k), nominal)
+            graph.add(gtsam.PriorFactorPoint3(offset_key(node, k), nominal,
+                                              gtsam.noiseModel.Isotropic.Sigma(3, max(spec.led_sigma_m, TIE_SIGMA))))
+        offset = (values if values.exists(offset_key(node, k)) else self._values).atPoint3(offset_key(node, k))
+        values.insertPoint3(led_key(epoch, node, k), transform_points(poses[node], np.asarray(offset)[None])[0])
+        graph.add(led_tie(epoch, node, k))
 
     def _static_pose(self, key: int, values: gtsam.Values) -> np.ndarray:
         return (values if values.exists(key) else self._values).atPose3(key).matrix()
@@ -405,8 +444,8 @@ class Localiser:
         the link's floored covariance widened by both nodes' marginal covariances (their
         correlation ignored: a lenient gate, for wrong correspondences only)."""
         cam, node = link.from_id, link.to_id
-        widened = floored_covariance(link) + (np.asarray(self._isam.marginalCovariance(pose_key(epoch, cam)))
-                                              + np.asarray(self._isam.marginalCovariance(pose_key(epoch, node))))
+        widened = floored_covariance(link) + (self._marginal(pose_key(epoch, cam))
+                                              + self._marginal(pose_key(epoch, node)))
         return relative_chi2(link.node_i_from_node_j, widened, invert_pose(poses[cam]) @ poses[node])
 
     def _nearest_epoch(self, time_s: float) -> int:
