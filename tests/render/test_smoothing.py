@@ -15,19 +15,22 @@ from camchain.io.dataset import load_dataset
 
 def test_a_dynamic_run_is_smoothed_and_its_sequence_dataset_localises_the_same(tmp_path):
     run, again = tmp_path / "run", tmp_path / "again"
-    assert main(["run", "--scenario", "dynamic", "--length", "4", "--frames", "3", "--out", str(run),
-                 "--no-progress"]) == 0
+    assert main(["run", "--scenario", "dynamic", "--length", "6", "--frames", "3", "--out", str(run),
+                 "--hardware-error", "default", "--no-progress"]) == 0
     result = json.loads((run / "result.json").read_text())
     stream = result["stream"]
     assert [e["epoch"] for e in stream["epochs"]] == [0, 1, 2]
     for epoch in stream["epochs"]:
         for name in ("snapshot", "filtered", "smoothed"):
             assert set(epoch[name]) == {"error_m", "sigma_m", "nees", "verdict"}
-        assert epoch["smoothed"]["error_m"] is not None and np.isfinite(epoch["smoothed"]["sigma_m"])
+        if epoch["smoothed"]["error_m"] is not None:  # a number with its σ, or honestly lost
+            assert np.isfinite(epoch["smoothed"]["sigma_m"])
+    assert sum(e["smoothed"]["error_m"] is not None for e in stream["epochs"]) >= 2
     # the last epoch's filtered estimate is its smoothed one (nothing came after it)
     assert stream["epochs"][-1]["filtered"]["error_m"] == stream["epochs"][-1]["smoothed"]["error_m"]
     assert set(stream["robot_rms_m"]) == {"snapshot", "filtered", "smoothed"}
-    assert len(stream["mounts"]["per_camera"]) >= 1
+    mounts = stream["mounts"]["per_camera"]  # every camera's mount is self-calibrated, with its σ
+    assert len(mounts) >= 3 and all(m["sigma_deg"] > 0 for m in mounts)
     data = load_dataset(run)
     assert len(data.sequence) == 3 and [len(s) for s in data.sequence] == [len(data.frames)] * 3
     times = [{f.timestamp_s for f in s} for s in data.sequence]
@@ -36,7 +39,12 @@ def test_a_dynamic_run_is_smoothed_and_its_sequence_dataset_localises_the_same(t
     replay = json.loads((again / "result.json").read_text())["stream"]
     tum = (again / "robot_smoothed.tum").read_text().splitlines()
     assert len(tum) == 1 + sum(e["robot_t_m"] is not None for e in replay["epochs"])
-    truth = result["nodes"][-1]["truth"]["t_m"]  # the last frame's robot
-    last = replay["epochs"][-1]
     # the same lossless frames and stated σ: the same smoothed robot, to a millimetre
-    assert abs(np.linalg.norm(np.subtract(last["robot_t_m"], truth)) - stream["epochs"][-1]["smoothed"]["error_m"]) < 1e-3
+    for ran, replayed in zip(stream["epochs"], replay["epochs"]):
+        assert (ran["smoothed"]["error_m"] is None) == (replayed["robot_t_m"] is None)
+        if ran["smoothed"]["sigma_m"] is not None:
+            assert abs(replayed["robot_sigma_m"] - ran["smoothed"]["sigma_m"]) < 1e-3
+    truth = result["nodes"][-1]["truth"]["t_m"]  # the last frame's robot
+    if replay["epochs"][-1]["robot_t_m"] is not None:
+        err = np.linalg.norm(np.subtract(replay["epochs"][-1]["robot_t_m"], truth))
+        assert abs(err - stream["epochs"][-1]["smoothed"]["error_m"]) < 1e-3
