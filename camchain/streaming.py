@@ -91,8 +91,9 @@ class EpochInput:
 @dataclass
 class StreamEstimate:
     """The estimate at one epoch: node id -> (4, 4) world pose and 6×6 covariance
-    (gtsam tangent order ω, v, at the node), for the nodes the chain reaches; the
-    epoch's own snapshot (the frame-by-frame result), when it had one."""
+    (gtsam tangent order ω, v, at the node), for the nodes the chain reaches (with
+    ``Localiser(covariances="robot")``, the robot's covariance only); the epoch's own
+    snapshot (the frame-by-frame result), when it had one."""
 
     epoch: int
     time_s: float
@@ -117,9 +118,14 @@ class Localiser:
     """
 
     def __init__(self, chain: ChainSpec, config: LocaliserConfig | None = None, motion: MotionModel | None = None,
-                 *, window: int = WINDOW_EPOCHS):
+                 *, window: int = WINDOW_EPOCHS, covariances: str = "all"):
         if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
             raise ConfigError(f"the smoother's window must be a whole number of epochs >= 1, got {window!r}")
+        if covariances not in ("all", "robot"):
+            raise ConfigError(f"covariances must be 'all' or 'robot', got {covariances!r}")
+        # Each node's marginal costs a walk of iSAM2's Bayes tree (about 20 ms on a 10 m
+        # chain): "robot" computes only the robot's, for a real-time loop.
+        self.covariances = covariances
         self.chain = chain
         self.config = config or LocaliserConfig()
         self.motion = motion or MotionModel()
@@ -253,10 +259,12 @@ class Localiser:
         if epoch in self._done:
             return self._done[epoch]
         out = StreamEstimate(epoch, self._times[epoch])
+        robot = self.chain.node_count - 1
         for node in sorted(self._placed[epoch]):
             key = pose_key(epoch, node)
             out.world_from_node[node] = self._values.atPose3(key).matrix()
-            out.covariance[node] = self._marginal(key)
+            if self.covariances == "all" or node == robot:
+                out.covariance[node] = self._marginal(key)
         return out
 
     def calibration(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
