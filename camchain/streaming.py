@@ -1,0 +1,497 @@
+"""A streaming localiser: node cameras' frames arrive one at a time, each with its capture
+time, and one incremental gtsam problem (iSAM2: Kaess et al., "iSAM2: Incremental
+smoothing and mapping using the Bayes tree", IJRR 31, 2012) holds every node's pose at
+every epoch, plus the chain's static calibration; the current estimate of every node,
+with its covariance, is there at any time.
+
+One `update` makes an epoch of the frames that arrived since the last:
+
+1. the epoch's own snapshot: the batch localiser (`camchain.localise`) on those frames
+   — detection, triplets, P3P, the consensus start, outlier rounds, the sheath fallback
+   and the partial views — decides which LED pixels are measurements and where the
+   nodes start; the snapshot is what a frame-by-frame localiser reports;
+2. the epoch's factors join the smoother: the surveyed base, the smooth-bend prior
+   (the σ the snapshot's data gave it), the sheath links, and every LED pixel it kept as
+   a projection factor from the camera C(k, i) to the LED L(k, ·) — each tied rigidly to
+   its node through the *static* mount M(i) and LED offset P(·) (`camchain.graph.stream_factors`):
+   calibration error is a bias shared by every epoch, estimated as the chain changes
+   shape (self-calibration), never averaged as noise;
+3. the motion model ties X(k−1, i) to X(k, i) (`MotionModel`); a node the epoch's
+   frames do not reach is held by it and by the bend prior.
+
+A frame captured before the last epoch (late) adds its LED pixels to the epoch nearest
+its time, each triplet gated first against that epoch's estimate. A camera with no
+frame in an epoch adds nothing. Aiding sensors enter the snapshot (``extra_factors``)
+but not the smoother yet.
+"""
+
+from __future__ import annotations
+
+import bisect
+import logging
+import time
+from dataclasses import dataclass, field
+
+import gtsam
+import numpy as np
+
+from camchain.errors import ConfigError
+from camchain.frames import Frame
+from camchain.geometry import invert_pose, rotation_angle_rad, transform_points
+from camchain.graph.bundle import LedObservation, gtsam_calibration
+from camchain.graph.solve import BASE_SIGMA, HUBER_K, Link, floored_covariance, pose3, relative_chi2
+from camchain.graph.stream_factors import (
+    EPOCH_STRIDE, TIE_SIGMA, MotionModel, bend_key, bend_offset_drift, bend_offset_prior, bend_tie, camera_key, led_key, led_tie, motion_factor, mount_key, mount_tie, offset_key, pose_key,
+)
+from camchain.pipeline import Localisation, LocaliserConfig, localise
+from camchain.spec import ChainSpec
+from camchain.vision import decode_detections, observe_camera
+from camchain.vision.detect import FrameDetections
+
+log = logging.getLogger(__name__)
+
+#: A late triplet this far (χ², 6 pixel coordinates, 99.99 %) from the epoch's prediction
+#: is a wrong correspondence, not a measurement.
+GATE_CHI2 = 27.9
+#: iSAM2 relinearises a variable whose update exceeds this (rad, m).
+RELINEARIZE_THRESHOLD = 1e-4
+UPDATE_STEPS = 2  # each iSAM2 update is one Gauss–Newton step: one more for each new epoch
+#: Epochs kept in the smoother: 1 s at 10 Hz; the cost of an update grows with it (older
+#: epochs still move when the static calibration does).
+WINDOW_EPOCHS = 10
+
+
+@dataclass
+class EpochInput:
+    """What one epoch adds: its time, where its own solve put the nodes (the initial
+    values), the LED pixels that are measurements, the sheath-only relative poses and
+    the bend prior's σ per span the data gave (None: the config's)."""
+
+    time_s: float
+    world_from_node: dict[int, np.ndarray]
+    led_observations: list[LedObservation]
+    pose_links: list[Link] = field(default_factory=list)
+    bend_sigma_rad: float | None = None
+    snapshot: Localisation | None = None
+
+    @classmethod
+    def from_localisation(cls, loc: Localisation, time_s: float) -> "EpochInput":
+        """The snapshot's measurements, without the nodes it does not vouch for (status
+        "inconsistent": a link contradicts its chain, or a node is beyond the tether's
+        reach): the smoother holds those by the motion model instead of taking in
+        pixels the snapshot itself doubts."""
+        est = loc.estimate
+        doubted = {n for n, status in est.status.items() if status.startswith("inconsistent")}
+        poses = {n: p for n, p in est.world_from_node.items() if n not in doubted}
+        leds = [o for o in loc.led_observations if o.cam_id not in doubted and o.node_id not in doubted]
+        links = [ln for ln in loc.pose_links if ln.from_id not in doubted and ln.to_id not in doubted]
+        return cls(float(time_s), poses, leds, links, est.bend_sigma_rad, loc)
+
+
+@dataclass
+class StreamEstimate:
+    """The estimate at one epoch: node id -> (4, 4) world pose and 6×6 covariance
+    (gtsam tangent order ω, v, at the node), for the nodes the chain reaches (with
+    ``Localiser(covariances="robot")``, the robot's covariance only); the epoch's own
+    snapshot (the frame-by-frame result), when it had one."""
+
+    epoch: int
+    time_s: float
+    world_from_node: dict[int, np.ndarray] = field(default_factory=dict)
+    covariance: dict[int, np.ndarray] = field(default_factory=dict)
+    snapshot: Localisation | None = None
+    timings_s: dict[str, float] = field(default_factory=dict)  # its update's: snapshot, smoother (s)
+
+    def position_cov_world(self, node: int) -> np.ndarray:
+        rot = self.world_from_node[node][:3, :3]
+        return rot @ self.covariance[node][3:, 3:] @ rot.T
+
+
+class Localiser:
+    """Streaming localiser over a chain (see the module docstring).
+
+    ``add_frame`` queues one camera's frame; ``update`` makes an epoch of everything
+    queued and returns its estimate; ``estimate(epoch)`` is any epoch's estimate given
+    everything so far (smoothed); ``calibration()`` the self-calibrated mounts.
+    ``add_epoch`` takes an epoch's measurements directly (LED pixels from the bus, or a
+    snapshot already computed).
+    """
+
+    def __init__(self, chain: ChainSpec, config: LocaliserConfig | None = None, motion: MotionModel | None = None,
+                 *, window: int = WINDOW_EPOCHS, covariances: str = "all"):
+        if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
+            raise ConfigError(f"the smoother's window must be a whole number of epochs >= 1, got {window!r}")
+        if covariances not in ("all", "robot"):
+            raise ConfigError(f"covariances must be 'all' or 'robot', got {covariances!r}")
+        # Each node's marginal costs a walk of iSAM2's Bayes tree (about 20 ms on a 10 m
+        # chain): "robot" computes only the robot's, for a real-time loop.
+        self.covariances = covariances
+        self.chain = chain
+        self.config = config or LocaliserConfig()
+        self.motion = motion or MotionModel()
+        self.window = int(window)
+        params = gtsam.ISAM2Params()
+        params.setRelinearizeThreshold(RELINEARIZE_THRESHOLD)
+        params.relinearizeSkip = 1
+        # Fixed lag over epoch numbers (the keys' timestamps): an epoch more than `window`
+        # behind the latest is marginalised into a prior on what remains; the static
+        # calibration is always kept (its timestamp is renewed every update).
+        self._isam = gtsam.IncrementalFixedLagSmoother(float(window), params)
+        self._static: set[int] = set()
+        self._done: dict[int, StreamEstimate] = {}  # epochs marginalised out: their last estimate
+        self._spans: list[dict[int, int]] = []  # per epoch, the spans with a bend residual B: i -> j
+        self._cal = gtsam_calibration(chain.camera)
+        self._times: list[float] = []
+        self._placed: list[set[int]] = []
+        self._pending: list[Frame] = []
+        self._messages: list[tuple[float, FrameDetections]] = []
+        self._late: list[Frame] = []
+        self._values = gtsam.Values()  # the latest estimate of every variable
+        self.rejected: list[tuple[int, int, int]] = []  # (epoch, camera, node): late triplets gated out
+        self.timings_s: dict[str, float] = {}  # the last update's: snapshot (batch localise), smoother
+
+    # --- input ----------------------------------------------------------------------
+    def add_frame(self, frame: Frame) -> None:
+        """Queue ``frame`` (its ``timestamp_s`` is its capture time) for the next
+        `update`; a frame captured before the last epoch is late and joins the epoch
+        nearest its time."""
+        if not (0 <= frame.node_id < self.chain.node_count and self.chain.nodes[frame.node_id].has_camera):
+            raise ConfigError(f"frame of node {frame.node_id}, which has no camera in this chain")
+        t = frame.timestamp_s
+        if t is not None and not np.isfinite(t):
+            raise ConfigError(f"frame of node {frame.node_id}: capture time must be finite, got {t}")
+        if t is not None and self._times and t < self._times[-1] - 1e-9:
+            self._late.append(frame)
+        else:
+            self._pending.append(frame)
+
+    def add_message(self, message: bytes) -> None:
+        """Queue one camera's bus message (`camchain.vision.encode_detections`: its blobs,
+        detected on the node, with its capture time) for the next `update`."""
+        det, time_s, _exposure = decode_detections(message)
+        if not (0 <= det.node_id < self.chain.node_count and self.chain.nodes[det.node_id].has_camera):
+            raise ConfigError(f"bus message of node {det.node_id}, which has no camera in this chain")
+        if self._times and time_s < self._times[-1] - 1e-9:
+            raise ConfigError(f"bus message of node {det.node_id} at {time_s} s is older than the last epoch "
+                              f"({self._times[-1]} s): late detections are not taken yet, only late frames")
+        self._messages.append((time_s, det))
+
+    def update(self, time_s: float | None = None, *, extra_factors=None) -> StreamEstimate:  # type: ignore[no-untyped-def]
+        """A new epoch of the queued frames (one per camera: a camera's latest); its
+        time is ``time_s`` or the median of their capture times. Late frames join their
+        epochs first. ``extra_factors``: aiding factors for the snapshot."""
+        self._add_late_frames()
+        latest: dict[int, Frame] = {}
+        for frame in self._pending:
+            if frame.node_id not in latest or (frame.timestamp_s or 0.0) >= (latest[frame.node_id].timestamp_s or 0.0):
+                latest[frame.node_id] = frame
+        frames = [latest[k] for k in sorted(latest)]
+        detections = {det.node_id: det for _, det in sorted(self._messages, key=lambda m: m[0]) if det.node_id not in latest}
+        stamps = [f.timestamp_s for f in frames] + [t for t, det in self._messages if det.node_id not in latest]
+        self._pending, self._messages = [], []
+        t = time_s if time_s is not None else (float(np.median(stamps)) if stamps else self._now())
+        t0 = time.perf_counter()
+        snapshot = (localise(frames, self.chain, self.config, extra_factors=extra_factors, detections=detections)
+                    if frames or detections else None)
+        snapshot_s = time.perf_counter() - t0
+        est = self.add_epoch(EpochInput.from_localisation(snapshot, t) if snapshot else EpochInput(t, {}, []))
+        self.timings_s["snapshot"] = snapshot_s
+        return est
+
+    def add_epoch(self, epoch_input: EpochInput) -> StreamEstimate:
+        """Add one epoch's measurements (see `EpochInput`) and return its estimate."""
+        t = float(epoch_input.time_s)
+        if not np.isfinite(t):
+            raise ConfigError(f"epoch time must be finite, got {t}")
+        if self._times and t < self._times[-1]:
+            raise ConfigError(f"epoch time {t} s is before the last epoch's {self._times[-1]} s")
+        t0 = time.perf_counter()
+        epoch = len(self._times)
+        previous = self._epoch_poses(epoch - 1) if epoch else {}
+        start = {**previous, **epoch_input.world_from_node}
+        if not start:
+            start = {0: self.chain.world_from_base}
+        graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+        # Very weak priors at the start (σ 10 rad, 100 m: the batch solve's last resort): a
+        # node seen only through a partial view (one or two LEDs) and the bend prior has a
+        # direction nothing measures, and iSAM2's elimination must not fail on it.
+        weak = gtsam.noiseModel.Diagonal.Sigmas(np.array([10.0] * 3 + [100.0] * 3))
+        for node, pose in start.items():
+            values.insert(pose_key(epoch, node), pose3(pose))
+            graph.add(gtsam.PriorFactorPose3(pose_key(epoch, node), pose3(pose), weak))
+        graph.add(gtsam.PriorFactorPose3(pose_key(epoch, 0), pose3(self.chain.world_from_base),
+                                         gtsam.noiseModel.Isotropic.Sigma(6, BASE_SIGMA)))
+        self._spans.append({})
+        self._times.append(t)
+        self._add_bend(epoch, sorted(start), epoch_input, graph, values)
+        self._times.pop()
+        for link in epoch_input.pose_links:
+            if link.from_id in start and link.to_id in start:
+                graph.add(gtsam.BetweenFactorPose3(pose_key(epoch, link.from_id), pose_key(epoch, link.to_id),
+                                                   pose3(link.node_i_from_node_j),
+                                                   gtsam.noiseModel.Gaussian.Covariance(link.covariance)))
+        if epoch:
+            dt = t - self._times[-1]
+            for node in sorted(set(start) & self._placed[-1]):
+                graph.add(motion_factor(pose_key(epoch - 1, node), pose_key(epoch, node), dt, self.motion))
+        self._times.append(t)
+        self._placed.append(set(start))
+        obs = [o for o in epoch_input.led_observations if o.cam_id in start and o.node_id in start]
+        self._add_observations(epoch, obs, start, graph, values)
+        self._solve(graph, values)
+        est = self.estimate(epoch)
+        est.snapshot = epoch_input.snapshot
+        self.timings_s = {"smoother": time.perf_counter() - t0}
+        return est
+
+    # --- output ---------------------------------------------------------------------
+    @property
+    def epochs(self) -> int:
+        return len(self._times)
+
+    def estimate(self, epoch: int | None = None) -> StreamEstimate:
+        """Epoch ``epoch``'s estimate (default the latest) given everything so far."""
+        if not self._times:
+            raise ConfigError("no epoch yet: call update() after adding frames")
+        epoch = len(self._times) - 1 if epoch is None else int(epoch)
+        if not 0 <= epoch < len(self._times):
+            raise ConfigError(f"no epoch {epoch}: there are {len(self._times)}")
+        if epoch in self._done:
+            return self._done[epoch]
+        out = StreamEstimate(epoch, self._times[epoch])
+        robot = self.chain.node_count - 1
+        for node in sorted(self._placed[epoch]):
+            key = pose_key(epoch, node)
+            out.world_from_node[node] = self._values.atPose3(key).matrix()
+            if self.covariances == "all" or node == robot:
+                out.covariance[node] = self._marginal(key)
+        return out
+
+    def calibration(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+        """Camera node id -> (estimated node_from_cam (4, 4), its 6×6 covariance), for
+        every camera that has contributed a pixel."""
+        out = {}
+        for node in range(self.chain.node_count):
+            key = mount_key(node)
+            if self._values.exists(key):
+                out[node] = (self._values.atPose3(key).matrix(), self._marginal(key))
+        return out
+
+    # --- internals ------------------------------------------------------------------
+    def _marginal(self, key: int) -> np.ndarray:
+        """The marginal covariance of ``key``; NaN (and a warning) where the smoother's
+        elimination cannot give one (an ill-conditioned system): a σ it cannot state is
+        no σ, never a guess."""
+        try:
+            return np.asarray(self._isam.marginalCovariance(key))
+        except RuntimeError as exc:
+            log.warning("no covariance for %s: %s", gtsam.DefaultKeyFormatter(key),
+                        str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__)
+            return np.full((6, 6), np.nan)
+
+    def _now(self) -> float:
+        return self._times[-1] if self._times else 0.0
+
+    def _epoch_poses(self, epoch: int) -> dict[int, np.ndarray]:
+        return {n: self._values.atPose3(pose_key(epoch, n)).matrix() for n in self._placed[epoch]}
+
+    def _add_bend(self, epoch: int, nodes: list[int], epoch_input: EpochInput, graph: gtsam.NonlinearFactorGraph,
+                  values: gtsam.Values) -> None:
+        """The smooth-bend prior between consecutive nodes (σ grows as span², as in the
+        batch refinement), none across a sheath span. Its residual is a property of the
+        shape, the same in frames taken a moment apart: each span's residual is a variable
+        B(k, i) (`stream_factors.bend_tie`), carried from epoch to epoch as the shape
+        changes (`bend_offset_drift`), with the prior's σ where it first enters."""
+        sigma = epoch_input.bend_sigma_rad
+        if sigma is None:
+            sigma = self.config.span_bend_sigma_rad(self.chain.spacing_m)
+        if sigma is None:
+            return
+        sheath = {(ln.from_id, ln.to_id) for ln in epoch_input.pose_links}
+        dt = self._times[-1] - self._times[-2] if epoch else 0.0
+        for a, b in zip(nodes[:-1], nodes[1:]):
+            if (a, b) in sheath:
+                continue
+            span_sigma = sigma * (b - a) ** 2
+            previous = self._spans[-2].get(a) if epoch and len(self._spans) > 1 else None
+            drift = bend_offset_drift(epoch, a, dt, span_sigma) if previous == b else None
+            start = self._values.atPoint3(bend_key(epoch - 1, a)) if drift is not None else np.zeros(3)
+            values.insertPoint3(bend_key(epoch, a), np.asarray(start, dtype=float))
+            graph.add(bend_tie(epoch, a, b))
+            graph.add(drift if drift is not None else bend_offset_prior(epoch, a, span_sigma))
+            self._spans[-1][a] = b
+
+    def _exists(self, key: int, values: gtsam.Values) -> bool:
+        return values.exists(key) or self._values.exists(key)
+
+    def _add_observations(self, epoch: int, obs: list[LedObservation], poses: dict[int, np.ndarray],
+                          graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> None:
+        """Projection factors C(k, cam) → L(k, led) for ``obs``, with the camera and LED
+        variables (tied to their nodes through the static mount and offset) they need."""
+        for cam in sorted({o.cam_id for o in obs}):
+            self._add_camera(epoch, cam, poses, graph, values)
+        for node, k in sorted({(o.node_id, o.led_index) for o in obs}):
+            self._add_led(epoch, node, k, poses, graph, values)
+        huber = gtsam.noiseModel.mEstimator.Huber.Create(HUBER_K)
+        for o in obs:
+            noise = gtsam.noiseModel.Isotropic.Sigma(2, float(o.sigma_px))
+            if self.config.robust:
+                noise = gtsam.noiseModel.Robust.Create(huber, noise)
+            graph.add(gtsam.GenericProjectionFactorCal3DS2(np.asarray(o.uv_px, dtype=float), noise,
+                                                           camera_key(epoch, o.cam_id),
+                                                           led_key(epoch, o.node_id, o.led_index), self._cal))
+
+    def _add_camera(self, epoch: int, cam: int, poses: dict[int, np.ndarray], graph: gtsam.NonlinearFactorGraph,
+                    values: gtsam.Values) -> None:
+        """C(k, cam), tied to its node through the static mount M(cam) (prior: the stated
+        σ, floored at `TIE_SIGMA`), or through the nominal mount when the spec states it
+        exact (σ 0: a variable would only make the system ill-conditioned)."""
+        if self._exists(camera_key(epoch, cam), values):
+            return
+        spec = self.chain.nodes[cam]
+        if spec.mount_sigma_rad <= 0 and spec.mount_sigma_m <= 0:
+            values.insert(camera_key(epoch, cam), pose3(poses[cam] @ spec.node_from_cam))
+            graph.add(gtsam.BetweenFactorPose3(pose_key(epoch, cam), camera_key(epoch, cam), pose3(spec.node_from_cam),
+                                               gtsam.noiseModel.Isotropic.Sigma(6, TIE_SIGMA)))
+            return
+        if not self._exists(mount_key(cam), values):
+            sigmas = np.array([max(spec.mount_sigma_rad, TIE_SIGMA)] * 3 + [max(spec.mount_sigma_m, TIE_SIGMA)] * 3)
+            values.insert(mount_key(cam), pose3(spec.node_from_cam))
+            graph.add(gtsam.PriorFactorPose3(mount_key(cam), pose3(spec.node_from_cam),
+                                             gtsam.noiseModel.Diagonal.Sigmas(sigmas)))
+        values.insert(camera_key(epoch, cam), pose3(poses[cam] @ self._static_pose(mount_key(cam), values)))
+        graph.add(mount_tie(epoch, cam))
+
+    def _add_led(self, epoch: int, node: int, k: int, poses: dict[int, np.ndarray], graph: gtsam.NonlinearFactorGraph,
+                 values: gtsam.Values) -> None:
+        """L(k, ·), tied to its node through the static offset P (prior: the stated σ,
+        floored at `TIE_SIGMA`), or at its nominal place when the spec states it exact."""
+        if self._exists(led_key(epoch, node, k), values):
+            return
+        spec = self.chain.nodes[node]
+        nominal = np.asarray(spec.led_positions_in_node[k], dtype=float)
+        if spec.led_sigma_m <= 0:
+            values.insertPoint3(led_key(epoch, node, k), transform_points(poses[node], nominal[None])[0])
+            rng = float(np.linalg.norm(nominal))
+            graph.add(gtsam.BearingRangeFactor3D(pose_key(epoch, node), led_key(epoch, node, k),
+                                                 gtsam.Unit3(gtsam.Point3(*nominal)), rng,
+                                                 gtsam.noiseModel.Diagonal.Sigmas(
+                                                     np.array([TIE_SIGMA / rng] * 2 + [TIE_SIGMA]))))
+            return
+        if not self._exists(offset_key(node, k), values):
+            values.insertPoint3(offset_key(node, k), nominal)
+            graph.add(gtsam.PriorFactorPoint3(offset_key(node, k), nominal,
+                                              gtsam.noiseModel.Isotropic.Sigma(3, max(spec.led_sigma_m, TIE_SIGMA))))
+        offset = (values if values.exists(offset_key(node, k)) else self._values).atPoint3(offset_key(node, k))
+        values.insertPoint3(led_key(epoch, node, k), transform_points(poses[node], np.asarray(offset)[None])[0])
+        graph.add(led_tie(epoch, node, k))
+
+    def _static_pose(self, key: int, values: gtsam.Values) -> np.ndarray:
+        return (values if values.exists(key) else self._values).atPose3(key).matrix()
+
+    def _solve(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> None:
+        """One smoother update: each new key stamped with its epoch, the static keys
+        renewed; epochs falling out of the window are kept as their last estimate."""
+        latest = len(self._times) - 1
+        for epoch in range(len(self._done), latest - self.window):  # keys stamped < latest − window go
+            self._done[epoch] = self.estimate(epoch)
+        stamps: dict[int, float] = {}
+        for key in values.keys():
+            if gtsam.Symbol(key).chr() in (ord("m"), ord("p")):
+                self._static.add(key)
+            else:
+                stamps[key] = float(gtsam.Symbol(key).index() // EPOCH_STRIDE)
+        stamps.update({key: float(latest) for key in self._static})
+        self._isam.update(graph, values, stamps)
+        for _ in range(UPDATE_STEPS):
+            self._isam.update()
+        self._values = self._isam.calculateEstimate()
+
+    def _add_late_frames(self) -> None:
+        """Each queued late frame, observed (detection, triplets, P3P), through `add_late`."""
+        late, self._late = self._late, []
+        cfg = self.config
+        for frame in late:
+            obs = observe_camera(frame, self.chain, frame.node_id, detector=cfg.detector, triplets=cfg.triplets,
+                                 reach_slack=cfg.reach_slack, max_curvature_per_m=cfg.max_curvature_per_m)
+            leds = [LedObservation(frame.node_id, trip.node_id, k, trip.uv_px[k], float(trip.sigma_px[k]))
+                    for trip in obs.triplets for k in range(3)]
+            links = [Link(frame.node_id, j, s.node_i_from_node_j, s.covariance) for j, s in obs.solutions.items()]
+            self.add_late(float(frame.timestamp_s), leds, links)
+
+    def add_late(self, time_s: float, observations: list[LedObservation], links: list[Link]) -> int:
+        """A late frame's LED pixels (one camera's), joining the epoch nearest ``time_s``:
+        each observed node's pixels are kept if its relative-pose ``link`` (that
+        triplet's P3P) agrees with the epoch's estimate (`GATE_CHI2`). Returns how many
+        nodes' pixels joined."""
+        if not self._times:
+            raise ConfigError("a late frame needs an epoch to join: none yet")
+        epoch = self._nearest_epoch(float(time_s))
+        if epoch in self._done:  # out of the smoother's window: too late to use
+            self.rejected += [(epoch, o.cam_id, n) for n, o in {o.node_id: o for o in observations}.items()]
+            return 0
+        poses = self._epoch_poses(epoch)
+        by_node = {ln.to_id: ln for ln in links}
+        kept: list[LedObservation] = []
+        for node in sorted({o.node_id for o in observations}):
+            mine = [o for o in observations if o.node_id == node]
+            link = by_node.get(node)
+            cam = mine[0].cam_id
+            if cam in poses and node in poses and link is not None and self._late_chi2(epoch, link, poses) < GATE_CHI2:
+                kept += mine
+            else:
+                self.rejected.append((epoch, cam, node))
+        if kept:
+            graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+            self._add_observations(epoch, kept, poses, graph, values)
+            self._solve(graph, values)
+        return len({o.node_id for o in kept})
+
+    def _late_chi2(self, epoch: int, link: Link, poses: dict[int, np.ndarray]) -> float:
+        """χ² (6 dof) of a late triplet's P3P relative pose against the epoch's estimate,
+        the link's floored covariance widened by both nodes' marginal covariances (their
+        correlation ignored: a lenient gate, for wrong correspondences only)."""
+        cam, node = link.from_id, link.to_id
+        widened = floored_covariance(link) + (self._marginal(pose_key(epoch, cam))
+                                              + self._marginal(pose_key(epoch, node)))
+        return relative_chi2(link.node_i_from_node_j, widened, invert_pose(poses[cam]) @ poses[node])
+
+    def _nearest_epoch(self, time_s: float) -> int:
+        k = bisect.bisect_left(self._times, time_s)
+        candidates = [c for c in (k - 1, k) if 0 <= c < len(self._times)]
+        return min(candidates, key=lambda c: abs(self._times[c] - time_s))
+
+
+def stream_record(stream: Localiser) -> dict:
+    """result["stream"] without a truth (``camchain localise`` of a sequence): per epoch
+    the smoothed robot position and its σ, and the self-calibrated mounts with their
+    σ and their turn from the calibration, degrees."""
+    robot = stream.chain.node_count - 1
+    epochs = []
+    for k in range(stream.epochs):
+        est = stream.estimate(k)
+        pose = est.world_from_node.get(robot)
+        epochs.append({"epoch": k, "time_s": est.time_s, "robot_t_m": None if pose is None else pose[:3, 3].tolist(),
+                       "robot_sigma_m": None if pose is None else float(np.sqrt(np.trace(est.position_cov_world(robot)))),
+                       "nodes_placed": len(est.world_from_node)})
+    mounts = []
+    for cam, (mount, cov) in sorted(stream.calibration().items()):
+        turn = invert_pose(stream.chain.nodes[cam].node_from_cam)[:3, :3] @ mount[:3, :3]
+        mounts.append({"camera": cam, "node_from_cam": mount.tolist(),
+                       "turn_from_calibration_deg": float(np.degrees(rotation_angle_rad(turn))),
+                       "sigma_deg": float(np.degrees(np.sqrt(np.trace(cov[:3, :3]))))})
+    return {"window_epochs": stream.window, "epochs": epochs, "mounts": mounts}
+
+
+def robot_tum(stream: Localiser) -> str:
+    """The smoothed robot trajectory, TUM format (timestamp x y z qx qy qz qw)."""
+    robot = stream.chain.node_count - 1
+    lines = ["# timestamp x y z qx qy qz qw (camchain: smoothed robot pose)"]
+    for k in range(stream.epochs):
+        est = stream.estimate(k)
+        if robot in est.world_from_node:
+            pose = est.world_from_node[robot]
+            q = gtsam.Rot3(pose[:3, :3]).toQuaternion()
+            t = pose[:3, 3]
+            lines.append(f"{est.time_s:.6f} {t[0]:.6f} {t[1]:.6f} {t[2]:.6f} {q.x():.9f} {q.y():.9f} {q.z():.9f} {q.w():.9f}")
+    return "\n".join(lines) + "\n"
