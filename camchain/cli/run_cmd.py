@@ -286,3 +286,24 @@ def _print(args: argparse.Namespace, output: Any) -> None:
             when = f", captured {min(stamps):.3f}–{max(stamps):.3f} s" if stamps else ""
             print(f"frame {frame['index']}: robot error {detail}, "
                   f"{frame['nodes_localised']} nodes localised, {frame['links_used']} links used{when}")
+        _print_stream(output.result.get("stream"))
+
+
+def _print_stream(stream: dict[str, Any] | None) -> None:
+    """A sequence's smoother against frame by frame: the robot's RMS and mean NEES, and
+    the self-calibrated mounts."""
+    if not stream:
+        return
+
+    def fmt(value: float | None, unit: str = " m") -> str:
+        return "-" if value is None else f"{value:.3f}{unit}"
+
+    rms, nees, lost = stream["robot_rms_common_m"], stream["robot_mean_nees"], stream["robot_lost"]
+    print(f"streaming smoother (window {stream['window_epochs']} epochs): robot RMS where none is lost — frame by "
+          f"frame {fmt(rms['snapshot'])}, filtered {fmt(rms['filtered'])}, smoothed {fmt(rms['smoothed'])}; "
+          f"mean NEES {fmt(nees['snapshot'], '')} / {fmt(nees['filtered'], '')} / {fmt(nees['smoothed'], '')}; "
+          f"lost {lost['snapshot']} / {lost['filtered']} / {lost['smoothed']} frame sets")
+    mounts = stream["mounts"]
+    if mounts["per_camera"]:
+        print(f"self-calibrated mounts: rotation error RMS {fmt(mounts['rms_calibrated_deg'], '°')} as calibrated, "
+              f"{fmt(mounts['rms_self_calibrated_deg'], '°')} self-calibrated ({len(mounts['per_camera'])} cameras)")
