@@ -489,7 +489,7 @@ def sheath_span_links(
         guess = np.linalg.inv(estimate.world_from_node[cam_id]) @ estimate.world_from_node[nxt]
         fit = fit_span(frame.image_rgb, frame.camera, node.node_from_cam,
                        float(chain.arc_lengths_m[nxt] - chain.arc_lengths_m[cam_id]), guess,
-                       mount_sigma_rad=node.mount_sigma_rad, mount_sigma_m=node.mount_sigma_m,
+                       mount_sigma_rad=node.mount_rotation_sigma_rad(chain.camera), mount_sigma_m=node.mount_sigma_m,
                        max_curvature_per_m=cfg.max_curvature_per_m)
         if fit is not None:
             out.append(Link(cam_id, nxt, fit.node_i_from_node_j, fit.covariance, sheath_span=True))

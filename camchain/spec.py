@@ -261,6 +261,10 @@ class NodeSpec:
         positions and of the camera mount's rotation and offset: how well this spec is
         known (a calibration's uncertainty, or the manufacturing tolerance of a nominal
         spec); the localiser weighs the spec by them (camchain.graph.bundle)
+    focal_sigma_frac, principal_sigma_px : the stated 1-σ of this node camera's focal
+        length (a fraction of it) and principal point (px) about the chain's camera
+        model; a single frame's solve folds them into the mount's rotation σ
+        (`mount_rotation_sigma_rad`), the streaming smoother self-calibrates them
     """
 
     led_positions_in_node: np.ndarray
@@ -272,6 +276,8 @@ class NodeSpec:
     led_sigma_m: float = constants.LED_CALIBRATION_SIGMA_M
     mount_sigma_rad: float = 0.0
     mount_sigma_m: float = 0.0
+    focal_sigma_frac: float = 0.0
+    principal_sigma_px: float = 0.0
 
     def __post_init__(self) -> None:
         leds = np.asarray(self.led_positions_in_node, dtype=float)
@@ -285,7 +291,9 @@ class NodeSpec:
         if self.body_radius_m <= 0 or self.body_length_m <= 0:
             raise ConfigError("node body radius and length must be positive")
         for name, value, top in (("LED position σ", self.led_sigma_m, 0.05), ("mount rotation σ", self.mount_sigma_rad,
-                                 0.5), ("mount offset σ", self.mount_sigma_m, 0.05)):
+                                 0.5), ("mount offset σ", self.mount_sigma_m, 0.05),
+                                 ("focal length σ", self.focal_sigma_frac, 0.2),
+                                 ("principal point σ", self.principal_sigma_px, 200.0)):
             if not (np.isfinite(value) and 0 <= value <= top):
                 raise ConfigError(f"{name} must be in [0, {top:g}], got {value!r}")
         # A node as built or measured may stray off its design, but must fit the port.
@@ -294,6 +302,18 @@ class NodeSpec:
     @property
     def has_camera(self) -> bool:
         return self.node_from_cam is not None
+
+    def mount_rotation_sigma_rad(self, camera: "CameraModel") -> float:
+        """The mount's rotation σ with the intrinsics' folded in, for a solve that holds
+        the camera model fixed: a principal point σ_c px off turns every ray by σ_c/f, as
+        a mount error does; a focal error σ_f turns a ray θ off the axis by σ_f·θ, at most
+        at the half field of view — a bound, not a model, since the turn varies across
+        the image."""
+        if self.focal_sigma_frac == 0 and self.principal_sigma_px == 0:
+            return float(self.mount_sigma_rad)
+        half_fov = float(np.arctan(0.5 * np.hypot(camera.width, camera.height) / camera.fx))
+        return float(np.sqrt(self.mount_sigma_rad**2 + (self.principal_sigma_px / camera.fx) ** 2
+                             + (self.focal_sigma_frac * half_fov) ** 2))
 
     @property
     def code_letters(self) -> str:

@@ -41,7 +41,7 @@ from camchain.geometry import invert_pose, rotation_angle_rad, transform_points
 from camchain.graph.bundle import LedObservation, gtsam_calibration
 from camchain.graph.solve import BASE_SIGMA, HUBER_K, Link, floored_covariance, pose3, relative_chi2
 from camchain.graph.stream_factors import (
-    EPOCH_STRIDE, TIE_SIGMA, MotionModel, bend_key, bend_offset_drift, bend_offset_prior, bend_tie, camera_key, led_key, led_tie, motion_factor, mount_key, mount_tie, offset_key, pose_key,
+    EPOCH_STRIDE, TIE_SIGMA, MotionModel, intrinsics_key, bend_key, bend_offset_drift, bend_offset_prior, bend_tie, camera_key, led_key, led_tie, motion_factor, mount_key, mount_tie, offset_key, pose_key,
 )
 from camchain.pipeline import Localisation, LocaliserConfig, localise
 from camchain.spec import ChainSpec
@@ -277,6 +277,19 @@ class Localiser:
                 out[node] = (self._values.atPose3(key).matrix(), self._marginal(key))
         return out
 
+    def intrinsics(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+        """Camera node id -> (its estimated fx, fy, cx, cy in px, their 1-σ), for every
+        camera whose intrinsics are self-calibrated (its spec states an intrinsics σ)."""
+        out = {}
+        for node in range(self.chain.node_count):
+            key = intrinsics_key(node)
+            if self._values.exists(key):
+                cal = self._values.atCal3DS2(key)
+                cov = self._marginal(key)
+                sigma = np.sqrt(np.diag(cov)[[0, 1, 3, 4]]) if cov.shape == (9, 9) else np.full(4, np.nan)
+                out[node] = (np.array([cal.fx(), cal.fy(), cal.px(), cal.py()]), sigma)
+        return out
+
     # --- internals ------------------------------------------------------------------
     def _marginal(self, key: int) -> np.ndarray:
         """The marginal covariance of ``key``; NaN (and a warning) where the smoother's
@@ -287,7 +300,7 @@ class Localiser:
         except RuntimeError as exc:
             log.warning("no covariance for %s: %s", gtsam.DefaultKeyFormatter(key),
                         str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__)
-            return np.full((6, 6), np.nan)
+            return np.full((9, 9) if gtsam.Symbol(key).chr() == ord("k") else (6, 6), np.nan)
 
     def _now(self) -> float:
         return self._times[-1] if self._times else 0.0
@@ -337,9 +350,12 @@ class Localiser:
             noise = gtsam.noiseModel.Isotropic.Sigma(2, float(o.sigma_px))
             if self.config.robust:
                 noise = gtsam.noiseModel.Robust.Create(huber, noise)
-            graph.add(gtsam.GenericProjectionFactorCal3DS2(np.asarray(o.uv_px, dtype=float), noise,
-                                                           camera_key(epoch, o.cam_id),
-                                                           led_key(epoch, o.node_id, o.led_index), self._cal))
+            uv, cam_key, led = np.asarray(o.uv_px, dtype=float), camera_key(epoch, o.cam_id), led_key(epoch, o.node_id,
+                                                                                                     o.led_index)
+            if self._exists(intrinsics_key(o.cam_id), values):
+                graph.add(gtsam.GeneralSFMFactor2Cal3DS2(uv, noise, cam_key, led, intrinsics_key(o.cam_id)))
+            else:
+                graph.add(gtsam.GenericProjectionFactorCal3DS2(uv, noise, cam_key, led, self._cal))
 
     def _add_camera(self, epoch: int, cam: int, poses: dict[int, np.ndarray], graph: gtsam.NonlinearFactorGraph,
                     values: gtsam.Values) -> None:
@@ -349,18 +365,40 @@ class Localiser:
         if self._exists(camera_key(epoch, cam), values):
             return
         spec = self.chain.nodes[cam]
-        if spec.mount_sigma_rad <= 0 and spec.mount_sigma_m <= 0:
+        # The intrinsics a variable of their own (`_add_intrinsics`) or folded into the
+        # mount's rotation σ, as a single frame's solve does.
+        own_intrinsics = self._add_intrinsics(cam, graph, values)
+        rotation_sigma = spec.mount_sigma_rad if own_intrinsics else spec.mount_rotation_sigma_rad(self.chain.camera)
+        if rotation_sigma <= 0 and spec.mount_sigma_m <= 0:
             values.insert(camera_key(epoch, cam), pose3(poses[cam] @ spec.node_from_cam))
             graph.add(gtsam.BetweenFactorPose3(pose_key(epoch, cam), camera_key(epoch, cam), pose3(spec.node_from_cam),
                                                gtsam.noiseModel.Isotropic.Sigma(6, TIE_SIGMA)))
             return
         if not self._exists(mount_key(cam), values):
-            sigmas = np.array([max(spec.mount_sigma_rad, TIE_SIGMA)] * 3 + [max(spec.mount_sigma_m, TIE_SIGMA)] * 3)
+            sigmas = np.array([max(rotation_sigma, TIE_SIGMA)] * 3 + [max(spec.mount_sigma_m, TIE_SIGMA)] * 3)
             values.insert(mount_key(cam), pose3(spec.node_from_cam))
             graph.add(gtsam.PriorFactorPose3(mount_key(cam), pose3(spec.node_from_cam),
                                              gtsam.noiseModel.Diagonal.Sigmas(sigmas)))
         values.insert(camera_key(epoch, cam), pose3(poses[cam] @ self._static_pose(mount_key(cam), values)))
         graph.add(mount_tie(epoch, cam))
+
+    def _add_intrinsics(self, cam: int, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> bool:
+        """K(cam): the camera's own calibration (fx, fy, s, u0, v0, k1, k2, p1, p2), a
+        static variable about the chain's model with the spec's focal and principal
+        point σ (skew and distortion held: 1e-6), when it states either; True if so. A
+        focal error moves an off-axis LED by σ_f·r, which no mount turn can explain:
+        repeated every frame, only a variable of its own keeps it from biasing the mount."""
+        spec = self.chain.nodes[cam]
+        if spec.focal_sigma_frac <= 0 and spec.principal_sigma_px <= 0:
+            return False
+        if not self._exists(intrinsics_key(cam), values):
+            cam_model = self.chain.camera
+            sigma_f = max(spec.focal_sigma_frac, 1e-9)
+            sigma_c = max(spec.principal_sigma_px, 1e-6)
+            sigmas = np.array([sigma_f * cam_model.fx, sigma_f * cam_model.fy, 1e-6, sigma_c, sigma_c] + [1e-6] * 4)
+            values.insert(intrinsics_key(cam), self._cal)
+            graph.add(gtsam.PriorFactorCal3DS2(intrinsics_key(cam), self._cal, gtsam.noiseModel.Diagonal.Sigmas(sigmas)))
+        return True
 
     def _add_led(self, epoch: int, node: int, k: int, poses: dict[int, np.ndarray], graph: gtsam.NonlinearFactorGraph,
                  values: gtsam.Values) -> None:
@@ -397,7 +435,7 @@ class Localiser:
             self._done[epoch] = self.estimate(epoch)
         stamps: dict[int, float] = {}
         for key in values.keys():
-            if gtsam.Symbol(key).chr() in (ord("m"), ord("p")):
+            if gtsam.Symbol(key).chr() in (ord("m"), ord("p"), ord("k")):
                 self._static.add(key)
             else:
                 stamps[key] = float(gtsam.Symbol(key).index() // EPOCH_STRIDE)

@@ -216,17 +216,14 @@ def stated_tolerance(chain: ChainSpec, hardware: HardwareError) -> ChainSpec:
     localiser is told how far a real node may be from its spec, never by how much this
     one is.
 
-    The intrinsics' error enters as mount rotation: a principal point σ_c px off turns
-    every ray by σ_c/f, as a mount error does; a focal error σ_f turns a ray θ off the
-    axis by σ_f·θ, at most at the half field of view — a bound, not a model, since the
-    turn varies across the image.
+    The intrinsics' error is stated as the node camera's focal and principal-point σ: a
+    single frame's solve folds them into the mount's rotation σ
+    (`NodeSpec.mount_rotation_sigma_rad`), the streaming smoother estimates them.
     """
-    camera = chain.camera
-    half_fov = float(np.arctan(0.5 * np.hypot(camera.width, camera.height) / camera.fx))
-    mount_rad = float(np.sqrt(np.deg2rad(hardware.mount_deg) ** 2 + (hardware.principal_px / camera.fx) ** 2
-                              + (hardware.focal_pct / 100.0 * half_fov) ** 2))
     nodes = tuple(
-        replace(n, led_sigma_m=hardware.led_mm * 1e-3, mount_sigma_rad=mount_rad, mount_sigma_m=hardware.mount_mm * 1e-3)
+        replace(n, led_sigma_m=hardware.led_mm * 1e-3, mount_sigma_rad=float(np.deg2rad(hardware.mount_deg)),
+                mount_sigma_m=hardware.mount_mm * 1e-3, focal_sigma_frac=hardware.focal_pct / 100.0,
+                principal_sigma_px=hardware.principal_px)
         for n in chain.nodes
     )
     return replace(chain, nodes=nodes)

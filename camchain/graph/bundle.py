@@ -219,11 +219,12 @@ def _add_mounts(
     out = set()
     for cam in cameras:
         spec = chain.nodes[cam]
-        if spec.mount_sigma_rad <= 0 and spec.mount_sigma_m <= 0:
+        rotation_sigma = spec.mount_rotation_sigma_rad(chain.camera)  # the intrinsics' σ folded in
+        if rotation_sigma <= 0 and spec.mount_sigma_m <= 0:
             continue
         mount = pose3(spec.node_from_cam)
         values.insert(C(cam), pose3(world_from_node[cam]).compose(mount))
-        sigmas = np.array([max(spec.mount_sigma_rad, MIN_SIGMA)] * 3 + [max(spec.mount_sigma_m, MIN_SIGMA)] * 3)
+        sigmas = np.array([max(rotation_sigma, MIN_SIGMA)] * 3 + [max(spec.mount_sigma_m, MIN_SIGMA)] * 3)
         graph.add(gtsam.BetweenFactorPose3(X(cam), C(cam), mount, gtsam.noiseModel.Diagonal.Sigmas(sigmas)))
         out.add(cam)
     return out

@@ -3,7 +3,8 @@ node per epoch, and the chain's static calibration shared by every epoch.
 
 Keys. Per epoch k: X(k, i) the pose of node i, C(k, i) the world pose of node i's
 camera, L(k, 3i + j) the world position of LED j of node i. Static: M(i) node i's
-camera mount (node_from_cam), P(3i + j) LED j's position in its node's frame.
+camera mount (node_from_cam), P(3i + j) LED j's position in its node's frame, K(i) node
+i's camera calibration (when its spec states an intrinsics σ).
 
 A real node's mount and LEDs differ from their calibration by an error that is the
 same in every frame (a bias, not noise). The batch localiser can only widen each
@@ -46,6 +47,11 @@ def led_key(epoch: int, node: int, led: int) -> int:
 
 def mount_key(node: int) -> int:
     return gtsam.symbol("m", node)
+
+
+def intrinsics_key(node: int) -> int:
+    """K(i): node i's camera calibration (a Cal3DS2), static."""
+    return gtsam.symbol("k", node)
 
 
 def offset_key(node: int, led: int) -> int:

@@ -35,7 +35,7 @@ log = logging.getLogger(__name__)
 FORMAT_NAME = "camchain-node-spec"
 FORMAT_VERSION = 1
 #: The stated 1-σ fields (`NodeSpec`); optional on reading (older files: the defaults).
-SIGMA_KEYS = ("led_sigma_m", "mount_sigma_rad", "mount_sigma_m")
+SIGMA_KEYS = ("led_sigma_m", "mount_sigma_rad", "mount_sigma_m", "focal_sigma_frac", "principal_sigma_px")
 PathOrFile = str | os.PathLike[str] | IO[str]
 
 

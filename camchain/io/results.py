@@ -16,7 +16,7 @@ from camchain.frames import Frame
 from camchain.io.camera_yaml import save_camera_model
 from camchain.io.dataset import dataset_record
 from camchain.io.files import write_atomic, write_json_atomic
-from camchain.io.node_yaml import save_node_spec
+from camchain.io.node_yaml import SIGMA_KEYS, save_node_spec
 from camchain.spec import ChainSpec, NodeSpec, default_node_spec
 
 log = logging.getLogger(__name__)
@@ -55,7 +55,7 @@ def same_node_spec(a: NodeSpec, b: NodeSpec) -> bool:
     return (poses_equal and np.array_equal(a.led_positions_in_node, b.led_positions_in_node)
             and a.led_colours == b.led_colours and a.body_radius_m == b.body_radius_m
             and a.body_length_m == b.body_length_m and a.led_intensity == b.led_intensity
-            and (a.led_sigma_m, a.mount_sigma_rad, a.mount_sigma_m) == (b.led_sigma_m, b.mount_sigma_rad, b.mount_sigma_m))
+            and all(getattr(a, k) == getattr(b, k) for k in SIGMA_KEYS))
 
 
 def write_node_specs(out_dir: Path, chain: ChainSpec, folder: str = "node_specs") -> dict[int, str]:

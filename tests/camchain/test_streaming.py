@@ -42,15 +42,16 @@ def true_poses(spec: ChainSpec, time_s: float) -> dict[int, np.ndarray]:
     return poses
 
 
-def pixels(spec: ChainSpec, poses, rng, cameras=None, mount_error=None) -> list[LedObservation]:
-    """Every LED of the next four nodes, projected through the true camera, with noise."""
+def pixels(spec: ChainSpec, poses, rng, cameras=None, mount_error=None, lenses=None) -> list[LedObservation]:
+    """Every LED of the next four nodes, projected through the true camera (``lenses``:
+    node id -> its own camera model), with noise."""
     out = []
     for cam in cameras if cameras is not None else range(spec.node_count - 1):
         mount = spec.nodes[cam].node_from_cam @ (mount_error or {}).get(cam, np.eye(4))
         cam_from_world = invert_pose(poses[cam] @ mount)
         for node in range(cam + 1, min(cam + 5, spec.node_count)):
             leds = transform_points(cam_from_world, transform_points(poses[node], spec.nodes[node].led_positions_in_node))
-            uv = spec.camera.project(leds) + rng.normal(0.0, PIXEL_SIGMA, (3, 2))
+            uv = (lenses or {}).get(cam, spec.camera).project(leds) + rng.normal(0.0, PIXEL_SIGMA, (3, 2))
             out += [LedObservation(cam, node, k, uv[k], PIXEL_SIGMA) for k in range(3)]
     return out
 
@@ -60,13 +61,14 @@ def start_near(poses, rng, sigma=0.01):
             for n, p in poses.items()}
 
 
-def run(spec, epochs, seed=0, mount_error=None, cameras_at=None):
+def run(spec, epochs, seed=0, mount_error=None, cameras_at=None, lenses=None):
     rng = np.random.default_rng(seed)
     loc = Localiser(spec)
     for k in range(epochs):
         poses = true_poses(spec, k * PERIOD_S)
         cameras = cameras_at(k) if cameras_at else None
-        loc.add_epoch(EpochInput(k * PERIOD_S, start_near(poses, rng), pixels(spec, poses, rng, cameras, mount_error)))
+        loc.add_epoch(EpochInput(k * PERIOD_S, start_near(poses, rng),
+                                 pixels(spec, poses, rng, cameras, mount_error, lenses)))
     return loc
 
 
@@ -206,3 +208,15 @@ def test_self_calibration_recovers_a_known_mount_error():
 
 def _rotvec(rotation):
     return np.asarray(gtsam.Rot3.Logmap(gtsam.Rot3(rotation)), dtype=float)
+
+
+def test_self_calibration_estimates_a_cameras_focal_length():
+    spec = chain(MOUNT_SIGMA)
+    spec = replace(spec, nodes=tuple(replace(n, focal_sigma_frac=0.01, principal_sigma_px=1.0) for n in spec.nodes))
+    lens = replace(spec.camera, fx=spec.camera.fx * 1.012, fy=spec.camera.fy * 1.012)  # 1.2 σ long
+    loc = run(spec, epochs=12, seed=13, lenses={1: lens})
+    found, sigma = loc.intrinsics()[1]
+    assert sigma[0] < 0.01 * spec.camera.fx  # the data say more than the prior
+    assert abs(found[0] - lens.fx) < 3 * sigma[0] and abs(found[0] - lens.fx) < 0.5 * abs(lens.fx - spec.camera.fx)
+    others = loc.intrinsics()[3][0]  # a camera as specified stays near its model
+    assert abs(others[0] - spec.camera.fx) < 0.5 * abs(lens.fx - spec.camera.fx)
