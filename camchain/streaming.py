@@ -37,7 +37,7 @@ import numpy as np
 
 from camchain.errors import ConfigError
 from camchain.frames import Frame
-from camchain.geometry import invert_pose, rotation_angle_rad, transform_points
+from camchain.geometry import invert_pose, transform_points
 from camchain.graph.bundle import LedObservation, gtsam_calibration
 from camchain.graph.solve import BASE_SIGMA, HUBER_K, Link, floored_covariance, pose3, relative_chi2
 from camchain.graph.stream_factors import (
@@ -499,37 +499,3 @@ class Localiser:
         candidates = [c for c in (k - 1, k) if 0 <= c < len(self._times)]
         return min(candidates, key=lambda c: abs(self._times[c] - time_s))
 
-
-def stream_record(stream: Localiser) -> dict:
-    """result["stream"] without a truth (``camchain localise`` of a sequence): per epoch
-    the smoothed robot position and its σ, and the self-calibrated mounts with their
-    σ and their turn from the calibration, degrees."""
-    robot = stream.chain.node_count - 1
-    epochs = []
-    for k in range(stream.epochs):
-        est = stream.estimate(k)
-        pose = est.world_from_node.get(robot)
-        epochs.append({"epoch": k, "time_s": est.time_s, "robot_t_m": None if pose is None else pose[:3, 3].tolist(),
-                       "robot_sigma_m": None if pose is None else float(np.sqrt(np.trace(est.position_cov_world(robot)))),
-                       "nodes_placed": len(est.world_from_node)})
-    mounts = []
-    for cam, (mount, cov) in sorted(stream.calibration().items()):
-        turn = invert_pose(stream.chain.nodes[cam].node_from_cam)[:3, :3] @ mount[:3, :3]
-        mounts.append({"camera": cam, "node_from_cam": mount.tolist(),
-                       "turn_from_calibration_deg": float(np.degrees(rotation_angle_rad(turn))),
-                       "sigma_deg": float(np.degrees(np.sqrt(np.trace(cov[:3, :3]))))})
-    return {"window_epochs": stream.window, "epochs": epochs, "mounts": mounts}
-
-
-def robot_tum(stream: Localiser) -> str:
-    """The smoothed robot trajectory, TUM format (timestamp x y z qx qy qz qw)."""
-    robot = stream.chain.node_count - 1
-    lines = ["# timestamp x y z qx qy qz qw (camchain: smoothed robot pose)"]
-    for k in range(stream.epochs):
-        est = stream.estimate(k)
-        if robot in est.world_from_node:
-            pose = est.world_from_node[robot]
-            q = gtsam.Rot3(pose[:3, :3]).toQuaternion()
-            t = pose[:3, 3]
-            lines.append(f"{est.time_s:.6f} {t[0]:.6f} {t[1]:.6f} {t[2]:.6f} {q.x():.9f} {q.y():.9f} {q.z():.9f} {q.w():.9f}")
-    return "\n".join(lines) + "\n"

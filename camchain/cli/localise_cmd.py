@@ -17,7 +17,8 @@ from camchain.errors import ConfigError
 from camchain.evaluate import build_result, format_table
 from camchain.graph.aiding import aiding_factors
 from camchain.pipeline import LocaliserConfig, localise
-from camchain.streaming import Localiser, robot_tum, stream_record
+from camchain.stream_output import robot_tum, stream_record
+from camchain.streaming import Localiser
 
 HELP = """\
 Localise the chain from a dataset folder: DIR/dataset.json (chain length, spacing, the
