@@ -41,7 +41,7 @@ from camchain.geometry import invert_pose, transform_points
 from camchain.graph.bundle import LedObservation, gtsam_calibration
 from camchain.graph.solve import BASE_SIGMA, HUBER_K, Link, floored_covariance, pose3, relative_chi2
 from camchain.graph.stream_factors import (
-    EPOCH_STRIDE, TIE_SIGMA, MotionModel, intrinsics_key, bend_key, bend_offset_drift, bend_offset_prior, bend_tie, camera_key, led_key, led_tie, motion_factor, mount_key, mount_tie, offset_key, pose_key,
+    EPOCH_STRIDE, TIE_SIGMA, MotionModel, drift, intrinsics_key, moved_led_tie, seen_led_epoch, seen_led_key, bend_key, bend_offset_drift, bend_offset_prior, bend_tie, camera_key, led_key, led_tie, motion_factor, mount_key, mount_tie, offset_key, pose_key,
 )
 from camchain.pipeline import Localisation, LocaliserConfig, localise
 from camchain.spec import ChainSpec
@@ -56,6 +56,11 @@ GATE_CHI2 = 27.9
 #: iSAM2 relinearises a variable whose update exceeds this (rad, m).
 RELINEARIZE_THRESHOLD = 1e-4
 UPDATE_STEPS = 2  # each iSAM2 update is one Gauss–Newton step: one more for each new epoch
+#: Epochs a node's velocity is taken over (`Localiser._twist_estimate`), for the motion
+#: between an epoch's time and each camera's own capture. On a fast synthetic sway
+#: (tests/camchain/test_streaming.py) 1, 2, 3, 5 epochs gave nodes NEES 3.0, 3.5, 4.5,
+#: 6.0: a longer baseline lags a turn more than it averages.
+VELOCITY_EPOCHS = 1
 #: Epochs kept in the smoother: 1 s at 10 Hz; the cost of an update grows with it (older
 #: epochs still move when the static calibration does).
 WINDOW_EPOCHS = 10
@@ -73,9 +78,11 @@ class EpochInput:
     pose_links: list[Link] = field(default_factory=list)
     bend_sigma_rad: float | None = None
     snapshot: Localisation | None = None
+    capture_times_s: dict[int, float] = field(default_factory=dict)  # camera -> its capture time
 
     @classmethod
-    def from_localisation(cls, loc: Localisation, time_s: float) -> "EpochInput":
+    def from_localisation(cls, loc: Localisation, time_s: float,
+                          capture_times_s: dict[int, float] | None = None) -> "EpochInput":
         """The snapshot's measurements, without the nodes it does not vouch for (status
         "inconsistent": a link contradicts its chain, or a node is beyond the tether's
         reach): the smoother holds those by the motion model instead of taking in
@@ -85,7 +92,7 @@ class EpochInput:
         poses = {n: p for n, p in est.world_from_node.items() if n not in doubted}
         leds = [o for o in loc.led_observations if o.cam_id not in doubted and o.node_id not in doubted]
         links = [ln for ln in loc.pose_links if ln.from_id not in doubted and ln.to_id not in doubted]
-        return cls(float(time_s), poses, leds, links, est.bend_sigma_rad, loc)
+        return cls(float(time_s), poses, leds, links, est.bend_sigma_rad, loc, dict(capture_times_s or {}))
 
 
 @dataclass
@@ -140,6 +147,7 @@ class Localiser:
         self._static: set[int] = set()
         self._done: dict[int, StreamEstimate] = {}  # epochs marginalised out: their last estimate
         self._spans: list[dict[int, int]] = []  # per epoch, the spans with a bend residual B: i -> j
+        self._twists: list[dict[int, np.ndarray]] = []  # per epoch, each node's velocity before it
         self._cal = gtsam_calibration(chain.camera)
         self._times: list[float] = []
         self._placed: list[set[int]] = []
@@ -188,13 +196,15 @@ class Localiser:
         frames = [latest[k] for k in sorted(latest)]
         detections = {det.node_id: det for _, det in sorted(self._messages, key=lambda m: m[0]) if det.node_id not in latest}
         stamps = [f.timestamp_s for f in frames] + [t for t, det in self._messages if det.node_id not in latest]
-        self._pending, self._messages = [], []
+        messages, self._pending, self._messages = self._messages, [], []
         t = time_s if time_s is not None else (float(np.median(stamps)) if stamps else self._now())
         t0 = time.perf_counter()
         snapshot = (localise(frames, self.chain, self.config, extra_factors=extra_factors, detections=detections)
                     if frames or detections else None)
         snapshot_s = time.perf_counter() - t0
-        est = self.add_epoch(EpochInput.from_localisation(snapshot, t) if snapshot else EpochInput(t, {}, []))
+        times = {f.node_id: float(f.timestamp_s) for f in frames}
+        times.update({det.node_id: float(tm) for tm, det in messages if det.node_id in detections})
+        est = self.add_epoch(EpochInput.from_localisation(snapshot, t, times) if snapshot else EpochInput(t, {}, []))
         self.timings_s["snapshot"] = snapshot_s
         return est
 
@@ -234,10 +244,12 @@ class Localiser:
             dt = t - self._times[-1]
             for node in sorted(set(start) & self._placed[-1]):
                 graph.add(motion_factor(pose_key(epoch - 1, node), pose_key(epoch, node), dt, self.motion))
+        self._twists.append(self._twist_estimate(epoch))
         self._times.append(t)
         self._placed.append(set(start))
         obs = [o for o in epoch_input.led_observations if o.cam_id in start and o.node_id in start]
-        self._add_observations(epoch, obs, start, graph, values)
+        self._add_observations(epoch, obs, start, graph, values,
+                               {cam: tm - t for cam, tm in epoch_input.capture_times_s.items()})
         self._solve(graph, values)
         est = self.estimate(epoch)
         est.snapshot = epoch_input.snapshot
@@ -338,27 +350,43 @@ class Localiser:
         return values.exists(key) or self._values.exists(key)
 
     def _add_observations(self, epoch: int, obs: list[LedObservation], poses: dict[int, np.ndarray],
-                          graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> None:
+                          graph: gtsam.NonlinearFactorGraph, values: gtsam.Values,
+                          delays: dict[int, float] | None = None) -> None:
         """Projection factors C(k, cam) → L(k, led) for ``obs``, with the camera and LED
-        variables (tied to their nodes through the static mount and offset) they need."""
+        variables (tied to their nodes through the static mount and offset) they need.
+        A camera that captured ``delays[cam]`` s off the epoch's time saw every node moved
+        on by its constant-velocity step (`stream_factors.drift`, the velocity of the
+        last two epochs): its camera pose and the LEDs it saw (copies Q of its own) are
+        tied there."""
+        twists = self._twists[epoch]
+        moved: dict[tuple[int, int], gtsam.Pose3] = {}  # (camera, node) -> that node's drift
+        for o in obs:
+            step = drift(twists.get(o.node_id), (delays or {}).get(o.cam_id, 0.0))
+            if step is not None and twists.get(o.cam_id) is not None:
+                moved[(o.cam_id, o.node_id)] = step
         for cam in sorted({o.cam_id for o in obs}):
-            self._add_camera(epoch, cam, poses, graph, values)
-        for node, k in sorted({(o.node_id, o.led_index) for o in obs}):
+            own = drift(twists.get(cam), (delays or {}).get(cam, 0.0))
+            self._add_camera(epoch, cam, poses, graph, values, own if any(c == cam for c, _ in moved) else None)
+        for node, k in sorted({(o.node_id, o.led_index) for o in obs if (o.cam_id, o.node_id) not in moved}):
             self._add_led(epoch, node, k, poses, graph, values)
+        for (cam, node), step in moved.items():
+            for k in sorted({o.led_index for o in obs if (o.cam_id, o.node_id) == (cam, node)}):
+                self._add_led(epoch, node, k, poses, graph, values, (cam, step))
         huber = gtsam.noiseModel.mEstimator.Huber.Create(HUBER_K)
         for o in obs:
             noise = gtsam.noiseModel.Isotropic.Sigma(2, float(o.sigma_px))
             if self.config.robust:
                 noise = gtsam.noiseModel.Robust.Create(huber, noise)
-            uv, cam_key, led = np.asarray(o.uv_px, dtype=float), camera_key(epoch, o.cam_id), led_key(epoch, o.node_id,
-                                                                                                     o.led_index)
+            uv, cam_key = np.asarray(o.uv_px, dtype=float), camera_key(epoch, o.cam_id)
+            led = (seen_led_key(epoch, o.cam_id, o.node_id, o.led_index) if (o.cam_id, o.node_id) in moved
+                   else led_key(epoch, o.node_id, o.led_index))
             if self._exists(intrinsics_key(o.cam_id), values):
                 graph.add(gtsam.GeneralSFMFactor2Cal3DS2(uv, noise, cam_key, led, intrinsics_key(o.cam_id)))
             else:
                 graph.add(gtsam.GenericProjectionFactorCal3DS2(uv, noise, cam_key, led, self._cal))
 
     def _add_camera(self, epoch: int, cam: int, poses: dict[int, np.ndarray], graph: gtsam.NonlinearFactorGraph,
-                    values: gtsam.Values) -> None:
+                    values: gtsam.Values, step: gtsam.Pose3 | None = None) -> None:
         """C(k, cam), tied to its node through the static mount M(cam) (prior: the stated
         σ, floored at `TIE_SIGMA`), or through the nominal mount when the spec states it
         exact (σ 0: a variable would only make the system ill-conditioned)."""
@@ -369,9 +397,11 @@ class Localiser:
         # mount's rotation σ, as a single frame's solve does.
         own_intrinsics = self._add_intrinsics(cam, graph, values)
         rotation_sigma = spec.mount_sigma_rad if own_intrinsics else spec.mount_rotation_sigma_rad(self.chain.camera)
+        moved = np.eye(4) if step is None else step.matrix()  # the node's drift to the capture time
         if rotation_sigma <= 0 and spec.mount_sigma_m <= 0:
-            values.insert(camera_key(epoch, cam), pose3(poses[cam] @ spec.node_from_cam))
-            graph.add(gtsam.BetweenFactorPose3(pose_key(epoch, cam), camera_key(epoch, cam), pose3(spec.node_from_cam),
+            values.insert(camera_key(epoch, cam), pose3(poses[cam] @ moved @ spec.node_from_cam))
+            graph.add(gtsam.BetweenFactorPose3(pose_key(epoch, cam), camera_key(epoch, cam),
+                                               pose3(moved @ spec.node_from_cam),
                                                gtsam.noiseModel.Isotropic.Sigma(6, TIE_SIGMA)))
             return
         if not self._exists(mount_key(cam), values):
@@ -379,8 +409,8 @@ class Localiser:
             values.insert(mount_key(cam), pose3(spec.node_from_cam))
             graph.add(gtsam.PriorFactorPose3(mount_key(cam), pose3(spec.node_from_cam),
                                              gtsam.noiseModel.Diagonal.Sigmas(sigmas)))
-        values.insert(camera_key(epoch, cam), pose3(poses[cam] @ self._static_pose(mount_key(cam), values)))
-        graph.add(mount_tie(epoch, cam))
+        values.insert(camera_key(epoch, cam), pose3(poses[cam] @ moved @ self._static_pose(mount_key(cam), values)))
+        graph.add(mount_tie(epoch, cam, step))
 
     def _add_intrinsics(self, cam: int, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> bool:
         """K(cam): the camera's own calibration (fx, fy, s, u0, v0, k1, k2, p1, p2), a
@@ -401,18 +431,21 @@ class Localiser:
         return True
 
     def _add_led(self, epoch: int, node: int, k: int, poses: dict[int, np.ndarray], graph: gtsam.NonlinearFactorGraph,
-                 values: gtsam.Values) -> None:
+                 values: gtsam.Values, seen: tuple[int, gtsam.Pose3] | None = None) -> None:
         """L(k, ·), tied to its node through the static offset P (prior: the stated σ,
-        floored at `TIE_SIGMA`), or at its nominal place when the spec states it exact."""
-        if self._exists(led_key(epoch, node, k), values):
+        floored at `TIE_SIGMA`), or at its nominal place when the spec states it exact;
+        ``seen`` (camera, drift): the copy Q where that camera saw it, its node moved on."""
+        key = led_key(epoch, node, k) if seen is None else seen_led_key(epoch, seen[0], node, k)
+        if self._exists(key, values):
             return
         spec = self.chain.nodes[node]
+        moved = np.eye(4) if seen is None else seen[1].matrix()
         nominal = np.asarray(spec.led_positions_in_node[k], dtype=float)
         if spec.led_sigma_m <= 0:
-            values.insertPoint3(led_key(epoch, node, k), transform_points(poses[node], nominal[None])[0])
-            rng = float(np.linalg.norm(nominal))
-            graph.add(gtsam.BearingRangeFactor3D(pose_key(epoch, node), led_key(epoch, node, k),
-                                                 gtsam.Unit3(gtsam.Point3(*nominal)), rng,
+            in_node = transform_points(moved, nominal[None])[0]
+            values.insertPoint3(key, transform_points(poses[node], in_node[None])[0])
+            rng = float(np.linalg.norm(in_node))
+            graph.add(gtsam.BearingRangeFactor3D(pose_key(epoch, node), key, gtsam.Unit3(gtsam.Point3(*in_node)), rng,
                                                  gtsam.noiseModel.Diagonal.Sigmas(
                                                      np.array([TIE_SIGMA / rng] * 2 + [TIE_SIGMA]))))
             return
@@ -421,8 +454,20 @@ class Localiser:
             graph.add(gtsam.PriorFactorPoint3(offset_key(node, k), nominal,
                                               gtsam.noiseModel.Isotropic.Sigma(3, max(spec.led_sigma_m, TIE_SIGMA))))
         offset = (values if values.exists(offset_key(node, k)) else self._values).atPoint3(offset_key(node, k))
-        values.insertPoint3(led_key(epoch, node, k), transform_points(poses[node], np.asarray(offset)[None])[0])
-        graph.add(led_tie(epoch, node, k))
+        values.insertPoint3(key, transform_points(poses[node] @ moved, np.asarray(offset)[None])[0])
+        graph.add(led_tie(epoch, node, k) if seen is None else moved_led_tie(epoch, seen[0], node, k, seen[1]))
+
+    def _twist_estimate(self, epoch: int) -> dict[int, np.ndarray]:
+        """Node id -> its velocity (body frame, gtsam order ω, v; per s) over the last
+        `VELOCITY_EPOCHS` epochs: Log(X(k−1−n)⁻¹·X(k−1))/Δt (a longer baseline averages
+        the epochs' own errors, a shorter one follows a turn); empty before two epochs."""
+        back = min(VELOCITY_EPOCHS, epoch - 1)
+        if back < 1 or self._times[-1] - self._times[-1 - back] <= 0:
+            return {}
+        dt = self._times[-1] - self._times[-1 - back]
+        older, newer = self._epoch_poses(epoch - 1 - back), self._epoch_poses(epoch - 1)
+        return {n: np.asarray(gtsam.Pose3.Logmap(pose3(older[n]).between(pose3(newer[n]))), dtype=float) / dt
+                for n in newer if n in older}
 
     def _static_pose(self, key: int, values: gtsam.Values) -> np.ndarray:
         return (values if values.exists(key) else self._values).atPose3(key).matrix()
@@ -437,6 +482,8 @@ class Localiser:
         for key in values.keys():
             if gtsam.Symbol(key).chr() in (ord("m"), ord("p"), ord("k")):
                 self._static.add(key)
+            elif gtsam.Symbol(key).chr() == ord("q"):
+                stamps[key] = float(seen_led_epoch(key))
             else:
                 stamps[key] = float(gtsam.Symbol(key).index() // EPOCH_STRIDE)
         stamps.update({key: float(latest) for key in self._static})

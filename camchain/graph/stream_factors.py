@@ -84,27 +84,37 @@ def motion_factor(key_a: int, key_b: int, dt_s: float, model: MotionModel) -> gt
     return gtsam.BetweenFactorPose3(key_a, key_b, gtsam.Pose3(), model.noise(dt_s))
 
 
-def _mount_error(this: gtsam.CustomFactor, values: gtsam.Values, jacobians: list | None) -> np.ndarray:
-    """e = Log((X·M)⁻¹·C): the camera sits on its node through the mount."""
-    kx, km, kc = this.keys()
-    x, m, c = values.atPose3(kx), values.atPose3(km), values.atPose3(kc)
-    h_x, h_m = np.zeros((6, 6), order="F"), np.zeros((6, 6), order="F")
-    xm = x.compose(m, h_x, h_m)
-    h_a, h_c = np.zeros((6, 6), order="F"), np.zeros((6, 6), order="F")
-    rel = xm.between(c, h_a, h_c)
-    h_log = np.zeros((6, 6), order="F")
-    err = gtsam.Pose3.Logmap(rel, h_log)
-    if jacobians is not None:
-        jacobians[0] = h_log @ h_a @ h_x
-        jacobians[1] = h_log @ h_a @ h_m
-        jacobians[2] = h_log @ h_c
-    return np.asarray(err, dtype=float).ravel()
+def _mount_error(drift: gtsam.Pose3 | None):  # type: ignore[no-untyped-def]
+    """e = Log((X·D·M)⁻¹·C): the camera sits on its node through the mount, its node
+    moved by D (a constant) since the epoch's time."""
+
+    def error(this: gtsam.CustomFactor, values: gtsam.Values, jacobians: list | None) -> np.ndarray:
+        kx, km, kc = this.keys()
+        x, m, c = values.atPose3(kx), values.atPose3(km), values.atPose3(kc)
+        h_d = np.eye(6, order="F")
+        if drift is not None:
+            x = x.compose(drift, h_d)
+            h_d = np.array(h_d, order="F")
+        h_x, h_m = np.zeros((6, 6), order="F"), np.zeros((6, 6), order="F")
+        xm = x.compose(m, h_x, h_m)
+        h_a, h_c = np.zeros((6, 6), order="F"), np.zeros((6, 6), order="F")
+        rel = xm.between(c, h_a, h_c)
+        h_log = np.zeros((6, 6), order="F")
+        err = gtsam.Pose3.Logmap(rel, h_log)
+        if jacobians is not None:
+            jacobians[0] = h_log @ h_a @ h_x @ h_d
+            jacobians[1] = h_log @ h_a @ h_m
+            jacobians[2] = h_log @ h_c
+        return np.asarray(err, dtype=float).ravel()
+
+    return error
 
 
-def mount_tie(epoch: int, node: int) -> gtsam.CustomFactor:
-    """C(k, i) = X(k, i)·M(i), to `TIE_SIGMA`."""
+def mount_tie(epoch: int, node: int, drift: gtsam.Pose3 | None = None) -> gtsam.CustomFactor:
+    """C(k, i) = X(k, i)·D·M(i), to `TIE_SIGMA`; D (default none) is how far node i
+    moved between the epoch's time and its camera's capture (`drift`)."""
     return gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(6, TIE_SIGMA),
-                              [pose_key(epoch, node), mount_key(node), camera_key(epoch, node)], _mount_error)
+                              [pose_key(epoch, node), mount_key(node), camera_key(epoch, node)], _mount_error(drift))
 
 
 def led_tie(epoch: int, node: int, led: int) -> gtsam.NonlinearFactor:
@@ -113,6 +123,48 @@ def led_tie(epoch: int, node: int, led: int) -> gtsam.NonlinearFactor:
     callback)."""
     return gtsam.ReferenceFrameFactorPoint3Pose3(offset_key(node, led), pose_key(epoch, node), led_key(epoch, node, led),
                                                  gtsam.noiseModel.Isotropic.Sigma(3, TIE_SIGMA))
+
+
+def seen_led_key(epoch: int, cam: int, node: int, led: int) -> int:
+    """Q(k, cam, 3i + j): LED j of node i where camera ``cam`` saw it, at its own capture
+    time (a camera captured off the epoch's time sees the chain moved)."""
+    return gtsam.symbol("q", (epoch * 10_000 + cam) * 10_000 + 3 * node + led)
+
+
+def seen_led_epoch(key: int) -> int:
+    return int(gtsam.Symbol(key).index() // 100_000_000)
+
+
+def _moved_led_error(drift: gtsam.Pose3):  # type: ignore[no-untyped-def]
+    def error(this: gtsam.CustomFactor, values: gtsam.Values, jacobians: list | None) -> np.ndarray:
+        kx, kp, kq = this.keys()
+        h_d = np.zeros((6, 6), order="F")
+        x = values.atPose3(kx).compose(drift, h_d)
+        h_x, h_p = np.zeros((3, 6), order="F"), np.zeros((3, 3), order="F")
+        world = x.transformFrom(values.atPoint3(kp), h_x, h_p)
+        if jacobians is not None:
+            jacobians[0] = h_x @ h_d
+            jacobians[1] = h_p
+            jacobians[2] = -np.eye(3)
+        return np.asarray(world, dtype=float).ravel() - np.asarray(values.atPoint3(kq), dtype=float).ravel()
+
+    return error
+
+
+def moved_led_tie(epoch: int, cam: int, node: int, led: int, drift: gtsam.Pose3) -> gtsam.CustomFactor:
+    """Q(k, cam, ·) = X(k, i)·D·P: the LED at camera ``cam``'s capture time, node i moved
+    by D since the epoch's time (`drift`), to `TIE_SIGMA`."""
+    return gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(3, TIE_SIGMA),
+                              [pose_key(epoch, node), offset_key(node, led), seen_led_key(epoch, cam, node, led)],
+                              _moved_led_error(drift))
+
+
+def drift(twist: np.ndarray | None, dt_s: float) -> gtsam.Pose3 | None:
+    """How far a node moving at ``twist`` (body frame, rad/s and m/s, gtsam order ω, v)
+    moves in ``dt_s``: Exp(ξ·Δt), the constant-velocity step; None when it does not."""
+    if twist is None or abs(dt_s) < 1e-6 or not np.any(twist):
+        return None
+    return gtsam.Pose3.Expmap(np.asarray(twist, dtype=float) * float(dt_s))
 
 
 def bend_key(epoch: int, node: int) -> int:

@@ -16,7 +16,7 @@ from camchain.geometry import invert_pose, make_pose, rotation_from_rotvec, tran
 from camchain.graph.bundle import LedObservation
 from camchain.graph.solve import Link
 from camchain.graph.stream_factors import (
-    MotionModel, bend_key, bend_tie, camera_key, led_key, led_tie, motion_factor, mount_key, mount_tie, offset_key, pose_key,
+    MotionModel, bend_key, bend_tie, camera_key, led_key, moved_led_tie, seen_led_key, led_tie, motion_factor, mount_key, mount_tie, offset_key, pose_key,
 )
 from camchain.streaming import EpochInput, Localiser
 
@@ -110,12 +110,17 @@ def test_the_motion_and_tie_factors_jacobians_match_numerical_derivatives():
     values.insert(mount_key(1), _pose(3))
     values.insert(camera_key(1, 1), _pose(4))
     _numerical_jacobian_check(mount_tie(1, 1), values, [pose_key(1, 1), mount_key(1), camera_key(1, 1)])
+    step = gtsam.Pose3.Expmap(np.array([0.02, -0.01, 0.03, 0.01, 0.002, -0.004]))
+    _numerical_jacobian_check(mount_tie(1, 1, step), values, [pose_key(1, 1), mount_key(1), camera_key(1, 1)])
     values.insert(pose_key(1, 2), _pose(5))
     values.insertPoint3(bend_key(1, 1), np.array([0.01, -0.02, 0.005]))
     _numerical_jacobian_check(bend_tie(1, 1, 2), values, [pose_key(1, 1), pose_key(1, 2), bend_key(1, 1)])
     values.insertPoint3(offset_key(1, 2), np.array([0.01, 0.02, -0.03]))
     values.insertPoint3(led_key(1, 1, 2), np.array([0.5, -0.2, 1.0]))
     _numerical_jacobian_check(led_tie(1, 1, 2), values, [offset_key(1, 2), pose_key(1, 1), led_key(1, 1, 2)])
+    values.insertPoint3(seen_led_key(1, 0, 1, 2), np.array([0.4, -0.1, 1.1]))
+    _numerical_jacobian_check(moved_led_tie(1, 0, 1, 2, step), values, [pose_key(1, 1), offset_key(1, 2),
+                                                                        seen_led_key(1, 0, 1, 2)])
     # and it ties what it says: zero where L = X·P
     x, p = values.atPose3(pose_key(1, 1)), values.atPoint3(offset_key(1, 2))
     tied = gtsam.Values(values)
@@ -220,3 +225,33 @@ def test_self_calibration_estimates_a_cameras_focal_length():
     assert abs(found[0] - lens.fx) < 3 * sigma[0] and abs(found[0] - lens.fx) < 0.5 * abs(lens.fx - spec.camera.fx)
     others = loc.intrinsics()[3][0]  # a camera as specified stays near its model
     assert abs(others[0] - spec.camera.fx) < 0.5 * abs(lens.fx - spec.camera.fx)
+
+
+def test_each_cameras_capture_time_is_used():
+    """Free-running cameras capture up to ±50 ms off the epoch while the chain sways fast
+    (8× the other tests: the far node moves 2 m/s): told their capture times, the
+    smoother moves each camera's view on by the nodes' velocity and its σ becomes honest;
+    not told, it is overconfident (a wrong sign would be far worse than either). The
+    error itself does not improve here: the velocity comes from the estimates of the
+    last epochs, whose noise at this speed costs as much as it saves."""
+    spec = chain()
+    moving = MotionModel(speed_m_s=1.0, turn_rad_s=1.0)
+    phase = {cam: 0.05 * np.sin(2.0 * cam) for cam in range(spec.node_count - 1)}  # fixed per camera
+    nees = {}
+    for told in (False, True):
+        rng = np.random.default_rng(17)
+        loc = Localiser(spec, motion=moving)
+        chi2 = []
+        for k in range(10):
+            t = k * PERIOD_S
+            obs = []
+            for cam, dt in phase.items():  # each camera sees the chain at its own time
+                obs += pixels(spec, true_poses(spec, 8 * (t + dt)), rng, cameras=[cam])
+            est = loc.add_epoch(EpochInput(t, start_near(true_poses(spec, 8 * t), rng), obs,
+                                           capture_times_s={c: t + dt for c, dt in phase.items()} if told else {}))
+            truth = true_poses(spec, 8 * t)
+            for node in range(1, spec.node_count):
+                e = truth[node][:3, 3] - est.world_from_node[node][:3, 3]
+                chi2.append(e @ np.linalg.solve(est.position_cov_world(node), e))
+        nees[told] = np.mean(chi2[20:])
+    assert nees[False] > 7.0 and 1.0 < nees[True] < 5.0, nees
