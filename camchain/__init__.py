@@ -61,7 +61,8 @@ from camchain.io.camera_yaml import load_camera_model, save_camera_model
 from camchain.io.dataset import Dataset, load_dataset
 from camchain.io.node_yaml import load_node_spec, save_node_spec
 from camchain.pipeline import Localisation, LocaliserConfig, localise
-from camchain.streaming import EpochInput, Localiser, StreamEstimate
+from camchain.stream_data import EpochInput, StreamEstimate
+from camchain.streaming import Localiser
 from camchain.graph.stream_factors import MotionModel
 from camchain.spec import NODE_DESIGNS, ChainSpec, LedColour, NodeDesign, NodeSpec, default_node_spec, node_design
 from camchain.trials import format_trials, summarise_trials

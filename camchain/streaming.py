@@ -30,12 +30,11 @@ from __future__ import annotations
 import bisect
 import logging
 import time
-from dataclasses import dataclass, field
 
 import gtsam
 import numpy as np
 
-from camchain.errors import ConfigError
+from camchain.errors import ConfigError, SolveError
 from camchain.frames import Frame
 from camchain.geometry import invert_pose, transform_points
 from camchain.graph.bundle import LedObservation, gtsam_calibration
@@ -43,7 +42,8 @@ from camchain.graph.solve import BASE_SIGMA, HUBER_K, Link, floored_covariance, 
 from camchain.graph.stream_factors import (
     EPOCH_STRIDE, TIE_SIGMA, MotionModel, drift, intrinsics_key, moved_led_tie, seen_led_epoch, seen_led_key, bend_key, bend_offset_drift, bend_offset_prior, bend_tie, camera_key, led_key, led_tie, motion_factor, mount_key, mount_tie, offset_key, pose_key,
 )
-from camchain.pipeline import Localisation, LocaliserConfig, localise
+from camchain.pipeline import LocaliserConfig, localise
+from camchain.stream_data import EpochInput, StreamEstimate
 from camchain.spec import ChainSpec
 from camchain.vision import decode_detections, observe_camera
 from camchain.vision.detect import FrameDetections
@@ -64,54 +64,6 @@ VELOCITY_EPOCHS = 1
 #: Epochs kept in the smoother: 1 s at 10 Hz; the cost of an update grows with it (older
 #: epochs still move when the static calibration does).
 WINDOW_EPOCHS = 10
-
-
-@dataclass
-class EpochInput:
-    """What one epoch adds: its time, where its own solve put the nodes (the initial
-    values), the LED pixels that are measurements, the sheath-only relative poses and
-    the bend prior's σ per span the data gave (None: the config's)."""
-
-    time_s: float
-    world_from_node: dict[int, np.ndarray]
-    led_observations: list[LedObservation]
-    pose_links: list[Link] = field(default_factory=list)
-    bend_sigma_rad: float | None = None
-    snapshot: Localisation | None = None
-    capture_times_s: dict[int, float] = field(default_factory=dict)  # camera -> its capture time
-
-    @classmethod
-    def from_localisation(cls, loc: Localisation, time_s: float,
-                          capture_times_s: dict[int, float] | None = None) -> "EpochInput":
-        """The snapshot's measurements, without the nodes it does not vouch for (status
-        "inconsistent": a link contradicts its chain, or a node is beyond the tether's
-        reach): the smoother holds those by the motion model instead of taking in
-        pixels the snapshot itself doubts."""
-        est = loc.estimate
-        doubted = {n for n, status in est.status.items() if status.startswith("inconsistent")}
-        poses = {n: p for n, p in est.world_from_node.items() if n not in doubted}
-        leds = [o for o in loc.led_observations if o.cam_id not in doubted and o.node_id not in doubted]
-        links = [ln for ln in loc.pose_links if ln.from_id not in doubted and ln.to_id not in doubted]
-        return cls(float(time_s), poses, leds, links, est.bend_sigma_rad, loc, dict(capture_times_s or {}))
-
-
-@dataclass
-class StreamEstimate:
-    """The estimate at one epoch: node id -> (4, 4) world pose and 6×6 covariance
-    (gtsam tangent order ω, v, at the node), for the nodes the chain reaches (with
-    ``Localiser(covariances="robot")``, the robot's covariance only); the epoch's own
-    snapshot (the frame-by-frame result), when it had one."""
-
-    epoch: int
-    time_s: float
-    world_from_node: dict[int, np.ndarray] = field(default_factory=dict)
-    covariance: dict[int, np.ndarray] = field(default_factory=dict)
-    snapshot: Localisation | None = None
-    timings_s: dict[str, float] = field(default_factory=dict)  # its update's: snapshot, smoother (s)
-
-    def position_cov_world(self, node: int) -> np.ndarray:
-        rot = self.world_from_node[node][:3, :3]
-        return rot @ self.covariance[node][3:, 3:] @ rot.T
 
 
 class Localiser:
@@ -148,6 +100,7 @@ class Localiser:
         self._done: dict[int, StreamEstimate] = {}  # epochs marginalised out: their last estimate
         self._spans: list[dict[int, int]] = []  # per epoch, the spans with a bend residual B: i -> j
         self._twists: list[dict[int, np.ndarray]] = []  # per epoch, each node's velocity before it
+        self._first_live = 0  # the first epoch of the current smoother (`_restart`)
         self._cal = gtsam_calibration(chain.camera)
         self._times: list[float] = []
         self._placed: list[set[int]] = []
@@ -240,7 +193,7 @@ class Localiser:
                 graph.add(gtsam.BetweenFactorPose3(pose_key(epoch, link.from_id), pose_key(epoch, link.to_id),
                                                    pose3(link.node_i_from_node_j),
                                                    gtsam.noiseModel.Gaussian.Covariance(link.covariance)))
-        if epoch:
+        if epoch > self._first_live:
             dt = t - self._times[-1]
             for node in sorted(set(start) & self._placed[-1]):
                 graph.add(motion_factor(pose_key(epoch - 1, node), pose_key(epoch, node), dt, self.motion))
@@ -250,7 +203,18 @@ class Localiser:
         obs = [o for o in epoch_input.led_observations if o.cam_id in start and o.node_id in start]
         self._add_observations(epoch, obs, start, graph, values,
                                {cam: tm - t for cam, tm in epoch_input.capture_times_s.items()})
-        self._solve(graph, values)
+        try:
+            self._solve(graph, values)
+        except RuntimeError as exc:  # gtsam's elimination failed: never lose the sequence for it
+            if self._first_live == epoch:
+                raise SolveError(f"the streaming smoother cannot solve epoch {epoch}: "
+                                 f"{str(exc).strip().splitlines()[0] if str(exc).strip() else exc}") from None
+            log.warning("the smoother's update failed at epoch %d (%s): it restarts there, the epochs before "
+                        "kept as they were", epoch, str(exc).strip().splitlines()[0] if str(exc).strip() else exc)
+            for kept in (self._times, self._placed, self._twists, self._spans):
+                kept.pop()
+            self._restart(epoch)
+            return self.add_epoch(epoch_input)
         est = self.estimate(epoch)
         est.snapshot = epoch_input.snapshot
         self.timings_s = {"smoother": time.perf_counter() - t0}
@@ -317,7 +281,19 @@ class Localiser:
     def _now(self) -> float:
         return self._times[-1] if self._times else 0.0
 
+    def _restart(self, epoch: int) -> None:
+        """A fresh smoother from ``epoch`` on (static calibration back to its stated
+        prior: what the old one learnt cannot be carried without its information); the
+        epochs before keep their last poses, their covariances unknown (NaN)."""
+        for old in range(len(self._done), epoch):
+            poses = {n: self._values.atPose3(pose_key(old, n)).matrix() for n in self._placed[old]}
+            self._done[old] = StreamEstimate(old, self._times[old], poses, {n: np.full((6, 6), np.nan) for n in poses})
+        self._isam = gtsam.IncrementalFixedLagSmoother(float(self.window), self._isam.params())
+        self._static, self._values, self._first_live = set(), gtsam.Values(), epoch
+
     def _epoch_poses(self, epoch: int) -> dict[int, np.ndarray]:
+        if epoch in self._done:
+            return dict(self._done[epoch].world_from_node)
         return {n: self._values.atPose3(pose_key(epoch, n)).matrix() for n in self._placed[epoch]}
 
     def _add_bend(self, epoch: int, nodes: list[int], epoch_input: EpochInput, graph: gtsam.NonlinearFactorGraph,
@@ -338,7 +314,7 @@ class Localiser:
             if (a, b) in sheath:
                 continue
             span_sigma = sigma * (b - a) ** 2
-            previous = self._spans[-2].get(a) if epoch and len(self._spans) > 1 else None
+            previous = self._spans[-2].get(a) if epoch > self._first_live and len(self._spans) > 1 else None
             drift = bend_offset_drift(epoch, a, dt, span_sigma) if previous == b else None
             start = self._values.atPoint3(bend_key(epoch - 1, a)) if drift is not None else np.zeros(3)
             values.insertPoint3(bend_key(epoch, a), np.asarray(start, dtype=float))

@@ -28,7 +28,8 @@ from camchain.io.camera_yaml import load_camera_model
 from camchain.io.node_yaml import chain_with_node_specs
 from camchain.pipeline import Localisation, LocaliserConfig, localise
 from camchain.spec import DEFAULT_DESIGN, ChainSpec
-from camchain.streaming import Localiser, StreamEstimate
+from camchain.stream_data import StreamEstimate
+from camchain.streaming import Localiser
 from render.capture import capture_schedule, check_capture
 from render.faults import Fault, FaultPlan, plan_faults
 from render.hardware import HardwareError, built_cameras, built_chain, clamp_errors

@@ -18,7 +18,8 @@ from camchain.frames import ChainTruth, Frame
 from camchain.geometry import invert_pose, rotation_angle_rad
 from camchain.pipeline import Localisation
 from camchain.spec import ChainSpec
-from camchain.streaming import Localiser, StreamEstimate
+from camchain.stream_data import StreamEstimate
+from camchain.streaming import Localiser
 
 
 NAMES = ("snapshot", "filtered", "smoothed")

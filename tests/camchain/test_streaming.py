@@ -18,7 +18,8 @@ from camchain.graph.solve import Link
 from camchain.graph.stream_factors import (
     MotionModel, bend_key, bend_tie, camera_key, led_key, moved_led_tie, seen_led_key, led_tie, motion_factor, mount_key, mount_tie, offset_key, pose_key,
 )
-from camchain.streaming import EpochInput, Localiser
+from camchain.stream_data import EpochInput
+from camchain.streaming import Localiser
 
 PIXEL_SIGMA = 0.1
 PERIOD_S = 0.1
@@ -255,3 +256,33 @@ def test_each_cameras_capture_time_is_used():
                 chi2.append(e @ np.linalg.solve(est.position_cov_world(node), e))
         nees[told] = np.mean(chi2[20:])
     assert nees[False] > 7.0 and 1.0 < nees[True] < 5.0, nees
+
+
+def test_a_failed_update_restarts_the_smoother_and_keeps_the_sequence():
+    spec = chain()
+    loc = run(spec, epochs=3, seed=19)
+    before = loc.estimate(2).world_from_node[5].copy()
+    class FailsOnce:  # gtsam's elimination gives up once (an ill-conditioned system)
+        def __init__(self, inner):
+            self.inner, self.failed = inner, False
+
+        def update(self, *args):
+            if not self.failed:
+                self.failed = True
+                raise RuntimeError("Indeterminate linear system detected while working near variable x300005")
+            return self.inner.update(*args)
+
+        def __getattr__(self, name):
+            return getattr(self.inner, name)
+
+    loc._isam = FailsOnce(loc._isam)
+    rng = np.random.default_rng(20)
+    poses = true_poses(spec, 3 * PERIOD_S)
+    est = loc.add_epoch(EpochInput(3 * PERIOD_S, start_near(poses, rng), pixels(spec, poses, rng)))
+    assert loc.epochs == 4 and set(est.world_from_node) == set(range(spec.node_count))
+    assert np.linalg.norm(est.world_from_node[5][:3, 3] - poses[5][:3, 3]) < 0.1
+    assert np.allclose(loc.estimate(2).world_from_node[5], before)  # kept as it was ...
+    assert np.isnan(loc.estimate(2).covariance[5]).all()  # ... its σ no longer known
+    poses = true_poses(spec, 4 * PERIOD_S)
+    loc.add_epoch(EpochInput(4 * PERIOD_S, start_near(poses, rng), pixels(spec, poses, rng)))  # and it goes on
+    assert np.isfinite(loc.estimate(4).covariance[5]).all()
