@@ -92,6 +92,10 @@ class Localiser:
         params = gtsam.ISAM2Params()
         params.setRelinearizeThreshold(RELINEARIZE_THRESHOLD)
         params.relinearizeSkip = 1
+        # QR, not Cholesky: the ties (σ 1e-4) beside the weak start priors (σ 10 rad, 100 m)
+        # span twelve orders of information, and Cholesky gave up on a 10 Hz sequence's
+        # first epoch (the batch refinement falls back to QR for the same reason).
+        params.setFactorization("QR")
         # Fixed lag over epoch numbers (the keys' timestamps): an epoch more than `window`
         # behind the latest is marginalised into a prior on what remains; the static
         # calibration is always kept (its timestamp is renewed every update).
