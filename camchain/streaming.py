@@ -92,10 +92,11 @@ class Localiser:
         params = gtsam.ISAM2Params()
         params.setRelinearizeThreshold(RELINEARIZE_THRESHOLD)
         params.relinearizeSkip = 1
-        # QR, not Cholesky: the ties (σ 1e-4) beside the weak start priors (σ 10 rad, 100 m)
+        # Cholesky first; the ties (σ 1e-4) beside the weak start priors (σ 10 rad, 100 m)
         # span twelve orders of information, and Cholesky gave up on a 10 Hz sequence's
-        # first epoch (the batch refinement falls back to QR for the same reason).
-        params.setFactorization("QR")
+        # first epoch: then the smoother restarts with QR (about 4× slower per update
+        # here), as the batch refinement falls back to QR for the same reason.
+        params.setFactorization("CHOLESKY")
         # Fixed lag over epoch numbers (the keys' timestamps): an epoch more than `window`
         # behind the latest is marginalised into a prior on what remains; the static
         # calibration is always kept (its timestamp is renewed every update).
@@ -210,11 +211,12 @@ class Localiser:
         try:
             self._solve(graph, values)
         except RuntimeError as exc:  # gtsam's elimination failed: never lose the sequence for it
-            if self._first_live == epoch:
-                raise SolveError(f"the streaming smoother cannot solve epoch {epoch}: "
-                                 f"{str(exc).strip().splitlines()[0] if str(exc).strip() else exc}") from None
-            log.warning("the smoother's update failed at epoch %d (%s): it restarts there, the epochs before "
-                        "kept as they were", epoch, str(exc).strip().splitlines()[0] if str(exc).strip() else exc)
+            why = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            qr = self._isam.params().getFactorization() == "QR"
+            if self._first_live == epoch and qr:
+                raise SolveError(f"the streaming smoother cannot solve epoch {epoch}: {why}") from None
+            log.warning("the smoother's update failed at epoch %d (%s): it restarts there with QR, the epochs "
+                        "before kept as they were", epoch, why)
             for kept in (self._times, self._placed, self._twists, self._spans):
                 kept.pop()
             self._restart(epoch)
@@ -292,7 +294,9 @@ class Localiser:
         for old in range(len(self._done), epoch):
             poses = {n: self._values.atPose3(pose_key(old, n)).matrix() for n in self._placed[old]}
             self._done[old] = StreamEstimate(old, self._times[old], poses, {n: np.full((6, 6), np.nan) for n in poses})
-        self._isam = gtsam.IncrementalFixedLagSmoother(float(self.window), self._isam.params())
+        params = self._isam.params()
+        params.setFactorization("QR")
+        self._isam = gtsam.IncrementalFixedLagSmoother(float(self.window), params)
         self._static, self._values, self._first_live = set(), gtsam.Values(), epoch
 
     def _epoch_poses(self, epoch: int) -> dict[int, np.ndarray]:
