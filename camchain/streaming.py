@@ -114,7 +114,6 @@ class Localiser:
         self._late: list[Frame] = []
         self._values = gtsam.Values()  # the latest estimate of every variable
         self.rejected: list[tuple[int, int, int]] = []  # (epoch, camera, node): late triplets gated out
-        self.timings_s: dict[str, float] = {}  # the last update's: snapshot (batch localise), smoother
 
     # --- input ----------------------------------------------------------------------
     def add_frame(self, frame: Frame) -> None:
@@ -163,7 +162,7 @@ class Localiser:
         times = {f.node_id: float(f.timestamp_s) for f in frames}
         times.update({det.node_id: float(tm) for tm, det in messages if det.node_id in detections})
         est = self.add_epoch(EpochInput.from_localisation(snapshot, t, times) if snapshot else EpochInput(t, {}, []))
-        self.timings_s["snapshot"] = snapshot_s
+        est.timings_s["snapshot"] = snapshot_s
         return est
 
     def add_epoch(self, epoch_input: EpochInput) -> StreamEstimate:
@@ -223,7 +222,7 @@ class Localiser:
             return self.add_epoch(epoch_input)
         est = self.estimate(epoch)
         est.snapshot = epoch_input.snapshot
-        self.timings_s = {"smoother": time.perf_counter() - t0}
+        est.timings_s = {"smoother": time.perf_counter() - t0}
         return est
 
     # --- output ---------------------------------------------------------------------

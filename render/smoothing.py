@@ -33,7 +33,6 @@ def stream_update(stream: Localiser, frames: list[Frame], time_s: float, extra_f
     for frame in frames:
         stream.add_frame(_stamped(frame, time_s) if stamp else frame)
     est = stream.update(time_s, extra_factors=extra_factors)
-    est.timings_s = dict(stream.timings_s)
     assert est.snapshot is not None
     return est.snapshot, est
 
