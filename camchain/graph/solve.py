@@ -132,15 +132,17 @@ def marginals_of(graph: gtsam.NonlinearFactorGraph, result: gtsam.Values, keys: 
 
 
 def worst_per_neighbourhood(chi2_by_link: dict[tuple[int, int], float]) -> list[tuple[int, int]]:
-    """Outlier links to drop in one round: worst first, skipping any link that shares a
-    node with one already dropped this round (a bad link inflates its neighbours' χ²,
-    so they are judged again after the next solve)."""
+    """Outlier links to drop in one round: worst first, skipping any link whose span of
+    nodes overlaps one already dropped this round. A bad link i→j bends every node
+    between i and j out of shape through the bend prior, so the links over those
+    nodes fail too; they are judged again after the next solve."""
     dropped: list[tuple[int, int]] = []
-    touched: set[int] = set()
+    spans: list[tuple[int, int]] = []
     for link in sorted(chi2_by_link, key=chi2_by_link.get, reverse=True):
-        if touched.isdisjoint(link):
+        lo, hi = min(link), max(link)
+        if all(hi < a or lo > b for a, b in spans):
             dropped.append(link)
-            touched.update(link)
+            spans.append((lo, hi))
     return dropped
 
 
