@@ -227,13 +227,13 @@ def record_fake_frames(recording, path, count: int):  # type: ignore[no-untyped-
             log.log(frame)
     return frames
 
-def small_rendered_run(out, *, seed: int):
+def small_rendered_run(out, *, seed: int, design: str = "ring70-peek"):
     """``camchain run --out out`` of a small chain (4 m, 5 nodes, 320x240 frames): a
     rendered frame set and its result, in a few seconds."""
     from camchain.cli.main import main
 
     assert main(["run", "--length", "4", "--resolution", "320x240", "--seed", str(seed), "--out", str(out),
-                 "--no-progress"]) == 0
+                 "--node-design", design, "--no-progress"]) == 0
     return out
 
 

@@ -14,8 +14,9 @@ What is left out takes its default, and the manifest says which it took (`Manife
 ``schema`` camchain.dataset/1; ``camera`` camera.yaml; ``images`` the folder
 ``images`` with files node_NNN.png / .jpg (NNN = node id); ``world_from_base``
 the identity (node 0 at the world's origin); ``node_design`` ring28 (the LED layout of
-every node, `camchain.spec.NODE_DESIGNS`); ``node_specs`` none (every node built to
-the design). A key the format does not have is refused when it looks like a misspelt
+every node, `camchain.spec.NODE_DESIGNS`: the thesis's node, which every dataset
+written before the ring70-peek default was built to); ``node_specs`` none (every node
+built to the design). A key the format does not have is refused when it looks like a misspelt
 known key (named, with the nearest one); any other is ignored with a warning (another
 tool's note), and ``camchain dataset check`` reports every one.
 
@@ -39,7 +40,7 @@ import numpy as np
 
 from camchain.errors import ConfigError
 from camchain.io.files import MAX_TEXT_FILE_BYTES, read_text_bounded
-from camchain.spec import DEFAULT_DESIGN, NODE_DESIGNS
+from camchain.spec import LEGACY_DESIGN, NODE_DESIGNS
 
 log = logging.getLogger(__name__)
 
@@ -218,7 +219,7 @@ def parse_manifest(root: Path, *, allow_outside: bool = False,
     if base_value is None:
         defaults.append("world_from_base the identity (node 0 at the world's origin)")
     base = np.eye(4) if base_value is None else take(check_rigid_pose, base_value, "world_from_base")
-    design = _given(meta, "node_design", DEFAULT_DESIGN, defaults, "the LED layout of every node")
+    design = _given(meta, "node_design", LEGACY_DESIGN, defaults, "the LED layout of every node")
     if not isinstance(design, str) or design not in NODE_DESIGNS:
         problems.append(f"unknown node design {str(design)[:20]!r}; choose one of {', '.join(NODE_DESIGNS)}")
     specs = take(node_spec_files, root, meta.get("node_specs"), count, allow_outside)

@@ -85,13 +85,13 @@ def test_calibrated_node_spec_is_used(tmp_path):
     from camchain.io.node_yaml import save_node_spec
     from camchain.spec import NodeSpec, default_node_spec
 
-    design = default_node_spec(2)
+    design = default_node_spec(2, design="ring28")  # ring70's LEDs ×1.15 would not pass the port
     centre = design.led_positions_in_node.mean(axis=0)
     measured = NodeSpec(centre + 1.15 * (design.led_positions_in_node - centre), design.led_colours,
                         design.node_from_cam)
     path = tmp_path / "node2.yaml"
     save_node_spec(measured, path)
-    out = run_closed_loop(length_m=4.0, seed=2, progress=False, node_spec_files={2: str(path)})
+    out = run_closed_loop(length_m=4.0, seed=2, progress=False, node_spec_files={2: str(path)}, node_design="ring28")
     # Rendered: node 2's LEDs, as camera 1 detects them, sit at the calibrated positions
     # (measured 0.17-0.29 px off, seeds 2-4), not the design's (1.2-3.4 px away).
     camera_from_node2 = invert_pose(out.truth.world_from_node[1] @ out.chain.nodes[1].node_from_cam) \

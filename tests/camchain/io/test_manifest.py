@@ -16,6 +16,7 @@ from camchain.cli.main import main
 from camchain.errors import ConfigError
 from camchain.io.dataset import load_dataset
 from camchain.io.manifest import load_manifest
+from camchain.spec import LEGACY_DESIGN
 from helpers import jpeg_4_4_4_q99, small_rendered_run
 
 # What `camchain dataset check` asks of a JPEG: stronger compression loses faint LEDs.
@@ -34,8 +35,9 @@ images:
 
 @pytest.fixture(scope="module")
 def rendered(tmp_path_factory):
-    """A small rendered run: its frames stand in for a real node camera's."""
-    return small_rendered_run(tmp_path_factory.mktemp("manifest") / "run", seed=4)
+    """A small rendered run: its frames stand in for a real node camera's. A manifest
+    that names no node design means the thesis's ring28, so the nodes are built to it."""
+    return small_rendered_run(tmp_path_factory.mktemp("manifest") / "run", seed=4, design=LEGACY_DESIGN)
 
 
 def hand_made(rendered, root, manifest=MINIMAL):
