@@ -508,7 +508,7 @@ class ChainScene:
         except Exception as exc:  # noqa: BLE001 - GL errors come in many types
             raise RenderError(f"rendering failed ({exc}); {EGL_FIX}") from exc
         # pyrender writes colour gamma-encoded (pow 1/2.2) in 8 bits: undo it.
-        colour = _LINEAR_FROM_GAMMA[colour_u8]
+        colour = cv2.LUT(np.ascontiguousarray(colour_u8), _LINEAR_FROM_GAMMA)  # = _LINEAR_FROM_GAMMA[colour_u8]
         return self.warp_of(node_id).warp(colour, np.ascontiguousarray(depth, dtype=np.float32))
 
     def range_m(self, depth_m: np.ndarray, node_id: int | None = None) -> np.ndarray:

@@ -227,18 +227,23 @@ def apply_water(
     out = colour.astype(np.float32, copy=True)
     if water.is_clear:
         return out
-    c = water.attenuation_rgb_per_m.astype(np.float32)
-    veiling = water.veiling_light_rgb.astype(np.float32)
-    z = np.where(range_m > 0.0, range_m, np.float32(np.inf))[..., None]
-    transmission = np.multiply(z, -c)  # in place from here on: (H, W, 3) float32
+    height, width = range_m.shape
+    # Per-channel constants tiled along a (H, W·3) row view: the same float32 products
+    # as broadcasting (3,) over (H, W, 3), without numpy's 3-long inner loop (≈ 4× faster).
+    c = np.tile(-water.attenuation_rgb_per_m.astype(np.float32), width)
+    veiling = np.tile(water.veiling_light_rgb.astype(np.float32), width)
+    z = np.where(range_m > 0.0, range_m, np.float32(np.inf))
+    transmission = np.repeat(z, 3, axis=1)  # (H, W·3) float32, in place from here on
+    transmission *= c
     np.exp(transmission, out=transmission)  # 0 where there is no hit
-    out *= transmission
+    flat = out.reshape(height, 3 * width)
+    flat *= transmission
     if lamp_at_camera:
-        out *= transmission
+        flat *= transmission
     # + B∞ (1 − t)  ==  + B∞ − B∞ t
-    out += veiling
+    flat += veiling
     transmission *= veiling
-    out -= transmission
+    flat -= transmission
     return out
 
 
@@ -309,6 +314,33 @@ def halo_sigma_rad(range_m: np.ndarray, water: WaterModel) -> np.ndarray:
     return water.halo_angle_rad * np.sqrt(water.scattering_rgb_per_m * z)
 
 
+def _window(
+    shape: tuple[int, ...], centre_uv: np.ndarray, cov_px2: np.ndarray, window_sigmas: float
+) -> tuple[tuple[slice, slice], np.ndarray, float] | None:
+    """A unit-peak 2D Gaussian exp(−½ dᵀΣ⁻¹d) over a window of ``window_sigmas``
+    marginal σ round ``centre_uv``: (rows, columns) slices, (h, w) float32 weights, and
+    2π√det Σ, its integral (divide by it to normalise); None when the window misses the image."""
+    height, width = shape[:2]
+    s_uu, s_uv, s_vv = float(cov_px2[0, 0]), float(cov_px2[0, 1]), float(cov_px2[1, 1])
+    det = s_uu * s_vv - s_uv * s_uv
+    # The window spans window_sigmas marginal standard deviations along u and along v.
+    half_u = int(math.ceil(window_sigmas * math.sqrt(s_uu))) + 1
+    half_v = int(math.ceil(window_sigmas * math.sqrt(s_vv))) + 1
+    u0, v0 = int(round(centre_uv[0])), int(round(centre_uv[1]))
+    u_lo, u_hi = max(u0 - half_u, 0), min(u0 + half_u + 1, width)
+    v_lo, v_hi = max(v0 - half_v, 0), min(v0 + half_v + 1, height)
+    if u_lo >= u_hi or v_lo >= v_hi:
+        return None
+    du = (np.arange(u_lo, u_hi) - centre_uv[0]).astype(np.float32)
+    dv = (np.arange(v_lo, v_hi) - centre_uv[1]).astype(np.float32)
+    # −½ dᵀ Σ⁻¹ d with the 2×2 inverse written out.
+    a, b, c = -0.5 * s_vv / det, s_uv / det, -0.5 * s_uu / det
+    exponent = np.float32(a) * (du * du)[None, :] + np.float32(c) * (dv * dv)[:, None]
+    if s_uv != 0.0:
+        exponent += np.float32(b) * (dv[:, None] * du[None, :])
+    return (slice(v_lo, v_hi), slice(u_lo, u_hi)), np.exp(exponent, out=exponent), 2.0 * math.pi * math.sqrt(det)
+
+
 def _splat(
     image: np.ndarray,
     channel: int,
@@ -324,32 +356,17 @@ def _splat(
     Where ``occluder_range_m`` shows a surface nearer than ``source_range_m`` the light
     is blocked (a nearer node body hides the halo behind it).
     """
-    height, width = image.shape[:2]
-    s_uu, s_uv, s_vv = float(cov_px2[0, 0]), float(cov_px2[0, 1]), float(cov_px2[1, 1])
-    det = s_uu * s_vv - s_uv * s_uv
-    # The window spans window_sigmas marginal standard deviations along u and along v.
-    half_u = int(math.ceil(window_sigmas * math.sqrt(s_uu))) + 1
-    half_v = int(math.ceil(window_sigmas * math.sqrt(s_vv))) + 1
-    u0, v0 = int(round(centre_uv[0])), int(round(centre_uv[1]))
-    u_lo, u_hi = max(u0 - half_u, 0), min(u0 + half_u + 1, width)
-    v_lo, v_hi = max(v0 - half_v, 0), min(v0 + half_v + 1, height)
-    if u_lo >= u_hi or v_lo >= v_hi:
+    window = _window(image.shape, centre_uv, cov_px2, window_sigmas)
+    if window is None:
         return
-    du = (np.arange(u_lo, u_hi) - centre_uv[0]).astype(np.float32)
-    dv = (np.arange(v_lo, v_hi) - centre_uv[1]).astype(np.float32)
-    # −½ dᵀ Σ⁻¹ d with the 2×2 inverse written out.
-    a, b, c = -0.5 * s_vv / det, s_uv / det, -0.5 * s_uu / det
-    exponent = np.float32(a) * (du * du)[None, :] + np.float32(c) * (dv * dv)[:, None]
-    if s_uv != 0.0:
-        exponent += np.float32(b) * (dv[:, None] * du[None, :])
-    weights = np.exp(exponent, out=exponent)
+    (rows, cols), weights, integral = window
     # Normalise analytically (not by the window's sum) so an LED cut by the image border
     # loses the light that falls outside, as a real sensor would.
-    weights *= np.float32(energy / (2.0 * math.pi * math.sqrt(det)))
+    weights *= np.float32(energy / integral)
     if occluder_range_m is not None:
-        near = occluder_range_m[v_lo:v_hi, u_lo:u_hi]
+        near = occluder_range_m[rows, cols]
         weights[(near > 0.0) & (near < source_range_m - HALO_OCCLUDER_MARGIN_M)] = 0.0
-    image[v_lo:v_hi, u_lo:u_hi, channel] += weights
+    image[rows, cols, channel] += weights
 
 
 def _max_eigenvalue(cov: np.ndarray) -> float:
@@ -365,9 +382,12 @@ def _add_led(
     """One LED, in place: uv (2,) px, z m, angular_cov (2, 2) px²/rad², core, halo (3,) FS·px², halo_sigma (3,) rad."""
     disc_rad2 = 0.25 * (LED_EMITTER_RADIUS_M / z) ** 2
     core_cov = disc_rad2 * angular_cov + OPTICS_PSF_SIGMA_PX**2 * np.eye(2)
+    # The core's Gaussian is the same in every channel: one window, three energies.
+    window = _window(radiance.shape, uv, core_cov, CORE_WINDOW_SIGMAS) if np.any(core > 0) else None
     for ch in range(3):
-        if core[ch] > 0:
-            _splat(radiance, ch, uv, core_cov, core[ch], CORE_WINDOW_SIGMAS)
+        if core[ch] > 0 and window is not None:
+            (rows, cols), weights, integral = window
+            radiance[rows, cols, ch] += weights * np.float32(core[ch] / integral)
         if halo[ch] <= 0:
             continue
         for scale, weight in zip(HALO_COMPONENT_SCALES, HALO_COMPONENT_WEIGHTS):
@@ -480,7 +500,7 @@ def apply_sensor(
         raise ConfigError(f"only 1–8 bit output is supported, got {bits}")
     full_scale_dn = float(2**bits - 1)
     dn_per_electron = np.float32(full_scale_dn / electrons_at_full_scale)
-    signal_dn = np.clip(radiance, 0.0, None).astype(np.float32, copy=True)
+    signal_dn = np.maximum(radiance, np.float32(0.0), dtype=np.float32)  # = clip(·, 0, None), one pass
     signal_dn *= np.float32(full_scale_dn)
     # Poisson: var(e-) = mean(e-); in DN: var = signal_dn · dn_per_electron.
     sigma_dn = signal_dn * dn_per_electron
