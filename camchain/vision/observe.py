@@ -16,7 +16,17 @@ from camchain.errors import DetectionError
 from camchain.frames import Frame
 from camchain.spec import ChainSpec
 from camchain.vision.detect import DetectorConfig, FrameDetections, detect_leds
-from camchain.vision.pnp import PnpSolution, near_double_roots, p3p_degeneracy, p3p_solutions, solve_triplet
+from camchain.errors import ConfigError
+from camchain.vision.pnp import (
+    PnpSolution,
+    _check_p3p_input,
+    _check_sigma,
+    near_double_roots,
+    p3p_degeneracy,
+    p3p_solutions,
+    solve_triplet,
+)
+from camchain.vision.pnp_batch import degeneracies, p3p_roots, recovered_roots, reprojects, solve_batch
 from camchain.vision.triplets import Triplet, TripletConfig, select_triplets, triplet_candidates
 
 
@@ -137,12 +147,18 @@ def solve_candidates(
     *,
     reach_slack: float,
     max_curvature_per_m: float,
+    batched: bool = True,
 ) -> tuple[list[Triplet], dict[int, PnpSolution], dict[int, str]]:
     """PnP every candidate; keep the plausible; pick one per node by shape + prior cost.
 
     Returns the chosen triplets, their solutions, and for nodes whose candidates all
-    failed the physical prior, the reason.
+    failed the physical prior, the reason. ``batched``: every candidate's roots through
+    the prior at once (`camchain.vision.pnp_batch`); False: one `solve_triplet` per
+    candidate, the reference it must agree with (the same poses to rounding).
     """
+    if batched:
+        return _solve_candidates_batched(candidates, chain, cam_id, camera, reach_slack=reach_slack,
+                                         max_curvature_per_m=max_curvature_per_m)
     node_from_cam = chain.nodes[cam_id].node_from_cam
     lens = camera.camera if isinstance(camera, Frame) else camera  # a Frame: older callers
 
@@ -200,3 +216,83 @@ def _choose(candidates: list[Triplet], solved: dict[tuple[int, tuple[int, int, i
         for t in candidates if (t.node_id, t.blob_index) in solved
     ]
     return select_triplets(plausible)[0]
+
+
+def _solve_candidates_batched(
+    candidates: list[Triplet], chain: ChainSpec, cam_id: int, camera: CameraModel | Frame, *,
+    reach_slack: float, max_curvature_per_m: float,
+) -> tuple[list[Triplet], dict[int, PnpSolution], dict[int, str]]:
+    """`solve_candidates` with the candidates' P3P, prior and recovery batched."""
+    node_from_cam = chain.nodes[cam_id].node_from_cam
+    lens = camera.camera if isinstance(camera, Frame) else camera
+    keys = list(dict.fromkeys((t.node_id, t.blob_index) for t in candidates))  # each once, first-seen order
+    trips = {(t.node_id, t.blob_index): t for t in reversed(candidates)}  # the first with each key
+    if not keys:
+        return [], {}, {}
+    table = _candidate_table([trips[k] for k in keys], chain, cam_id, reach_slack, max_curvature_per_m)
+    leds, pixels, sigma, bounds, body, spans, led_sigma = table
+    why = degeneracies(pixels, lens)
+    usable = np.array([not w for w in why])
+    roots, owner = p3p_roots(leds[usable], pixels[usable], lens)
+    owner = np.flatnonzero(usable)[owner]
+    keep = reprojects(roots, leds[owner], pixels[owner], lens)
+    roots, owner = roots[keep], owner[keep]
+    found = [roots[owner == c] for c in range(len(keys))]
+
+    def solve(index: np.ndarray, extra: list[list[np.ndarray]]) -> list[tuple[PnpSolution | None, str]]:
+        own = [np.concatenate([found[c]] + [e[None] for e in more]) if more else found[c] for c, more in zip(index, extra)]
+        who = np.concatenate([np.full(len(r), i) for i, r in enumerate(own)]).astype(int)
+        stacked = np.concatenate(own) if who.size else np.zeros((0, 4, 4))
+        return solve_batch(leds[index], pixels[index], sigma[index], lens, node_from_cam, bounds[index], body[index],
+                           spans[index], led_sigma[index], stacked, who)
+
+    ready = np.flatnonzero(usable)
+    first = dict(zip(ready, solve(ready, [[] for _ in ready])))
+    solved: dict[tuple[int, tuple[int, int, int]], PnpSolution] = {}
+    failures: dict[int, str] = {}
+    for c, key in enumerate(keys):
+        solution, reason = first[c] if usable[c] else (None, f"rejected: no P3P solution ({why[c]})")
+        if solution is None:
+            failures.setdefault(key[0], reason)
+        else:
+            solved[key] = solution
+    # Root recovery (~10 P3P solves each) for the triplet chosen per node, and for the
+    # best-shaped one of a node none passed, as in the per-candidate path.
+    chosen = _choose(candidates, solved)
+    retry = {(t.node_id, t.blob_index) for t in chosen}
+    for trip in sorted(candidates, key=lambda t: t.score):
+        if trip.node_id not in {t.node_id for t in chosen} and trip.node_id not in {k[0] for k in retry}:
+            retry.add((trip.node_id, trip.blob_index))
+    again = np.array([c for c, key in enumerate(keys) if key in retry and usable[c]], dtype=int)
+    if again.size:
+        extra = recovered_roots(leds[again], pixels[again], sigma[again], lens, [found[c] for c in again])
+        more = np.array([c for c, e in zip(again, extra) if e], dtype=int)
+        if more.size:
+            for c, (solution, _) in zip(more, solve(more, [e for e in extra if e])):
+                if solution is not None:
+                    solved[keys[c]] = solution
+    chosen = _choose(candidates, solved)
+    solutions = {t.node_id: solved[(t.node_id, t.blob_index)] for t in chosen}
+    notes = {j: reason for j, reason in failures.items() if j not in solutions}
+    return chosen, solutions, notes
+
+
+def _candidate_table(trips: list[Triplet], chain: ChainSpec, cam_id: int, reach_slack: float,
+                     max_curvature_per_m: float):  # type: ignore[no-untyped-def]
+    """Per candidate, stacked: LEDs (C, 3, 3), pixels (C, 3, 2), σ (C, 3), (farthest,
+    nearest) range (C, 2), body (radius, length) (C, 2) or NaN where not tested (the
+    robot's body is not the node cylinder its spec describes), spans (C,), LED σ (C,);
+    the same input checks as `solve_triplet` (`ConfigError`)."""
+    nodes = sorted({t.node_id for t in trips})
+    leds_of = {j: _check_p3p_input(chain.nodes[j].led_positions_in_node, np.zeros((3, 2)))[0] for j in nodes}
+    bounds_of = {j: range_bounds_m(chain, j - cam_id, reach_slack, max_curvature_per_m) for j in nodes}
+    if any(np.isnan(b).any() for b in bounds_of.values()):
+        raise ConfigError(f"range bounds must be numbers, got {bounds_of}")
+    pixels = np.array([_check_p3p_input(leds_of[t.node_id], t.uv_px)[1] for t in trips])
+    sigma = np.array([_check_sigma(t.sigma_px) for t in trips])
+    body = np.array([(chain.nodes[t.node_id].body_radius_m, chain.nodes[t.node_id].body_length_m)
+                     if chain.nodes[t.node_id].has_camera else (np.nan, np.nan) for t in trips], dtype=float)
+    return (np.array([leds_of[t.node_id] for t in trips]), pixels, sigma,
+            np.array([bounds_of[t.node_id] for t in trips], dtype=float), body,
+            np.array([t.node_id - cam_id for t in trips], dtype=float),
+            np.array([chain.nodes[t.node_id].led_sigma_m for t in trips], dtype=float))

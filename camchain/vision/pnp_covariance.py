@@ -154,3 +154,104 @@ def pose_covariance(
         if extents[axis] ** 2 > cov[axis, axis]:
             cov[axis, axis] = extents[axis] ** 2  # adds independent variance along this axis: still PSD
     return cov
+
+
+# --- many poses at once ----------------------------------------------------------------
+def pose_covariances(
+    cam_from_node: np.ndarray,
+    leds_in_node: np.ndarray,
+    camera: CameraModel,
+    sigma_px: np.ndarray,
+    led_sigma_m: np.ndarray | float = 0.0,
+    *,
+    widen: bool = False,
+) -> np.ndarray:
+    """`pose_covariance` of N poses at once, (N, 6, 6), bit for bit: the same operations
+    on stacked arrays (stacked matmul and LAPACK calls give each slice the bits of the
+    single call; only the small least-squares fits stay one call per pose and axis).
+
+    cam_from_node : (N, 4, 4); leds_in_node : (N, K, 3) metres, node frame; sigma_px :
+    (N, K) pixels; led_sigma_m : (N,) or a scalar, metres per axis.
+    """
+    poses = np.asarray(cam_from_node, dtype=float).reshape(-1, 4, 4)
+    if len(poses) == 0:
+        return np.zeros((0, 6, 6))
+    leds = np.asarray(leds_in_node, dtype=float).reshape(len(poses), -1, 3)
+    count, k = len(poses), leds.shape[1]
+    rotation = poses[:, :3, :3]
+    points_in_cam = leds @ rotation.transpose(0, 2, 1) + poses[:, None, :3, 3]  # transform_points
+    d_uv_d_pc = camera.project_jacobian(points_in_cam.reshape(-1, 3)).reshape(count, k, 2, 3)
+    whitener = _whiteners(d_uv_d_pc, rotation, sigma_px, led_sigma_m)  # (N, 2K, 2K)
+    d_pn = np.zeros((k, 3, 6))
+    jac = np.empty((count, 2 * k, 6))
+    for n in range(count):  # reprojection_jacobian's einsum, pose by pose (its bits)
+        x, y, z = leds[n, :, 0], leds[n, :, 1], leds[n, :, 2]
+        d_pn[:, 0, 1], d_pn[:, 0, 2], d_pn[:, 1, 0], d_pn[:, 1, 2], d_pn[:, 2, 0], d_pn[:, 2, 1] = z, -y, -z, x, y, -x
+        d_pn[:, :, 3:] = np.eye(3)
+        jac[n] = np.einsum("kab,bc,kcd->kad", d_uv_d_pc[n], rotation[n], d_pn).reshape(-1, 6)
+    jac = whitener @ jac
+    info = jac.transpose(0, 2, 1) @ jac + np.diag([1.0 / PRIOR_SIGMA_ROT_RAD**2] * 3 + [1.0 / PRIOR_SIGMA_TRANS_M**2] * 3)
+    cov = np.linalg.inv(info)
+    cov = 0.5 * (cov + cov.transpose(0, 2, 1))
+    if not widen:
+        return cov
+    turned = np.stack([np.einsum("ij,sjk,lk->sli", rotation[n], _TURNS, leds[n]) for n in range(count)]) \
+        + poses[:, None, None, :3, 3]
+    pixels = camera.project(np.concatenate([points_in_cam[:, None], turned], axis=1).reshape(-1, 3))
+    pixels = pixels.reshape(count, 7, 2 * k)
+    second = (pixels[:, 1::2] + pixels[:, 2::2] - 2.0 * pixels[:, :1]) / _SECOND_DIFFERENCE_STEP_RAD**2  # (N, 3, 2K)
+    u, w = np.empty((count, 3, 2 * k)), np.empty((count, 3, 2 * k))
+    for axis in range(3):
+        others = np.delete(jac, axis, axis=2)
+        for n in range(count):  # matrix·vector as in pose_covariance (a stacked one rounds otherwise)
+            rhs = np.column_stack([jac[n, :, axis], whitener[n] @ second[n, axis]])
+            coefficients = np.linalg.lstsq(others[n], rhs, rcond=None)[0]
+            u[n, axis], w[n, axis] = (rhs - others[n] @ coefficients).T
+    extents = likelihood_extents_rad(u.reshape(-1, 2 * k), 0.5 * w.reshape(-1, 2 * k)).reshape(count, 3)
+    # Squared one by one: a scalar's ** (libm pow) and an array's (x·x) differ in the last bit.
+    variance = np.array([e**2 for e in extents.ravel()]).reshape(count, 3)
+    axes = np.arange(3)
+    cov[:, axes, axes] = np.maximum(cov[:, axes, axes], variance)  # widen only: still PSD
+    return cov
+
+
+def _whiteners(
+    d_uv_d_pc: np.ndarray, rotation: np.ndarray, sigma_px: np.ndarray, led_sigma_m: np.ndarray | float
+) -> np.ndarray:
+    """(N, 2K, 2K) block-diagonal W^½ of `_whitener`, for N poses."""
+    count, k = d_uv_d_pc.shape[:2]
+    d_uv_d_led = d_uv_d_pc @ rotation[:, None]  # (N, K, 2, 3)
+    sigma = np.asarray(sigma_px, dtype=float).reshape(count, k)
+    led_sigma = np.broadcast_to(np.asarray(led_sigma_m, dtype=float), (count,))
+    cov = sigma[..., None, None] ** 2 * np.eye(2) + led_sigma[:, None, None, None] ** 2 * d_uv_d_led @ \
+        d_uv_d_led.transpose(0, 1, 3, 2)
+    l11 = np.sqrt(cov[..., 0, 0])
+    l21 = cov[..., 1, 0] / l11
+    l22 = np.sqrt(cov[..., 1, 1] - l21**2)
+    whitener = np.zeros((count, 2 * k, 2 * k))
+    rows = 2 * np.arange(k)
+    whitener[:, rows, rows] = 1.0 / l11
+    whitener[:, rows + 1, rows] = -l21 / (l11 * l22)
+    whitener[:, rows + 1, rows + 1] = 1.0 / l22
+    return whitener
+
+
+def likelihood_extents_rad(u: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """(A,) `likelihood_extent_rad` of every row of (A, n) ``u``, ``w``, without a loop
+    over the rows."""
+    a4, a3, a2 = np.einsum("ij,ij->i", w, w), 2.0 * np.einsum("ij,ij->i", u, w), np.einsum("ij,ij->i", u, u)
+    roots = np.full((len(u), 4), np.nan, dtype=complex)
+    quartic = a4 > 1e-12 * np.maximum(a2, 1.0)
+    if quartic.any():
+        companion = np.zeros((int(quartic.sum()), 4, 4))
+        companion[:, 0] = -np.stack([a3, a2, np.zeros_like(a2), -np.ones_like(a2)], axis=1)[quartic] / a4[quartic, None]
+        companion[:, 1:, :3] = np.eye(3)
+        roots[quartic] = np.linalg.eigvals(companion)
+    quadratic = ~quartic & (a2 > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        roots[quadratic, :2] = np.array([1.0, -1.0]) / np.sqrt(a2[quadratic, None])
+        real = np.where(np.abs(roots.imag) < 1e-9, roots.real, np.nan)
+    positive = np.min(np.where(real > 0, real, np.inf), axis=1)
+    negative = np.min(np.where(real < 0, -real, np.inf), axis=1)
+    sided = np.isfinite(positive) & np.isfinite(negative)
+    return np.where(sided, np.minimum(np.maximum(positive, negative), PRIOR_SIGMA_ROT_RAD), PRIOR_SIGMA_ROT_RAD)
