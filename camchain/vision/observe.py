@@ -18,6 +18,7 @@ from camchain.spec import ChainSpec
 from camchain.vision.detect import DetectorConfig, FrameDetections, detect_leds
 from camchain.errors import ConfigError
 from camchain.vision.pnp import (
+    SIGMA_PX_RANGE,
     PnpSolution,
     _check_p3p_input,
     _check_sigma,
@@ -288,8 +289,16 @@ def _candidate_table(trips: list[Triplet], chain: ChainSpec, cam_id: int, reach_
     bounds_of = {j: range_bounds_m(chain, j - cam_id, reach_slack, max_curvature_per_m) for j in nodes}
     if any(np.isnan(b).any() for b in bounds_of.values()):
         raise ConfigError(f"range bounds must be numbers, got {bounds_of}")
-    pixels = np.array([_check_p3p_input(leds_of[t.node_id], t.uv_px)[1] for t in trips])
-    sigma = np.array([_check_sigma(t.sigma_px) for t in trips])
+    try:
+        pixels = np.array([t.uv_px for t in trips], dtype=float)
+        sigma = np.array([t.sigma_px for t in trips], dtype=float)
+    except (TypeError, ValueError):
+        pixels = sigma = np.zeros(0)
+    lo, hi = SIGMA_PX_RANGE
+    if pixels.shape != (len(trips), 3, 2) or sigma.shape != (len(trips), 3) or not np.all((sigma >= lo) & (sigma <= hi)):
+        for t in trips:  # the per-candidate checks, for their message
+            _check_p3p_input(leds_of[t.node_id], t.uv_px)
+            _check_sigma(t.sigma_px)
     body = np.array([(chain.nodes[t.node_id].body_radius_m, chain.nodes[t.node_id].body_length_m)
                      if chain.nodes[t.node_id].has_camera else (np.nan, np.nan) for t in trips], dtype=float)
     return (np.array([leds_of[t.node_id] for t in trips]), pixels, sigma,

@@ -227,14 +227,24 @@ def recovered_roots(
         residual = camera.project(np.nan_to_num(points.reshape(-1, 3))).reshape(len(poses), -1, 2) - pixels[owner]
         fit = np.sqrt(np.mean(np.sum(residual**2, axis=2) / sigma_px[owner] ** 2, axis=1))
         valid = alive & reprojects(np.where(alive[:, None, None], poses, np.nan), leds[owner], pixels[owner], camera)
+    # near_double_roots skips a polished seed that is a root found or one kept before it:
+    # the same-solution tests of every pair at once, the sequence in a loop of booleans.
+    known = np.zeros(len(poses), bool)
+    for c in set(seed_owner):
+        if len(found[c]):
+            mine = owner == c
+            known[mine] = _same_solutions(found[c], poses[mine]).any(axis=0)
+    twins = _same_solutions(poses, poses) & (owner[:, None] == owner[None, :])
     fits: list[list[float]] = [[] for _ in range(len(leds))]
+    kept_seeds: list[int] = []
     for s in range(len(poses)):
         c = owner[s]
-        if not alive[s] or _same_solutions(np.asarray(list(found[c]) + extra[c]), poses[s][None]).any():
+        if not alive[s] or known[s] or twins[s, kept_seeds].any():
             continue
         if fit[s] <= 3.0 and valid[s]:  # within 3σ and a root's own contract too
             extra[c].append(poses[s])
             fits[c].append(float(fit[s]))
+            kept_seeds.append(s)
     return [[extra[c][i] for i in np.argsort(fits[c])[: 4 - len(found[c])]] for c in range(len(leds))]
 
 
@@ -260,7 +270,7 @@ def polish(
         points = np.einsum("sij,skj->ski", poses[:, :3, :3], leds) + poses[:, None, :3, 3]
         alive &= ~active | (np.all(np.isfinite(poses.reshape(len(poses), -1)), axis=1)
                             & np.all(points[:, :, 2] > 1e-3, axis=1))
-        active &= np.isin(groups, groups[alive & active])  # a group with no seed left stops
+        active &= _any_of_group(groups, alive & active)  # a group with no seed left stops
         live = np.flatnonzero(alive & active)
         if live.size == 0:
             break
@@ -271,6 +281,12 @@ def polish(
         normal = np.einsum("sai,saj->sij", jac, jac) + 1e-9 * np.eye(6)
         step = np.linalg.solve(normal, -np.einsum("sai,sa->si", jac, residual)[:, :, None])[:, :, 0]
         poses[live] = poses[live] @ _poses(step[:, :3], step[:, 3:])
-        moving = groups[live[~(np.linalg.norm(step, axis=1) < 1e-8)]]
-        active &= np.isin(groups, moving)  # a group whose every step is below 1e-8 is done
+        moving = np.zeros(len(poses), bool)
+        moving[live] = ~(np.linalg.norm(step, axis=1) < 1e-8)
+        active &= _any_of_group(groups, moving)  # a group whose every step is below 1e-8 is done
     return poses, alive
+
+
+def _any_of_group(groups: np.ndarray, flags: np.ndarray) -> np.ndarray:
+    """(S,) True where any member of the seed's group (non-negative ints) is flagged."""
+    return np.bincount(groups, weights=flags, minlength=int(groups.max()) + 1)[groups] > 0

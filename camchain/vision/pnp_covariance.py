@@ -182,21 +182,19 @@ def pose_covariances(
     points_in_cam = leds @ rotation.transpose(0, 2, 1) + poses[:, None, :3, 3]  # transform_points
     d_uv_d_pc = camera.project_jacobian(points_in_cam.reshape(-1, 3)).reshape(count, k, 2, 3)
     whitener = _whiteners(d_uv_d_pc, rotation, sigma_px, led_sigma_m)  # (N, 2K, 2K)
-    d_pn = np.zeros((k, 3, 6))
-    jac = np.empty((count, 2 * k, 6))
-    for n in range(count):  # reprojection_jacobian's einsum, pose by pose (its bits)
-        x, y, z = leds[n, :, 0], leds[n, :, 1], leds[n, :, 2]
-        d_pn[:, 0, 1], d_pn[:, 0, 2], d_pn[:, 1, 0], d_pn[:, 1, 2], d_pn[:, 2, 0], d_pn[:, 2, 1] = z, -y, -z, x, y, -x
-        d_pn[:, :, 3:] = np.eye(3)
-        jac[n] = np.einsum("kab,bc,kcd->kad", d_uv_d_pc[n], rotation[n], d_pn).reshape(-1, 6)
-    jac = whitener @ jac
+    d_pn = np.zeros((count, k, 3, 6))  # [−[p]×, I] per LED, as in reprojection_jacobian
+    x, y, z = leds[..., 0], leds[..., 1], leds[..., 2]
+    d_pn[..., 0, 1], d_pn[..., 0, 2], d_pn[..., 1, 0], d_pn[..., 1, 2], d_pn[..., 2, 0], d_pn[..., 2, 1] = \
+        z, -y, -z, x, y, -x
+    d_pn[..., :, 3:] = np.eye(3)
+    # einsum with an outer batch index sums each slice in the single call's order
+    jac = whitener @ np.einsum("nkab,nbc,nkcd->nkad", d_uv_d_pc, rotation, d_pn).reshape(count, 2 * k, 6)
     info = jac.transpose(0, 2, 1) @ jac + np.diag([1.0 / PRIOR_SIGMA_ROT_RAD**2] * 3 + [1.0 / PRIOR_SIGMA_TRANS_M**2] * 3)
     cov = np.linalg.inv(info)
     cov = 0.5 * (cov + cov.transpose(0, 2, 1))
     if not widen:
         return cov
-    turned = np.stack([np.einsum("ij,sjk,lk->sli", rotation[n], _TURNS, leds[n]) for n in range(count)]) \
-        + poses[:, None, None, :3, 3]
+    turned = np.einsum("nij,sjk,nlk->nsli", rotation, _TURNS, leds) + poses[:, None, None, :3, 3]
     pixels = camera.project(np.concatenate([points_in_cam[:, None], turned], axis=1).reshape(-1, 3))
     pixels = pixels.reshape(count, 7, 2 * k)
     second = (pixels[:, 1::2] + pixels[:, 2::2] - 2.0 * pixels[:, :1]) / _SECOND_DIFFERENCE_STEP_RAD**2  # (N, 3, 2K)
