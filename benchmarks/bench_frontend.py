@@ -10,7 +10,9 @@ on a shared machine CPU time is steadier than the wall clock, which is printed t
   the same frames), with whether both found the same blobs, and a floor: one bare
   31×31 top-hat of the frame, the cheapest thing a detector must do;
 - identification (triplet candidates from the blobs) and P3P (solve, physical prior,
-  choice, covariances), with a floor: one bare cv2.solveP3P per candidate triplet.
+  choice, covariances, root recovery): the batched path against the per-candidate
+  reference (``solve_candidates(batched=False)``) on the same candidates, with whether
+  both agree bit for bit, and a floor: one bare cv2.solveP3P per candidate triplet.
 
     python3 benchmarks/bench_frontend.py [--length 30] [--turbidity 0.3,1.0] [--repeat 3] [--threads 1]
 """
@@ -48,6 +50,17 @@ def same_blobs(a, b) -> bool:  # type: ignore[no-untyped-def]
         x.colour is y.colour and np.allclose(x.uv_px, y.uv_px, atol=1e-9, rtol=0) for x, y in zip(a.blobs, b.blobs))
 
 
+def same_solutions(a, b) -> bool:  # type: ignore[no-untyped-def]
+    """Two `solve_candidates` results agree exactly: choices, reasons, every array."""
+    def arrays(s):  # type: ignore[no-untyped-def]
+        return [s.cam_from_node, s.covariance] + [x for alt in s.alternatives for x in alt]
+
+    return [(t.node_id, t.blob_index) for t in a[0]] == [(t.node_id, t.blob_index) for t in b[0]] \
+        and a[2] == b[2] and a[1].keys() == b[1].keys() and all(
+            len(arrays(a[1][j])) == len(arrays(b[1][j])) and all(
+                np.array_equal(x, y) for x, y in zip(arrays(a[1][j]), arrays(b[1][j]))) for j in a[1])
+
+
 def bench(length_m: float, turbidity: float, repeat: int) -> None:
     chain = ChainSpec(length_m=length_m)
     sim = simulate_chain(chain, make_shape("s-curve", length_m), WaterModel(turbidity), np.random.default_rng(1),
@@ -65,10 +78,15 @@ def bench(length_m: float, turbidity: float, repeat: int) -> None:
     candidates = [triplet_candidates(det, f.camera, chain, f.node_id, cfg.triplets) for f, det in pairs]
     ident_ms = best_ms(lambda pair: triplet_candidates(pair[1], pair[0].camera, chain, pair[0].node_id, cfg.triplets),
                        pairs, repeat)
-    pnp_ms = best_ms(lambda item: solve_candidates(item[1], chain, item[0].node_id, item[0].camera,
-                                                   reach_slack=cfg.reach_slack,
-                                                   max_curvature_per_m=cfg.max_curvature_per_m),
-                     list(zip(frames, candidates)), repeat)
+    items = list(zip(frames, candidates))
+
+    def p3p(item, batched=True):  # type: ignore[no-untyped-def]
+        return solve_candidates(item[1], chain, item[0].node_id, item[0].camera, reach_slack=cfg.reach_slack,
+                                max_curvature_per_m=cfg.max_curvature_per_m, batched=batched)
+
+    pnp_ms = best_ms(p3p, items, repeat)
+    reference_pnp_ms = best_ms(lambda item: p3p(item, batched=False), items, repeat)
+    same_pnp = all(same_solutions(p3p(item), p3p(item, batched=False)) for item in items)
     leds = {j: chain.nodes[j].led_positions_in_node for j in range(chain.node_count)}
 
     def bare_p3p(item):  # type: ignore[no-untyped-def]
@@ -86,7 +104,11 @@ def bench(length_m: float, turbidity: float, repeat: int) -> None:
         f"{reference_ms[0] / fast_ms[0]:4.1f}× (same blobs: {'yes' if same else 'NO'}, "
         f"{sum(len(d.blobs) for d in detections) / n:.1f} per frame) | bare 31×31 top-hat {fmt(tophat_ms)}\n"
         f"  identification  {fmt(ident_ms)} ({sum(map(len, candidates)) / n:.1f} candidate triplets per frame)\n"
-        f"  P3P             {fmt(pnp_ms)} | bare cv2.solveP3P per candidate {fmt(bare_ms)}",
+        f"  P3P             {fmt(pnp_ms)} | per-candidate reference (batched=False) {fmt(reference_pnp_ms)}, "
+        f"{reference_pnp_ms[0] / pnp_ms[0]:4.1f}× (same choices, poses and covariances bit for bit: "
+        f"{'yes' if same_pnp else 'NO'}) | bare cv2.solveP3P per candidate {fmt(bare_ms)}\n"
+        f"  P3P + identification {fmt((pnp_ms[0] + ident_ms[0], pnp_ms[1] + ident_ms[1]))} "
+        f"(reference {fmt((reference_pnp_ms[0] + ident_ms[0], reference_pnp_ms[1] + ident_ms[1]))})",
         flush=True,
     )
 
