@@ -17,7 +17,6 @@ from __future__ import annotations
 import logging
 import math
 import threading
-from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -28,6 +27,7 @@ from camchain.errors import ConfigError, RenderError
 from camchain.geometry import invert_pose, make_pose
 from camchain.spec import ChainSpec, NodeSpec
 from render.shapes import TetherShape
+from render.warp import RAY_GRID_PX, DistortionWarp, _rays  # noqa: F401 - re-exported, as before
 
 log = logging.getLogger(__name__)
 
@@ -119,6 +119,37 @@ class _RendererHolder:
             cls.lock.release()
 
 
+#: Multisample anti-aliasing: pyrender rasterises 4 samples per pixel (its fixed
+#: choice), the pixel's area integral at silhouettes; on Mesa's llvmpipe that is more
+#: than half the raster time. 0 samples point-samples the pixel centre (aliased edges).
+MSAA_SAMPLES = 4
+
+
+def use_msaa_samples(renderer, samples: int) -> None:  # type: ignore[no-untyped-def]
+    """Make ``renderer`` (a pyrender.OffscreenRenderer) rasterise ``samples`` per pixel
+    (0 or pyrender's 4) from its next render on: its framebuffer is rebuilt with that
+    many (pyrender fixes 4 in ``_configure_main_framebuffer``)."""
+    import pyrender.renderer as gl_renderer
+
+    if samples not in (0, MSAA_SAMPLES):
+        raise ConfigError(f"MSAA samples must be 0 or {MSAA_SAMPLES}, got {samples!r}")
+    inner = renderer._renderer
+    if inner is None or getattr(inner, "_camchain_samples", MSAA_SAMPLES) == samples:
+        return
+    original = gl_renderer.glRenderbufferStorageMultisample
+
+    def configure() -> None:
+        gl_renderer.glRenderbufferStorageMultisample = lambda target, _, *rest: original(target, samples, *rest)
+        try:
+            type(inner)._configure_main_framebuffer(inner)
+        finally:
+            gl_renderer.glRenderbufferStorageMultisample = original
+
+    inner._delete_main_framebuffer()  # rebuilt by the next render, with ``samples``
+    inner._configure_main_framebuffer = configure
+    inner._camchain_samples = samples
+
+
 def acquire_renderer(width: int, height: int):  # type: ignore[no-untyped-def]
     """Borrow the process-wide `pyrender.OffscreenRenderer`; pair with `release_renderer`.
 
@@ -130,87 +161,6 @@ def acquire_renderer(width: int, height: int):  # type: ignore[no-untyped-def]
 def release_renderer() -> None:
     """Give the renderer back; the last user's release deletes it."""
     _RendererHolder.release()
-
-
-# --- distortion --------------------------------------------------------------------------
-@dataclass(frozen=True)
-class DistortionWarp:
-    """Maps from an ideal pinhole render to a camera's distorted image.
-
-    Attributes
-    ----------
-    pinhole : CameraModel
-        The undistorted camera to render (same fx, fy; size and principal point chosen
-        so its field of view covers every distorted pixel).
-    map_u, map_v : (H, W) float32
-        For each distorted pixel, the pinhole pixel it sees (for cv2.remap).
-    ray_norm : (H, W) float32
-        ‖(x, y, 1)‖ of each distorted pixel's ray: range = depth · ray_norm.
-    """
-
-    pinhole: CameraModel
-    map_u: np.ndarray
-    map_v: np.ndarray
-    ray_norm: np.ndarray
-
-    @classmethod
-    def for_camera(
-        cls, camera: CameraModel, margin_px: int = 3, pinhole: CameraModel | None = None
-    ) -> DistortionWarp:
-        """The warp to ``camera``'s image from a pinhole render: ``pinhole`` if given (a
-        shared render for cameras that differ a little, `ChainScene`'s per-node
-        intrinsics; what it does not cover stays black), else one sized to cover it
-        with ``margin_px`` to spare."""
-        width, height = camera.size
-        rays = _rays(camera)
-        if not np.all(np.isfinite(rays)):
-            raise ConfigError(f"camera {camera.name!r}: distortion cannot be inverted over the image")
-        x = rays[..., 0] * camera.fx  # pinhole pixel offsets from the principal point
-        y = rays[..., 1] * camera.fy
-        if pinhole is None:
-            cx = math.ceil(-float(x.min())) + margin_px
-            cy = math.ceil(-float(y.min())) + margin_px
-            pinhole = CameraModel(
-                int(cx + math.ceil(float(x.max())) + margin_px + 1), int(cy + math.ceil(float(y.max())) + margin_px + 1),
-                camera.fx, camera.fy, float(cx), float(cy), np.zeros(5), f"{camera.name} (pinhole render)",
-            )
-        map_u = (rays[..., 0] * pinhole.fx + pinhole.cx).astype(np.float32)
-        map_v = (rays[..., 1] * pinhole.fy + pinhole.cy).astype(np.float32)
-        ray_norm = np.sqrt(rays[..., 0] ** 2 + rays[..., 1] ** 2 + 1.0).astype(np.float32)
-        return cls(pinhole, map_u, map_v, ray_norm)
-
-    def warp(self, colour: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Pinhole (colour bilinear, depth nearest) -> distorted image."""
-        colour_d = cv2.remap(
-            colour, self.map_u, self.map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT
-        )
-        depth_d = cv2.remap(
-            depth, self.map_u, self.map_v, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT
-        )
-        return colour_d, depth_d
-
-
-#: The distortion is smooth: rays are found exactly (iterative undistortion) on a grid of
-#: this pitch and interpolated between (bicubic; < 1e-4 px from exact at 640×480 and
-#: 1640×1232, `tests/render/test_scene.py`), 60× fewer undistortions than per pixel.
-RAY_GRID_PX = 4
-
-
-def _rays(camera: CameraModel) -> np.ndarray:
-    """(H, W, 2) the undistorted ray (x, y) of every pixel (z = 1)."""
-    from scipy.ndimage import map_coordinates
-
-    width, height = camera.size
-    pad = 8 * RAY_GRID_PX  # the spline's edge effects (they decay ×0.27 a node) fall outside the image
-    gu = np.arange(-pad, width - 1 + pad + 1, RAY_GRID_PX, dtype=float)
-    gv = np.arange(-pad, height - 1 + pad + 1, RAY_GRID_PX, dtype=float)
-    grid_u, grid_v = np.meshgrid(gu, gv)
-    grid = camera.unproject(np.column_stack([grid_u.ravel(), grid_v.ravel()]))[:, :2].reshape(len(gv), len(gu), 2)
-    if not np.all(np.isfinite(grid)):
-        return np.full((height, width, 2), np.nan)
-    fv, fu = np.meshgrid((np.arange(height) + pad) / RAY_GRID_PX, (np.arange(width) + pad) / RAY_GRID_PX, indexing="ij")
-    coords = np.stack([fv, fu])
-    return np.stack([map_coordinates(grid[..., k], coords, order=3, mode="nearest") for k in range(2)], axis=-1)
 
 
 # --- meshes ------------------------------------------------------------------------------
@@ -313,6 +263,9 @@ class ChainScene:
     cull_radius_m : float or None
         Node bodies and tether segments farther than this from the rendering camera are
         left out. Default (VIEWS_AHEAD + 1) · spacing + CULL_MARGIN_M.
+    msaa_samples : int
+        Raster samples per pixel: `MSAA_SAMPLES` (4, pyrender's) or 0 (no anti-aliasing:
+        about twice the raster speed on llvmpipe, silhouettes aliased; `use_msaa_samples`).
 
     Use as a context manager, or call `close` once when done.
     """
@@ -325,7 +278,11 @@ class ChainScene:
         *,
         cull_radius_m: float | None = None,
         cameras: dict[int, CameraModel] | None = None,
+        msaa_samples: int = MSAA_SAMPLES,
     ) -> None:
+        if msaa_samples not in (0, MSAA_SAMPLES):
+            raise ConfigError(f"msaa_samples must be 0 or {MSAA_SAMPLES}, got {msaa_samples!r}")
+        self.msaa_samples = int(msaa_samples)
         world_from_node = np.asarray(world_from_node, dtype=float)
         if world_from_node.shape != (chain.node_count, 4, 4):
             raise ConfigError(
@@ -504,6 +461,7 @@ class ChainScene:
         renderer = self._renderer
         renderer.viewport_width, renderer.viewport_height = pin.width, pin.height
         try:
+            use_msaa_samples(renderer, self.msaa_samples)  # the renderer is shared: set it each view
             colour_u8, depth = renderer.render(self._scene)
         except Exception as exc:  # noqa: BLE001 - GL errors come in many types
             raise RenderError(f"rendering failed ({exc}); {EGL_FIX}") from exc

@@ -25,7 +25,7 @@ from camchain.frames import ChainTruth, Frame
 from camchain.geometry import invert_pose, make_pose, rotation_from_rotvec, transform_points
 from camchain.spec import ChainSpec
 from render.faults import FaultPlan, ViewFaults, add_reflections, sheath_split_u
-from render.scene import ChainScene
+from render.scene import MSAA_SAMPLES, ChainScene
 from render.shapes import TetherShape
 from render.water import (
     READ_NOISE_DN,
@@ -289,6 +289,7 @@ def simulate_chain(
     clamp_errors: tuple[np.ndarray, np.ndarray] | None = None,
     node_cameras: dict[int, CameraModel] | None = None,
     camera_shapes: dict[int, TetherShape] | None = None,
+    msaa_samples: int = MSAA_SAMPLES,
 ) -> SimulatedChain:
     """Render every node camera of ``chain`` on ``shape`` through ``water``.
 
@@ -311,6 +312,8 @@ def simulate_chain(
     camera_shapes : camera node id -> the tether at that camera's own capture time
         (asynchronous capture): its pose and all it sees are rendered on that shape, one
         camera per shape; ``shape`` is then the reference time's (``truth``) and the rest's
+    msaa_samples : raster samples per pixel, 4 (default, pyrender's anti-aliasing) or 0
+        (about twice the raster speed; silhouettes aliased: `ChainScene`)
 
     Returns
     -------
@@ -334,7 +337,7 @@ def simulate_chain(
     link_truth: dict[tuple[int, int], str] = {}
     timings = {"raster": 0.0, "water": 0.0}
     camera_truth: dict[int, ChainTruth] = {}
-    with ChainScene(chain, shape, world_from_node, cameras=node_cameras) as scene:
+    with ChainScene(chain, shape, world_from_node, cameras=node_cameras, msaa_samples=msaa_samples) as scene:
         for k in tqdm(cameras, desc="render", unit="view", disable=not progress):
             if camera_shapes and k in camera_shapes:  # this camera's own capture time
                 own = node_poses_on(chain, camera_shapes[k], clamp_errors)
