@@ -150,7 +150,7 @@ def triplet_candidates(
     rays = camera.unproject(uv_all)
     xy = rays[:, :2] * camera.fx  # pinhole pixels, scale of fx
     peaks_all = np.array([blobs[i].peak_dn for i in coloured])
-    wanted, sign_cache, side_cache, covered = _node_tables(chain, ahead)
+    wanted, sign_cache, side_cache, covered = _cached_node_tables(chain, ahead)
     # A node's LEDs are among each other's nearest blobs when its body fills the
     # triangle; LEDs on standoffs frame the water where the other nodes ahead show (up
     # to three LEDs each), so look that much farther.
@@ -168,11 +168,19 @@ def triplet_candidates(
     median_side = np.median(sides, axis=1)
     letters = np.array([blobs[i].colour.letter for i in coloured])
     own_flux = np.array([max(blobs[i].flux_rgb[blobs[i].colour.channel], 1e-3) for i in coloured])
-    spelled = ["".join(w) for w in letters[tris]], ["".join(w) for w in letters[tris[:, [0, 2, 1]]]]
+    names = letters.tolist()  # the colours read round each triangle, and with its last two corners swapped
+    spelled = [names[a] + names[b] + names[c] for a, b, c in tris.tolist()], \
+        [names[a] + names[c] + names[b] for a, b, c in tris.tolist()]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        side_ratio = sides.max(axis=1) / sides.min(axis=1)
     candidates: list[Triplet] = []
+    matches: dict[tuple[float, str, str], list] = {}  # a frame has few distinct colour triples
     for t, tri in enumerate(tris):
         cross = float(crosses[t])
-        for node_id, shift, sign in _match_codes(np.sign(cross), spelled[0][t], spelled[1][t], wanted, sign_cache):
+        code = (np.sign(cross), spelled[0][t], spelled[1][t])
+        if code not in matches:
+            matches[code] = _match_codes(*code, wanted, sign_cache)
+        for node_id, shift, sign in matches[code]:
             if inside[t] and covered[node_id]:
                 continue
             leds_in_image = _ordered(tri, cross, sign, shift)
@@ -185,7 +193,7 @@ def triplet_candidates(
             # peak: the nearest LEDs clip, their flux still grows); a faint
             # speck beside two bright LEDs is more likely a fringe than the third.
             flux = own_flux[leds_in_image]
-            shape_score = float(sides[t].max() / sides[t].min() - 1.0) + cfg.brightness_weight * float(
+            shape_score = float(side_ratio[t] - 1.0) + cfg.brightness_weight * float(
                 np.abs(np.log(flux / flux.max())).sum()
             )
             candidates.append(
@@ -212,6 +220,21 @@ def _triangles(order: np.ndarray) -> np.ndarray:
     return tris[np.sort(where)]
 
 
+_TABLES: dict[tuple[int, tuple[int, ...]], tuple[ChainSpec, tuple]] = {}
+
+
+def _cached_node_tables(chain: ChainSpec, ahead: list[int]):  # type: ignore[no-untyped-def]
+    """`_node_tables`, computed once per chain object and nodes ahead (a `ChainSpec` is
+    frozen; the entry holds the chain, so its id is not reused while cached)."""
+    key = (id(chain), tuple(ahead))
+    hit = _TABLES.get(key)
+    if hit is None or hit[0] is not chain:
+        if len(_TABLES) > 4096:
+            _TABLES.clear()
+        hit = _TABLES[key] = (chain, _node_tables(chain, ahead))
+    return hit[1]
+
+
 def _node_tables(chain: ChainSpec, ahead: list[int]):  # type: ignore[no-untyped-def]
     """Per node ahead, from its spec: the code rotations wanted (letters -> [(node,
     shift)]), its image order signs, its triangle's side along its axis, and whether its
@@ -232,7 +255,13 @@ def _check_blobs(detections: FrameDetections, camera: CameraModel) -> None:
     camera's image."""
     if not isinstance(detections, FrameDetections):
         raise DetectionError(f"expected FrameDetections, got {type(detections).__name__}")
-    for k, blob in enumerate(detections.blobs):
+    blobs = detections.blobs
+    if all(type(b) is LedBlob and isinstance(b.uv_px, np.ndarray) and b.uv_px.shape == (2,)
+           and b.uv_px.dtype.kind in "fiu" and _positive_number(b.sigma_px) and _positive_number(b.peak_dn)
+           and (b.colour is None or isinstance(b.colour, LedColour)) for b in blobs) \
+            and (not blobs or camera.in_image(np.array([b.uv_px for b in blobs], dtype=float)).all()):
+        return  # every blob passes the tests below (one image test for all)
+    for k, blob in enumerate(blobs):
         if not isinstance(blob, LedBlob):
             raise DetectionError(f"blob {k} is a {type(blob).__name__}, not an LedBlob")
         uv = np.asarray(blob.uv_px)
