@@ -163,6 +163,24 @@ def release_renderer() -> None:
     _RendererHolder.release()
 
 
+_WARPS: dict[tuple, DistortionWarp] = {}
+
+
+def _shared_warp(camera: CameraModel, margin_px: int) -> DistortionWarp:
+    """`DistortionWarp.for_camera`, computed once per camera model and margin in a process
+    (every scene of a sweep renders through the same lens); its maps are read-only."""
+    key = (camera.size, camera.fx, camera.fy, camera.cx, camera.cy, tuple(np.asarray(camera.dist, float)),
+           camera.name, margin_px)
+    if key not in _WARPS:
+        if len(_WARPS) >= 8:
+            _WARPS.pop(next(iter(_WARPS)))
+        warp = DistortionWarp.for_camera(camera, margin_px=margin_px)
+        for array in (warp.map_u, warp.map_v, warp.ray_norm):
+            array.flags.writeable = False
+        _WARPS[key] = warp
+    return _WARPS[key]
+
+
 # --- meshes ------------------------------------------------------------------------------
 def _material(pyrender, name: str):  # type: ignore[no-untyped-def]
     colour, metallic, roughness = MATERIALS[name]
@@ -300,7 +318,7 @@ class ChainScene:
         # Per-node cameras as built (render.hardware: focal length and principal point
         # off the calibration) share one pinhole render, with room for their shifts.
         self._cameras = dict(cameras or {})
-        self.warp = DistortionWarp.for_camera(self.camera, margin_px=3 + (INTRINSICS_MARGIN_PX if cameras else 0))
+        self.warp = _shared_warp(self.camera, 3 + (INTRINSICS_MARGIN_PX if cameras else 0))
         self._warps: dict[int, DistortionWarp] = {}
         pyrender = _import_pyrender()
         self._pyrender = pyrender
@@ -344,12 +362,19 @@ class ChainScene:
         self._chain_nodes = []  # pyrender.Node, not yet in the scene: the bodies, then the tube's pieces
         self._body_spheres = []  # (centre in the node's frame, radius)
         self._materials = {name: _material(pyrender, name) for name in ("node", "robot", "sheath")}
+        bodies: dict[tuple, tuple] = {}  # one mesh (one GL upload) and sphere per body shape
         for k, node in enumerate(self.chain.nodes):
             is_robot = k == self.chain.robot_id
-            body = _node_body_mesh(node, is_robot)
-            mesh = pyrender.Mesh.from_trimesh(body, material=self._materials["robot" if is_robot else "node"], smooth=False)
+            key = (is_robot, node.body_radius_m, node.body_length_m) + (
+                tuple(node.led_positions_in_node[:, 0]) if is_robot else ())
+            if key not in bodies:
+                body = _node_body_mesh(node, is_robot)
+                mesh = pyrender.Mesh.from_trimesh(body, material=self._materials["robot" if is_robot else "node"],
+                                                  smooth=False)
+                bodies[key] = mesh, (body.bounding_sphere.primitive.center, float(body.bounding_sphere.primitive.radius))
+            mesh, sphere = bodies[key]
             self._chain_nodes.append(pyrender.Node(mesh=mesh, matrix=self.world_from_node[k]))
-            self._body_spheres.append((body.bounding_sphere.primitive.center, float(body.bounding_sphere.primitive.radius)))
+            self._body_spheres.append(sphere)
         self._in_scene = np.zeros(len(self._chain_nodes), dtype=bool)
         self._place_tether()
 
