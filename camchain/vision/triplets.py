@@ -166,11 +166,8 @@ def triplet_candidates(
     edge1, edge2 = pts[:, 1] - pts[:, 0], pts[:, 2] - pts[:, 0]
     crosses = edge1[:, 0] * edge2[:, 1] - edge1[:, 1] * edge2[:, 0]
     median_side = np.median(sides, axis=1)
-    letters = np.array([blobs[i].colour.letter for i in coloured])
     own_flux = np.array([max(blobs[i].flux_rgb[blobs[i].colour.channel], 1e-3) for i in coloured])
-    names = letters.tolist()  # the colours read round each triangle, and with its last two corners swapped
-    spelled = [names[a] + names[b] + names[c] for a, b, c in tris.tolist()], \
-        [names[a] + names[c] + names[b] for a, b, c in tris.tolist()]
+    spelled = _spelled([blobs[i].colour.letter for i in coloured], tris)
     with np.errstate(divide="ignore", invalid="ignore"):
         side_ratio = sides.max(axis=1) / sides.min(axis=1)
     candidates: list[Triplet] = []
@@ -207,6 +204,13 @@ def triplet_candidates(
                 )
             )
     return candidates
+
+
+def _spelled(names: list[str], tris: np.ndarray) -> tuple[list[str], list[str]]:
+    """The colour letters read round each (T, 3) triangle, and with its last two corners
+    swapped."""
+    corners = tris.tolist()
+    return [names[a] + names[b] + names[c] for a, b, c in corners], [names[a] + names[c] + names[b] for a, b, c in corners]
 
 
 def _triangles(order: np.ndarray) -> np.ndarray:
