@@ -10,9 +10,6 @@ Per chain, in the same run (passes alternate, best of ``--repeat``):
   raster without MSAA (``msaa_samples=0``: faster, but not the same images: aliased
   silhouettes add and move blobs), with the stages of a view: GL raster + warp, and
   water + LEDs + sensor noise;
-- the water model (`render.water.apply_water`) on a rendered view against the
-  formulation it replaced (the per-channel constants broadcast over (H, W, 3)), with
-  whether both give the same bits;
 - the floor of the sensor model: one float32 standard normal per pixel and channel
   (the noise stream every frame must draw to stay the same frame).
 
@@ -30,23 +27,6 @@ import numpy as np
 
 from camchain import ChainSpec
 from render import ChainScene, WaterModel, make_shape, render_view
-from render.water import apply_water
-
-
-def broadcast_water(colour: np.ndarray, range_m: np.ndarray, water: WaterModel) -> np.ndarray:
-    """The water model as it was: (3,) constants broadcast over (H, W, 3) (lamp at the camera)."""
-    out = colour.astype(np.float32, copy=True)
-    c = water.attenuation_rgb_per_m.astype(np.float32)
-    veiling = water.veiling_light_rgb.astype(np.float32)
-    z = np.where(range_m > 0.0, range_m, np.float32(np.inf))[..., None]
-    transmission = np.multiply(z, -c)
-    np.exp(transmission, out=transmission)
-    out *= transmission
-    out *= transmission
-    out += veiling
-    transmission *= veiling
-    out -= transmission
-    return out
 
 
 def views_pass(chain, shape, world_from_node, cameras, water, msaa_samples):  # type: ignore[no-untyped-def]
@@ -94,19 +74,14 @@ def bench(length_m: float, scenario: str, turbidity: float, views: int | None, r
         for samples in (4, 0):
             runs[samples].append(views_pass(chain, shape, world_from_node, cameras, water, samples))
     best = {s: max(r, key=lambda v: v[0]) for s, r in runs.items()}
-    colour, range_m = best[4][4], best[4][5]
-    new_ms = best_ms(lambda: apply_water(colour, range_m, water), 5 * repeat)
-    old_ms = best_ms(lambda: broadcast_water(colour, range_m, water), 5 * repeat)
-    same = np.array_equal(apply_water(colour, range_m, water), broadcast_water(colour, range_m, water))
+    colour = best[4][4]
     normal_ms = best_ms(lambda: np.random.default_rng(0).standard_normal(colour.shape[:2] + (3,), dtype=np.float32),
                         5 * repeat)
     for samples, label in ((4, "MSAA 4 (default)"), (0, "MSAA 0 (not same)")):
         rate, raster, water_ms, meshes = best[samples][:4]
         print(f"{chain.node_count:>6d} {len(cameras):>6d} {label:>18} {build_s:>8.2f} {rate:>8.1f} {raster:>10.1f} "
               f"{water_ms:>9.1f} {meshes:>7.1f}")
-    print(f"{'':>13} water model {new_ms:5.1f} ms/view, the broadcast (H, W, 3) form it replaced {old_ms:5.1f} ms "
-          f"(same bits: {'yes' if same else 'NO'}); sensor-noise floor (one float32 normal draw) {normal_ms:5.1f} ms")
-
+    print(f"{'':>13} sensor-noise floor (one float32 standard normal per pixel and channel) {normal_ms:5.1f} ms/view")
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -295,9 +295,7 @@ def simulate_chain(
 
     Parameters
     ----------
-    chain : ChainSpec
-    shape : TetherShape, at least as long as the chain's tether
-    water : WaterModel
+    chain : ChainSpec; shape : TetherShape, at least as long as the chain's tether; water : WaterModel
     rng : numpy.random.Generator, the only randomness (sensor noise): same seed, same frames
     progress : show a tqdm progress bar
     camera_ids : render only these cameras (default: every node with a camera)
@@ -312,8 +310,7 @@ def simulate_chain(
     camera_shapes : camera node id -> the tether at that camera's own capture time
         (asynchronous capture): its pose and all it sees are rendered on that shape, one
         camera per shape; ``shape`` is then the reference time's (``truth``) and the rest's
-    msaa_samples : raster samples per pixel, 4 (default, pyrender's anti-aliasing) or 0
-        (about twice the raster speed; silhouettes aliased: `ChainScene`)
+    msaa_samples : raster samples per pixel: 4 (pyrender's anti-aliasing) or 0 (`ChainScene`)
 
     Returns
     -------
