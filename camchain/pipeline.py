@@ -319,7 +319,7 @@ def _refine(
         )
     estimate, led_rejected = refine_with_leds(
         chain, estimate, leds, chain.camera, robust=cfg.robust, bend_sigma_rad=cfg.span_bend_sigma_rad(chain.spacing_m),
-        pose_links=sheath_links, extra_factors=extra,
+        pose_links=sheath_links, extra_factors=extra, suspects=set(rejected),
     )
     for key in rejected:
         if key not in led_rejected and key in estimate.link_chi2:

@@ -77,8 +77,15 @@ def refine_with_leds(
     bend_sigma_rad: float | None = None,
     pose_links: list[Link] | None = None,
     extra_factors: ExtraFactors | None = None,
+    suspects: set[tuple[int, int]] | frozenset[tuple[int, int]] = frozenset(),
 ) -> tuple[ChainEstimate, dict[tuple[int, int], float]]:
     """Refine ``estimate`` with every LED observation; returns it and the links rejected.
+
+    ``suspects``: links an earlier stage already rejected (the coarse solve's outliers).
+    Their pixels may still speak, but when a round finds links in conflict the failing
+    suspects go first, and only if none fails the worst of each neighbourhood: a wrong
+    link can pull the chain so far that the right one beside it fails worse (a false
+    triplet at 3 m against the right one at 1 m).
 
     Only nodes already in ``estimate`` take part; observations of other nodes are ignored.
     ``bend_sigma_rad`` adds the tether's smooth-bend prior between consecutive nodes
@@ -106,7 +113,7 @@ def refine_with_leds(
         if not bad:
             converged = refined
             break
-        for key in worst_per_neighbourhood(bad):
+        for key in links_to_drop(bad, suspects):
             rejected[key] = bad[key]
         obs = [o for o in obs if (o.cam_id, o.node_id) not in rejected]
     # The last round's optimum, when it kept every link, is where the final solve (with
@@ -116,6 +123,12 @@ def refine_with_leds(
                         extra_factors=extra_factors)
     refined.rejected_links = set(rejected)
     return refined, rejected
+
+
+def links_to_drop(bad: dict[tuple[int, int], float], suspects) -> list[tuple[int, int]]:  # type: ignore[no-untyped-def]
+    """A refinement round's rejections among the failing links ``bad`` (key -> χ²): the
+    failing suspects, else the worst of each neighbourhood."""
+    return [key for key in bad if key in suspects] or worst_per_neighbourhood(bad)
 
 
 def _optimizer(params_type, optimizer_type, graph, values, solver="MULTIFRONTAL_CHOLESKY"):  # type: ignore[no-untyped-def]

@@ -1,6 +1,7 @@
 import numpy as np
 
 from camchain.geometry import invert_pose, make_pose, rotation_from_rotvec
+from camchain.graph.bundle import links_to_drop
 from camchain.graph.solve import Link, solve_chain, worst_per_neighbourhood
 
 
@@ -70,3 +71,12 @@ def test_one_round_drops_only_the_worst_of_overlapping_spans():
     # the worst is gone, not dropped beside it. Disjoint spans are dropped together.
     chi2 = {(25, 29): 290542.0, (27, 28): 156858.0, (26, 28): 5047.0, (10, 12): 900.0, (12, 13): 50.0}
     assert worst_per_neighbourhood(chi2) == [(25, 29), (10, 12)]
+
+
+def test_a_refinement_round_drops_the_failing_suspects_first():
+    # Held-out shape 116 (ring70-peek): the coarse solve rejected a false triplet 20→23
+    # (3 m); back in the per-LED refinement it pulled node 23 so far that the right 1-m
+    # link 22→23 failed worse (χ² 68041 against 17433) and was dropped instead.
+    bad = {(22, 23): 68041.0, (20, 23): 17433.0, (5, 6): 40.0}
+    assert links_to_drop(bad, {(20, 23), (1, 2)}) == [(20, 23)]
+    assert links_to_drop(bad, set()) == [(22, 23), (5, 6)]
