@@ -21,6 +21,10 @@ import numpy as np
 from render import run_closed_loop
 
 
+#: run_closed_loop's node_design keyword, set from --node-design before the workers fork
+NODE_DESIGN: dict = {}
+
+
 def robot_errors(length_m: float, frames: int, seed: int, period_s: float, jitter_s: float, free_running: bool
                  ) -> tuple[list[float | None], float]:
     """Every frame set's robot error, m (None: not localised), and the RMS distance, m,
@@ -37,7 +41,7 @@ def robot_errors(length_m: float, frames: int, seed: int, period_s: float, jitte
 
     out = run_closed_loop(scenario="dynamic", length_m=length_m, frames=frames, seed=seed, progress=False,
                           capture_period_s=period_s, capture_jitter_s=jitter_s, capture_free_running=free_running,
-                          on_frame=on_frame)
+                          on_frame=on_frame, **NODE_DESIGN)
     errors = [f["robot"]["error_m"] for f in out.result["frames"]]
     return errors, float(np.sqrt(np.mean(np.square(moved)))) if moved else 0.0
 
@@ -66,7 +70,10 @@ def main() -> None:
     p.add_argument("--seeds", default="1,2,3")
     p.add_argument("--period", type=float, default=0.1)
     p.add_argument("--jitter", type=float, default=0.02)
+    p.add_argument("--node-design", default=None, help="the nodes' LED layout (default: camchain's)")
     args = p.parse_args()
+    if args.node_design is not None:
+        NODE_DESIGN["node_design"] = args.node_design
     seeds = [int(s) for s in args.seeds.split(",")]
     print(f"dynamic scenario, {args.length:g} m, {args.frames} frame sets at {1 / args.period:g} Hz, seeds {seeds}")
     pooled: dict[str, list[float | None]] = {"shared trigger": [], "free-running": []}

@@ -25,6 +25,10 @@ from scipy.stats import chi2
 from render import run_closed_loop
 
 
+#: run_closed_loop's node_design keyword, set from --node-design before the workers fork
+NODE_DESIGN: dict = {}
+
+
 def one(job: tuple[str, int, str, str, int]) -> dict:
     scenario, shape_seed, hardware, aiding, seed = job
     try:
@@ -38,7 +42,7 @@ def _one(job: tuple[str, int, str, str, int]) -> dict:
     scenario, shape_seed, hardware, aiding, seed = job
     out = run_closed_loop(scenario=scenario, shape_seed=shape_seed, seed=seed, progress=False,
                           hardware_error=None if hardware == "none" else hardware,
-                          aiding=None if aiding == "none" else aiding)
+                          aiding=None if aiding == "none" else aiding, **NODE_DESIGN)
     r = out.result["robot"]
     return {"scenario": scenario, "shape": shape_seed, "hardware": hardware, "aiding": aiding, "seed": seed,
             "error_m": r["error_m"], "sigma_m": r["sigma_m"], "nees": r["nees"], "verdict": r["verdict"]}
@@ -69,9 +73,12 @@ def main() -> None:
     p.add_argument("--configs", default="none/accel/depth/accel,depth/all")
     p.add_argument("--hardware", default="none,default")
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--node-design", default=None, help="the nodes' LED layout (default: camchain's)")
     p.add_argument("--jobs", type=int, default=1)
     p.add_argument("--rows", default="aiding_rows.jsonl")
     args = p.parse_args()
+    if args.node_design is not None:
+        NODE_DESIGN["node_design"] = args.node_design
     a, b = (int(v) for v in args.shapes.split("-"))
     configs = args.configs.split("/")
     jobs = []

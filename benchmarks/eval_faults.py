@@ -42,6 +42,10 @@ CASES = [
 ]
 
 
+#: run_closed_loop's node_design keyword, set from --node-design before the workers fork
+NODE_DESIGN: dict = {}
+
+
 def seeds(text: str) -> list[int]:
     if "-" in text:
         a, b = text.split("-")
@@ -51,7 +55,8 @@ def seeds(text: str) -> list[int]:
 
 def one(args: tuple[str, str, list[str], int, float]) -> dict:
     label, scenario, faults, seed, length = args
-    out = run_closed_loop(scenario=scenario, length_m=length, seed=seed, faults=faults, progress=False)
+    out = run_closed_loop(scenario=scenario, length_m=length, seed=seed, faults=faults, progress=False,
+                          **NODE_DESIGN)
     r = out.result["robot"]
     return {"label": label, "seed": seed, "error_m": r["error_m"], "sigma_m": r["sigma_m"], "nees": r["nees"],
             "verdict": r["verdict"], "links_used": sum(ln["used"] for ln in out.result["links"]),
@@ -77,9 +82,12 @@ def main() -> None:
     p.add_argument("--seeds", default="1-10")
     p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
     p.add_argument("--length", type=float, default=30.0)
+    p.add_argument("--node-design", default=None, help="the nodes' LED layout (default: camchain's)")
     p.add_argument("--faults", default=None, help="comma-separated fault specs: run only those cases")
     p.add_argument("--markdown", action="store_true")
     args = p.parse_args()
+    if args.node_design is not None:
+        NODE_DESIGN["node_design"] = args.node_design
     cases = CASES
     if args.faults:
         wanted = args.faults.split(",")

@@ -30,6 +30,7 @@ def main() -> None:
     parser.add_argument("--capture-period", type=float, default=None,
                         help="s between frame sets (default: spread over the drive)")
     parser.add_argument("--capture-jitter", type=float, default=0.0, help="± s per capture")
+    parser.add_argument("--node-design", default=None, help="the nodes' LED layout (default: camchain's)")
     parser.add_argument("--capture-sync", action="store_true", help="one shared trigger instead of free-running clocks")
     args = parser.parse_args()
     extra = {}
@@ -40,7 +41,7 @@ def main() -> None:
     for seed in range(args.first_seed, args.first_seed + args.seeds):
         out = run_closed_loop(scenario="dynamic", length_m=args.length, frames=args.frames, seed=seed,
                               hardware_error=None if args.hardware_error == "0" else args.hardware_error,
-                              progress=False, **extra)
+                              progress=False, **extra, **({} if args.node_design is None else {"node_design": args.node_design}))
         s = out.result["stream"]
         times = [e["timings_s"] for e in s["epochs"]]
         rows.append((seed, s["robot_rms_common_m"], s["robot_mean_nees"], s["nodes_mean_nees_smoothed"], s["mounts"],

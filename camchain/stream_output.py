@@ -20,7 +20,7 @@ def stream_record(stream: Localiser) -> dict:
         est = stream.estimate(k)
         pose = est.world_from_node.get(robot)
         epochs.append({"epoch": k, "time_s": est.time_s, "robot_t_m": None if pose is None else pose[:3, 3].tolist(),
-                       "robot_sigma_m": None if pose is None else float(np.sqrt(np.trace(est.position_cov_world(robot)))),
+                       "robot_sigma_m": _sigma(est, robot) if pose is not None else None,
                        "nodes_placed": len(est.world_from_node)})
     mounts = []
     for cam, (mount, cov) in sorted(stream.calibration().items()):
@@ -29,6 +29,13 @@ def stream_record(stream: Localiser) -> dict:
                        "turn_from_calibration_deg": float(np.degrees(rotation_angle_rad(turn))),
                        "sigma_deg": float(np.degrees(np.sqrt(np.trace(cov[:3, :3]))))})
     return {"window_epochs": stream.window, "epochs": epochs, "mounts": mounts}
+
+
+def _sigma(est, node: int) -> float | None:  # type: ignore[no-untyped-def]
+    """√trace of the node's position covariance; None where it is unknown (the epochs
+    before a smoother restart: JSON has no NaN)."""
+    sigma = float(np.sqrt(np.trace(est.position_cov_world(node))))
+    return sigma if np.isfinite(sigma) else None
 
 
 def robot_tum(stream: Localiser) -> str:

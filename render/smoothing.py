@@ -46,6 +46,8 @@ def _robot(est: StreamEstimate | None, truth: ChainTruth, robot: int) -> dict[st
         return {"error_m": None, "sigma_m": None, "nees": None, "verdict": "lost"}
     err = est.world_from_node[robot][:3, 3] - truth.world_from_node[robot][:3, 3]
     cov = est.position_cov_world(robot)
+    if not np.all(np.isfinite(cov)):  # an epoch before a smoother restart: its σ is unknown
+        return {"error_m": float(np.linalg.norm(err)), "sigma_m": None, "nees": None, "verdict": "σ unknown"}
     nees = position_nees(err, cov)
     return {"error_m": float(np.linalg.norm(err)), "sigma_m": float(np.sqrt(np.trace(cov))), "nees": nees,
             "verdict": robot_verdict(float(np.linalg.norm(err)), nees)}

@@ -21,10 +21,10 @@ def test_the_designs_the_issue_asks_for():
         assert np.all(led_axis_distance_m(design.led_positions_in_node) <= 0.070 + 1e-9)
 
 
-def test_ring28_is_todays_node_exactly():
+def test_ring28_is_the_thesis_node_exactly_and_ring70_peek_the_default():
     assert np.array_equal(node_design("ring28").led_positions_in_node, default_led_positions())
-    chain = ChainSpec(length_m=5.0)
-    assert chain.design == "ring28"
+    assert ChainSpec(length_m=5.0).design == "ring70-peek"
+    chain = ChainSpec(length_m=5.0, design="ring28")
     for k, node in enumerate(chain.nodes):
         assert np.array_equal(node.led_positions_in_node, default_led_positions())
         assert node.led_colours == code_for_node(k)

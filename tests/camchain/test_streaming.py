@@ -15,6 +15,7 @@ from camchain.errors import ConfigError
 from camchain.geometry import invert_pose, make_pose, rotation_from_rotvec, transform_points
 from camchain.graph.bundle import LedObservation
 from camchain.graph.solve import Link
+from camchain.spec import DEFAULT_DESIGN
 from camchain.graph.stream_factors import (
     MotionModel, bend_key, bend_tie, camera_key, led_key, moved_led_tie, seen_led_key, led_tie, motion_factor, mount_key, mount_tie, offset_key, pose_key,
 )
@@ -26,8 +27,8 @@ PERIOD_S = 0.1
 MOUNT_SIGMA = np.deg2rad(0.5)
 
 
-def chain(mount_sigma_rad: float = 0.0) -> ChainSpec:
-    spec = ChainSpec(length_m=5.0)  # nodes 0..5, 1 m apart
+def chain(mount_sigma_rad: float = 0.0, design: str = DEFAULT_DESIGN) -> ChainSpec:
+    spec = ChainSpec(length_m=5.0, design=design)  # nodes 0..5, 1 m apart
     return replace(spec, nodes=tuple(replace(n, mount_sigma_rad=mount_sigma_rad) for n in spec.nodes))
 
 
@@ -235,7 +236,7 @@ def test_each_cameras_capture_time_is_used():
     not told, it is overconfident (a wrong sign would be far worse than either). The
     error itself does not improve here: the velocity comes from the estimates of the
     last epochs, whose noise at this speed costs as much as it saves."""
-    spec = chain()
+    spec = chain(design="ring28")  # its bounds were set on the face-on ring
     moving = MotionModel(speed_m_s=1.0, turn_rad_s=1.0)
     phase = {cam: 0.05 * np.sin(2.0 * cam) for cam in range(spec.node_count - 1)}  # fixed per camera
     nees = {}

@@ -7,7 +7,7 @@ from camchain import constants
 from camchain.camera import CameraModel, rpi_v2_camera
 from camchain.errors import RenderError
 from camchain.geometry import invert_pose, transform_points
-from camchain.spec import ChainSpec, NodeSpec, default_node_spec
+from camchain.spec import DEFAULT_DESIGN, ChainSpec, NodeSpec, default_node_spec
 from render import scene as scene_mod
 from render.scene import ChainScene, DistortionWarp
 from render.shapes import make_shape
@@ -17,27 +17,30 @@ from render.water import WaterModel, apply_sensor, apply_water
 SIZE = (320, 240)
 
 
-def _dim_nodes(count, intensity):
+def _dim_nodes(count, intensity, design):
     """Default nodes with dimmer LEDs, so an LED 1 m away does not saturate."""
     nodes = []
     for k in range(count):
-        spec = default_node_spec(k, is_robot=(k == count - 1))
+        spec = default_node_spec(k, is_robot=(k == count - 1), design=design)
         nodes.append(
             NodeSpec(spec.led_positions_in_node, spec.led_colours, spec.node_from_cam, led_intensity=intensity)
         )
     return tuple(nodes)
 
 
-def _chain(camera, led_intensity=None, length=4.0):
-    chain = ChainSpec(length_m=length, camera=camera)
+def _chain(camera, led_intensity=None, length=4.0, design=DEFAULT_DESIGN):
+    chain = ChainSpec(length_m=length, camera=camera, design=design)
     if led_intensity is None:
         return chain
-    return ChainSpec(length_m=length, camera=camera, nodes=_dim_nodes(chain.node_count, led_intensity))
+    return ChainSpec(length_m=length, camera=camera, nodes=_dim_nodes(chain.node_count, led_intensity, design),
+                     design=design)
 
 
 @pytest.fixture(scope="module")
 def straight_scene():
-    chain = _chain(rpi_v2_camera(SIZE), led_intensity=0.25)
+    # The thesis's face-on 28 mm ring, which the node ahead hides on a straight run
+    # (ring70-peek's node two ahead peeks past it: tests/camchain/test_designs.py).
+    chain = _chain(rpi_v2_camera(SIZE), led_intensity=0.25, design="ring28")
     shape = make_shape("straight", chain.length_m)
     with ChainScene(chain, shape, shape.node_poses(chain.arc_lengths_m)) as scene:
         yield scene
