@@ -32,15 +32,14 @@ among the next four and fix which detected blob is which LED.
 
 Node designs
 ------------
-The layout above is the design ``ring28`` (the thesis's node; a dataset that names no
-design was built to it). `NODE_DESIGNS` names others (``ChainSpec(design=...)``,
-``camchain run --node-design``): ``ring70`` (LEDs on standoffs on a 70 mm ring,
-outside the body's silhouette, so a node behind the next one peeks past it),
-``ring70-peek`` (the default: ``ring70`` with its side LEDs raised to −10°, so on a
-straight run all three LEDs of the node two ahead clear the next node's body; the
-design study in the README says why it is the default), ``axial`` and
-``ring70-axial`` (the top LED 10 cm forward, so the triplet is not face-on and a tilt
-moves it to first order). Every LED of a design lies
+The layout above is the design ``ring28`` (the thesis's node and the default; a
+dataset that names no design was built to it). `NODE_DESIGNS` names others
+(``ChainSpec(design=...)``, ``camchain run --node-design``): ``ring70`` (LEDs on
+standoffs on a 70 mm ring, outside the body's silhouette, so a node behind the next
+one peeks past it), ``ring70-peek`` (``ring70`` with its side LEDs raised to −10°, so
+on a straight run all three LEDs of the node two ahead clear the next node's body),
+``axial`` and ``ring70-axial`` (the top LED 10 cm forward, so the triplet is not
+face-on and a tilt moves it to first order). Every LED of a design lies
 within 70 mm of the tether axis (the 150 mm port). The colour multisets of the four
 codes all differ, so the colours alone name the node; the cyclic order only says which
 of two same-coloured LEDs is which, and for a triplet that is not face-on the
@@ -227,7 +226,7 @@ AXIAL_TOP_RADIUS_M = 0.045
 NODE_DESIGNS: dict[str, NodeDesign] = {
     d.name: d
     for d in (
-        NodeDesign("ring28", default_led_positions(), "28 mm ring on the back face, face-on (the thesis's node)"),
+        NodeDesign("ring28", default_led_positions(), "28 mm ring on the back face, face-on (the thesis's node; the default)"),
         NodeDesign("ring70", _wide_ring(0.070),
                    "70 mm ring on standoffs round the back face, face-on, outside the body's silhouette"),
         NodeDesign("axial", _axial_leds(constants.LED_RING_RADIUS_M, AXIAL_TOP_RADIUS_M, AXIAL_FORWARD_M),
@@ -235,12 +234,12 @@ NODE_DESIGNS: dict[str, NodeDesign] = {
         NodeDesign("ring70-axial", _axial_leds(0.070, 0.070, AXIAL_FORWARD_M, wide=True),
                    "ring70 with its top LED 10 cm forward on a standoff"),
         NodeDesign("ring70-peek", _wide_ring(0.070, PEEK_SIDE_ANGLE_RAD),
-                   "ring70 with its side LEDs at −10°/190°: the node two ahead peeks past the next one whole (the default)"),
+                   "ring70 with its side LEDs at −10°/190°: the node two ahead peeks past the next one whole"),
     )
 }
-DEFAULT_DESIGN = "ring70-peek"
-#: The design of a dataset that names none: every dataset written before the default
-#: became ring70-peek was built to the 28 mm ring.
+DEFAULT_DESIGN = "ring28"
+#: The design of a dataset that names none: the thesis's 28 mm ring, whatever the
+#: default becomes (a dataset written by `camchain run` always names its design).
 LEGACY_DESIGN = "ring28"
 
 

@@ -24,8 +24,8 @@ The minimum manifest, DIR/dataset.yaml (paths relative to DIR):
       1: IMG_0101.jpg
 
 Left out: schema camchain.dataset/1, world_from_base the identity, node_design ring28
-(the thesis's node, not today's default), no node_specs, and images the folder DIR/images of node_NNN.png / .jpg files; the check
-says which defaults it used.
+(the thesis's node), no node_specs, and images the folder DIR/images of node_NNN.png /
+.jpg files; the check says which defaults it used.
 
 Exit code: 0 when the dataset is usable (warnings allowed), 1 when it has errors or no
 usable image, 2 when DIR is not a folder.

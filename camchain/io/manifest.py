@@ -14,9 +14,9 @@ What is left out takes its default, and the manifest says which it took (`Manife
 ``schema`` camchain.dataset/1; ``camera`` camera.yaml; ``images`` the folder
 ``images`` with files node_NNN.png / .jpg (NNN = node id); ``world_from_base``
 the identity (node 0 at the world's origin); ``node_design`` ring28 (the LED layout of
-every node, `camchain.spec.NODE_DESIGNS`: the thesis's node, which every dataset
-written before the ring70-peek default was built to); ``node_specs`` none (every node
-built to the design). A key the format does not have is refused when it looks like a misspelt
+every node, `camchain.spec.NODE_DESIGNS`: the thesis's node, `LEGACY_DESIGN`, whatever
+the default; ``camchain run`` always names it); ``node_specs`` none (every node built
+to the design). A key the format does not have is refused when it looks like a misspelt
 known key (named, with the nearest one); any other is ignored with a warning (another
 tool's note), and ``camchain dataset check`` reports every one.
 

@@ -7,7 +7,7 @@ import pytest
 from camchain import NODE_DESIGNS, ChainSpec, ConfigError, NodeDesign, NodeSpec, default_node_spec, node_design
 from camchain.camera import rpi_v2_camera
 from camchain.geometry import make_pose, rotation_from_rotvec, transform_points
-from camchain.spec import code_for_node, default_led_positions, default_node_from_cam, led_axis_distance_m
+from camchain.spec import LEGACY_DESIGN, code_for_node, default_led_positions, default_node_from_cam, led_axis_distance_m
 from camchain.vision.pnp import hidden_by_own_body, near_double_roots, p3p_solutions, solve_triplet
 from camchain.vision.triplets import image_order_signs
 
@@ -21,9 +21,9 @@ def test_the_designs_the_issue_asks_for():
         assert np.all(led_axis_distance_m(design.led_positions_in_node) <= 0.070 + 1e-9)
 
 
-def test_ring28_is_the_thesis_node_exactly_and_ring70_peek_the_default():
+def test_ring28_is_the_thesis_node_exactly_and_the_default():
     assert np.array_equal(node_design("ring28").led_positions_in_node, default_led_positions())
-    assert ChainSpec(length_m=5.0).design == "ring70-peek"
+    assert ChainSpec(length_m=5.0).design == "ring28" == LEGACY_DESIGN
     chain = ChainSpec(length_m=5.0, design="ring28")
     for k, node in enumerate(chain.nodes):
         assert np.array_equal(node.led_positions_in_node, default_led_positions())
