@@ -48,3 +48,19 @@ def test_a_dynamic_run_is_smoothed_and_its_sequence_dataset_localises_the_same(t
     if replay["epochs"][-1]["robot_t_m"] is not None:
         err = np.linalg.norm(np.subtract(replay["epochs"][-1]["robot_t_m"], truth))
         assert abs(err - stream["epochs"][-1]["smoothed"]["error_m"]) < 1e-3
+
+
+def test_an_epoch_whose_sigma_is_unknown_is_recorded_without_nan():
+    # The epochs before a smoother restart keep their poses but not their σ (NaN): the
+    # record says so with None (JSON has no NaN; a NaN crashed `camchain run --out`).
+    from camchain import ChainTruth, StreamEstimate
+    from render.smoothing import _robot
+
+    pose = np.eye(4)
+    truth = ChainTruth(world_from_node=np.array([np.eye(4), np.eye(4)]), arc_lengths_m=np.array([0.0, 1.0]))
+    est = StreamEstimate(0, 0.0, {1: pose}, {1: np.full((6, 6), np.nan)})
+    record = _robot(est, truth, 1)
+    assert record["sigma_m"] is None and record["nees"] is None and record["error_m"] == 0.0
+    json.dumps(record, allow_nan=False)
+    est.covariance[1] = np.eye(6) * 1e-4
+    assert _robot(est, truth, 1)["verdict"] == "ok"
