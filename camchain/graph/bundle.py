@@ -91,29 +91,34 @@ def refine_with_leds(
     in_graph = set(nodes)
     obs = [o for o in observations if o.cam_id in in_graph and o.node_id in in_graph]
     rejected: dict[tuple[int, int], float] = {}
-    converged: ChainEstimate | None = None
-    start = estimate
+    start = {n: estimate.world_from_node[n] for n in nodes}
+    setting = GraphSetting(chain, obs, camera, robust, bend_sigma_rad, pose_links or [], extra_factors)
+    solved: Solved | None = None
+    warm: gtsam.Values | None = None
     for _ in range(max_rounds):
-        refined, link_chi2 = _solve(
-            chain, start, nodes, obs, camera, robust, bend_sigma_rad, pose_links or [], marginals=False,
-            extra_factors=extra_factors,
-        )
+        # Each round after the first starts from the last one's optimum: only the
+        # dropped links' LEDs have changed.
+        solved = _solve(setting, start, warm)
+        link_chi2 = _link_chi2(solved)
         # As in the coarse solve, never drop the last link into a node.
         into: dict[int, set[int]] = {}
         for o in obs:
             into.setdefault(o.node_id, set()).add(o.cam_id)
         bad = {key: c for key, c in link_chi2.items() if c > LINK_OUTLIER_CHI2 and len(into.get(key[1], ())) > 1}
         if not bad:
-            converged = refined
             break
         for key in worst_per_neighbourhood(bad):
             rejected[key] = bad[key]
         obs = [o for o in obs if (o.cam_id, o.node_id) not in rejected]
-    # The last round's optimum, when it kept every link, is where the final solve (with
-    # marginals) starts: it then only confirms it.
-    start = estimate if converged is None else dataclasses.replace(estimate, world_from_node=converged.world_from_node)
-    refined, _ = _solve(chain, start, nodes, obs, camera, robust, bend_sigma_rad, pose_links or [], marginals=True,
-                        extra_factors=extra_factors)
+        setting = dataclasses.replace(setting, obs=obs)
+        warm, solved = solved.result, None
+    if solved is None:  # the last round still dropped links: solve what is left
+        solved = _solve(setting, start, warm)
+    # The round that kept every link is the final graph's optimum: only the bend
+    # prior's rescaling (camchain.graph.variance) and the marginals are left to do.
+    if bend_sigma_rad is not None:
+        solved = _rescale_bend(setting, start, solved)
+    refined = _read(estimate, nodes, solved, marginals=True)
     refined.rejected_links = set(rejected)
     return refined, rejected
 
@@ -261,14 +266,54 @@ def _optimise(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, keys: lis
         raise SolveError(f"the joint LED refinement failed: {first_line}") from None
 
 
-def _rescale_bend(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links, extra_factors, built,  # type: ignore[no-untyped-def]
-                  result, optimizer):
+@dataclass
+class Solved:
+    """One optimised LED graph: the graph, its optimiser, the optimum and the bend σ."""
+
+    built: LedGraph
+    optimizer: gtsam.NonlinearOptimizer
+    result: gtsam.Values
+    bend_sigma_rad: float | None
+
+
+@dataclass(frozen=True)
+class GraphSetting:
+    """What a joint refinement's graph is built from (`build_led_graph`'s arguments)."""
+
+    chain: ChainSpec
+    obs: list[LedObservation]
+    camera: CameraModel
+    robust: bool
+    bend_sigma_rad: float | None
+    pose_links: list[Link]
+    extra_factors: ExtraFactors | None
+
+
+def _solve(setting: GraphSetting, start: dict[int, np.ndarray], warm: gtsam.Values | None = None) -> Solved:
+    """Build the graph at the poses ``start`` and optimise it; ``warm`` (a previous
+    optimum) gives the start of every variable it has (a warm start)."""
+    built = build_led_graph(setting.chain, start, setting.obs, setting.camera, robust=setting.robust,
+                            bend_sigma_rad=setting.bend_sigma_rad, pose_links=setting.pose_links,
+                            extra_factors=setting.extra_factors)
+    values = built.values
+    if warm is not None:
+        shared = gtsam.Values(warm)
+        for key in set(warm.keys()) - set(built.keys):  # an LED or mount no longer observed
+            shared.erase(key)
+        values = gtsam.Values(values)
+        values.update(shared)
+    optimizer, result = _optimise(built.graph, values, built.keys)
+    return Solved(built, optimizer, result, setting.bend_sigma_rad)
+
+
+def _rescale_bend(setting: GraphSetting, start: dict[int, np.ndarray], solved: Solved) -> Solved:
     """Rescale the smooth-bend prior's σ by its variance-component estimate
     (camchain.graph.variance) and solve again, until it settles (≤ 3 rounds, within
-    BEND_SCALE_RANGE of the physics σ); returns the σ used and the last solve."""
-    sigma0 = bend_sigma_rad
+    BEND_SCALE_RANGE of the physics σ); each solve starts from the last optimum."""
+    sigma0 = bend_sigma_rad = setting.bend_sigma_rad
+    assert sigma0 is not None
     for _ in range(3):
-        chi2, redundancy = variance_factor(built.graph, result, built.keys, built.bend_factors)
+        chi2, redundancy = variance_factor(solved.built.graph, solved.result, solved.built.bend_factors)
         if redundancy < 3.0:
             break
         scale = float(np.clip(np.sqrt(chi2 / redundancy), *BEND_SCALE_RANGE))
@@ -276,30 +321,29 @@ def _rescale_bend(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, p
         if abs(new_sigma / bend_sigma_rad - 1.0) < 0.1:
             break
         bend_sigma_rad = new_sigma
-        start = {n: result.atPose3(X(n)).matrix() for n in nodes}
-        built = build_led_graph(chain, start, obs, camera, robust=robust, bend_sigma_rad=bend_sigma_rad,
-                                pose_links=pose_links, extra_factors=extra_factors)
-        optimizer, result = _optimise(built.graph, built.values, built.keys)
+        setting = dataclasses.replace(setting, bend_sigma_rad=bend_sigma_rad)
+        solved = _solve(setting, start, warm=solved.result)
     log.debug("smooth-bend σ per span: %.3f° (physics %.3f°)", np.degrees(bend_sigma_rad), np.degrees(sigma0))
-    return bend_sigma_rad, built, optimizer, result
+    return solved
 
 
-def _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links, marginals, extra_factors=None,  # type: ignore[no-untyped-def]
-           rescale_bend=True):
-    built = build_led_graph(
-        chain, {n: estimate.world_from_node[n] for n in nodes}, obs, camera, robust=robust,
-        bend_sigma_rad=bend_sigma_rad, pose_links=pose_links, extra_factors=extra_factors,
-    )
-    optimizer, result = _optimise(built.graph, built.values, built.keys)
-    if marginals and bend_sigma_rad is not None and rescale_bend:
-        bend_sigma_rad, built, optimizer, result = _rescale_bend(
-            chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links, extra_factors, built, result,
-            optimizer,
-        )
-    graph, factor_link = built.graph, built.factor_link
-    marginal_of = marginals_of(graph, result, built.keys) if marginals else None
-    refined = ChainEstimate(status=dict(estimate.status), iterations=optimizer.iterations(),
-                            bend_sigma_rad=bend_sigma_rad)
+def _link_chi2(solved: Solved) -> dict[tuple[int, int], float]:
+    """(camera, node) -> Σ of its LEDs' squared pixel errors over σ² (no robust weight)."""
+    link_chi2: dict[tuple[int, int], float] = {}
+    for index, link, base in solved.built.factor_link:
+        whitened = solved.built.graph.at(index).unwhitenedError(solved.result)
+        chi2 = float(np.sum((np.asarray(whitened) / base.sigmas()) ** 2))
+        link_chi2[link] = link_chi2.get(link, 0.0) + chi2
+    return link_chi2
+
+
+def _read(estimate: ChainEstimate, nodes: list[int], solved: Solved, marginals: bool) -> ChainEstimate:
+    """The refined estimate: poses, marginal covariances (NaN without ``marginals``) and
+    each link's χ²."""
+    graph, result = solved.built.graph, solved.result
+    marginal_of = marginals_of(graph, result, solved.built.keys) if marginals else None
+    refined = ChainEstimate(status=dict(estimate.status), iterations=solved.optimizer.iterations(),
+                            bend_sigma_rad=solved.bend_sigma_rad)
     refined.final_error = float(graph.error(result))
     for node in nodes:
         pose = result.atPose3(X(node)).matrix()
@@ -307,10 +351,5 @@ def _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_lin
         refined.world_from_node[node] = pose
         refined.covariance[node] = cov
         refined.position_cov_world[node] = pose[:3, :3] @ cov[3:, 3:] @ pose[:3, :3].T
-    link_chi2: dict[tuple[int, int], float] = {}
-    for index, link, base in factor_link:
-        whitened = graph.at(index).unwhitenedError(result)
-        chi2 = float(np.sum((np.asarray(whitened) / base.sigmas()) ** 2))
-        link_chi2[link] = link_chi2.get(link, 0.0) + chi2
-    refined.link_chi2 = link_chi2
-    return refined, link_chi2
+    refined.link_chi2 = _link_chi2(solved)
+    return refined

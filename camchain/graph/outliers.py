@@ -45,13 +45,24 @@ def solve_rejecting_outliers(
     rejected: dict[tuple[int, int], float | str] = dict(start.rejected)
     kept = list(start.links)
 
+    last: list[tuple[list[Link], ChainEstimate]] = []  # the last solve and its links
+
     def solve(with_marginals: bool) -> ChainEstimate:
-        return solve_chain(
+        # The same links as the last solve (no link dropped, switched or readmitted
+        # since): the same optimum, so only its marginals are new (zero iterations).
+        same = bool(last) and len(last[0][0]) == len(kept) and all(a is b for a, b in zip(last[0][0], kept))
+        if same and not with_marginals:
+            return last[0][1]
+        estimate = solve_chain(
             chain.node_count, kept, chain.world_from_base, robust=robust,
             bend_sigma_rad=bend_sigma_rad, marginals=with_marginals,
-            initial_world_from_node=start.world_from_node, no_bend_prior=no_bend_prior,
-            extra_factors=extra_factors,
+            initial_world_from_node=last[0][1].world_from_node if same else start.world_from_node,
+            no_bend_prior=no_bend_prior, extra_factors=extra_factors, max_iterations=0 if same else 100,
         )
+        if same:
+            estimate.iterations = last[0][1].iterations
+        last[:] = [(list(kept), estimate)]
+        return estimate
 
     for _ in range(max_rounds):
         estimate = solve(False)

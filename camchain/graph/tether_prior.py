@@ -44,7 +44,14 @@ def bend_sigma_for_span(
 
 
 _I3 = np.eye(3)
-_ZERO3 = np.zeros(3)
+
+
+def _reflection_residual(x_i: np.ndarray, x_j: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """r = x_j − (2(c·x_i)c − x_i) for the chord d (c = d/|d|); also c, |d| and c·x_i."""
+    length = max(float(np.sqrt(d @ d)), 1e-9)
+    c = d / length
+    cx = float(c @ x_i)
+    return x_j + x_i - 2.0 * cx * c, c, length, cx
 
 
 def bend_residual(
@@ -56,36 +63,27 @@ def bend_residual(
         dx/dω = −R[e1]×,  dd/dv_i = −R_i,  dd/dv_j = R_j,  dc/dd = (I − ccᵀ)/|d|,
         dr/dx_i = I − 2ccᵀ,  dr/dc = −2((c·x_i)I + c x_iᵀ).
     """
-    x_i, x_j = rotation_i[:, 0], rotation_j[:, 0]
-    d = t_j - t_i
-    length = max(float(np.sqrt(d @ d)), 1e-9)
-    c = d / length
-    cx = float(c @ x_i)
-    r = x_j + x_i - 2.0 * cx * c
-    cc = c[:, None] * c[None, :]
-    dr_dc = -2.0 * (cx * _I3 + c[:, None] * x_i[None, :])
-    dr_dd = dr_dc @ ((_I3 - cc) / length)
-    jac_i = np.empty((3, 6))
-    jac_j = np.empty((3, 6))
-    # −R[e1]× has columns (0, R[:,2], −R[:,1]).
-    skew_i = np.column_stack([_ZERO3, -rotation_i[:, 2], rotation_i[:, 1]])
-    skew_j = np.column_stack([_ZERO3, -rotation_j[:, 2], rotation_j[:, 1]])
-    jac_i[:, :3] = (_I3 - 2.0 * cc) @ skew_i
+    x_i = rotation_i[:, 0]
+    r, c, length, cx = _reflection_residual(x_i, rotation_j[:, 0], t_j - t_i)
+    cc = np.outer(c, c)
+    dr_dd = (-2.0 / length) * ((cx * _I3 + np.outer(c, x_i)) @ (_I3 - cc))
+    # −R[e1]× has columns (0, −R[:,2], R[:,1]).
+    turned_i = (_I3 - 2.0 * cc) @ rotation_i
+    jac_i = np.zeros((3, 6))
+    jac_j = np.zeros((3, 6))
+    jac_i[:, 1], jac_i[:, 2] = -turned_i[:, 2], turned_i[:, 1]
     jac_i[:, 3:] = -dr_dd @ rotation_i
-    jac_j[:, :3] = skew_j
+    jac_j[:, 1], jac_j[:, 2] = -rotation_j[:, 2], rotation_j[:, 1]
     jac_j[:, 3:] = dr_dd @ rotation_j
     return r, jac_i, jac_j
 
 
 def _error(this: gtsam.CustomFactor, values: gtsam.Values, jacobians) -> np.ndarray:  # type: ignore[no-untyped-def]
     key_i, key_j = this.keys()
-    pose_i, pose_j = values.atPose3(key_i), values.atPose3(key_j)
-    r, jac_i, jac_j = bend_residual(
-        pose_i.rotation().matrix(), pose_i.translation(), pose_j.rotation().matrix(), pose_j.translation()
-    )
-    if jacobians is not None:
-        jacobians[0] = jac_i
-        jacobians[1] = jac_j
+    pose_i, pose_j = values.atPose3(key_i).matrix(), values.atPose3(key_j).matrix()
+    if jacobians is None:  # gtsam asks for the error alone (the optimiser's cost): skip the Jacobians
+        return _reflection_residual(pose_i[:3, 0], pose_j[:3, 0], pose_j[:3, 3] - pose_i[:3, 3])[0]
+    r, jacobians[0], jacobians[1] = bend_residual(pose_i[:3, :3], pose_i[:3, 3], pose_j[:3, :3], pose_j[:3, 3])
     return r
 
 

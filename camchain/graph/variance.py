@@ -21,23 +21,27 @@ from scipy.sparse.linalg import splu
 
 
 def variance_factor(
-    graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, keys: list[int], group: list[int]
+    graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, group: list[int]
 ) -> tuple[float, float]:
     """(Σ‖b_i‖², redundancy r) of the factors at indices ``group`` of ``graph``
-    linearised at ``values``; ``keys`` are all its variables."""
+    linearised at ``values`` (every variable of the graph, no other)."""
     if not group:
         return 0.0, 0.0
-    ordering = gtsam.Ordering()
-    for key in keys:
-        ordering.push_back(key)
-    jac, rhs = graph.linearize(values).jacobian(ordering)
+    # The whitened Jacobian [A | b] as (row, column, value) triplets, 1-based, b the last
+    # column (gtsam's sparseJacobian_): sparse throughout, as the graph is.
+    rows_i, cols_j, entries = graph.linearize(values).sparseJacobian_()
+    rows_i, cols_j = rows_i.astype(np.int64) - 1, cols_j.astype(np.int64) - 1
     rows = np.cumsum([0] + [graph.at(i).dim() for i in range(graph.size())])
-    a = sp.csc_matrix(jac)
+    width = int(values.dim())
+    in_a = cols_j < width
+    a = sp.csr_matrix((entries[in_a], (rows_i[in_a], cols_j[in_a])), shape=(int(rows[-1]), width))
+    rhs = np.zeros(int(rows[-1]))
+    np.add.at(rhs, rows_i[~in_a], entries[~in_a])
     info = (a.T @ a).tocsc()
     info = info + sp.identity(info.shape[0], format="csc") * (1e-12 * float(info.diagonal().max()))
     picked = np.concatenate([np.arange(rows[i], rows[i + 1]) for i in group])
-    a_group = jac[picked]
-    solved = splu(info).solve(np.ascontiguousarray(a_group.T))  # Σ A_gᵀ
-    hat = float(np.einsum("ij,ji->", a_group, solved))  # tr(A_g Σ A_gᵀ)
+    a_group = a[picked]
+    solved = splu(info).solve(np.ascontiguousarray(a_group.T.toarray()))  # Σ A_gᵀ
+    hat = float(a_group.multiply(solved.T).sum())  # tr(A_g Σ A_gᵀ)
     chi2 = float(np.sum(rhs[picked] ** 2))
     return chi2, float(len(picked)) - hat

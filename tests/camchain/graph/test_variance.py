@@ -30,7 +30,7 @@ def test_iterated_variance_factor_recovers_the_true_sigma(true_sigma):
     for _ in range(12):
         graph, values, keys, group = _graph(truths, right, measured, sigma)
         result = gtsam.LevenbergMarquardtOptimizer(graph, values, gtsam.LevenbergMarquardtParams()).optimize()
-        chi2, redundancy = variance_factor(graph, result, keys, group)
+        chi2, redundancy = variance_factor(graph, result, group)
         sigma *= np.sqrt(chi2 / redundancy)
     # A group far more precise than the rest holds little of the redundancy (here 1/12
     # of it), so its σ is estimated less well and converges more slowly.
@@ -40,5 +40,5 @@ def test_iterated_variance_factor_recovers_the_true_sigma(true_sigma):
 def test_redundancy_of_two_equal_priors_is_half_each():
     truths = np.zeros((10, 3))
     graph, values, keys, group = _graph(truths, truths + 1, truths - 1, 1.0)
-    _, redundancy = variance_factor(graph, values, keys, group)
+    _, redundancy = variance_factor(graph, values, group)
     assert redundancy == pytest.approx(10 * 1.5, rel=1e-6)
