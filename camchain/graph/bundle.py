@@ -46,6 +46,11 @@ LED_POSITION_SIGMA_M = constants.LED_CALIBRATION_SIGMA_M  # a calibrated node's 
 BEND_SCALE_RANGE = (1.0, 10.0)
 MIN_SIGMA = 1e-6  # floor on a stated calibration σ (m, rad): a zero would make the factor singular
 LINK_OUTLIER_CHI2 = 27.9  # χ²(6) at 99.99 %: a link's three LEDs beyond this are rejected
+#: Relative error decrease at which a round that only screens the links for outliers
+#: stops: with a wrong link still in, the robust kernels' linear tails make the last
+#: digits crawl (dogleg steps that shrink a few % per iteration: 60 of one round's 73
+#: iterations on a 31-node chain), and which links fail is settled long before.
+SCREENING_RELATIVE_TOL = 1e-5
 
 
 @dataclass(frozen=True)
@@ -97,14 +102,13 @@ def refine_with_leds(
     warm: gtsam.Values | None = None
     for _ in range(max_rounds):
         # Each round after the first starts from the last one's optimum: only the
-        # dropped links' LEDs have changed.
-        solved = _solve(setting, start, warm)
-        link_chi2 = _link_chi2(solved)
-        # As in the coarse solve, never drop the last link into a node.
-        into: dict[int, set[int]] = {}
-        for o in obs:
-            into.setdefault(o.node_id, set()).add(o.cam_id)
-        bad = {key: c for key, c in link_chi2.items() if c > LINK_OUTLIER_CHI2 and len(into.get(key[1], ())) > 1}
+        # dropped links' LEDs have changed. A round first only screens the links (to
+        # SCREENING_RELATIVE_TOL); one that rejects none is then converged fully.
+        solved = _solve(setting, start, warm, SCREENING_RELATIVE_TOL)
+        bad = _failing_links(solved, obs)
+        if not bad:
+            solved = _converge(solved)
+            bad = _failing_links(solved, obs)
         if not bad:
             break
         for key in worst_per_neighbourhood(bad):
@@ -123,11 +127,11 @@ def refine_with_leds(
     return refined, rejected
 
 
-def _optimizer(params_type, optimizer_type, graph, values, solver="MULTIFRONTAL_CHOLESKY"):  # type: ignore[no-untyped-def]
+def _optimizer(params_type, optimizer_type, graph, values, solver="MULTIFRONTAL_CHOLESKY", relative_tol=1e-7):  # type: ignore[no-untyped-def]
     params = params_type()
     params.setLinearSolverType(solver)
     params.setMaxIterations(400)
-    params.setRelativeErrorTol(1e-7)
+    params.setRelativeErrorTol(relative_tol)
     params.setAbsoluteErrorTol(1e-12)
     return optimizer_type(graph, values, params)
 
@@ -235,7 +239,7 @@ def _add_mounts(
     return out
 
 
-def _optimise(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, keys: list[int]):  # type: ignore[no-untyped-def]
+def _optimise(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, keys: list[int], relative_tol: float = 1e-7):  # type: ignore[no-untyped-def]
     """Powell's dogleg (trust region): on long chains it needs ~6x fewer iterations than
     Levenberg–Marquardt here (121 nodes: 50 vs 309, same answer to 5 cm). Its Cholesky
     elimination gives up on an ill-conditioned graph (condition ~1e10: a weakly held
@@ -246,7 +250,7 @@ def _optimise(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, keys: lis
     initial values (σ 10 rad and 100 m) and a last Levenberg–Marquardt try."""
     for solver in ("MULTIFRONTAL_CHOLESKY", "MULTIFRONTAL_QR"):
         try:
-            optimizer = _optimizer(gtsam.DoglegParams, gtsam.DoglegOptimizer, graph, values, solver)
+            optimizer = _optimizer(gtsam.DoglegParams, gtsam.DoglegOptimizer, graph, values, solver, relative_tol)
             return optimizer, optimizer.optimize()
         except RuntimeError:
             log.debug("dogleg with %s failed on the LED graph", solver)
@@ -289,7 +293,9 @@ class GraphSetting:
     extra_factors: ExtraFactors | None
 
 
-def _solve(setting: GraphSetting, start: dict[int, np.ndarray], warm: gtsam.Values | None = None) -> Solved:
+def _solve(
+    setting: GraphSetting, start: dict[int, np.ndarray], warm: gtsam.Values | None = None, relative_tol: float = 1e-7,
+) -> Solved:
     """Build the graph at the poses ``start`` and optimise it; ``warm`` (a previous
     optimum) gives the start of every variable it has (a warm start)."""
     built = build_led_graph(setting.chain, start, setting.obs, setting.camera, robust=setting.robust,
@@ -302,8 +308,24 @@ def _solve(setting: GraphSetting, start: dict[int, np.ndarray], warm: gtsam.Valu
             shared.erase(key)
         values = gtsam.Values(values)
         values.update(shared)
-    optimizer, result = _optimise(built.graph, values, built.keys)
+    optimizer, result = _optimise(built.graph, values, built.keys, relative_tol)
     return Solved(built, optimizer, result, setting.bend_sigma_rad)
+
+
+def _converge(solved: Solved) -> Solved:
+    """The same graph optimised on from ``solved`` to the full tolerance."""
+    optimizer, result = _optimise(solved.built.graph, solved.result, solved.built.keys)
+    return Solved(solved.built, optimizer, result, solved.bend_sigma_rad)
+
+
+def _failing_links(solved: Solved, obs: list[LedObservation]) -> dict[tuple[int, int], float]:
+    """Links whose LEDs' χ² exceeds LINK_OUTLIER_CHI2, except the last link into a node
+    (as in the coarse solve, never dropped)."""
+    into: dict[int, set[int]] = {}
+    for o in obs:
+        into.setdefault(o.node_id, set()).add(o.cam_id)
+    return {key: c for key, c in _link_chi2(solved).items()
+            if c > LINK_OUTLIER_CHI2 and len(into.get(key[1], ())) > 1}
 
 
 def _rescale_bend(setting: GraphSetting, start: dict[int, np.ndarray], solved: Solved) -> Solved:
