@@ -48,9 +48,11 @@ MIN_SIGMA = 1e-6  # floor on a stated calibration σ (m, rad): a zero would make
 LINK_OUTLIER_CHI2 = 27.9  # χ²(6) at 99.99 %: a link's three LEDs beyond this are rejected
 #: Relative error decrease at which a round that only screens the links for outliers
 #: stops: with a wrong link still in, the robust kernels' linear tails make the last
-#: digits crawl (dogleg steps that shrink a few % per iteration: 60 of one round's 73
-#: iterations on a 31-node chain), and which links fail is settled long before.
-SCREENING_RELATIVE_TOL = 1e-5
+#: digits crawl (dogleg steps that shrink ~3 % per iteration: 73 iterations at 1e-7, 33
+#: at 1e-6 on a 31-node chain), and which links fail is settled long before. At 1e-5 the
+#: χ² moved enough (3 %) to change which of two failing neighbours went first on a
+#: 121-node chain; 1e-6 changed no decision on the tuning shapes.
+SCREENING_RELATIVE_TOL = 1e-6
 
 
 @dataclass(frozen=True)
