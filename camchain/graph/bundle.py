@@ -141,11 +141,11 @@ def _optimizer(params_type, optimizer_type, graph, values, solver="MULTIFRONTAL_
 @dataclass
 class LedGraph:
     """The joint refinement's factor graph, its values, and per projection factor its
-    index, link (camera, node) and pixel noise."""
+    index, link (camera, node) and pixel σ (px)."""
 
     graph: gtsam.NonlinearFactorGraph
     values: gtsam.Values
-    factor_link: list[tuple[int, tuple[int, int], gtsam.noiseModel.Base]]
+    factor_link: list[tuple[int, tuple[int, int], float]]
     keys: list[int]
     bend_factors: list[int] = field(default_factory=list)
 
@@ -215,7 +215,7 @@ def build_led_graph(
                 uv, noise, X(o.cam_id), led, cal, False, False, pose3(chain.nodes[o.cam_id].node_from_cam)
             )
         graph.add(factor)
-        factor_link.append((graph.size() - 1, (o.cam_id, o.node_id), base))
+        factor_link.append((graph.size() - 1, (o.cam_id, o.node_id), float(o.sigma_px)))
     keys = [X(n) for n in nodes] + [L(3 * n + k) for n, k in seen] + [C(c) for c in sorted(mount_keys)]
     return LedGraph(graph, values, factor_link, keys, bend_factors)
 
@@ -354,9 +354,9 @@ def _rescale_bend(setting: GraphSetting, start: dict[int, np.ndarray], solved: S
 def _link_chi2(solved: Solved) -> dict[tuple[int, int], float]:
     """(camera, node) -> Σ of its LEDs' squared pixel errors over σ² (no robust weight)."""
     link_chi2: dict[tuple[int, int], float] = {}
-    for index, link, base in solved.built.factor_link:
-        whitened = solved.built.graph.at(index).unwhitenedError(solved.result)
-        chi2 = float(np.sum((np.asarray(whitened) / base.sigmas()) ** 2))
+    for index, link, sigma_px in solved.built.factor_link:
+        u, v = solved.built.graph.at(index).unwhitenedError(solved.result)
+        chi2 = float(u * u + v * v) / sigma_px**2
         link_chi2[link] = link_chi2.get(link, 0.0) + chi2
     return link_chi2
 
