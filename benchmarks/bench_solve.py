@@ -11,7 +11,7 @@ rescaling, partial views and the marginals; it does not include the Cramér–Ra
 which `camchain run` computes for scoring only (result.json's "bound"). Also printed:
 the robot's error under both (they should agree to numerical noise).
 
-    python3 benchmarks/bench_solve.py [--cases s-curve:30,random:3,random:5:hw,s-curve:120]
+    python3 benchmarks/bench_solve.py [--cases s-curve:30,random:30:3,random:30:7:hw,s-curve:120]
         [--baseline REV] [--reps 3]
 
 A case is SCENARIO:LENGTH_M[:SHAPE_SEED][:hw] (hw: --hardware-error default); seed =
@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-DEFAULT_CASES = "s-curve:30,random:30:3,random:30:5,random:30:7:hw,random:30:8:hw,s-curve:120,random:120:2"
+DEFAULT_CASES = "s-curve:30,random:30:3,random:30:7:hw,random:30:8:hw,random:30:12,s-curve:120,random:120:2"
 REPO = Path(__file__).resolve().parents[1]
 
 

@@ -124,7 +124,7 @@ def refine_with_leds(
     # prior's rescaling (camchain.graph.variance) and the marginals are left to do.
     if bend_sigma_rad is not None:
         solved = _rescale_bend(setting, start, solved)
-    refined = _read(estimate, nodes, solved, marginals=True)
+    refined = _read(estimate, nodes, solved)
     refined.rejected_links = set(rejected)
     return refined, rejected
 
@@ -361,17 +361,16 @@ def _link_chi2(solved: Solved) -> dict[tuple[int, int], float]:
     return link_chi2
 
 
-def _read(estimate: ChainEstimate, nodes: list[int], solved: Solved, marginals: bool) -> ChainEstimate:
-    """The refined estimate: poses, marginal covariances (NaN without ``marginals``) and
-    each link's χ²."""
+def _read(estimate: ChainEstimate, nodes: list[int], solved: Solved) -> ChainEstimate:
+    """The refined estimate: poses, marginal covariances and each link's χ²."""
     graph, result = solved.built.graph, solved.result
-    marginal_of = marginals_of(graph, result, solved.built.keys) if marginals else None
+    marginal_of = marginals_of(graph, result, solved.built.keys)
     refined = ChainEstimate(status=dict(estimate.status), iterations=solved.optimizer.iterations(),
                             bend_sigma_rad=solved.bend_sigma_rad)
     refined.final_error = float(graph.error(result))
     for node in nodes:
         pose = result.atPose3(X(node)).matrix()
-        cov = marginal_of(X(node)) if marginal_of else np.full((6, 6), np.nan)
+        cov = marginal_of(X(node))
         refined.world_from_node[node] = pose
         refined.covariance[node] = cov
         refined.position_cov_world[node] = pose[:3, :3] @ cov[3:, 3:] @ pose[:3, :3].T
