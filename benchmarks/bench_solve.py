@@ -15,7 +15,9 @@ the robot's error under both (they should agree to numerical noise).
         [--baseline REV] [--reps 3]
 
 A case is SCENARIO:LENGTH_M[:SHAPE_SEED][:hw] (hw: --hardware-error default); seed =
-shape seed (1 for the s-curve).
+shape seed (1 for the s-curve). The workers inherit the environment: on a shared machine
+OPENBLAS_NUM_THREADS=1 keeps BLAS from oversubscribing the cores (the old dense
+variance-component estimate and the dense marginals fallback suffer most from it).
 """
 
 from __future__ import annotations
@@ -80,7 +82,7 @@ def baseline_tree(rev: str, folder: Path) -> Path:
 
 
 def run_worker(source: Path, paths: list[Path]) -> list[dict]:
-    env = {**os.environ, "PYTHONPATH": str(source), "OPENBLAS_NUM_THREADS": "1"}
+    env = {**os.environ, "PYTHONPATH": str(source)}
     done = subprocess.run([sys.executable, __file__, "--worker", *map(str, paths)], env=env, check=True,
                           capture_output=True, text=True, cwd=source)
     return json.loads(done.stdout.strip().splitlines()[-1])
