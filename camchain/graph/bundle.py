@@ -46,6 +46,13 @@ LED_POSITION_SIGMA_M = constants.LED_CALIBRATION_SIGMA_M  # a calibrated node's 
 BEND_SCALE_RANGE = (1.0, 10.0)
 MIN_SIGMA = 1e-6  # floor on a stated calibration σ (m, rad): a zero would make the factor singular
 LINK_OUTLIER_CHI2 = 27.9  # χ²(6) at 99.99 %: a link's three LEDs beyond this are rejected
+#: Relative error decrease at which a round that only screens the links for outliers
+#: stops: with a wrong link still in, the robust kernels' linear tails make the last
+#: digits crawl (dogleg steps that shrink ~3 % per iteration: 73 iterations at 1e-7, 33
+#: at 1e-6 on a 31-node chain), and which links fail is settled long before. At 1e-5 the
+#: χ² moved enough (3 %) to change which of two failing neighbours went first on a
+#: 121-node chain; 1e-6 changed no decision on the tuning shapes.
+SCREENING_RELATIVE_TOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -98,29 +105,33 @@ def refine_with_leds(
     in_graph = set(nodes)
     obs = [o for o in observations if o.cam_id in in_graph and o.node_id in in_graph]
     rejected: dict[tuple[int, int], float] = {}
-    converged: ChainEstimate | None = None
-    start = estimate
+    start = {n: estimate.world_from_node[n] for n in nodes}
+    setting = GraphSetting(chain, obs, camera, robust, bend_sigma_rad, pose_links or [], extra_factors)
+    solved: Solved | None = None
+    warm: gtsam.Values | None = None
     for _ in range(max_rounds):
-        refined, link_chi2 = _solve(
-            chain, start, nodes, obs, camera, robust, bend_sigma_rad, pose_links or [], marginals=False,
-            extra_factors=extra_factors,
-        )
-        # As in the coarse solve, never drop the last link into a node.
-        into: dict[int, set[int]] = {}
-        for o in obs:
-            into.setdefault(o.node_id, set()).add(o.cam_id)
-        bad = {key: c for key, c in link_chi2.items() if c > LINK_OUTLIER_CHI2 and len(into.get(key[1], ())) > 1}
+        # Each round after the first starts from the last one's optimum: only the
+        # dropped links' LEDs have changed. A round first only screens the links (to
+        # SCREENING_RELATIVE_TOL); one that rejects none is then converged fully.
+        solved = _solve(setting, start, warm, SCREENING_RELATIVE_TOL)
+        bad = _failing_links(solved, obs)
         if not bad:
-            converged = refined
+            solved = _converge(solved)
+            bad = _failing_links(solved, obs)
+        if not bad:
             break
         for key in links_to_drop(bad, suspects):
             rejected[key] = bad[key]
         obs = [o for o in obs if (o.cam_id, o.node_id) not in rejected]
-    # The last round's optimum, when it kept every link, is where the final solve (with
-    # marginals) starts: it then only confirms it.
-    start = estimate if converged is None else dataclasses.replace(estimate, world_from_node=converged.world_from_node)
-    refined, _ = _solve(chain, start, nodes, obs, camera, robust, bend_sigma_rad, pose_links or [], marginals=True,
-                        extra_factors=extra_factors)
+        setting = dataclasses.replace(setting, obs=obs)
+        warm, solved = solved.result, None
+    if solved is None:  # the last round still dropped links: solve what is left
+        solved = _solve(setting, start, warm)
+    # The round that kept every link is the final graph's optimum: only the bend
+    # prior's rescaling (camchain.graph.variance) and the marginals are left to do.
+    if bend_sigma_rad is not None:
+        solved = _rescale_bend(setting, start, solved)
+    refined = _read(estimate, nodes, solved)
     refined.rejected_links = set(rejected)
     return refined, rejected
 
@@ -131,11 +142,11 @@ def links_to_drop(bad: dict[tuple[int, int], float], suspects) -> list[tuple[int
     return [key for key in bad if key in suspects] or worst_per_neighbourhood(bad)
 
 
-def _optimizer(params_type, optimizer_type, graph, values, solver="MULTIFRONTAL_CHOLESKY"):  # type: ignore[no-untyped-def]
+def _optimizer(params_type, optimizer_type, graph, values, solver="MULTIFRONTAL_CHOLESKY", relative_tol=1e-7):  # type: ignore[no-untyped-def]
     params = params_type()
     params.setLinearSolverType(solver)
     params.setMaxIterations(400)
-    params.setRelativeErrorTol(1e-7)
+    params.setRelativeErrorTol(relative_tol)
     params.setAbsoluteErrorTol(1e-12)
     return optimizer_type(graph, values, params)
 
@@ -143,11 +154,11 @@ def _optimizer(params_type, optimizer_type, graph, values, solver="MULTIFRONTAL_
 @dataclass
 class LedGraph:
     """The joint refinement's factor graph, its values, and per projection factor its
-    index, link (camera, node) and pixel noise."""
+    index, link (camera, node) and pixel σ (px)."""
 
     graph: gtsam.NonlinearFactorGraph
     values: gtsam.Values
-    factor_link: list[tuple[int, tuple[int, int], gtsam.noiseModel.Base]]
+    factor_link: list[tuple[int, tuple[int, int], float]]
     keys: list[int]
     bend_factors: list[int] = field(default_factory=list)
 
@@ -217,7 +228,7 @@ def build_led_graph(
                 uv, noise, X(o.cam_id), led, cal, False, False, pose3(chain.nodes[o.cam_id].node_from_cam)
             )
         graph.add(factor)
-        factor_link.append((graph.size() - 1, (o.cam_id, o.node_id), base))
+        factor_link.append((graph.size() - 1, (o.cam_id, o.node_id), float(o.sigma_px)))
     keys = [X(n) for n in nodes] + [L(3 * n + k) for n, k in seen] + [C(c) for c in sorted(mount_keys)]
     return LedGraph(graph, values, factor_link, keys, bend_factors)
 
@@ -243,7 +254,7 @@ def _add_mounts(
     return out
 
 
-def _optimise(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, keys: list[int]):  # type: ignore[no-untyped-def]
+def _optimise(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, keys: list[int], relative_tol: float = 1e-7):  # type: ignore[no-untyped-def]
     """Powell's dogleg (trust region): on long chains it needs ~6x fewer iterations than
     Levenberg–Marquardt here (121 nodes: 50 vs 309, same answer to 5 cm). Its Cholesky
     elimination gives up on an ill-conditioned graph (condition ~1e10: a weakly held
@@ -254,7 +265,7 @@ def _optimise(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, keys: lis
     initial values (σ 10 rad and 100 m) and a last Levenberg–Marquardt try."""
     for solver in ("MULTIFRONTAL_CHOLESKY", "MULTIFRONTAL_QR"):
         try:
-            optimizer = _optimizer(gtsam.DoglegParams, gtsam.DoglegOptimizer, graph, values, solver)
+            optimizer = _optimizer(gtsam.DoglegParams, gtsam.DoglegOptimizer, graph, values, solver, relative_tol)
             return optimizer, optimizer.optimize()
         except RuntimeError:
             log.debug("dogleg with %s failed on the LED graph", solver)
@@ -274,14 +285,72 @@ def _optimise(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, keys: lis
         raise SolveError(f"the joint LED refinement failed: {first_line}") from None
 
 
-def _rescale_bend(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links, extra_factors, built,  # type: ignore[no-untyped-def]
-                  result, optimizer):
+@dataclass
+class Solved:
+    """One optimised LED graph: the graph, its optimiser, the optimum and the bend σ."""
+
+    built: LedGraph
+    optimizer: gtsam.NonlinearOptimizer
+    result: gtsam.Values
+    bend_sigma_rad: float | None
+
+
+@dataclass(frozen=True)
+class GraphSetting:
+    """What a joint refinement's graph is built from (`build_led_graph`'s arguments)."""
+
+    chain: ChainSpec
+    obs: list[LedObservation]
+    camera: CameraModel
+    robust: bool
+    bend_sigma_rad: float | None
+    pose_links: list[Link]
+    extra_factors: ExtraFactors | None
+
+
+def _solve(
+    setting: GraphSetting, start: dict[int, np.ndarray], warm: gtsam.Values | None = None, relative_tol: float = 1e-7,
+) -> Solved:
+    """Build the graph at the poses ``start`` and optimise it; ``warm`` (a previous
+    optimum) gives the start of every variable it has (a warm start)."""
+    built = build_led_graph(setting.chain, start, setting.obs, setting.camera, robust=setting.robust,
+                            bend_sigma_rad=setting.bend_sigma_rad, pose_links=setting.pose_links,
+                            extra_factors=setting.extra_factors)
+    values = built.values
+    if warm is not None:
+        shared = gtsam.Values(warm)
+        for key in set(warm.keys()) - set(built.keys):  # an LED or mount no longer observed
+            shared.erase(key)
+        values = gtsam.Values(values)
+        values.update(shared)
+    optimizer, result = _optimise(built.graph, values, built.keys, relative_tol)
+    return Solved(built, optimizer, result, setting.bend_sigma_rad)
+
+
+def _converge(solved: Solved) -> Solved:
+    """The same graph optimised on from ``solved`` to the full tolerance."""
+    optimizer, result = _optimise(solved.built.graph, solved.result, solved.built.keys)
+    return Solved(solved.built, optimizer, result, solved.bend_sigma_rad)
+
+
+def _failing_links(solved: Solved, obs: list[LedObservation]) -> dict[tuple[int, int], float]:
+    """Links whose LEDs' χ² exceeds LINK_OUTLIER_CHI2, except the last link into a node
+    (as in the coarse solve, never dropped)."""
+    into: dict[int, set[int]] = {}
+    for o in obs:
+        into.setdefault(o.node_id, set()).add(o.cam_id)
+    return {key: c for key, c in _link_chi2(solved).items()
+            if c > LINK_OUTLIER_CHI2 and len(into.get(key[1], ())) > 1}
+
+
+def _rescale_bend(setting: GraphSetting, start: dict[int, np.ndarray], solved: Solved) -> Solved:
     """Rescale the smooth-bend prior's σ by its variance-component estimate
     (camchain.graph.variance) and solve again, until it settles (≤ 3 rounds, within
-    BEND_SCALE_RANGE of the physics σ); returns the σ used and the last solve."""
-    sigma0 = bend_sigma_rad
+    BEND_SCALE_RANGE of the physics σ); each solve starts from the last optimum."""
+    sigma0 = bend_sigma_rad = setting.bend_sigma_rad
+    assert sigma0 is not None
     for _ in range(3):
-        chi2, redundancy = variance_factor(built.graph, result, built.keys, built.bend_factors)
+        chi2, redundancy = variance_factor(solved.built.graph, solved.result, solved.built.bend_factors)
         if redundancy < 3.0:
             break
         scale = float(np.clip(np.sqrt(chi2 / redundancy), *BEND_SCALE_RANGE))
@@ -289,41 +358,34 @@ def _rescale_bend(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, p
         if abs(new_sigma / bend_sigma_rad - 1.0) < 0.1:
             break
         bend_sigma_rad = new_sigma
-        start = {n: result.atPose3(X(n)).matrix() for n in nodes}
-        built = build_led_graph(chain, start, obs, camera, robust=robust, bend_sigma_rad=bend_sigma_rad,
-                                pose_links=pose_links, extra_factors=extra_factors)
-        optimizer, result = _optimise(built.graph, built.values, built.keys)
+        setting = dataclasses.replace(setting, bend_sigma_rad=bend_sigma_rad)
+        solved = _solve(setting, start, warm=solved.result)
     log.debug("smooth-bend σ per span: %.3f° (physics %.3f°)", np.degrees(bend_sigma_rad), np.degrees(sigma0))
-    return bend_sigma_rad, built, optimizer, result
+    return solved
 
 
-def _solve(chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links, marginals, extra_factors=None,  # type: ignore[no-untyped-def]
-           rescale_bend=True):
-    built = build_led_graph(
-        chain, {n: estimate.world_from_node[n] for n in nodes}, obs, camera, robust=robust,
-        bend_sigma_rad=bend_sigma_rad, pose_links=pose_links, extra_factors=extra_factors,
-    )
-    optimizer, result = _optimise(built.graph, built.values, built.keys)
-    if marginals and bend_sigma_rad is not None and rescale_bend:
-        bend_sigma_rad, built, optimizer, result = _rescale_bend(
-            chain, estimate, nodes, obs, camera, robust, bend_sigma_rad, pose_links, extra_factors, built, result,
-            optimizer,
-        )
-    graph, factor_link = built.graph, built.factor_link
-    marginal_of = marginals_of(graph, result, built.keys) if marginals else None
-    refined = ChainEstimate(status=dict(estimate.status), iterations=optimizer.iterations(),
-                            bend_sigma_rad=bend_sigma_rad)
+def _link_chi2(solved: Solved) -> dict[tuple[int, int], float]:
+    """(camera, node) -> Σ of its LEDs' squared pixel errors over σ² (no robust weight)."""
+    link_chi2: dict[tuple[int, int], float] = {}
+    for index, link, sigma_px in solved.built.factor_link:
+        u, v = solved.built.graph.at(index).unwhitenedError(solved.result)
+        chi2 = float(u * u + v * v) / sigma_px**2
+        link_chi2[link] = link_chi2.get(link, 0.0) + chi2
+    return link_chi2
+
+
+def _read(estimate: ChainEstimate, nodes: list[int], solved: Solved) -> ChainEstimate:
+    """The refined estimate: poses, marginal covariances and each link's χ²."""
+    graph, result = solved.built.graph, solved.result
+    marginal_of = marginals_of(graph, result, solved.built.keys)
+    refined = ChainEstimate(status=dict(estimate.status), iterations=solved.optimizer.iterations(),
+                            bend_sigma_rad=solved.bend_sigma_rad)
     refined.final_error = float(graph.error(result))
     for node in nodes:
         pose = result.atPose3(X(node)).matrix()
-        cov = marginal_of(X(node)) if marginal_of else np.full((6, 6), np.nan)
+        cov = marginal_of(X(node))
         refined.world_from_node[node] = pose
         refined.covariance[node] = cov
         refined.position_cov_world[node] = pose[:3, :3] @ cov[3:, 3:] @ pose[:3, :3].T
-    link_chi2: dict[tuple[int, int], float] = {}
-    for index, link, base in factor_link:
-        whitened = graph.at(index).unwhitenedError(result)
-        chi2 = float(np.sum((np.asarray(whitened) / base.sigmas()) ** 2))
-        link_chi2[link] = link_chi2.get(link, 0.0) + chi2
-    refined.link_chi2 = link_chi2
-    return refined, link_chi2
+    refined.link_chi2 = _link_chi2(solved)
+    return refined
