@@ -43,6 +43,7 @@ from camchain.graph.stream_factors import (
     EPOCH_STRIDE, TIE_SIGMA, MotionModel, drift, intrinsics_key, moved_led_tie, seen_led_epoch, seen_led_key, bend_key, bend_offset_drift, bend_offset_prior, bend_tie, camera_key, led_key, led_tie, motion_factor, mount_key, mount_tie, offset_key, pose_key,
 )
 from camchain.pipeline import LocaliserConfig, localise
+from camchain.stream_track import TrackState, track_epoch
 from camchain.stream_data import EpochInput, StreamEstimate
 from camchain.spec import ChainSpec
 from camchain.vision import decode_detections, observe_camera
@@ -64,6 +65,9 @@ VELOCITY_EPOCHS = 1
 #: Epochs kept in the smoother: 1 s at 10 Hz; the cost of an update grows with it (older
 #: epochs still move when the static calibration does).
 WINDOW_EPOCHS = 10
+#: With tracking, a full snapshot at least every this many epochs (1 s at 10 Hz): new
+#: nodes come into view, and the tracks are checked against a fresh identification.
+CHECK_EPOCHS = 10
 
 
 class Localiser:
@@ -77,7 +81,8 @@ class Localiser:
     """
 
     def __init__(self, chain: ChainSpec, config: LocaliserConfig | None = None, motion: MotionModel | None = None,
-                 *, window: int = WINDOW_EPOCHS, covariances: str = "all"):
+                 *, window: int = WINDOW_EPOCHS, covariances: str = "all", tracking: bool = False,
+                 check_epochs: int = CHECK_EPOCHS):
         if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
             raise ConfigError(f"the smoother's window must be a whole number of epochs >= 1, got {window!r}")
         if covariances not in ("all", "robot"):
@@ -85,6 +90,13 @@ class Localiser:
         # Each node's marginal costs a walk of iSAM2's Bayes tree (about 20 ms on a 10 m
         # chain): "robot" computes only the robot's, for a real-time loop.
         self.covariances = covariances
+        # Tracking (`camchain.stream_track`): after a snapshot, each camera's LEDs are found
+        # near their prediction; a full snapshot at least every `check_epochs` epochs.
+        if isinstance(check_epochs, bool) or not isinstance(check_epochs, (int, np.integer)) or check_epochs < 1:
+            raise ConfigError(f"check_epochs must be a whole number of epochs >= 1, got {check_epochs!r}")
+        self.tracking, self.check_epochs = bool(tracking), int(check_epochs)
+        self._track = TrackState()
+        self.track_log: list[tuple[int, str]] = []  # (epoch, why) of each snapshot tracking fell back to
         self.chain = chain
         self.config = config or LocaliserConfig()
         self.motion = motion or MotionModel()
@@ -155,15 +167,39 @@ class Localiser:
         stamps = [f.timestamp_s for f in frames] + [t for t, det in self._messages if det.node_id not in latest]
         messages, self._pending, self._messages = self._messages, [], []
         t = time_s if time_s is not None else (float(np.median(stamps)) if stamps else self._now())
+        times = {f.node_id: float(f.timestamp_s) for f in frames}
+        times.update({det.node_id: float(tm) for tm, det in messages if det.node_id in detections})
         t0 = time.perf_counter()
+        if self.tracking and extra_factors is None and (frames or detections):
+            epoch_input, why, track_s = self._tracked_input(frames, detections, t, times)
+            if epoch_input is not None:
+                est = self.add_epoch(epoch_input)
+                self._track.after_tracking()
+                est.timings_s.update({"track": time.perf_counter() - t0, **{f"track_{k}": v for k, v in track_s.items()}})
+                return est
+            self.track_log.append((len(self._times), why))
         snapshot = (localise(frames, self.chain, self.config, extra_factors=extra_factors, detections=detections)
                     if frames or detections else None)
         snapshot_s = time.perf_counter() - t0
-        times = {f.node_id: float(f.timestamp_s) for f in frames}
-        times.update({det.node_id: float(tm) for tm, det in messages if det.node_id in detections})
-        est = self.add_epoch(EpochInput.from_localisation(snapshot, t, times) if snapshot else EpochInput(t, {}, []))
+        epoch_input = EpochInput.from_localisation(snapshot, t, times) if snapshot else EpochInput(t, {}, [])
+        est = self.add_epoch(epoch_input)
+        self._track.after_snapshot(epoch_input)
         est.timings_s["snapshot"] = snapshot_s
         return est
+
+    def _tracked_input(self, frames: list[Frame], detections: dict[int, FrameDetections], t: float,
+                       times: dict[int, float]) -> tuple[EpochInput | None, str, dict[str, float]]:
+        """The epoch's input by tracking (`stream_track.track_epoch`), or (None, why) when
+        it must be a snapshot: the first epoch, the periodic check, a lost or ambiguous
+        track."""
+        if not self._times:
+            return None, "first epoch", {}
+        if self._track.since_snapshot + 1 >= self.check_epochs:
+            return None, "periodic check", {}
+        last = len(self._times) - 1
+        return track_epoch(self.chain, self._track, {f.node_id: (f.image_rgb, f.camera) for f in frames}, detections,
+                           t, times, self._times[last], self._epoch_poses(last), self._twist_estimate(last + 1),
+                           self._values, self.motion, self.config.detector)
 
     def add_epoch(self, epoch_input: EpochInput) -> StreamEstimate:
         """Add one epoch's measurements (see `EpochInput`) and return its estimate."""

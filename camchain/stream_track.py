@@ -1,0 +1,349 @@
+"""Tracking for the streaming localiser (`camchain.streaming.Localiser`, ``tracking=True``):
+after a full snapshot, each camera's LEDs are predicted from the smoother's estimate and
+found again near their prediction, instead of running the batch localiser every epoch.
+
+Per camera frame (or bus message) of a new epoch:
+
+1. *predict* every LED the camera measured in the epoch before: the node poses of the
+   last epoch moved on at their velocity to the camera's capture time,
+   X̂ = X(k−1)·Exp(ξ·(t − t_(k−1))), the camera at X̂_cam·M and the LED at X̂_node·P with
+   the current mount and offset estimates; the pixel's covariance is the motion model's
+   σ over that time (`MotionModel.sigmas`, camera and node independent) pushed through
+   the projection, Σ_uv = J_n S_n J_nᵀ + J_c S_c J_cᵀ (first order), plus the blob's σ²;
+2. *detect* only in windows round the predictions (`detect_in_windows`: the detector's
+   own per-window steps, with the camera's noise model from its last full-frame
+   detection), or take the bus message's blobs;
+3. *associate* each predicted LED with the one blob of its colour inside its gate,
+   d² = (z − ẑ)ᵀ Σ_uv⁻¹ (z − ẑ) < `GATE_CHI2` (χ², 2 dof): none is a lost LED, two or
+   more (or one blob claimed twice) an ambiguous one.
+
+Any lost or ambiguous LED, a camera whose tracks cannot be predicted, or the periodic
+check (``check_epochs``) makes the epoch a full snapshot again: tracking never guesses.
+Ground truth is never used.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import time
+from dataclasses import dataclass, field
+
+import cv2
+import gtsam
+import numpy as np
+
+from camchain.camera import CameraModel
+from camchain.graph.bundle import LedObservation
+from camchain.graph.stream_factors import MotionModel, mount_key, offset_key
+from camchain.spec import ChainSpec
+from camchain.stream_data import EpochInput
+from camchain.vision import detect
+from camchain.vision.detect import DetectorConfig, FrameDetections, LedBlob
+
+log = logging.getLogger(__name__)
+
+#: A blob is a candidate for its LED if d² < this (χ², 2 dof, 99.9 %).
+GATE_CHI2 = 13.8
+#: A node's assignment is accepted if its joint d² is under this (χ², 2m dof, 99.9 %,
+#: for m = 1, 2, 3 LEDs) ...
+JOINT_GATE_CHI2 = {1: 13.8, 2: 18.5, 3: 22.5}
+#: ... and the next best's is at least this much larger (a likelihood ratio of e^4.5).
+AMBIGUITY_MARGIN = 9.0
+#: The prediction's σ is the motion model's over the time since the last epoch, times
+#: this: the last epoch's own error and the velocity's error come on top of the motion.
+PREDICTION_INFLATION = 0.5
+#: A window's half-side is at least this (px) beyond its gate: the detector's context.
+MIN_GATE_PX = 2.0
+
+
+@dataclass
+class TrackState:
+    """What tracking carries from epoch to epoch: per camera the LEDs (node, LED index)
+    it measured in the last epoch and its detector noise model (σ_read, gain) from its
+    last full-frame detection; the bend prior's σ of the last snapshot; epochs since
+    the last snapshot."""
+
+    leds: dict[int, set[tuple[int, int]]] = field(default_factory=dict)
+    noise: dict[int, tuple[float, float]] = field(default_factory=dict)
+    bend_sigma_rad: float | None = None
+    since_snapshot: int = 0
+
+    def after_snapshot(self, epoch_input: EpochInput) -> None:
+        """Start again from a snapshot's measurements (its sheath-only links cannot be
+        tracked: a camera that gave one is not tracked until the next snapshot)."""
+        self.leds = _leds_by_camera(epoch_input.led_observations)
+        for link in epoch_input.pose_links:
+            self.leds.pop(link.from_id, None)
+        self.bend_sigma_rad = epoch_input.bend_sigma_rad
+        self.since_snapshot = 0
+        snap = epoch_input.snapshot
+        if snap is not None:
+            self.noise.update({cam: (d.noise_dn, d.shot_gain_dn) for cam, d in snap.detections.items()})
+
+    def after_tracking(self) -> None:
+        """Every camera tracked keeps the LEDs it measured (all it had: none was lost);
+        a camera without a frame this epoch keeps its set for the next."""
+        self.since_snapshot += 1
+
+
+def _leds_by_camera(observations: list[LedObservation]) -> dict[int, set[tuple[int, int]]]:
+    out: dict[int, set[tuple[int, int]]] = {}
+    for o in observations:
+        out.setdefault(o.cam_id, set()).add((o.node_id, o.led_index))
+    return out
+
+
+def predict_pixels(camera: CameraModel, world_from_cam: np.ndarray, world_from_node: np.ndarray,
+                   led_in_node: np.ndarray, cam_node_from_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Predicted pixels (N, 2) of N LEDs and their Jacobians (N, 2, 12) with respect to
+    a perturbation (ω, v) of the LED's node (first six) and of the camera's node (last
+    six), each in its own frame.
+
+    world_from_cam : (4, 4) the camera's predicted pose; world_from_node : (N, 4, 4)
+    each LED's node's predicted pose; led_in_node : (N, 3) m; cam_node_from_cam : (4, 4)
+    the camera's mount.
+
+    With p = R_cwᵀ(X_n·P − t_c): a node turn ω and shift v move the LED by
+    R_n(ω × P + v) in the world; a camera-node turn ω' and shift v' move a point q of its
+    frame to q + q × ω' − v' (Exp(−ξ')q, first order), then R_mᵀ into the camera.
+    """
+    cam_from_world = np.linalg.inv(world_from_cam)
+    led_world = np.einsum("nij,nj->ni", world_from_node[:, :3, :3], led_in_node) + world_from_node[:, :3, 3]
+    p = led_world @ cam_from_world[:3, :3].T + cam_from_world[:3, 3]
+    uv = camera.project(p)
+    jac = camera.project_jacobian(p)  # (N, 2, 3)
+    # node: dp/dω = −R_cw R_n [P]×, dp/dv = R_cw R_n
+    a_node = np.einsum("ij,njk->nik", cam_from_world[:3, :3], world_from_node[:, :3, :3])
+    j_node = np.concatenate([-a_node @ _skew(led_in_node), a_node], axis=2)  # (N, 3, 6)
+    # camera node: q = the point in its frame; dp/dω' = R_mᵀ[q]×, dp/dv' = −R_mᵀ
+    r_m = cam_node_from_cam[:3, :3]
+    q = p @ r_m.T + cam_node_from_cam[:3, 3]
+    j_cam = np.concatenate([np.einsum("ij,njk->nik", r_m.T, _skew(q)), np.broadcast_to(-r_m.T, (len(p), 3, 3))], axis=2)
+    return uv, jac @ np.concatenate([j_node, j_cam], axis=2)
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    """(N, 3) → (N, 3, 3) cross-product matrices [v]×."""
+    out = np.zeros((len(v), 3, 3))
+    out[:, 0, 1], out[:, 0, 2], out[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+    out[:, 1, 0], out[:, 2, 0], out[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
+    return out
+
+
+def associate(blobs: tuple[LedBlob, ...] | list[LedBlob], uv: np.ndarray, cov: np.ndarray, colours: list,
+              groups: list[list[int]]) -> tuple[list[int | None], list[str]]:
+    """Gated nearest neighbour, per node: predicted LEDs uv (N, 2) with their joint
+    covariance cov (2N, 2N) (the blob's σ² in), colours (N,), and ``groups`` (the LEDs
+    of each node). Each LED's candidates are the blobs of its colour inside its own
+    gate (d² < `GATE_CHI2`); each node takes the assignment of distinct blobs with the
+    least joint d² (its LEDs move together: the joint covariance tells a swap of two
+    same-coloured LEDs from the truth), if under the χ² gate of its 2m coordinates and
+    clearly better (by `AMBIGUITY_MARGIN`) than the next. Returns each LED's blob index
+    or None, and why each failed ("lost", "ambiguous")."""
+    match: list[int | None] = [None] * len(uv)
+    why = ["lost"] * len(uv)
+    z = np.array([b.uv_px for b in blobs], dtype=float).reshape(-1, 2)
+    blob_colour = [b.colour for b in blobs]
+    for group in groups:
+        options = []
+        for n in group:
+            c = cov[2 * n : 2 * n + 2, 2 * n : 2 * n + 2]
+            d = z - uv[n]
+            d2 = np.einsum("bi,ij,bj->b", d, np.linalg.inv(c), d) if len(z) else np.zeros(0)
+            options.append([b for b in np.flatnonzero(d2 < GATE_CHI2) if blob_colour[b] == colours[n]])
+        if any(not o for o in options):
+            for n, o in zip(group, options):
+                why[n] = "lost" if not o else "node lost"
+            continue
+        rows = np.concatenate([[2 * n, 2 * n + 1] for n in group])
+        info = np.linalg.inv(cov[np.ix_(rows, rows)])
+        scored = []
+        for choice in itertools.product(*options):
+            if len(set(choice)) == len(choice):
+                r = (z[list(choice)] - uv[group]).ravel()
+                scored.append((float(r @ info @ r), choice))
+        scored.sort()
+        log.debug("node LEDs %s: joint d² %s", group, [round(v, 1) for v, _ in scored[:3]])
+        gate = JOINT_GATE_CHI2[len(group)]
+        if not scored or scored[0][0] >= gate:
+            for n in group:
+                why[n] = "outside the joint gate"
+            continue
+        if len(scored) > 1 and scored[1][0] < min(gate, scored[0][0] + AMBIGUITY_MARGIN):
+            for n in group:
+                why[n] = "ambiguous"
+            continue
+        for n, b in zip(group, scored[0][1]):
+            match[n], why[n] = int(b), ""
+    claimed = [m for m in match if m is not None]
+    for n, m in enumerate(match):
+        if m is not None and claimed.count(m) > 1:
+            match[n], why[n] = None, "ambiguous (a blob two nodes claim)"
+    return match, why
+
+
+def gate_windows(uv: np.ndarray, cov: np.ndarray, shape: tuple[int, int], context_px: int,
+                 gate_chi2: float = GATE_CHI2) -> list[tuple[int, int, int, int]]:
+    """Windows (y0, y1, x0, x1) round each prediction: its gate's bounding box
+    (half-side √(χ²·Σ_ii)) grown by the detector's context, overlapping ones merged."""
+    half = np.sqrt(gate_chi2 * np.maximum(np.diagonal(cov, axis1=1, axis2=2), MIN_GATE_PX**2 / gate_chi2))
+    height, width = shape
+    boxes = []
+    for (u, v), (hu, hv) in zip(uv, half):
+        if not (np.isfinite(u) and np.isfinite(v)):
+            continue
+        y0, y1 = int(max(np.floor(v - hv) - context_px, 0)), int(min(np.ceil(v + hv) + context_px + 1, height))
+        x0, x1 = int(max(np.floor(u - hu) - context_px, 0)), int(min(np.ceil(u + hu) + context_px + 1, width))
+        if y1 > y0 and x1 > x0:
+            boxes.append([y0, y1, x0, x1])
+    merged = True
+    while merged:  # union overlapping boxes until none overlap
+        merged = False
+        for i in range(len(boxes)):
+            for j in range(i + 1, len(boxes)):
+                a, b = boxes[i], boxes[j]
+                if a[0] < b[1] and b[0] < a[1] and a[2] < b[3] and b[2] < a[3]:
+                    boxes[i] = [min(a[0], b[0]), max(a[1], b[1]), min(a[2], b[2]), max(a[3], b[3])]
+                    del boxes[j]
+                    merged = True
+                    break
+            if merged:
+                break
+    return [tuple(b) for b in boxes]  # type: ignore[misc]
+
+
+def detect_in_windows(image_rgb: np.ndarray, node_id: int, windows: list[tuple[int, int, int, int]],
+                      noise: tuple[float, float], config: DetectorConfig | None = None) -> FrameDetections:
+    """The LED blobs inside ``windows`` of the frame, found by the detector's own
+    per-window steps (`camchain.vision.detect`) with the noise model ``noise``
+    (σ_read, gain; DN) given, not fitted. A blob at least the detector's context from a
+    window's border is the one whole-frame detection finds."""
+    cfg = config or DetectorConfig()
+    rejected = {"area": 0, "shape": 0, "split": 0}
+    found = []
+    for y0, y1, x0, x1 in windows:
+        crop = image_rgb[y0:y1, x0:x1]
+        channels = tuple(cv2.extractChannel(crop, c) for c in range(3))
+        brightest = cv2.max(cv2.max(channels[0], channels[1]), channels[2])
+        chromas = detect._filled_chromas(channels, brightest)
+        found += detect._detect_window(chromas, brightest, crop, (y0, x0), None, noise, cfg, rejected)
+    found.sort(key=lambda item: item[0])
+    return FrameDetections(node_id, tuple(b for _, b in found), noise[0],
+                           float(cfg.threshold_sigma * np.sqrt(2.0) * noise[0]), rejected, noise[1])
+
+
+@dataclass
+class TrackedCamera:
+    """One camera's tracked LED pixels, or why it could not be tracked."""
+
+    observations: list[LedObservation]
+    problem: str = ""
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+
+def track_camera(chain: ChainSpec, cam: int, leds: set[tuple[int, int]], capture_s: float, last_epoch_s: float,
+                 poses: dict[int, np.ndarray], twists: dict[int, np.ndarray], values: gtsam.Values,
+                 motion: MotionModel, *, image_rgb: np.ndarray | None = None, camera: CameraModel | None = None,
+                 blobs: FrameDetections | None = None, noise: tuple[float, float] | None = None,
+                 detector: DetectorConfig | None = None) -> TrackedCamera:
+    """Camera ``cam``'s pixels of ``leds`` (node, LED index) in its frame (``image_rgb``,
+    detected near the predictions with ``noise``) or its bus message's ``blobs``.
+    ``poses``/``twists``: the last epoch's node poses and velocities (`Localiser`);
+    ``values``: the smoother's estimate (mounts M, offsets P)."""
+    t0 = time.perf_counter()
+    camera = camera or chain.camera
+    nodes = sorted({n for n, _ in leds})
+    if cam not in poses or any(n not in poses for n in nodes):
+        return TrackedCamera([], "a tracked node was never placed")
+    dt = capture_s - last_epoch_s
+    moved = {n: _moved(poses[n], twists.get(n), dt) for n in [cam, *nodes]}
+    mount = _static_pose(values, mount_key(cam), chain.nodes[cam].node_from_cam)
+    order = sorted(leds)
+    sigma = motion.sigmas(dt) * PREDICTION_INFLATION
+    led_in_node = np.array([_static_point(values, offset_key(n, k), chain.nodes[n].led_positions_in_node[k])
+                            for n, k in order])
+    uv, jac = predict_pixels(camera, moved[cam] @ mount, np.array([moved[n] for n, _ in order]), led_in_node, mount)
+    # Σ = H·diag(S_node, S_cam)·Hᵀ, the nodes independent: LEDs of one node share its
+    # perturbation, every LED shares the camera's.
+    node_of = np.array([n for n, _ in order])
+    s_node, s_cam = sigma**2, sigma**2
+    jn, jc = jac[:, :, :6].reshape(-1, 6), jac[:, :, 6:].reshape(-1, 6)
+    same_node = np.repeat(node_of, 2)[:, None] == np.repeat(node_of, 2)[None, :]
+    cov = ((jn * s_node) @ jn.T) * same_node + (jc * s_cam) @ jc.T
+    t1 = time.perf_counter()
+    if blobs is None:
+        if image_rgb is None or noise is None:
+            return TrackedCamera([], "no image or noise model")
+        marginal = np.array([cov[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] for i in range(len(order))])
+        windows = gate_windows(uv, marginal + np.eye(2) * MIN_GATE_PX**2 / GATE_CHI2, image_rgb.shape[:2],
+                               detect._context_px(detector or DetectorConfig()))
+        blobs = detect_in_windows(image_rgb, cam, windows, noise, detector)
+    t2 = time.perf_counter()
+    sig = np.array([b.sigma_px for b in blobs.blobs])
+    colours = [chain.nodes[n].led_colours[k] for n, k in order]
+    # The blob's own σ² enters the innovation's covariance: take the largest blob σ of
+    # the frame's (a blob's is only known once matched), floored by MIN_GATE_PX.
+    extra = max(float(sig.max()) if len(sig) else 0.0, MIN_GATE_PX / np.sqrt(GATE_CHI2)) ** 2
+    groups = [[i for i, m in enumerate(order) if m[0] == n] for n in nodes]
+    match, why = associate(blobs.blobs, uv, cov + np.eye(2 * len(order)) * extra, colours, groups)
+    timings = {"predict": t1 - t0, "detect": t2 - t1, "associate": time.perf_counter() - t2}
+    bad = [f"node {n} LED {k}: {w}" for (n, k), w in zip(order, why) if w]
+    if bad:
+        return TrackedCamera([], f"camera {cam}: " + ", ".join(bad), timings)
+    obs = [LedObservation(cam, n, k, np.asarray(blobs.blobs[m].uv_px, dtype=float), float(blobs.blobs[m].sigma_px))
+           for (n, k), m in zip(order, match) if m is not None]
+    return TrackedCamera(obs, "", timings)
+
+
+def _moved(pose: np.ndarray, twist: np.ndarray | None, dt_s: float) -> np.ndarray:
+    """X·Exp(ξ·Δt): the constant-velocity step (none without a velocity)."""
+    if twist is None or abs(dt_s) < 1e-9:
+        return pose
+    return pose @ gtsam.Pose3.Expmap(np.asarray(twist, dtype=float) * dt_s).matrix()
+
+
+def _static_pose(values: gtsam.Values, key: int, nominal: np.ndarray) -> np.ndarray:
+    return values.atPose3(key).matrix() if values.exists(key) else np.asarray(nominal, dtype=float)
+
+
+def _static_point(values: gtsam.Values, key: int, nominal: np.ndarray) -> np.ndarray:
+    return np.asarray(values.atPoint3(key), dtype=float) if values.exists(key) else np.asarray(nominal, dtype=float)
+
+
+def predicted_poses(poses: dict[int, np.ndarray], twists: dict[int, np.ndarray], dt_s: float) -> dict[int, np.ndarray]:
+    """Every node's pose ``dt_s`` after the last epoch (the new epoch's start values)."""
+    return {n: _moved(p, twists.get(n), dt_s) for n, p in poses.items()}
+
+
+def track_epoch(chain: ChainSpec, state: TrackState, images: dict[int, tuple[np.ndarray, CameraModel]],
+                detections: dict[int, FrameDetections], time_s: float, capture_times_s: dict[int, float],
+                last_epoch_s: float, poses: dict[int, np.ndarray], twists: dict[int, np.ndarray],
+                values: gtsam.Values, motion: MotionModel,
+                detector: DetectorConfig | None = None) -> tuple[EpochInput | None, str, dict[str, float]]:
+    """The epoch's input from tracking every camera that sent a frame (``images``:
+    camera -> (image, camera model)) or a bus message (``detections``), or (None, why)
+    when any camera's tracks are lost or ambiguous. The start values are the last
+    epoch's poses moved on to ``time_s`` (`predicted_poses`)."""
+    observations: list[LedObservation] = []
+    timings = {"predict": 0.0, "detect": 0.0, "associate": 0.0}
+    for cam in sorted(set(images) | set(detections)):
+        leds = state.leds.get(cam)
+        if not leds:
+            continue  # nothing to track: what it might see waits for the next snapshot
+        image, camera = images.get(cam, (None, None))
+        one = track_camera(chain, cam, leds, capture_times_s.get(cam, time_s), last_epoch_s, poses, twists, values,
+                           motion, image_rgb=image, camera=camera, blobs=detections.get(cam),
+                           noise=state.noise.get(cam), detector=detector)
+        for name, value in one.timings_s.items():
+            timings[name] += value
+        if one.problem:
+            return None, one.problem, timings
+        observations += one.observations
+    start = predicted_poses(poses, twists, time_s - last_epoch_s)
+    return (EpochInput(time_s, start, observations, [], state.bend_sigma_rad, None, dict(capture_times_s)),
+            "", timings)
+
+
+__all__ = ["GATE_CHI2", "TrackState", "TrackedCamera", "associate", "detect_in_windows", "gate_windows",
+           "predict_pixels", "predicted_poses", "track_camera", "track_epoch"]
