@@ -56,6 +56,12 @@ log = logging.getLogger(__name__)
 GATE_CHI2 = 27.9
 #: iSAM2 relinearises a variable whose update exceeds this (rad, m).
 RELINEARIZE_THRESHOLD = 1e-4
+#: ... except the static calibration (M, P, K: rad, m, px), whose relinearisation touches
+#: every epoch's ties and so re-eliminates the whole window (a batch step, ~0.1 s on a
+#: 10 m chain): it moves by less than its σ over a window, and is relinearised only when
+#: it moves by this much.
+STATIC_RELINEARIZE_THRESHOLD = {"m": 1e-4, "p": 1e-4, "k": 1e-4}
+RELINEARIZE_SKIP = 1
 UPDATE_STEPS = 2  # each iSAM2 update is one Gauss–Newton step: one more for each new epoch
 #: Epochs a node's velocity is taken over (`Localiser._twist_estimate`), for the motion
 #: between an epoch's time and each camera's own capture. On a fast synthetic sway
@@ -68,6 +74,16 @@ WINDOW_EPOCHS = 10
 #: With tracking, a full snapshot at least every this many epochs (1 s at 10 Hz): new
 #: nodes come into view, and the tracks are checked against a fresh identification.
 CHECK_EPOCHS = 10
+
+
+def relinearize_thresholds() -> gtsam.ISAM2ThresholdMap:
+    """iSAM2's per-variable-type relinearisation thresholds (`RELINEARIZE_THRESHOLD`,
+    `STATIC_RELINEARIZE_THRESHOLD`)."""
+    out = gtsam.ISAM2ThresholdMap()
+    dims = {"x": 6, "c": 6, "l": 3, "q": 3, "b": 3, "m": 6, "p": 3, "k": 9}
+    for kind, dim in dims.items():
+        out.insert((kind, np.full(dim, STATIC_RELINEARIZE_THRESHOLD.get(kind, RELINEARIZE_THRESHOLD))))
+    return out
 
 
 class Localiser:
@@ -85,10 +101,11 @@ class Localiser:
                  check_epochs: int = CHECK_EPOCHS):
         if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
             raise ConfigError(f"the smoother's window must be a whole number of epochs >= 1, got {window!r}")
-        if covariances not in ("all", "robot"):
-            raise ConfigError(f"covariances must be 'all' or 'robot', got {covariances!r}")
+        if covariances not in ("all", "robot", "none"):
+            raise ConfigError(f"covariances must be 'all', 'robot' or 'none', got {covariances!r}")
         # Each node's marginal costs a walk of iSAM2's Bayes tree (about 20 ms on a 10 m
-        # chain): "robot" computes only the robot's, for a real-time loop.
+        # chain): "robot" computes only the robot's, for a real-time loop; "none" none
+        # (`covariance(node)` gives one on request).
         self.covariances = covariances
         # Tracking (`camchain.stream_track`): after a snapshot, each camera's LEDs are found
         # near their prediction; a full snapshot at least every `check_epochs` epochs.
@@ -102,8 +119,8 @@ class Localiser:
         self.motion = motion or MotionModel()
         self.window = int(window)
         params = gtsam.ISAM2Params()
-        params.setRelinearizeThreshold(RELINEARIZE_THRESHOLD)
-        params.relinearizeSkip = 1
+        params.setRelinearizeThreshold(relinearize_thresholds())
+        params.relinearizeSkip = RELINEARIZE_SKIP
         # Cholesky first; the ties (σ 1e-4) beside the weak start priors (σ 10 rad, 100 m)
         # span twelve orders of information, and Cholesky gave up on a 10 Hz sequence's
         # first epoch: then the smoother restarts with QR (about 4× slower per update
@@ -125,6 +142,7 @@ class Localiser:
         self._messages: list[tuple[float, FrameDetections]] = []
         self._late: list[Frame] = []
         self._values = gtsam.Values()  # the latest estimate of every variable
+        self._solve_s = (0.0, 0.0)  # the last `_solve`'s (iSAM2, marginals of epochs leaving), s
         self.rejected: list[tuple[int, int, int]] = []  # (epoch, camera, node): late triplets gated out
 
     # --- input ----------------------------------------------------------------------
@@ -173,9 +191,10 @@ class Localiser:
         if self.tracking and extra_factors is None and (frames or detections):
             epoch_input, why, track_s = self._tracked_input(frames, detections, t, times)
             if epoch_input is not None:
+                track_time = time.perf_counter() - t0
                 est = self.add_epoch(epoch_input)
                 self._track.after_tracking()
-                est.timings_s.update({"track": time.perf_counter() - t0, **{f"track_{k}": v for k, v in track_s.items()}})
+                est.timings_s.update({"track": track_time, **{f"track_{k}": v for k, v in track_s.items()}})
                 return est
             self.track_log.append((len(self._times), why))
         snapshot = (localise(frames, self.chain, self.config, extra_factors=extra_factors, detections=detections)
@@ -256,9 +275,13 @@ class Localiser:
                 kept.pop()
             self._restart(epoch)
             return self.add_epoch(epoch_input)
+        t1 = time.perf_counter()
         est = self.estimate(epoch)
         est.snapshot = epoch_input.snapshot
-        est.timings_s = {"smoother": time.perf_counter() - t0}
+        done = time.perf_counter()
+        # smoother = all of it; isam2 = the updates; marginals = the covariances reported
+        est.timings_s = {"smoother": done - t0, "isam2": self._solve_s[0],
+                         "marginals": self._solve_s[1] + done - t1, "graph": t1 - t0 - sum(self._solve_s)}
         return est
 
     # --- output ---------------------------------------------------------------------
@@ -280,7 +303,7 @@ class Localiser:
         for node in sorted(self._placed[epoch]):
             key = pose_key(epoch, node)
             out.world_from_node[node] = self._values.atPose3(key).matrix()
-            if self.covariances == "all" or node == robot:
+            if self.covariances == "all" or (self.covariances == "robot" and node == robot):
                 out.covariance[node] = self._marginal(key)
         return out
 
@@ -495,8 +518,10 @@ class Localiser:
         """One smoother update: each new key stamped with its epoch, the static keys
         renewed; epochs falling out of the window are kept as their last estimate."""
         latest = len(self._times) - 1
+        t0 = time.perf_counter()
         for epoch in range(len(self._done), latest - self.window):  # keys stamped < latest − window go
             self._done[epoch] = self.estimate(epoch)
+        t1 = time.perf_counter()
         stamps: dict[int, float] = {}
         for key in values.keys():
             if gtsam.Symbol(key).chr() in (ord("m"), ord("p"), ord("k")):
@@ -510,6 +535,7 @@ class Localiser:
         for _ in range(UPDATE_STEPS):
             self._isam.update()
         self._values = self._isam.calculateEstimate()
+        self._solve_s = (time.perf_counter() - t1, t1 - t0)
 
     def _add_late_frames(self) -> None:
         """Each queued late frame, observed (detection, triplets, P3P), through `add_late`."""
