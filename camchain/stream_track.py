@@ -33,6 +33,7 @@ import cv2
 import gtsam
 import numpy as np
 
+from camchain import constants
 from camchain.camera import CameraModel
 from camchain.graph.bundle import LedObservation
 from camchain.graph.stream_factors import MotionModel, mount_key, offset_key
@@ -53,45 +54,54 @@ AMBIGUITY_MARGIN = 9.0
 #: The prediction's σ is the motion model's over the time since the last epoch, times
 #: this: the last epoch's own error and the velocity's error come on top of the motion.
 PREDICTION_INFLATION = 0.5
+#: σ in quadrature with each blob's own, px: what the detector's σ does not hold (a blob
+#: biased by a neighbour or the sheath, the render's own sampling).
+PIXEL_FLOOR_PX = 0.3
+#: A node a camera did not see in the last epoch is looked for where the estimate puts
+#: it, its LEDs shifted together by this σ (px: the camera's mount, lens and the node's
+#: error, which its tracked neighbours' last pixels cancel), each by ACQUIRE_PIXEL_PX.
+ACQUIRE_SHIFT_PX = 4.0
+ACQUIRE_PIXEL_PX = 0.5
 #: A window's half-side is at least this (px) beyond its gate: the detector's context.
 MIN_GATE_PX = 2.0
 
 
 @dataclass
 class TrackState:
-    """What tracking carries from epoch to epoch: per camera the LEDs (node, LED index)
-    it measured in the last epoch and its detector noise model (σ_read, gain) from its
-    last full-frame detection; the bend prior's σ of the last snapshot; epochs since
-    the last snapshot."""
+    """What tracking carries from epoch to epoch: per camera the pixel of each LED
+    (node, LED index) it measured last and when it captured it, and its detector noise
+    model (σ_read, gain) from its last full-frame detection; the bend prior's σ of the
+    last snapshot; epochs since the last snapshot."""
 
-    leds: dict[int, set[tuple[int, int]]] = field(default_factory=dict)
+    pixels: dict[int, dict[tuple[int, int], tuple[np.ndarray, float]]] = field(default_factory=dict)
+    capture_s: dict[int, float] = field(default_factory=dict)
     noise: dict[int, tuple[float, float]] = field(default_factory=dict)
     bend_sigma_rad: float | None = None
     since_snapshot: int = 0
 
     def after_snapshot(self, epoch_input: EpochInput) -> None:
-        """Start again from a snapshot's measurements (its sheath-only links cannot be
-        tracked: a camera that gave one is not tracked until the next snapshot)."""
-        self.leds = _leds_by_camera(epoch_input.led_observations)
-        for link in epoch_input.pose_links:
-            self.leds.pop(link.from_id, None)
+        """Start again from a snapshot's LED pixels (its sheath-only links are not
+        tracked: a tracked epoch has none, those spans held by the motion model)."""
+        self.pixels = {}
+        self._measured(epoch_input)
         self.bend_sigma_rad = epoch_input.bend_sigma_rad
         self.since_snapshot = 0
         snap = epoch_input.snapshot
         if snap is not None:
             self.noise.update({cam: (d.noise_dn, d.shot_gain_dn) for cam, d in snap.detections.items()})
 
-    def after_tracking(self) -> None:
-        """Every camera tracked keeps the LEDs it measured (all it had: none was lost);
-        a camera without a frame this epoch keeps its set for the next."""
+    def after_tracking(self, epoch_input: EpochInput) -> None:
+        """Each tracked camera's pixels (all it had: none was lost) and capture time; a
+        camera without a frame this epoch keeps its own for the next."""
+        self._measured(epoch_input)
         self.since_snapshot += 1
 
-
-def _leds_by_camera(observations: list[LedObservation]) -> dict[int, set[tuple[int, int]]]:
-    out: dict[int, set[tuple[int, int]]] = {}
-    for o in observations:
-        out.setdefault(o.cam_id, set()).add((o.node_id, o.led_index))
-    return out
+    def _measured(self, epoch_input: EpochInput) -> None:
+        fresh: dict[int, dict[tuple[int, int], tuple[np.ndarray, float]]] = {}
+        for o in epoch_input.led_observations:
+            fresh.setdefault(o.cam_id, {})[(o.node_id, o.led_index)] = (np.asarray(o.uv_px, dtype=float), o.sigma_px)
+        self.pixels.update(fresh)
+        self.capture_s.update({cam: epoch_input.capture_times_s.get(cam, epoch_input.time_s) for cam in fresh})
 
 
 def predict_pixels(camera: CameraModel, world_from_cam: np.ndarray, world_from_node: np.ndarray,
@@ -132,50 +142,53 @@ def _skew(v: np.ndarray) -> np.ndarray:
 
 
 def associate(blobs: tuple[LedBlob, ...] | list[LedBlob], uv: np.ndarray, cov: np.ndarray, colours: list,
-              groups: list[list[int]]) -> tuple[list[int | None], list[str]]:
+              groups: list[list[int]], sigma_last_px: np.ndarray) -> tuple[list[int | None], list[str]]:
     """Gated nearest neighbour, per node: predicted LEDs uv (N, 2) with their joint
-    covariance cov (2N, 2N) (the blob's σ² in), colours (N,), and ``groups`` (the LEDs
-    of each node). Each LED's candidates are the blobs of its colour inside its own
-    gate (d² < `GATE_CHI2`); each node takes the assignment of distinct blobs with the
-    least joint d² (its LEDs move together: the joint covariance tells a swap of two
-    same-coloured LEDs from the truth), if under the χ² gate of its 2m coordinates and
-    clearly better (by `AMBIGUITY_MARGIN`) than the next. Returns each LED's blob index
-    or None, and why each failed ("lost", "ambiguous")."""
+    covariance cov (2N, 2N), colours (N,), ``groups`` (the LEDs of each node) and the σ
+    of the last pixel each prediction starts from (N,). A candidate blob's own σ² and
+    the last pixel's add to its LED's covariance. Each LED's candidates are the blobs of
+    its colour inside its own gate (d² < `GATE_CHI2`): an LED with none is lost (its
+    node goes on with the rest). Each node takes the assignment of distinct blobs with
+    the least joint d² (its LEDs move together: the joint covariance tells a swap of two
+    same-coloured LEDs from the truth) if under the χ² gate of its coordinates and
+    clearly better (`AMBIGUITY_MARGIN`) than the next. Returns each LED's blob index or
+    None, and why each failed ("lost"; "node lost", "ambiguous", "outside the joint
+    gate": the node fails)."""
     match: list[int | None] = [None] * len(uv)
-    why = ["lost"] * len(uv)
+    why = [""] * len(uv)
     z = np.array([b.uv_px for b in blobs], dtype=float).reshape(-1, 2)
+    noise = np.array([b.sigma_px for b in blobs], dtype=float) ** 2 + PIXEL_FLOOR_PX**2
     blob_colour = [b.colour for b in blobs]
     for group in groups:
-        options = []
+        options = {}
         for n in group:
-            c = cov[2 * n : 2 * n + 2, 2 * n : 2 * n + 2]
-            d = z - uv[n]
-            d2 = np.einsum("bi,ij,bj->b", d, np.linalg.inv(c), d) if len(z) else np.zeros(0)
-            options.append([b for b in np.flatnonzero(d2 < GATE_CHI2) if blob_colour[b] == colours[n]])
-        if any(not o for o in options):
-            for n, o in zip(group, options):
-                why[n] = "lost" if not o else "node lost"
+            same = [b for b in range(len(z)) if blob_colour[b] == colours[n]]
+            d = z[same] - uv[n]
+            inside = [b for b, dn in zip(same, d) if dn @ np.linalg.solve(
+                cov[2 * n : 2 * n + 2, 2 * n : 2 * n + 2] + np.eye(2) * (noise[b] + sigma_last_px[n] ** 2), dn) < GATE_CHI2]
+            if inside:
+                options[n] = inside
+            else:
+                why[n] = "lost"
+        seen = [n for n in group if n in options]
+        if not seen:
+            for n in group:
+                why[n] = "node lost"
             continue
-        rows = np.concatenate([[2 * n, 2 * n + 1] for n in group])
-        info = np.linalg.inv(cov[np.ix_(rows, rows)])
+        rows = np.concatenate([[2 * n, 2 * n + 1] for n in seen])
+        base = cov[np.ix_(rows, rows)] + np.diag(np.repeat(sigma_last_px[seen] ** 2, 2))
         scored = []
-        for choice in itertools.product(*options):
+        for choice in itertools.product(*(options[n] for n in seen)):
             if len(set(choice)) == len(choice):
-                r = (z[list(choice)] - uv[group]).ravel()
-                scored.append((float(r @ info @ r), choice))
+                r = (z[list(choice)] - uv[seen]).ravel()
+                scored.append((float(r @ np.linalg.solve(base + np.diag(np.repeat(noise[list(choice)], 2)), r)), choice))
         scored.sort()
-        log.debug("node LEDs %s: joint d² %s", group, [round(v, 1) for v, _ in scored[:3]])
-        gate = JOINT_GATE_CHI2[len(group)]
-        if not scored or scored[0][0] >= gate:
-            for n in group:
-                why[n] = "outside the joint gate"
-            continue
-        if len(scored) > 1 and scored[1][0] < min(gate, scored[0][0] + AMBIGUITY_MARGIN):
-            for n in group:
-                why[n] = "ambiguous"
-            continue
-        for n, b in zip(group, scored[0][1]):
-            match[n], why[n] = int(b), ""
+        log.debug("node LEDs %s: joint d² %s", seen, [round(v, 1) for v, _ in scored[:3]])
+        gate = JOINT_GATE_CHI2[len(seen)]
+        failed = ("outside the joint gate" if not scored or scored[0][0] >= gate else
+                  "ambiguous" if len(scored) > 1 and scored[1][0] < min(gate, scored[0][0] + AMBIGUITY_MARGIN) else "")
+        for i, n in enumerate(seen):
+            match[n], why[n] = (None, failed) if failed else (int(scored[0][1][i]), "")
     claimed = [m for m in match if m is not None]
     for n, m in enumerate(match):
         if m is not None and claimed.count(m) > 1:
@@ -242,58 +255,102 @@ class TrackedCamera:
     timings_s: dict[str, float] = field(default_factory=dict)
 
 
-def track_camera(chain: ChainSpec, cam: int, leds: set[tuple[int, int]], capture_s: float, last_epoch_s: float,
-                 poses: dict[int, np.ndarray], twists: dict[int, np.ndarray], values: gtsam.Values,
-                 motion: MotionModel, *, image_rgb: np.ndarray | None = None, camera: CameraModel | None = None,
-                 blobs: FrameDetections | None = None, noise: tuple[float, float] | None = None,
-                 detector: DetectorConfig | None = None) -> TrackedCamera:
-    """Camera ``cam``'s pixels of ``leds`` (node, LED index) in its frame (``image_rgb``,
-    detected near the predictions with ``noise``) or its bus message's ``blobs``.
-    ``poses``/``twists``: the last epoch's node poses and velocities (`Localiser`);
-    ``values``: the smoother's estimate (mounts M, offsets P)."""
+def track_camera(chain: ChainSpec, cam: int, last: dict[tuple[int, int], tuple[np.ndarray, float]], last_capture_s: float,
+                 capture_s: float, last_epoch_s: float, poses: dict[int, np.ndarray], twists: dict[int, np.ndarray],
+                 values: gtsam.Values, motion: MotionModel, *, image_rgb: np.ndarray | None = None,
+                 camera: CameraModel | None = None, blobs: FrameDetections | None = None,
+                 noise: tuple[float, float] | None = None, detector: DetectorConfig | None = None) -> TrackedCamera:
+    """Camera ``cam``'s pixels of the LEDs it measured last (``last``: (node, LED index)
+    -> (pixel, its σ), captured at ``last_capture_s``) in its frame captured at ``capture_s``
+    (``image_rgb``, detected near the predictions with ``noise``) or its bus message's
+    ``blobs``; and of each node ahead it did not see, if all its LEDs are found
+    (`ACQUIRE_SHIFT_PX`). ``poses``/``twists``: the last epoch's node poses and
+    velocities (`Localiser`); ``values``: the smoother's estimate (mounts M, offsets P).
+
+    A tracked LED's prediction is its last pixel moved on by the predicted motion,
+    ẑ = z_prev + h(X̂(t)) − h(X̂(t_prev)), both projections from the same estimate (each
+    node at its velocity): what the estimate gets wrong about this camera's view (its
+    mount, its lens, its own bias) cancels, only the motion is predicted."""
     t0 = time.perf_counter()
     camera = camera or chain.camera
-    nodes = sorted({n for n, _ in leds})
-    if cam not in poses or any(n not in poses for n in nodes):
+    order = sorted(last)
+    seen = {n for n, _ in order}
+    if cam not in poses or any(n not in poses for n in seen):
         return TrackedCamera([], "a tracked node was never placed")
-    dt = capture_s - last_epoch_s
-    moved = {n: _moved(poses[n], twists.get(n), dt) for n in [cam, *nodes]}
-    mount = _static_pose(values, mount_key(cam), chain.nodes[cam].node_from_cam)
-    order = sorted(leds)
-    sigma = motion.sigmas(dt) * PREDICTION_INFLATION
-    led_in_node = np.array([_static_point(values, offset_key(n, k), chain.nodes[n].led_positions_in_node[k])
-                            for n, k in order])
-    uv, jac = predict_pixels(camera, moved[cam] @ mount, np.array([moved[n] for n, _ in order]), led_in_node, mount)
-    # Σ = H·diag(S_node, S_cam)·Hᵀ, the nodes independent: LEDs of one node share its
-    # perturbation, every LED shares the camera's.
-    node_of = np.array([n for n, _ in order])
-    s_node, s_cam = sigma**2, sigma**2
-    jn, jc = jac[:, :, :6].reshape(-1, 6), jac[:, :, 6:].reshape(-1, 6)
-    same_node = np.repeat(node_of, 2)[:, None] == np.repeat(node_of, 2)[None, :]
-    cov = ((jn * s_node) @ jn.T) * same_node + (jc * s_cam) @ jc.T
+    ahead = [n for n in range(cam + 1, min(cam + constants.VIEWS_AHEAD + 1, chain.node_count))
+             if n in poses and n not in seen]
+    fresh = [(n, k) for n in ahead for k in range(3)]
+    uv, cov = _prediction(chain, cam, order, fresh, last, capture_s - last_epoch_s, last_capture_s - last_epoch_s,
+                          poses, twists, values, motion, camera)
+    in_view = camera.in_image(uv, 1.0)
+    fresh = [m for i, m in enumerate(fresh) if all(in_view[len(order) + 3 * (i // 3) : len(order) + 3 * (i // 3) + 3])]
+    keep = list(range(len(order))) + [len(order) + ahead.index(n) * 3 + k for n, k in fresh]
+    uv, cov = uv[keep], cov[np.ix_(np.repeat(keep, 2) * 2 + np.tile([0, 1], len(keep)),
+                                   np.repeat(keep, 2) * 2 + np.tile([0, 1], len(keep)))]
+    leds = order + fresh
+    sigma_last = np.array([np.hypot(last[m][1], PIXEL_FLOOR_PX) for m in order] + [ACQUIRE_PIXEL_PX] * len(fresh))
     t1 = time.perf_counter()
     if blobs is None:
         if image_rgb is None or noise is None:
             return TrackedCamera([], "no image or noise model")
-        marginal = np.array([cov[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] for i in range(len(order))])
-        windows = gate_windows(uv, marginal + np.eye(2) * MIN_GATE_PX**2 / GATE_CHI2, image_rgb.shape[:2],
+        # each gate with both pixels' σ² in (the new blob's taken as the last one's)
+        marginal = np.array([cov[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] for i in range(len(leds))])
+        windows = gate_windows(uv, marginal + 2.0 * sigma_last[:, None, None] ** 2 * np.eye(2), image_rgb.shape[:2],
                                detect._context_px(detector or DetectorConfig()))
         blobs = detect_in_windows(image_rgb, cam, windows, noise, detector)
     t2 = time.perf_counter()
-    sig = np.array([b.sigma_px for b in blobs.blobs])
-    colours = [chain.nodes[n].led_colours[k] for n, k in order]
-    # The blob's own σ² enters the innovation's covariance: take the largest blob σ of
-    # the frame's (a blob's is only known once matched), floored by MIN_GATE_PX.
-    extra = max(float(sig.max()) if len(sig) else 0.0, MIN_GATE_PX / np.sqrt(GATE_CHI2)) ** 2
-    groups = [[i for i, m in enumerate(order) if m[0] == n] for n in nodes]
-    match, why = associate(blobs.blobs, uv, cov + np.eye(2 * len(order)) * extra, colours, groups)
-    timings = {"predict": t1 - t0, "detect": t2 - t1, "associate": time.perf_counter() - t2}
-    bad = [f"node {n} LED {k}: {w}" for (n, k), w in zip(order, why) if w]
+    colours = [chain.nodes[n].led_colours[k] for n, k in leds]
+    groups = [[i for i, m in enumerate(order) if m[0] == n] for n in sorted(seen)]
+    match, why = associate(blobs.blobs, uv, cov, colours, groups, sigma_last)
+    bad = [f"node {n} LED {k}: {w}" for (n, k), w in zip(order, why) if w and w != "lost"]
     if bad:
-        return TrackedCamera([], f"camera {cam}: " + ", ".join(bad), timings)
+        return TrackedCamera([], f"camera {cam}: " + ", ".join(bad))
+    # acquisition: the blobs no tracked LED took; a node only with all three LEDs
+    free = [b for b in range(len(blobs.blobs)) if b not in match]
+    groups = [[i for i, m in enumerate(leds) if m[0] == n and i >= len(order)] for n in ahead]
+    found, _ = associate([blobs.blobs[b] for b in free], uv, cov, colours, [g for g in groups if g], sigma_last)
+    for group in groups:
+        if group and all(found[i] is not None for i in group):
+            match[group[0] : group[-1] + 1] = [free[found[i]] for i in group]  # type: ignore[index]
+    timings = {"predict": t1 - t0, "detect": t2 - t1, "associate": time.perf_counter() - t2}
     obs = [LedObservation(cam, n, k, np.asarray(blobs.blobs[m].uv_px, dtype=float), float(blobs.blobs[m].sigma_px))
-           for (n, k), m in zip(order, match) if m is not None]
+           for (n, k), m in zip(leds, match) if m is not None]
     return TrackedCamera(obs, "", timings)
+
+
+def _prediction(chain: ChainSpec, cam: int, order: list[tuple[int, int]], fresh: list[tuple[int, int]],
+                last: dict[tuple[int, int], tuple[np.ndarray, float]], dt_now: float, dt_then: float,
+                poses: dict[int, np.ndarray], twists: dict[int, np.ndarray], values: gtsam.Values,
+                motion: MotionModel, camera: CameraModel) -> tuple[np.ndarray, np.ndarray]:
+    """Predicted pixels (N, 2) and their joint covariance (2N, 2N) of the tracked LEDs
+    ``order`` (from their last pixels) and the ``fresh`` ones (straight from the
+    estimate, with a shift of `ACQUIRE_SHIFT_PX` common to each node's LEDs).
+
+    Σ = H·diag(S_node, S_cam)·Hᵀ, the motion model's σ over the time between the two
+    captures (`PREDICTION_INFLATION`), the nodes independent: LEDs of one node share its
+    perturbation, every LED the camera's."""
+    leds = order + fresh
+    nodes = sorted({n for n, _ in leds})
+    mount = _static_pose(values, mount_key(cam), chain.nodes[cam].node_from_cam)
+    led_in_node = np.array([_static_point(values, offset_key(n, k), chain.nodes[n].led_positions_in_node[k])
+                            for n, k in leds])
+    projected = []
+    for dt in (dt_now, dt_then):
+        moved = {n: _moved(poses[n], twists.get(n), dt) for n in [cam, *nodes]}
+        projected.append(predict_pixels(camera, moved[cam] @ mount, np.array([moved[n] for n, _ in leds]),
+                                        led_in_node, mount))
+    (uv, jac), (uv_then, _) = projected
+    if order:
+        uv[: len(order)] += np.array([last[m][0] for m in order]) - uv_then[: len(order)]
+    sigma = motion.sigmas(dt_now - dt_then) * PREDICTION_INFLATION
+    node_of = np.repeat([n for n, _ in leds], 2)
+    same_node = node_of[:, None] == node_of[None, :]
+    jn, jc = jac[:, :, :6].reshape(-1, 6), jac[:, :, 6:].reshape(-1, 6)
+    cov = ((jn * sigma**2) @ jn.T) * same_node + (jc * sigma**2) @ jc.T
+    is_fresh = np.repeat(np.arange(len(leds)) >= len(order), 2)
+    same_axis = (np.arange(2 * len(leds))[:, None] % 2) == (np.arange(2 * len(leds))[None, :] % 2)
+    cov += ACQUIRE_SHIFT_PX**2 * (same_node & same_axis & is_fresh[:, None] & is_fresh[None, :])
+    return uv, cov
 
 
 def _moved(pose: np.ndarray, twist: np.ndarray | None, dt_s: float) -> np.ndarray:
@@ -328,12 +385,12 @@ def track_epoch(chain: ChainSpec, state: TrackState, images: dict[int, tuple[np.
     observations: list[LedObservation] = []
     timings = {"predict": 0.0, "detect": 0.0, "associate": 0.0}
     for cam in sorted(set(images) | set(detections)):
-        leds = state.leds.get(cam)
-        if not leds:
+        last = state.pixels.get(cam)
+        if not last:
             continue  # nothing to track: what it might see waits for the next snapshot
         image, camera = images.get(cam, (None, None))
-        one = track_camera(chain, cam, leds, capture_times_s.get(cam, time_s), last_epoch_s, poses, twists, values,
-                           motion, image_rgb=image, camera=camera, blobs=detections.get(cam),
+        one = track_camera(chain, cam, last, state.capture_s[cam], capture_times_s.get(cam, time_s), last_epoch_s,
+                           poses, twists, values, motion, image_rgb=image, camera=camera, blobs=detections.get(cam),
                            noise=state.noise.get(cam), detector=detector)
         for name, value in one.timings_s.items():
             timings[name] += value

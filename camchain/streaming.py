@@ -27,7 +27,6 @@ but not the smoother yet.
 
 from __future__ import annotations
 
-import bisect
 import logging
 import time
 
@@ -36,32 +35,31 @@ import numpy as np
 
 from camchain.errors import ConfigError, SolveError
 from camchain.frames import Frame
-from camchain.geometry import invert_pose, transform_points
+from camchain.geometry import transform_points
 from camchain.graph.bundle import LedObservation, gtsam_calibration
-from camchain.graph.solve import BASE_SIGMA, HUBER_K, Link, floored_covariance, pose3, relative_chi2
+from camchain.graph.solve import BASE_SIGMA, HUBER_K, pose3
 from camchain.graph.stream_factors import (
     EPOCH_STRIDE, TIE_SIGMA, MotionModel, drift, intrinsics_key, moved_led_tie, seen_led_epoch, seen_led_key, bend_key, bend_offset_drift, bend_offset_prior, bend_tie, camera_key, led_key, led_tie, motion_factor, mount_key, mount_tie, offset_key, pose_key,
 )
 from camchain.pipeline import LocaliserConfig, localise
+from camchain.stream_late import GATE_CHI2, LateFrames  # noqa: F401 (GATE_CHI2: where it was)
 from camchain.stream_track import TrackState, track_epoch
 from camchain.stream_data import EpochInput, StreamEstimate
 from camchain.spec import ChainSpec
-from camchain.vision import decode_detections, observe_camera
+from camchain.vision import decode_detections
 from camchain.vision.detect import FrameDetections
 
 log = logging.getLogger(__name__)
 
-#: A late triplet this far (χ², 6 pixel coordinates, 99.99 %) from the epoch's prediction
-#: is a wrong correspondence, not a measurement.
-GATE_CHI2 = 27.9
 #: iSAM2 relinearises a variable whose update exceeds this (rad, m).
 RELINEARIZE_THRESHOLD = 1e-4
-#: ... except the static calibration (M, P, K: rad, m, px), whose relinearisation touches
-#: every epoch's ties and so re-eliminates the whole window (a batch step, ~0.1 s on a
-#: 10 m chain): it moves by less than its σ over a window, and is relinearised only when
-#: it moves by this much.
-STATIC_RELINEARIZE_THRESHOLD = {"m": 1e-4, "p": 1e-4, "k": 1e-4}
-RELINEARIZE_SKIP = 1
+#: A real-time loop (`Localiser`'s ``relinearize_skip``, ``marginalise_every``): iSAM2
+#: relinearises only every 10th update, and the window drops 10 epochs at once. Each
+#: relinearisation of the calibration shared by every epoch, and each marginalisation,
+#: re-eliminates the whole window (about 0.2 s on a 10 m chain, `benchmarks/stream_update.py`);
+#: between them an update is a partial elimination of the newest epoch (~30 ms).
+REALTIME_RELINEARIZE_SKIP = 10
+REALTIME_MARGINALISE_EVERY = 10
 UPDATE_STEPS = 2  # each iSAM2 update is one Gauss–Newton step: one more for each new epoch
 #: Epochs a node's velocity is taken over (`Localiser._twist_estimate`), for the motion
 #: between an epoch's time and each camera's own capture. On a fast synthetic sway
@@ -76,17 +74,7 @@ WINDOW_EPOCHS = 10
 CHECK_EPOCHS = 10
 
 
-def relinearize_thresholds() -> gtsam.ISAM2ThresholdMap:
-    """iSAM2's per-variable-type relinearisation thresholds (`RELINEARIZE_THRESHOLD`,
-    `STATIC_RELINEARIZE_THRESHOLD`)."""
-    out = gtsam.ISAM2ThresholdMap()
-    dims = {"x": 6, "c": 6, "l": 3, "q": 3, "b": 3, "m": 6, "p": 3, "k": 9}
-    for kind, dim in dims.items():
-        out.insert((kind, np.full(dim, STATIC_RELINEARIZE_THRESHOLD.get(kind, RELINEARIZE_THRESHOLD))))
-    return out
-
-
-class Localiser:
+class Localiser(LateFrames):
     """Streaming localiser over a chain (see the module docstring).
 
     ``add_frame`` queues one camera's frame; ``update`` makes an epoch of everything
@@ -98,7 +86,7 @@ class Localiser:
 
     def __init__(self, chain: ChainSpec, config: LocaliserConfig | None = None, motion: MotionModel | None = None,
                  *, window: int = WINDOW_EPOCHS, covariances: str = "all", tracking: bool = False,
-                 check_epochs: int = CHECK_EPOCHS):
+                 check_epochs: int = CHECK_EPOCHS, relinearize_skip: int = 1, marginalise_every: int = 1):
         if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
             raise ConfigError(f"the smoother's window must be a whole number of epochs >= 1, got {window!r}")
         if covariances not in ("all", "robot", "none"):
@@ -112,6 +100,10 @@ class Localiser:
         if isinstance(check_epochs, bool) or not isinstance(check_epochs, (int, np.integer)) or check_epochs < 1:
             raise ConfigError(f"check_epochs must be a whole number of epochs >= 1, got {check_epochs!r}")
         self.tracking, self.check_epochs = bool(tracking), int(check_epochs)
+        for name, value in (("relinearize_skip", relinearize_skip), ("marginalise_every", marginalise_every)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ConfigError(f"{name} must be a whole number >= 1, got {value!r}")
+        self.relinearize_skip, self.marginalise_every = int(relinearize_skip), int(marginalise_every)
         self._track = TrackState()
         self.track_log: list[tuple[int, str]] = []  # (epoch, why) of each snapshot tracking fell back to
         self.chain = chain
@@ -119,8 +111,8 @@ class Localiser:
         self.motion = motion or MotionModel()
         self.window = int(window)
         params = gtsam.ISAM2Params()
-        params.setRelinearizeThreshold(relinearize_thresholds())
-        params.relinearizeSkip = RELINEARIZE_SKIP
+        params.setRelinearizeThreshold(RELINEARIZE_THRESHOLD)
+        params.relinearizeSkip = self.relinearize_skip
         # Cholesky first; the ties (σ 1e-4) beside the weak start priors (σ 10 rad, 100 m)
         # span twelve orders of information, and Cholesky gave up on a 10 Hz sequence's
         # first epoch: then the smoother restarts with QR (about 4× slower per update
@@ -193,7 +185,7 @@ class Localiser:
             if epoch_input is not None:
                 track_time = time.perf_counter() - t0
                 est = self.add_epoch(epoch_input)
-                self._track.after_tracking()
+                self._track.after_tracking(epoch_input)
                 est.timings_s.update({"track": track_time, **{f"track_{k}": v for k, v in track_s.items()}})
                 return est
             self.track_log.append((len(self._times), why))
@@ -518,8 +510,12 @@ class Localiser:
         """One smoother update: each new key stamped with its epoch, the static keys
         renewed; epochs falling out of the window are kept as their last estimate."""
         latest = len(self._times) - 1
+        # Marginalising costs a re-elimination of the window whatever is dropped: drop
+        # ``marginalise_every`` epochs at once (the lag grows by latest mod n in between).
+        lag = self.window + latest % self.marginalise_every
+        self._isam.setSmootherLag(float(lag))
         t0 = time.perf_counter()
-        for epoch in range(len(self._done), latest - self.window):  # keys stamped < latest − window go
+        for epoch in range(len(self._done), latest - lag):  # keys stamped < latest − lag go
             self._done[epoch] = self.estimate(epoch)
         t1 = time.perf_counter()
         stamps: dict[int, float] = {}
@@ -536,58 +532,3 @@ class Localiser:
             self._isam.update()
         self._values = self._isam.calculateEstimate()
         self._solve_s = (time.perf_counter() - t1, t1 - t0)
-
-    def _add_late_frames(self) -> None:
-        """Each queued late frame, observed (detection, triplets, P3P), through `add_late`."""
-        late, self._late = self._late, []
-        cfg = self.config
-        for frame in late:
-            obs = observe_camera(frame, self.chain, frame.node_id, detector=cfg.detector, triplets=cfg.triplets,
-                                 reach_slack=cfg.reach_slack, max_curvature_per_m=cfg.max_curvature_per_m)
-            leds = [LedObservation(frame.node_id, trip.node_id, k, trip.uv_px[k], float(trip.sigma_px[k]))
-                    for trip in obs.triplets for k in range(3)]
-            links = [Link(frame.node_id, j, s.node_i_from_node_j, s.covariance) for j, s in obs.solutions.items()]
-            self.add_late(float(frame.timestamp_s), leds, links)
-
-    def add_late(self, time_s: float, observations: list[LedObservation], links: list[Link]) -> int:
-        """A late frame's LED pixels (one camera's), joining the epoch nearest ``time_s``:
-        each observed node's pixels are kept if its relative-pose ``link`` (that
-        triplet's P3P) agrees with the epoch's estimate (`GATE_CHI2`). Returns how many
-        nodes' pixels joined."""
-        if not self._times:
-            raise ConfigError("a late frame needs an epoch to join: none yet")
-        epoch = self._nearest_epoch(float(time_s))
-        if epoch in self._done:  # out of the smoother's window: too late to use
-            self.rejected += [(epoch, o.cam_id, n) for n, o in {o.node_id: o for o in observations}.items()]
-            return 0
-        poses = self._epoch_poses(epoch)
-        by_node = {ln.to_id: ln for ln in links}
-        kept: list[LedObservation] = []
-        for node in sorted({o.node_id for o in observations}):
-            mine = [o for o in observations if o.node_id == node]
-            link = by_node.get(node)
-            cam = mine[0].cam_id
-            if cam in poses and node in poses and link is not None and self._late_chi2(epoch, link, poses) < GATE_CHI2:
-                kept += mine
-            else:
-                self.rejected.append((epoch, cam, node))
-        if kept:
-            graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
-            self._add_observations(epoch, kept, poses, graph, values)
-            self._solve(graph, values)
-        return len({o.node_id for o in kept})
-
-    def _late_chi2(self, epoch: int, link: Link, poses: dict[int, np.ndarray]) -> float:
-        """χ² (6 dof) of a late triplet's P3P relative pose against the epoch's estimate,
-        the link's floored covariance widened by both nodes' marginal covariances (their
-        correlation ignored: a lenient gate, for wrong correspondences only)."""
-        cam, node = link.from_id, link.to_id
-        widened = floored_covariance(link) + (self._marginal(pose_key(epoch, cam))
-                                              + self._marginal(pose_key(epoch, node)))
-        return relative_chi2(link.node_i_from_node_j, widened, invert_pose(poses[cam]) @ poses[node])
-
-    def _nearest_epoch(self, time_s: float) -> int:
-        k = bisect.bisect_left(self._times, time_s)
-        candidates = [c for c in (k - 1, k) if 0 <= c < len(self._times)]
-        return min(candidates, key=lambda c: abs(self._times[c] - time_s))
-
