@@ -151,7 +151,8 @@ def associate(blobs: tuple[LedBlob, ...] | list[LedBlob], uv: np.ndarray, cov: n
     node goes on with the rest). Each node takes the assignment of distinct blobs with
     the least joint d² (its LEDs move together: the joint covariance tells a swap of two
     same-coloured LEDs from the truth) if under the χ² gate of its coordinates and
-    clearly better (`AMBIGUITY_MARGIN`) than the next. Returns each LED's blob index or
+    clearly better (`AMBIGUITY_MARGIN`) than the next; an LED may be left out, at the
+    cost of its own gate (`GATE_CHI2`). Returns each LED's blob index or
     None, and why each failed ("lost"; "node lost", "ambiguous", "outside the joint
     gate": the node fails)."""
     match: list[int | None] = [None] * len(uv)
@@ -175,20 +176,27 @@ def associate(blobs: tuple[LedBlob, ...] | list[LedBlob], uv: np.ndarray, cov: n
             for n in group:
                 why[n] = "node lost"
             continue
-        rows = np.concatenate([[2 * n, 2 * n + 1] for n in seen])
-        base = cov[np.ix_(rows, rows)] + np.diag(np.repeat(sigma_last_px[seen] ** 2, 2))
         scored = []
-        for choice in itertools.product(*(options[n] for n in seen)):
-            if len(set(choice)) == len(choice):
-                r = (z[list(choice)] - uv[seen]).ravel()
-                scored.append((float(r @ np.linalg.solve(base + np.diag(np.repeat(noise[list(choice)], 2)), r)), choice))
-        scored.sort()
-        log.debug("node LEDs %s: joint d² %s", seen, [round(v, 1) for v, _ in scored[:3]])
-        gate = JOINT_GATE_CHI2[len(seen)]
-        failed = ("outside the joint gate" if not scored or scored[0][0] >= gate else
-                  "ambiguous" if len(scored) > 1 and scored[1][0] < min(gate, scored[0][0] + AMBIGUITY_MARGIN) else "")
+        for choice in itertools.product(*(options[n] + [None] for n in seen)):
+            taken = [(n, b) for n, b in zip(seen, choice) if b is not None]
+            if not taken or len({b for _, b in taken}) < len(taken):
+                continue
+            rows = np.concatenate([[2 * n, 2 * n + 1] for n, _ in taken])
+            var = np.repeat([sigma_last_px[n] ** 2 + noise[b] for n, b in taken], 2)
+            r = np.concatenate([z[b] - uv[n] for n, b in taken])
+            d2 = float(r @ np.linalg.solve(cov[np.ix_(rows, rows)] + np.diag(var), r))
+            # an LED left out (its blob another's, or not there) costs its own gate
+            scored.append((d2 + GATE_CHI2 * (len(seen) - len(taken)), d2 < JOINT_GATE_CHI2[len(taken)], choice))
+        scored.sort(key=lambda item: item[0])
+        log.debug("node LEDs %s: joint d² %s", seen, [round(v, 1) for v, _, _ in scored[:3]])
+        best = next((item for item in scored if item[1]), None)
+        # a rival: as likely, with some LED on another blob (leaving one out is no rival)
+        failed = ("outside the joint gate" if best is None else
+                  "ambiguous" if any(item[1] and item[0] < best[0] + AMBIGUITY_MARGIN and any(
+                      b is not None and b != c for b, c in zip(item[2], best[2])) for item in scored) else "")
         for i, n in enumerate(seen):
-            match[n], why[n] = (None, failed) if failed else (int(scored[0][1][i]), "")
+            b = None if failed or best is None else best[2][i]
+            match[n], why[n] = (None, failed) if failed else (b, "" if b is not None else "lost")
     claimed = [m for m in match if m is not None]
     for n, m in enumerate(match):
         if m is not None and claimed.count(m) > 1:
