@@ -1,11 +1,13 @@
 """Cost of one streaming-smoother update (`camchain.Localiser.add_epoch`) on synthetic
 LED pixels (no rendering, no batch snapshot): a chain bending evenly and swaying slowly,
 every LED of the next four nodes projected with 0.1 px noise, the default hardware
-tolerance stated (mount 0.25°, 0.5 mm; LEDs 0.5 mm). Prints the median update over the
-epochs after the window fills, for each chain length and window, with the first epoch's
-update (an empty smoother) as the baseline in the same run.
+tolerance stated (mount 0.25°, 0.5 mm; LEDs 0.5 mm). Prints the median, mean and largest
+update over the epochs after the window fills (all of it, the iSAM2 updates, the robot's
+marginal covariance), for each chain length and window, with today's iSAM2 settings
+(relinearise and marginalise every update: the baseline) and the real-time loop's
+(``relinearize_skip=10, marginalise_every=10``) in the same run.
 
-    python3 benchmarks/stream_update.py [--lengths 10,30] [--windows 3,10] [--epochs 25]
+    python3 benchmarks/stream_update.py [--lengths 10,30,120] [--windows 3,10] [--epochs 25]
     python3 benchmarks/stream_update.py --motion [--length 10] [--seed 1]
 
 ``--motion`` instead prints how far the dynamic scenario's nodes really move between
@@ -18,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import time
 
 import numpy as np
 
@@ -99,6 +100,7 @@ def main() -> None:
     p.add_argument("--lengths", default="10,30")
     p.add_argument("--windows", default="3,10")
     p.add_argument("--epochs", type=int, default=25)
+    p.add_argument("--today-max-nodes", type=int, default=40, help="skip today's settings on longer chains (slow)")
     p.add_argument("--motion", action="store_true", help="the dynamic scenario's node motion instead")
     p.add_argument("--length", type=float, default=10.0, help="with --motion")
     p.add_argument("--seed", type=int, default=1, help="with --motion")
@@ -111,20 +113,38 @@ def main() -> None:
         chain = dataclasses.replace(chain, nodes=tuple(dataclasses.replace(
             n, mount_sigma_rad=np.deg2rad(0.25), mount_sigma_m=5e-4, led_sigma_m=5e-4) for n in chain.nodes))
         for window in (int(v) for v in args.windows.split(",")):
-            rng = np.random.default_rng(0)
-            stream = Localiser(chain, window=window, covariances="robot")
-            times = []
-            for k in range(args.epochs):
-                truth = poses_at(chain, 0.1 * k)
-                start = {n: pose @ make_pose(rotation_from_rotvec(rng.normal(0, 0.002, 3)), rng.normal(0, 0.002, 3))
-                         for n, pose in truth.items()}
-                t0 = time.perf_counter()
-                stream.add_epoch(EpochInput(0.1 * k, start, pixels(chain, truth, rng)))
-                times.append(time.perf_counter() - t0)
-            print(f"{chain.node_count:4d} nodes, window {window:2d}: update median "
-                  f"{np.median(times[window + 2:]) * 1e3:7.1f} ms (first epoch, empty smoother: "
-                  f"{times[0] * 1e3:5.1f} ms)", flush=True)
+            for name, options in MODES:
+                if name == "today" and chain.node_count > args.today_max_nodes:
+                    print(f"{chain.node_count:4d} nodes, window {window:2d}, {name:8s}: skipped (--today-max-nodes)")
+                    continue
+                times = _updates(chain, window, args.epochs, options)
+                after = times[window + 2:] or times[-1:]  # once the window is full
+                print(f"{chain.node_count:4d} nodes, window {window:2d}, {name:8s}: update median / mean / max "
+                      + ", ".join(f"{part} {_ms(after, part)}" for part in ("smoother", "isam2", "marginals"))
+                      + f" ms (first epoch, empty smoother: {times[0]['smoother'] * 1e3:5.1f} ms)", flush=True)
 
+
+#: Today's settings (every update relinearises and marginalises: the baseline) and the
+#: real-time loop's (`Localiser(relinearize_skip=10, marginalise_every=10)`).
+MODES = (("today", {}), ("realtime", {"relinearize_skip": 10, "marginalise_every": 10}))
+
+
+def _updates(chain: ChainSpec, window: int, epochs: int, options: dict) -> list[dict[str, float]]:  # type: ignore[type-arg]
+    """Each update's timings (s: smoother = all of it, isam2, marginals) over ``epochs``."""
+    rng = np.random.default_rng(0)
+    stream = Localiser(chain, window=window, covariances="robot", **options)
+    times = []
+    for k in range(epochs):
+        truth = poses_at(chain, 0.1 * k)
+        start = {n: pose @ make_pose(rotation_from_rotvec(rng.normal(0, 0.002, 3)), rng.normal(0, 0.002, 3))
+                 for n, pose in truth.items()}
+        times.append(stream.add_epoch(EpochInput(0.1 * k, start, pixels(chain, truth, rng))).timings_s)
+    return times
+
+
+def _ms(times: list[dict[str, float]], part: str) -> str:
+    values = np.array([t[part] for t in times]) * 1e3
+    return f"{np.median(values):.0f} / {np.mean(values):.0f} / {np.max(values):.0f}"
 
 if __name__ == "__main__":
     main()

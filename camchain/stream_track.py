@@ -60,6 +60,7 @@ PIXEL_FLOOR_PX = 0.3
 #: A node a camera did not see in the last epoch is looked for where the estimate puts
 #: it, its LEDs shifted together by this σ (px: the camera's mount, lens and the node's
 #: error, which its tracked neighbours' last pixels cancel), each by ACQUIRE_PIXEL_PX.
+ACQUIRE = True
 ACQUIRE_SHIFT_PX = 4.0
 ACQUIRE_PIXEL_PX = 0.5
 #: A window's half-side is at least this (px) beyond its gate: the detector's context.
@@ -78,6 +79,7 @@ class TrackState:
     noise: dict[int, tuple[float, float]] = field(default_factory=dict)
     bend_sigma_rad: float | None = None
     since_snapshot: int = 0
+    refused: set[tuple[int, int]] = field(default_factory=set)  # (camera, node) the snapshot saw and did not keep
 
     def after_snapshot(self, epoch_input: EpochInput) -> None:
         """Start again from a snapshot's LED pixels (its sheath-only links are not
@@ -89,6 +91,8 @@ class TrackState:
         snap = epoch_input.snapshot
         if snap is not None:
             self.noise.update({cam: (d.noise_dn, d.shot_gain_dn) for cam, d in snap.detections.items()})
+            kept = {(o.cam_id, o.node_id) for o in epoch_input.led_observations}
+            self.refused = {(r.from_id, r.to_id) for r in snap.links if r.candidates or r.leds_detected} - kept
 
     def after_tracking(self, epoch_input: EpochInput) -> None:
         """Each tracked camera's pixels (all it had: none was lost) and capture time; a
@@ -267,12 +271,14 @@ def track_camera(chain: ChainSpec, cam: int, last: dict[tuple[int, int], tuple[n
                  capture_s: float, last_epoch_s: float, poses: dict[int, np.ndarray], twists: dict[int, np.ndarray],
                  values: gtsam.Values, motion: MotionModel, *, image_rgb: np.ndarray | None = None,
                  camera: CameraModel | None = None, blobs: FrameDetections | None = None,
-                 noise: tuple[float, float] | None = None, detector: DetectorConfig | None = None) -> TrackedCamera:
+                 noise: tuple[float, float] | None = None, detector: DetectorConfig | None = None,
+                 refused: set[tuple[int, int]] | frozenset = frozenset()) -> TrackedCamera:
     """Camera ``cam``'s pixels of the LEDs it measured last (``last``: (node, LED index)
     -> (pixel, its σ), captured at ``last_capture_s``) in its frame captured at ``capture_s``
     (``image_rgb``, detected near the predictions with ``noise``) or its bus message's
     ``blobs``; and of each node ahead it did not see, if all its LEDs are found
-    (`ACQUIRE_SHIFT_PX`). ``poses``/``twists``: the last epoch's node poses and
+    (`ACQUIRE_SHIFT_PX`) and the last snapshot did not refuse that view (``refused``:
+    (camera, node) it saw and did not keep). ``poses``/``twists``: the last epoch's node poses and
     velocities (`Localiser`); ``values``: the smoother's estimate (mounts M, offsets P).
 
     A tracked LED's prediction is its last pixel moved on by the predicted motion,
@@ -286,7 +292,7 @@ def track_camera(chain: ChainSpec, cam: int, last: dict[tuple[int, int], tuple[n
     if cam not in poses or any(n not in poses for n in seen):
         return TrackedCamera([], "a tracked node was never placed")
     ahead = [n for n in range(cam + 1, min(cam + constants.VIEWS_AHEAD + 1, chain.node_count))
-             if n in poses and n not in seen]
+             if ACQUIRE and n in poses and n not in seen and (cam, n) not in refused]
     fresh = [(n, k) for n in ahead for k in range(3)]
     uv, cov = _prediction(chain, cam, order, fresh, last, capture_s - last_epoch_s, last_capture_s - last_epoch_s,
                           poses, twists, values, motion, camera)
@@ -399,7 +405,7 @@ def track_epoch(chain: ChainSpec, state: TrackState, images: dict[int, tuple[np.
         image, camera = images.get(cam, (None, None))
         one = track_camera(chain, cam, last, state.capture_s[cam], capture_times_s.get(cam, time_s), last_epoch_s,
                            poses, twists, values, motion, image_rgb=image, camera=camera, blobs=detections.get(cam),
-                           noise=state.noise.get(cam), detector=detector)
+                           noise=state.noise.get(cam), detector=detector, refused=state.refused)
         for name, value in one.timings_s.items():
             timings[name] += value
         if one.problem:
