@@ -14,7 +14,7 @@ robot NEES, and per update the front end (snapshot or tracking), iSAM2 and margi
 median / mean / max.
 
     python3 benchmarks/stream_track.py [--seeds 3] [--first-seed 1] [--length 10] [--frames 20]
-        [--capture-period 0.1] [--capture-jitter 0.02] [--hardware-error default] [--check-epochs 10]
+        [--capture-period 0.1] [--capture-jitter 0.02] [--hardware-error default] [--check-epochs 5]
 
 Public API only (`render.run_closed_loop`, `camchain.Localiser`).
 """
@@ -40,7 +40,7 @@ def main() -> None:
     p.add_argument("--capture-period", type=float, default=0.1)
     p.add_argument("--capture-jitter", type=float, default=0.02)
     p.add_argument("--hardware-error", default="default")
-    p.add_argument("--check-epochs", type=int, default=10)
+    p.add_argument("--check-epochs", type=int, default=5)
     args = p.parse_args()
     rows = {"today": [], "realtime": []}  # type: ignore[var-annotated]
     for seed in range(args.first_seed, args.first_seed + args.seeds):

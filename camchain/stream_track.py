@@ -4,22 +4,28 @@ found again near their prediction, instead of running the batch localiser every 
 
 Per camera frame (or bus message) of a new epoch:
 
-1. *predict* every LED the camera measured in the epoch before: the node poses of the
-   last epoch moved on at their velocity to the camera's capture time,
-   X̂ = X(k−1)·Exp(ξ·(t − t_(k−1))), the camera at X̂_cam·M and the LED at X̂_node·P with
-   the current mount and offset estimates; the pixel's covariance is the motion model's
-   σ over that time (`MotionModel.sigmas`, camera and node independent) pushed through
-   the projection, Σ_uv = J_n S_n J_nᵀ + J_c S_c J_cᵀ (first order), plus the blob's σ²;
+1. *predict* every LED the camera measured last: its last pixel moved on by the
+   predicted motion, ẑ = z_prev + h(X̂(t)) − h(X̂(t_prev)), both projections from the
+   last epoch's estimate with each node moved at its velocity, X̂(t) = X·Exp(ξ·(t − t_k))
+   (the estimate's own error about this view cancels); its covariance is the motion
+   model's σ over t − t_prev (`MotionModel.sigmas` × `PREDICTION_INFLATION`, nodes
+   independent) pushed through the projection, Σ = H·diag(S_node, S_cam)·Hᵀ (first
+   order: the LEDs of one node move together);
 2. *detect* only in windows round the predictions (`detect_in_windows`: the detector's
    own per-window steps, with the camera's noise model from its last full-frame
    detection), or take the bus message's blobs;
-3. *associate* each predicted LED with the one blob of its colour inside its gate,
-   d² = (z − ẑ)ᵀ Σ_uv⁻¹ (z − ẑ) < `GATE_CHI2` (χ², 2 dof): none is a lost LED, two or
-   more (or one blob claimed twice) an ambiguous one.
+3. *associate* per node (`associate`): each LED's candidates are the blobs of its colour
+   inside its own gate (χ², 2 dof), and the node takes the assignment of distinct blobs
+   with the least joint d² if it passes the joint gate and no rival comes close; an LED
+   with no blob is dropped; a node ahead the camera did not see, and the snapshot did not
+   refuse, joins if all three of its LEDs are found where the estimate puts them.
 
-Any lost or ambiguous LED, a camera whose tracks cannot be predicted, or the periodic
-check (``check_epochs``) makes the epoch a full snapshot again: tracking never guesses.
-Ground truth is never used.
+A span the last snapshot placed from the yellow sheath (no LEDs ahead) is fitted again
+in each tracked frame (`camchain.vision.sheath.fit_sheath`).
+
+An ambiguous node, a node lost (none of its LEDs found), a sheath no longer found, or
+the periodic check (``check_epochs``) makes the epoch a full snapshot again: tracking
+never guesses. Ground truth is never used.
 """
 
 from __future__ import annotations
@@ -36,11 +42,13 @@ import numpy as np
 from camchain import constants
 from camchain.camera import CameraModel
 from camchain.graph.bundle import LedObservation
+from camchain.graph.solve import Link
 from camchain.graph.stream_factors import MotionModel, mount_key, offset_key
 from camchain.spec import ChainSpec
 from camchain.stream_data import EpochInput
 from camchain.vision import detect
 from camchain.vision.detect import DetectorConfig, FrameDetections, LedBlob
+from camchain.vision.sheath import fit_sheath
 
 log = logging.getLogger(__name__)
 
@@ -80,6 +88,7 @@ class TrackState:
     bend_sigma_rad: float | None = None
     since_snapshot: int = 0
     refused: set[tuple[int, int]] = field(default_factory=set)  # (camera, node) the snapshot saw and did not keep
+    sheath: list[int] = field(default_factory=list)  # cameras whose next node the snapshot placed from the sheath
 
     def after_snapshot(self, epoch_input: EpochInput) -> None:
         """Start again from a snapshot's LED pixels (its sheath-only links are not
@@ -88,6 +97,7 @@ class TrackState:
         self._measured(epoch_input)
         self.bend_sigma_rad = epoch_input.bend_sigma_rad
         self.since_snapshot = 0
+        self.sheath = sorted({ln.from_id for ln in epoch_input.pose_links if ln.to_id == ln.from_id + 1})
         snap = epoch_input.snapshot
         if snap is not None:
             self.noise.update({cam: (d.noise_dn, d.shot_gain_dn) for cam, d in snap.detections.items()})
@@ -411,8 +421,20 @@ def track_epoch(chain: ChainSpec, state: TrackState, images: dict[int, tuple[np.
         if one.problem:
             return None, one.problem, timings
         observations += one.observations
+    t0 = time.perf_counter()
+    links = []
+    for cam in state.sheath:  # the sheath fallback's spans, fitted again in this frame
+        if cam not in images:
+            continue
+        image, camera = images[cam]
+        span = float(chain.arc_lengths_m[cam + 1] - chain.arc_lengths_m[cam])
+        fit = fit_sheath(image, camera, chain.nodes[cam].node_from_cam, span)
+        if fit is None:
+            return None, f"camera {cam}: the sheath is no longer found", timings
+        links.append(Link(cam, cam + 1, fit.node_i_from_node_j, fit.covariance))
+    timings["sheath"] = time.perf_counter() - t0
     start = predicted_poses(poses, twists, time_s - last_epoch_s)
-    return (EpochInput(time_s, start, observations, [], state.bend_sigma_rad, None, dict(capture_times_s)),
+    return (EpochInput(time_s, start, observations, links, state.bend_sigma_rad, None, dict(capture_times_s)),
             "", timings)
 
 

@@ -69,9 +69,10 @@ VELOCITY_EPOCHS = 1
 #: Epochs kept in the smoother: 1 s at 10 Hz; the cost of an update grows with it (older
 #: epochs still move when the static calibration does).
 WINDOW_EPOCHS = 10
-#: With tracking, a full snapshot at least every this many epochs (1 s at 10 Hz): new
-#: nodes come into view, and the tracks are checked against a fresh identification.
-CHECK_EPOCHS = 10
+#: With tracking, a full snapshot at least every this many epochs (0.5 s at 10 Hz): new
+#: views come in and the tracks are checked against a fresh identification (every 10
+#: epochs let the robot drift further on seed 1 of benchmarks/stream_track.py).
+CHECK_EPOCHS = 5
 
 
 class Localiser(LateFrames):
