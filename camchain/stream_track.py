@@ -20,10 +20,11 @@ Per camera frame (or bus message) of a new epoch:
    with no blob is dropped; a node ahead the camera did not see, and the snapshot did not
    refuse, joins if all three of its LEDs are found where the estimate puts them.
 
-A span the last snapshot placed from the yellow sheath (no LEDs ahead) is fitted again
-in each tracked frame (`camchain.vision.sheath.fit_sheath`).
+A span the last snapshot placed from the yellow sheath (no LEDs ahead) is held by the
+motion model and the bend prior in a tracked epoch: fitting the sheath again takes
+about 1 s a frame (`camchain.vision.sheath.fit_sheath`), the snapshot's own cost.
 
-An ambiguous node, a node lost (none of its LEDs found), a sheath no longer found, or
+An ambiguous node, a node lost (none of its LEDs found), or
 the periodic check (``check_epochs``) makes the epoch a full snapshot again: tracking
 never guesses. Ground truth is never used.
 """
@@ -42,13 +43,11 @@ import numpy as np
 from camchain import constants
 from camchain.camera import CameraModel
 from camchain.graph.bundle import LedObservation
-from camchain.graph.solve import Link
 from camchain.graph.stream_factors import MotionModel, mount_key, offset_key
 from camchain.spec import ChainSpec
 from camchain.stream_data import EpochInput
 from camchain.vision import detect
 from camchain.vision.detect import DetectorConfig, FrameDetections, LedBlob
-from camchain.vision.sheath import fit_sheath
 
 log = logging.getLogger(__name__)
 
@@ -88,7 +87,6 @@ class TrackState:
     bend_sigma_rad: float | None = None
     since_snapshot: int = 0
     refused: set[tuple[int, int]] = field(default_factory=set)  # (camera, node) the snapshot saw and did not keep
-    sheath: list[int] = field(default_factory=list)  # cameras whose next node the snapshot placed from the sheath
 
     def after_snapshot(self, epoch_input: EpochInput) -> None:
         """Start again from a snapshot's LED pixels (its sheath-only links are not
@@ -97,7 +95,6 @@ class TrackState:
         self._measured(epoch_input)
         self.bend_sigma_rad = epoch_input.bend_sigma_rad
         self.since_snapshot = 0
-        self.sheath = sorted({ln.from_id for ln in epoch_input.pose_links if ln.to_id == ln.from_id + 1})
         snap = epoch_input.snapshot
         if snap is not None:
             self.noise.update({cam: (d.noise_dn, d.shot_gain_dn) for cam, d in snap.detections.items()})
@@ -421,20 +418,8 @@ def track_epoch(chain: ChainSpec, state: TrackState, images: dict[int, tuple[np.
         if one.problem:
             return None, one.problem, timings
         observations += one.observations
-    t0 = time.perf_counter()
-    links = []
-    for cam in state.sheath:  # the sheath fallback's spans, fitted again in this frame
-        if cam not in images:
-            continue
-        image, camera = images[cam]
-        span = float(chain.arc_lengths_m[cam + 1] - chain.arc_lengths_m[cam])
-        fit = fit_sheath(image, camera, chain.nodes[cam].node_from_cam, span)
-        if fit is None:
-            return None, f"camera {cam}: the sheath is no longer found", timings
-        links.append(Link(cam, cam + 1, fit.node_i_from_node_j, fit.covariance))
-    timings["sheath"] = time.perf_counter() - t0
     start = predicted_poses(poses, twists, time_s - last_epoch_s)
-    return (EpochInput(time_s, start, observations, links, state.bend_sigma_rad, None, dict(capture_times_s)),
+    return (EpochInput(time_s, start, observations, [], state.bend_sigma_rad, None, dict(capture_times_s)),
             "", timings)
 
 
