@@ -300,6 +300,14 @@ class Localiser(LateFrames):
                 out.covariance[node] = self._marginal(key)
         return out
 
+    def covariance(self, node: int, epoch: int | None = None) -> np.ndarray:
+        """Node ``node``'s 6×6 marginal covariance at ``epoch`` (default the latest), on
+        request (with ``covariances="none"`` or for a node "robot" leaves out)."""
+        epoch = len(self._times) - 1 if epoch is None else int(epoch)
+        if epoch in self._done or not 0 <= epoch < len(self._times) or node not in self._placed[epoch]:
+            raise ConfigError(f"no covariance of node {node} at epoch {epoch}: not placed, or out of the window")
+        return self._marginal(pose_key(epoch, node))
+
     def calibration(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
         """Camera node id -> (estimated node_from_cam (4, 4), its 6×6 covariance), for
         every camera that has contributed a pixel."""

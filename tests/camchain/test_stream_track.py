@@ -121,6 +121,7 @@ def test_a_lost_node_falls_back_to_the_snapshot(sequence):
     assert estimates[3].snapshot is not None and "timings_s" and "snapshot" in estimates[3].timings_s
     assert any(epoch == 3 and "node lost" in why for epoch, why in tracker.track_log), tracker.track_log
     assert estimates[4].snapshot is None  # and tracking resumes from that snapshot
+    assert tracker.covariance(1).shape == (6, 6) and 1 not in estimates[-1].covariance  # on request
 
 
 def test_periodic_check_and_options():
