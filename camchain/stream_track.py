@@ -58,19 +58,20 @@ GATE_CHI2 = 13.8
 JOINT_GATE_CHI2 = {1: 13.8, 2: 18.5, 3: 22.5}
 #: ... and the next best's is at least this much larger (a likelihood ratio of e^4.5).
 AMBIGUITY_MARGIN = 9.0
-#: The prediction's σ is the motion model's over the time since the last epoch, times
-#: this: the last epoch's own error and the velocity's error come on top of the motion.
+#: The prediction's σ is the motion model's over the time between the two captures, times
+#: this: the model's σ is the largest speed, and the velocity is known (on the dynamic
+#: scenario, seed 1, the right assignment's joint d² was mostly < 1 at 1.0).
 PREDICTION_INFLATION = 0.5
 #: σ in quadrature with each blob's own, px: what the detector's σ does not hold (a blob
 #: biased by a neighbour or the sheath, the render's own sampling).
 PIXEL_FLOOR_PX = 0.3
-#: A node a camera did not see in the last epoch is looked for where the estimate puts
-#: it, its LEDs shifted together by this σ (px: the camera's mount, lens and the node's
-#: error, which its tracked neighbours' last pixels cancel), each by ACQUIRE_PIXEL_PX.
+#: A node a camera did not see in the last epoch is looked for (``ACQUIRE``) where the
+#: estimate puts it, its LEDs shifted together by this σ (px: the camera's mount, lens and
+#: the node's error, which a tracked LED's last pixel cancels), each by ACQUIRE_PIXEL_PX.
 ACQUIRE = True
 ACQUIRE_SHIFT_PX = 4.0
 ACQUIRE_PIXEL_PX = 0.5
-#: A window's half-side is at least this (px) beyond its gate: the detector's context.
+#: A gate's half-side is at least this (px); a window adds the detector's context.
 MIN_GATE_PX = 2.0
 
 
