@@ -27,7 +27,6 @@ but not the smoother yet.
 
 from __future__ import annotations
 
-import bisect
 import logging
 import time
 
@@ -36,25 +35,31 @@ import numpy as np
 
 from camchain.errors import ConfigError, SolveError
 from camchain.frames import Frame
-from camchain.geometry import invert_pose, transform_points
+from camchain.geometry import transform_points
 from camchain.graph.bundle import LedObservation, gtsam_calibration
-from camchain.graph.solve import BASE_SIGMA, HUBER_K, Link, floored_covariance, pose3, relative_chi2
+from camchain.graph.solve import BASE_SIGMA, HUBER_K, pose3
 from camchain.graph.stream_factors import (
     EPOCH_STRIDE, TIE_SIGMA, MotionModel, drift, intrinsics_key, moved_led_tie, seen_led_epoch, seen_led_key, bend_key, bend_offset_drift, bend_offset_prior, bend_tie, camera_key, led_key, led_tie, motion_factor, mount_key, mount_tie, offset_key, pose_key,
 )
 from camchain.pipeline import LocaliserConfig, localise
+from camchain.stream_late import GATE_CHI2, LateFrames  # noqa: F401 (GATE_CHI2: where it was)
+from camchain.stream_track import TrackState, track_epoch
 from camchain.stream_data import EpochInput, StreamEstimate
 from camchain.spec import ChainSpec
-from camchain.vision import decode_detections, observe_camera
+from camchain.vision import decode_detections
 from camchain.vision.detect import FrameDetections
 
 log = logging.getLogger(__name__)
 
-#: A late triplet this far (χ², 6 pixel coordinates, 99.99 %) from the epoch's prediction
-#: is a wrong correspondence, not a measurement.
-GATE_CHI2 = 27.9
 #: iSAM2 relinearises a variable whose update exceeds this (rad, m).
 RELINEARIZE_THRESHOLD = 1e-4
+#: A real-time loop (`Localiser`'s ``relinearize_skip``, ``marginalise_every``): iSAM2
+#: relinearises only every 10th update, and the window drops 10 epochs at once. Each
+#: relinearisation of the calibration shared by every epoch, and each marginalisation,
+#: re-eliminates the whole window (about 0.2 s on a 10 m chain, `benchmarks/stream_update.py`);
+#: between them an update is a partial elimination of the newest epoch (~30 ms).
+REALTIME_RELINEARIZE_SKIP = 10
+REALTIME_MARGINALISE_EVERY = 10
 UPDATE_STEPS = 2  # each iSAM2 update is one Gauss–Newton step: one more for each new epoch
 #: Epochs a node's velocity is taken over (`Localiser._twist_estimate`), for the motion
 #: between an epoch's time and each camera's own capture. On a fast synthetic sway
@@ -64,9 +69,13 @@ VELOCITY_EPOCHS = 1
 #: Epochs kept in the smoother: 1 s at 10 Hz; the cost of an update grows with it (older
 #: epochs still move when the static calibration does).
 WINDOW_EPOCHS = 10
+#: With tracking, a full snapshot at least every this many epochs (0.5 s at 10 Hz): new
+#: views come in and the tracks are checked against a fresh identification (every 10
+#: epochs let the robot drift further on seed 1 of benchmarks/stream_track.py).
+CHECK_EPOCHS = 5
 
 
-class Localiser:
+class Localiser(LateFrames):
     """Streaming localiser over a chain (see the module docstring).
 
     ``add_frame`` queues one camera's frame; ``update`` makes an epoch of everything
@@ -77,21 +86,34 @@ class Localiser:
     """
 
     def __init__(self, chain: ChainSpec, config: LocaliserConfig | None = None, motion: MotionModel | None = None,
-                 *, window: int = WINDOW_EPOCHS, covariances: str = "all"):
+                 *, window: int = WINDOW_EPOCHS, covariances: str = "all", tracking: bool = False,
+                 check_epochs: int = CHECK_EPOCHS, relinearize_skip: int = 1, marginalise_every: int = 1):
         if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
             raise ConfigError(f"the smoother's window must be a whole number of epochs >= 1, got {window!r}")
-        if covariances not in ("all", "robot"):
-            raise ConfigError(f"covariances must be 'all' or 'robot', got {covariances!r}")
+        if covariances not in ("all", "robot", "none"):
+            raise ConfigError(f"covariances must be 'all', 'robot' or 'none', got {covariances!r}")
         # Each node's marginal costs a walk of iSAM2's Bayes tree (about 20 ms on a 10 m
-        # chain): "robot" computes only the robot's, for a real-time loop.
+        # chain): "robot" computes only the robot's, for a real-time loop; "none" none
+        # (`covariance(node)` gives one on request).
         self.covariances = covariances
+        # Tracking (`camchain.stream_track`): after a snapshot, each camera's LEDs are found
+        # near their prediction; a full snapshot at least every `check_epochs` epochs.
+        if isinstance(check_epochs, bool) or not isinstance(check_epochs, (int, np.integer)) or check_epochs < 1:
+            raise ConfigError(f"check_epochs must be a whole number of epochs >= 1, got {check_epochs!r}")
+        self.tracking, self.check_epochs = bool(tracking), int(check_epochs)
+        for name, value in (("relinearize_skip", relinearize_skip), ("marginalise_every", marginalise_every)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ConfigError(f"{name} must be a whole number >= 1, got {value!r}")
+        self.relinearize_skip, self.marginalise_every = int(relinearize_skip), int(marginalise_every)
+        self._track = TrackState()
+        self.track_log: list[tuple[int, str]] = []  # (epoch, why) of each snapshot tracking fell back to
         self.chain = chain
         self.config = config or LocaliserConfig()
         self.motion = motion or MotionModel()
         self.window = int(window)
         params = gtsam.ISAM2Params()
         params.setRelinearizeThreshold(RELINEARIZE_THRESHOLD)
-        params.relinearizeSkip = 1
+        params.relinearizeSkip = self.relinearize_skip
         # Cholesky first; the ties (σ 1e-4) beside the weak start priors (σ 10 rad, 100 m)
         # span twelve orders of information, and Cholesky gave up on a 10 Hz sequence's
         # first epoch: then the smoother restarts with QR (about 4× slower per update
@@ -113,6 +135,7 @@ class Localiser:
         self._messages: list[tuple[float, FrameDetections]] = []
         self._late: list[Frame] = []
         self._values = gtsam.Values()  # the latest estimate of every variable
+        self._solve_s = (0.0, 0.0)  # the last `_solve`'s (iSAM2, marginals of epochs leaving), s
         self.rejected: list[tuple[int, int, int]] = []  # (epoch, camera, node): late triplets gated out
 
     # --- input ----------------------------------------------------------------------
@@ -155,15 +178,40 @@ class Localiser:
         stamps = [f.timestamp_s for f in frames] + [t for t, det in self._messages if det.node_id not in latest]
         messages, self._pending, self._messages = self._messages, [], []
         t = time_s if time_s is not None else (float(np.median(stamps)) if stamps else self._now())
+        times = {f.node_id: float(f.timestamp_s) for f in frames}
+        times.update({det.node_id: float(tm) for tm, det in messages if det.node_id in detections})
         t0 = time.perf_counter()
+        if self.tracking and extra_factors is None and (frames or detections):
+            epoch_input, why, track_s = self._tracked_input(frames, detections, t, times)
+            if epoch_input is not None:
+                track_time = time.perf_counter() - t0
+                est = self.add_epoch(epoch_input)
+                self._track.after_tracking(epoch_input)
+                est.timings_s.update({"track": track_time, **{f"track_{k}": v for k, v in track_s.items()}})
+                return est
+            self.track_log.append((len(self._times), why))
         snapshot = (localise(frames, self.chain, self.config, extra_factors=extra_factors, detections=detections)
                     if frames or detections else None)
         snapshot_s = time.perf_counter() - t0
-        times = {f.node_id: float(f.timestamp_s) for f in frames}
-        times.update({det.node_id: float(tm) for tm, det in messages if det.node_id in detections})
-        est = self.add_epoch(EpochInput.from_localisation(snapshot, t, times) if snapshot else EpochInput(t, {}, []))
+        epoch_input = EpochInput.from_localisation(snapshot, t, times) if snapshot else EpochInput(t, {}, [])
+        est = self.add_epoch(epoch_input)
+        self._track.after_snapshot(epoch_input)
         est.timings_s["snapshot"] = snapshot_s
         return est
+
+    def _tracked_input(self, frames: list[Frame], detections: dict[int, FrameDetections], t: float,
+                       times: dict[int, float]) -> tuple[EpochInput | None, str, dict[str, float]]:
+        """The epoch's input by tracking (`stream_track.track_epoch`), or (None, why) when
+        it must be a snapshot: the first epoch, the periodic check, a lost or ambiguous
+        track."""
+        if not self._times:
+            return None, "first epoch", {}
+        if self._track.since_snapshot + 1 >= self.check_epochs:
+            return None, "periodic check", {}
+        last = len(self._times) - 1
+        return track_epoch(self.chain, self._track, {f.node_id: (f.image_rgb, f.camera) for f in frames}, detections,
+                           t, times, self._times[last], self._epoch_poses(last), self._twist_estimate(last + 1),
+                           self._values, self.motion, self.config.detector)
 
     def add_epoch(self, epoch_input: EpochInput) -> StreamEstimate:
         """Add one epoch's measurements (see `EpochInput`) and return its estimate."""
@@ -220,9 +268,13 @@ class Localiser:
                 kept.pop()
             self._restart(epoch)
             return self.add_epoch(epoch_input)
+        t1 = time.perf_counter()
         est = self.estimate(epoch)
         est.snapshot = epoch_input.snapshot
-        est.timings_s = {"smoother": time.perf_counter() - t0}
+        done = time.perf_counter()
+        # smoother = all of it; isam2 = the updates; marginals = the covariances reported
+        est.timings_s = {"smoother": done - t0, "isam2": self._solve_s[0],
+                         "marginals": self._solve_s[1] + done - t1, "graph": t1 - t0 - sum(self._solve_s)}
         return est
 
     # --- output ---------------------------------------------------------------------
@@ -244,9 +296,17 @@ class Localiser:
         for node in sorted(self._placed[epoch]):
             key = pose_key(epoch, node)
             out.world_from_node[node] = self._values.atPose3(key).matrix()
-            if self.covariances == "all" or node == robot:
+            if self.covariances == "all" or (self.covariances == "robot" and node == robot):
                 out.covariance[node] = self._marginal(key)
         return out
+
+    def covariance(self, node: int, epoch: int | None = None) -> np.ndarray:
+        """Node ``node``'s 6×6 marginal covariance at ``epoch`` (default the latest), on
+        request (with ``covariances="none"`` or for a node "robot" leaves out)."""
+        epoch = len(self._times) - 1 if epoch is None else int(epoch)
+        if epoch in self._done or not 0 <= epoch < len(self._times) or node not in self._placed[epoch]:
+            raise ConfigError(f"no covariance of node {node} at epoch {epoch}: not placed, or out of the window")
+        return self._marginal(pose_key(epoch, node))
 
     def calibration(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
         """Camera node id -> (estimated node_from_cam (4, 4), its 6×6 covariance), for
@@ -459,8 +519,14 @@ class Localiser:
         """One smoother update: each new key stamped with its epoch, the static keys
         renewed; epochs falling out of the window are kept as their last estimate."""
         latest = len(self._times) - 1
-        for epoch in range(len(self._done), latest - self.window):  # keys stamped < latest − window go
+        # Marginalising costs a re-elimination of the window whatever is dropped: drop
+        # ``marginalise_every`` epochs at once (the lag grows by latest mod n in between).
+        lag = self.window + latest % self.marginalise_every
+        self._isam.setSmootherLag(float(lag))
+        t0 = time.perf_counter()
+        for epoch in range(len(self._done), latest - lag):  # keys stamped < latest − lag go
             self._done[epoch] = self.estimate(epoch)
+        t1 = time.perf_counter()
         stamps: dict[int, float] = {}
         for key in values.keys():
             if gtsam.Symbol(key).chr() in (ord("m"), ord("p"), ord("k")):
@@ -474,58 +540,4 @@ class Localiser:
         for _ in range(UPDATE_STEPS):
             self._isam.update()
         self._values = self._isam.calculateEstimate()
-
-    def _add_late_frames(self) -> None:
-        """Each queued late frame, observed (detection, triplets, P3P), through `add_late`."""
-        late, self._late = self._late, []
-        cfg = self.config
-        for frame in late:
-            obs = observe_camera(frame, self.chain, frame.node_id, detector=cfg.detector, triplets=cfg.triplets,
-                                 reach_slack=cfg.reach_slack, max_curvature_per_m=cfg.max_curvature_per_m)
-            leds = [LedObservation(frame.node_id, trip.node_id, k, trip.uv_px[k], float(trip.sigma_px[k]))
-                    for trip in obs.triplets for k in range(3)]
-            links = [Link(frame.node_id, j, s.node_i_from_node_j, s.covariance) for j, s in obs.solutions.items()]
-            self.add_late(float(frame.timestamp_s), leds, links)
-
-    def add_late(self, time_s: float, observations: list[LedObservation], links: list[Link]) -> int:
-        """A late frame's LED pixels (one camera's), joining the epoch nearest ``time_s``:
-        each observed node's pixels are kept if its relative-pose ``link`` (that
-        triplet's P3P) agrees with the epoch's estimate (`GATE_CHI2`). Returns how many
-        nodes' pixels joined."""
-        if not self._times:
-            raise ConfigError("a late frame needs an epoch to join: none yet")
-        epoch = self._nearest_epoch(float(time_s))
-        if epoch in self._done:  # out of the smoother's window: too late to use
-            self.rejected += [(epoch, o.cam_id, n) for n, o in {o.node_id: o for o in observations}.items()]
-            return 0
-        poses = self._epoch_poses(epoch)
-        by_node = {ln.to_id: ln for ln in links}
-        kept: list[LedObservation] = []
-        for node in sorted({o.node_id for o in observations}):
-            mine = [o for o in observations if o.node_id == node]
-            link = by_node.get(node)
-            cam = mine[0].cam_id
-            if cam in poses and node in poses and link is not None and self._late_chi2(epoch, link, poses) < GATE_CHI2:
-                kept += mine
-            else:
-                self.rejected.append((epoch, cam, node))
-        if kept:
-            graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
-            self._add_observations(epoch, kept, poses, graph, values)
-            self._solve(graph, values)
-        return len({o.node_id for o in kept})
-
-    def _late_chi2(self, epoch: int, link: Link, poses: dict[int, np.ndarray]) -> float:
-        """χ² (6 dof) of a late triplet's P3P relative pose against the epoch's estimate,
-        the link's floored covariance widened by both nodes' marginal covariances (their
-        correlation ignored: a lenient gate, for wrong correspondences only)."""
-        cam, node = link.from_id, link.to_id
-        widened = floored_covariance(link) + (self._marginal(pose_key(epoch, cam))
-                                              + self._marginal(pose_key(epoch, node)))
-        return relative_chi2(link.node_i_from_node_j, widened, invert_pose(poses[cam]) @ poses[node])
-
-    def _nearest_epoch(self, time_s: float) -> int:
-        k = bisect.bisect_left(self._times, time_s)
-        candidates = [c for c in (k - 1, k) if 0 <= c < len(self._times)]
-        return min(candidates, key=lambda c: abs(self._times[c] - time_s))
-
+        self._solve_s = (time.perf_counter() - t1, t1 - t0)
