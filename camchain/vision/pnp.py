@@ -232,11 +232,30 @@ def _polish_all(
         d_uv = camera.project_jacobian(flat).reshape(live.size, count, 2, 3)
         jac = np.einsum("skab,sbc,kcd->skad", d_uv, poses[live, :3, :3], d_pn).reshape(live.size, 2 * count, 6)
         normal = np.einsum("sai,saj->sij", jac, jac) + 1e-9 * np.eye(6)
-        step = np.linalg.solve(normal, -np.einsum("sai,sa->si", jac, residual)[:, :, None])[:, :, 0]
+        step, solvable = gauss_newton_steps(normal, -np.einsum("sai,sa->si", jac, residual))
+        alive[live[~solvable]] = False
         poses[live] = poses[live] @ _poses(step[:, :3], step[:, 3:])
         if np.all(np.linalg.norm(step, axis=1) < 1e-8):
             break
     return [poses[k] if alive[k] else None for k in range(len(poses))]
+
+
+def gauss_newton_steps(normal: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Solve each (6, 6) normal system of the stack for its step; (S, 6) steps and (S,)
+    solvable. A seed whose system is singular in floating point (its LEDs a hair in
+    front of the lens, where the distortion polynomial's Jacobian reaches 1e17) gets a
+    zero step and solvable False: it is dropped, not the frame. One batched solve when
+    every system is regular, so the steps are the same bits as before."""
+    try:
+        return np.linalg.solve(normal, rhs[:, :, None])[:, :, 0], np.ones(len(normal), bool)
+    except np.linalg.LinAlgError:
+        steps, solvable = np.zeros_like(rhs), np.ones(len(normal), bool)
+        for k in range(len(normal)):
+            try:
+                steps[k] = np.linalg.solve(normal[k], rhs[k])
+            except np.linalg.LinAlgError:
+                solvable[k] = False
+        return steps, solvable
 
 
 def _same_solutions(a: np.ndarray, b: np.ndarray, within: tuple[float, float] | None = None) -> np.ndarray:

@@ -29,6 +29,7 @@ from camchain.vision.pnp import (
     PnpSolution,
     _poses,
     _same_solutions,
+    gauss_newton_steps,
     smooth_bend_axis,
 )
 from camchain.vision.pnp_covariance import pose_covariances
@@ -279,7 +280,8 @@ def polish(
         d_uv = camera.project_jacobian(flat).reshape(live.size, count, 2, 3)
         jac = np.einsum("skab,sbc,skcd->skad", d_uv, poses[live, :3, :3], d_pn[live]).reshape(live.size, 2 * count, 6)
         normal = np.einsum("sai,saj->sij", jac, jac) + 1e-9 * np.eye(6)
-        step = np.linalg.solve(normal, -np.einsum("sai,sa->si", jac, residual)[:, :, None])[:, :, 0]
+        step, solvable = gauss_newton_steps(normal, -np.einsum("sai,sa->si", jac, residual))
+        alive[live[~solvable]] = False
         poses[live] = poses[live] @ _poses(step[:, :3], step[:, 3:])
         moving = np.zeros(len(poses), bool)
         moving[live] = ~(np.linalg.norm(step, axis=1) < 1e-8)

@@ -123,3 +123,24 @@ def test_batched_solve_candidates_is_the_per_candidate_path(seed):
         assert len(mine) == len(theirs)
         for a, b in zip(mine, theirs):
             np.testing.assert_array_equal(a, b)  # bit for bit: the chain solve downstream amplifies 1e-16
+
+
+def test_a_singular_gauss_newton_system_drops_its_seed_not_the_frame():
+    # `camchain run --hardware-error default` (s-curve, seed 1) crashed with numpy's
+    # "Singular matrix": a recovery seed put an LED a hair in front of the lens, where the
+    # distortion's Jacobian reached 1e17, so its normal matrix (entries ~1e34) swallowed
+    # the 1e-9 damping and was singular in floating point.
+    from camchain.vision.pnp import gauss_newton_steps
+
+    rng = np.random.default_rng(0)
+    jac = rng.normal(size=(3, 6, 6))
+    normal = np.einsum("sai,saj->sij", jac, jac) + 1e-9 * np.eye(6)
+    normal[1] = 1e34 * np.outer(np.arange(1.0, 7.0), np.arange(1.0, 7.0))  # rank one
+    rhs = rng.normal(size=(3, 6))
+    steps, solvable = gauss_newton_steps(normal, rhs)
+    assert solvable.tolist() == [True, False, True] and np.all(steps[1] == 0)
+    for k in (0, 2):
+        assert np.array_equal(steps[k], np.linalg.solve(normal[k], rhs[k]))
+    regular = normal[[0, 2]]
+    steps, solvable = gauss_newton_steps(regular, rhs[[0, 2]])
+    assert solvable.all() and np.array_equal(steps, np.linalg.solve(regular, rhs[[0, 2]][:, :, None])[:, :, 0])
