@@ -37,11 +37,12 @@ def main() -> None:
     if args.capture_period is not None:
         extra = {"capture_period_s": args.capture_period, "capture_jitter_s": args.capture_jitter,
                  "capture_free_running": not args.capture_sync}
+    design = {} if args.node_design is None else {"node_design": args.node_design}
     rows = []
     for seed in range(args.first_seed, args.first_seed + args.seeds):
         out = run_closed_loop(scenario="dynamic", length_m=args.length, frames=args.frames, seed=seed,
                               hardware_error=None if args.hardware_error == "0" else args.hardware_error,
-                              progress=False, **extra, **({} if args.node_design is None else {"node_design": args.node_design}))
+                              progress=False, **extra, **design)
         s = out.result["stream"]
         times = [e["timings_s"] for e in s["epochs"]]
         rows.append((seed, s["robot_rms_common_m"], s["robot_mean_nees"], s["nodes_mean_nees_smoothed"], s["mounts"],
