@@ -3,7 +3,7 @@
 1. On the s-curve (30 m, c = 0.3, seed 1, perfect nodes), for every link where the
    simulator sees 2 of node j's 3 LEDs from camera i, the clearance (mm) of the ray from
    camera i to each LED past the tether between the nodes (a tube of radius
-   TETHER_RADIUS_M round its centreline) and past each intermediate node's body
+   8 mm round its centreline) and past each intermediate node's body
    (a cylinder round its axis): a negative clearance is what hides the LED.
 2. The robot's error, σ, verdict and links used for ring28, ring70-peek and an
    unregistered variant, ring70-up30 (the 70 mm ring with its side LEDs at +30° and
@@ -19,10 +19,13 @@ import argparse
 
 import numpy as np
 
-from camchain import NODE_DESIGNS, NodeDesign, constants
+from camchain import NODE_DESIGNS, NodeDesign
 from render import make_shape, run_closed_loop
 
 VARIANT = "ring70-up30"
+#: the rendered tether's radius (camchain.constants.TETHER_RADIUS_M, the 16 mm umbilical:
+#: benchmarks use the public API only)
+TETHER_RADIUS_M = 0.008
 
 
 def register_variant() -> None:
@@ -55,7 +58,7 @@ def occlusion_table() -> None:
         cells = []
         for p in chain.nodes[j].led_positions_in_node:
             led = poses[j][:3, :3] @ p + poses[j][:3, 3]
-            tube = _clearance_m(cam, led, tether[between]) - constants.TETHER_RADIUS_M
+            tube = _clearance_m(cam, led, tether[between]) - TETHER_RADIUS_M
             bodies = []
             for m in range(i + 1, j):
                 half = chain.nodes[m].body_length_m / 2
