@@ -10,6 +10,7 @@ recorded.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import logging
 import time
@@ -27,6 +28,15 @@ from camchain.graph.tether_prior import CURVATURE_LENGTH_M, CURVATURE_RMS_PER_M,
 from camchain.graph.visibility import diagnose_unseen
 from camchain.partial_views import PartialViews, find_partial_views
 from camchain.spec import ChainSpec
+from camchain.verdicts import (  # noqa: F401 (re-exported)
+    INCONSISTENT_LINK_CHI2,
+    MAX_SECOND_OPINIONS,
+    REACH_SLACK_M,
+    first_contradiction,
+    flag_beyond_reach,
+    flag_inconsistent,
+    second_opinion_holds,
+)
 from camchain.vision.detect import DetectorConfig, FrameDetections
 from camchain.vision.observe import CameraObservation, observe_camera, observe_detections
 from camchain.vision.pnp import PnpSolution
@@ -156,36 +166,71 @@ def localise(
     observations, failed = _observe_all(chain, by_node, cfg, reports, timings, progress, detections or {})
     links = _links_from(observations, reports)
     t0 = time.perf_counter()
-    estimate, rejected = _solve(chain, links, cfg, extra_factors)
-    for key, why in rejected.items():
-        reports[key].reason = why if isinstance(why, str) else f"rejected: inconsistent with the chain (χ² = {why:.0f})"
-    sheath_links: list[Link] = []
-    leds_used: list[LedObservation] = []
-    if cfg.sheath_fallback:
-        t_sheath = time.perf_counter()
-        estimate, sheath_links = _sheath_fallback(chain, estimate, links, by_node, reports, rejected, cfg,
-                                                  extra_factors)
-        timings["sheath"] = time.perf_counter() - t_sheath  # also counted in "solve"
-    pose_links = list(sheath_links)
-    if cfg.sheath_spans and cfg.joint_leds:
-        t_spans = time.perf_counter()
-        pose_links += sheath_span_links(chain, estimate, by_node, sheath_links, cfg)
-        timings["sheath_spans"] = time.perf_counter() - t_spans  # also counted in "solve"
-    if cfg.joint_leds and estimate.world_from_node:
-        estimate, leds_used = _refine(chain, estimate, observations, pose_links, reports, rejected, cfg,
-                                      extra_factors)
-        if cfg.partial_views:
-            estimate, leds_used = _refine_with_partial_views(
-                chain, (estimate, leds_used), observations, by_node, pose_links, reports, rejected, cfg, extra_factors
-            )
+    fresh = copy.deepcopy(reports)
+    solved = _solve_all(chain, links, observations, by_node, reports, cfg, extra_factors, timings)
+    # A second opinion where the chain contradicts a link it kept (`second_opinion`).
+    banned: dict[tuple[int, int], float] = {}
+    while len(banned) < MAX_SECOND_OPINIONS and (culprit := first_contradiction(solved[0], reports)) is not None:
+        banned[culprit[0]] = culprit[1]
+        trial_reports = copy.deepcopy(fresh)
+        trial = _solve_all(chain, [ln for ln in links if (ln.from_id, ln.to_id) not in banned], observations,
+                           by_node, trial_reports, cfg, extra_factors, timings, set(banned))
+        if not second_opinion_holds(solved[0], reports, trial[0], trial_reports, culprit[0]):
+            break
+        log.info("link %d->%d contradicted the chain (χ² = %.0f): solved again without it, the chain agrees "
+                 "with more of its links", *culprit[0], culprit[1])
+        for key, chi2 in banned.items():
+            trial_reports[key].reason = (f"rejected: a second solve without it kept more links (it contradicted "
+                                         f"the first, χ² = {chi2:.0f})")
+        solved, reports = trial, trial_reports
+    estimate, leds_used, pose_links = solved
     timings["solve"] += time.perf_counter() - t0
-    _finish_reports(chain, estimate, sheath_links, reports, observations, by_node)
     flag_inconsistent(estimate, reports)
     flag_beyond_reach(chain, estimate)
     detections = {cam_id: obs.detections for cam_id, obs in observations.items()}
     triplets = {cam_id: obs.triplets for cam_id, obs in observations.items()}
     return Localisation(estimate, list(reports.values()), detections, triplets, failed, timings, leds_used,
                         pose_links)
+
+
+def _solve_all(
+    chain: ChainSpec,
+    links: list[Link],
+    observations: dict[int, CameraObservation],
+    by_node: dict[int, Frame],
+    reports: dict[tuple[int, int], LinkReport],
+    cfg: LocaliserConfig,
+    extra: ExtraFactors | None,
+    timings: dict[str, float],
+    banned: set[tuple[int, int]] | None = None,
+) -> tuple[ChainEstimate, list[LedObservation], list[Link]]:
+    """From the links to the finished reports: coarse solve and outlier loop, sheath
+    fallback, per-LED refinement (without the pixels of ``banned`` links). Returns the
+    estimate, the LEDs it kept and the pose-only links."""
+    estimate, rejected = _solve(chain, links, cfg, extra)
+    for key, why in rejected.items():
+        reports[key].reason = why if isinstance(why, str) else f"rejected: inconsistent with the chain (χ² = {why:.0f})"
+    sheath_links: list[Link] = []
+    leds_used: list[LedObservation] = []
+    if cfg.sheath_fallback:
+        t_sheath = time.perf_counter()
+        estimate, sheath_links = _sheath_fallback(chain, estimate, links, by_node, reports, rejected, cfg, extra)
+        timings["sheath"] = timings.get("sheath", 0.0) + time.perf_counter() - t_sheath  # also in "solve"
+    pose_links = list(sheath_links)
+    if cfg.sheath_spans and cfg.joint_leds:
+        t_spans = time.perf_counter()
+        pose_links += sheath_span_links(chain, estimate, by_node, sheath_links, cfg)
+        timings["sheath_spans"] = timings.get("sheath_spans", 0.0) + time.perf_counter() - t_spans
+    if cfg.joint_leds and estimate.world_from_node:
+        seen = {cam: dataclasses.replace(obs, triplets=[t for t in obs.triplets if (cam, t.node_id) not in banned])
+                for cam, obs in observations.items()} if banned else observations
+        estimate, leds_used = _refine(chain, estimate, seen, pose_links, reports, rejected, cfg, extra)
+        if cfg.partial_views:
+            estimate, leds_used = _refine_with_partial_views(
+                chain, (estimate, leds_used), seen, by_node, pose_links, reports, rejected, cfg, extra
+            )
+    _finish_reports(chain, estimate, sheath_links, reports, observations, by_node)
+    return estimate, leds_used, pose_links
 
 
 def _observe_all(
@@ -390,51 +435,6 @@ def _finish_reports(
                 report.from_id, report.to_id, chain, estimate,
                 by_node[report.from_id].camera if report.from_id in by_node else chain.camera, blob_uv
             )
-
-
-#: A link the solve kept (the last one into its node) whose LEDs disagree with the
-#: solved chain this much (χ², about 10× the rejection threshold) shows the solution
-#: contradicts its own measurements: nothing from that node on can be vouched for.
-INCONSISTENT_LINK_CHI2 = 300.0
-
-
-def flag_inconsistent(estimate: ChainEstimate, reports: dict[tuple[int, int], LinkReport]) -> None:
-    """Mark every node from the first self-contradicting link on as "inconsistent"
-    (kept, but not vouched for: a wrong link elsewhere outweighed a right one)."""
-    bad = [(key, chi2) for key, chi2 in estimate.link_chi2.items()
-           if chi2 > INCONSISTENT_LINK_CHI2 and key in reports and reports[key].used]
-    if not bad:
-        return
-    (i, j), chi2 = min(bad, key=lambda kv: kv[0][1])
-    log.warning("link %d->%d contradicts the solved chain (χ² = %.0f): nodes %d.. flagged inconsistent", i, j, chi2, j)
-    for node in estimate.world_from_node:
-        if node >= j:
-            estimate.status[node] = f"inconsistent (link {i}→{j} contradicts the chain, χ² = {chi2:.0f})"
-
-
-#: Slack on the tether's reach (m): a node may not be estimated farther from the base than
-#: its arc length along the tether plus this (the base's clamp and the nodes' bodies).
-REACH_SLACK_M = 0.5
-
-
-def flag_beyond_reach(chain: ChainSpec, estimate: ChainEstimate) -> None:
-    """Mark every node from the first one estimated farther from the base than the tether
-    could reach (its straight-line distance exceeds its arc length) as "inconsistent":
-    physically impossible, so nothing from there on can be vouched for."""
-    base = estimate.world_from_node.get(0)
-    if base is None:
-        return
-    arcs = chain.arc_lengths_m
-    for node in sorted(estimate.world_from_node):
-        distance = float(np.linalg.norm(estimate.world_from_node[node][:3, 3] - base[:3, 3]))
-        if distance > arcs[node] + REACH_SLACK_M:
-            log.warning("node %d is estimated %.1f m from the base, beyond its %.1f m of tether: nodes %d.. "
-                        "flagged inconsistent", node, distance, arcs[node], node)
-            for later in estimate.world_from_node:
-                if later >= node and not estimate.status[later].startswith("inconsistent"):
-                    estimate.status[later] = (f"inconsistent (node {node} estimated {distance:.1f} m from the base, "
-                                              f"beyond its {arcs[node]:.1f} m of tether)")
-            return
 
 
 def _sheath_link(

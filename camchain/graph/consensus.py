@@ -50,59 +50,107 @@ def consensus_start(
 ) -> ConsensusStart:
     """Place nodes 1..N−1 in order by voting among the links into each; with
     ``bend_sigma_rad`` (the bend prior's σ per span) each node's tilt is fused with the
-    smooth-bend prediction (`bend_fused_start`)."""
+    smooth-bend prediction (`bend_fused_start`).
+
+    A vote is local, and one wrong link that wins it (a triplet with another node's LED,
+    alone into its node) makes every later view from the cameras behind it disagree with
+    the chain it starts, so they are rejected and the wrong link stands. So the walk is
+    also judged as a whole, RANSAC-style by the links it keeps: for each contested node
+    the vote is run again with that node's winners banned, and a walk that keeps more
+    links replaces it, until none does."""
     into: dict[int, list[Link]] = {}
     for link in links:
         if link.from_id < link.to_id:
             into.setdefault(link.to_id, []).append(link)
+    best = _walk(node_count, into, world_from_base, bend_sigma_rad, frozenset())
+    tried: set[frozenset[tuple[int, int]]] = set()
+    improved = True
+    while improved:
+        improved = False
+        for j in sorted(best.contested):
+            banned = best.banned | best.winners[j]
+            if banned in tried:
+                continue
+            tried.add(banned)
+            other = _walk(node_count, into, world_from_base, bend_sigma_rad, banned)
+            if len(other.start.links) > len(best.start.links):
+                best, improved = other, True
+                break
+    return best.start
+
+
+@dataclass
+class _Walk:
+    """One walk of the vote: the start, each node's winning links, the nodes where a
+    link was outvoted, and the links banned from this walk."""
+
+    start: ConsensusStart
+    winners: dict[int, frozenset[tuple[int, int]]]
+    contested: set[int]
+    banned: frozenset[tuple[int, int]]
+
+
+def _walk(
+    node_count: int, into: dict[int, list[Link]], world_from_base: np.ndarray, bend_sigma_rad: float | None,
+    banned: frozenset[tuple[int, int]],
+) -> _Walk:
+    """Vote node by node from the base, without the ``banned`` links."""
     placed: dict[int, np.ndarray] = {0: world_from_base}
     kept: list[Link] = []
-    rejected: dict[tuple[int, int], str] = {}
+    rejected: dict[tuple[int, int], str] = {key: "rejected: its node's vote is outvoted down the chain"
+                                           for key in banned}
+    winners: dict[int, frozenset[tuple[int, int]]] = {}
+    contested: set[int] = set()
     for j in range(1, node_count):
-        candidates = []  # (link, alternative pose, covariance, predicted world pose)
-        for link in into.get(j, []):
-            if link.from_id not in placed:
-                continue
-            alts = link.alternatives or ((link.node_i_from_node_j, link.covariance),)
-            for pose, cov in alts:
-                candidates.append((link, pose, cov, placed[link.from_id] @ pose))
-        if not candidates:
+        live = [ln for ln in into.get(j, []) if ln.from_id in placed and (ln.from_id, ln.to_id) not in banned]
+        chosen = _vote(j, live, placed)
+        if not chosen:
             continue
-        best_support: list[int] = []
-        best_key = None
-        for a, (link_a, _, _, pred_a) in enumerate(candidates):
-            support = []
-            used_links = set()
-            for b, (link_b, _, _, pred_b) in enumerate(candidates):
-                gate = GATE_BASE_M + GATE_PER_M * (
-                    np.linalg.norm(link_a.node_i_from_node_j[:3, 3]) + np.linalg.norm(link_b.node_i_from_node_j[:3, 3])
-                )
-                key_b = (link_b.from_id, link_b.to_id)
-                if key_b in used_links:
-                    continue
-                if np.linalg.norm(pred_a[:3, 3] - pred_b[:3, 3]) < gate:
-                    support.append(b)
-                    used_links.add(key_b)
-            # More agreeing links wins; then one whose triplet was unambiguous; then
-            # the nearer camera (better position).
-            key = (len(support), not link_a.ambiguous, -(j - link_a.from_id))
-            if best_key is None or key > best_key:
-                best_key, best_support = key, support
-        chosen = [candidates[b] for b in best_support]
         nearest = min(chosen, key=lambda c: (c[0].ambiguous, j - c[0].from_id))
         placed[j] = nearest[3] if bend_sigma_rad is None else bend_fused_start(
             placed[nearest[0].from_id], nearest[3], nearest[2], bend_sigma_rad * (j - nearest[0].from_id) ** 2)
         chosen_links = {(c[0].from_id, c[0].to_id): c for c in chosen}
-        for link in into.get(j, []):
+        winners[j] = frozenset(chosen_links)
+        for link in live:
             key = (link.from_id, link.to_id)
-            if link.from_id not in placed:
-                continue
             if key in chosen_links:
                 _, pose, cov, _ = chosen_links[key]
                 kept.append(Link(link.from_id, link.to_id, pose, cov, link.alternatives, link.ambiguous))
             else:
                 rejected[key] = f"rejected: disagrees with the other {len(chosen)} view(s) of node {j}"
-    return ConsensusStart(placed, kept, rejected)
+                contested.add(j)
+    return _Walk(ConsensusStart(placed, kept, rejected), winners, contested, banned)
+
+
+def _vote(j: int, live: list[Link], placed: dict[int, np.ndarray]) -> list[tuple]:
+    """The largest set of (link, alternative pose, covariance, predicted world pose)
+    whose predicted positions of node j agree, one alternative per link."""
+    candidates = []
+    for link in live:
+        alts = link.alternatives or ((link.node_i_from_node_j, link.covariance),)
+        for pose, cov in alts:
+            candidates.append((link, pose, cov, placed[link.from_id] @ pose))
+    best_support: list[int] = []
+    best_key = None
+    for link_a, _, _, pred_a in candidates:
+        support = []
+        used_links = set()
+        for b, (link_b, _, _, pred_b) in enumerate(candidates):
+            gate = GATE_BASE_M + GATE_PER_M * (
+                np.linalg.norm(link_a.node_i_from_node_j[:3, 3]) + np.linalg.norm(link_b.node_i_from_node_j[:3, 3])
+            )
+            key_b = (link_b.from_id, link_b.to_id)
+            if key_b in used_links:
+                continue
+            if np.linalg.norm(pred_a[:3, 3] - pred_b[:3, 3]) < gate:
+                support.append(b)
+                used_links.add(key_b)
+        # More agreeing links wins; then one whose triplet was unambiguous; then the
+        # nearer camera (better position).
+        key = (len(support), not link_a.ambiguous, -(j - link_a.from_id))
+        if best_key is None or key > best_key:
+            best_key, best_support = key, support
+    return [candidates[b] for b in best_support]
 
 
 def bend_fused_start(

@@ -142,3 +142,30 @@ def test_a_self_contradicting_chain_is_flagged_not_vouched_for():
     est2.link_chi2 = {(0, 1): 1e6}
     flag_inconsistent(est2, {(0, 1): LinkReport(0, 1, used=False)})
     assert est2.status[1] == "localised"
+
+
+def test_a_second_solve_without_the_contradicting_link_replaces_the_first_only_if_it_keeps_more():
+    from camchain.graph.solve import ChainEstimate
+    from camchain.pipeline import INCONSISTENT_LINK_CHI2, LinkReport, first_contradiction, second_opinion_holds
+
+    def solved(chi2: dict, used: set, nodes: int = 6):  # type: ignore[no-untyped-def]
+        est = ChainEstimate(world_from_node={k: np.eye(4) for k in range(nodes)})
+        est.link_chi2 = dict(chi2)
+        return est, {key: LinkReport(*key, used=key in used) for key in chi2}
+
+    # First: 1→4 (a triplet with a foreign LED) kept alone into node 4, contradicted.
+    first, first_reports = solved({(0, 1): 1.0, (1, 4): 10 * INCONSISTENT_LINK_CHI2, (3, 4): 1e5, (4, 5): 1e5},
+                                  {(0, 1), (1, 4)})
+    assert first_contradiction(first, first_reports) == ((1, 4), 10 * INCONSISTENT_LINK_CHI2)
+    # Without it, its two rivals come back and nothing contradicts: the second wins.
+    second, second_reports = solved({(0, 1): 1.0, (3, 4): 2.0, (4, 5): 3.0}, {(0, 1), (3, 4), (4, 5)})
+    assert second_opinion_holds(first, first_reports, second, second_reports, (1, 4))
+    # No more links used: the first stands (the contradiction stays flagged).
+    same, same_reports = solved({(0, 1): 1.0, (3, 4): 2.0}, {(0, 1), (3, 4)})
+    assert not second_opinion_holds(first, first_reports, same, same_reports, (1, 4))
+    # A node lost, or a contradiction nearer the base: the first stands.
+    fewer, fewer_reports = solved({(0, 1): 1.0, (3, 4): 2.0, (4, 5): 3.0}, {(0, 1), (3, 4), (4, 5)}, nodes=5)
+    assert not second_opinion_holds(first, first_reports, fewer, fewer_reports, (1, 4))
+    worse, worse_reports = solved({(0, 1): 1.0, (0, 2): 1e4, (3, 4): 2.0, (4, 5): 3.0},
+                                  {(0, 1), (0, 2), (3, 4), (4, 5)})
+    assert not second_opinion_holds(first, first_reports, worse, worse_reports, (1, 4))

@@ -5,11 +5,17 @@ from camchain.geometry import invert_pose, make_pose, rotation_from_rotvec
 from camchain.graph.solve import Link
 
 
-def test_a_wrong_link_is_outvoted_and_single_views_are_kept():
-    rng = np.random.default_rng(0)
+def _bent_chain(count: int, seed: int) -> list[np.ndarray]:
+    """World poses of ``count`` nodes 1 m apart, each turned at random (0.1 rad)."""
+    rng = np.random.default_rng(seed)
     poses = [np.eye(4)]
-    for _ in range(7):
+    for _ in range(count - 1):
         poses.append(poses[-1] @ make_pose(rotation_from_rotvec(rng.normal(0, 0.1, 3)), [1.0, 0, 0]))
+    return poses
+
+
+def test_a_wrong_link_is_outvoted_and_single_views_are_kept():
+    poses = _bent_chain(8, 0)
     cov = np.eye(6) * 1e-4
     links = [Link(i, j, invert_pose(poses[i]) @ poses[j], cov) for i in range(8) for j in range(i + 1, min(i + 4, 8))]
     bad = next(ln for ln in links if (ln.from_id, ln.to_id) == (2, 5))
@@ -38,3 +44,27 @@ def test_a_face_on_links_tilt_is_pulled_to_the_smooth_bend_and_a_sure_one_is_kep
     assert abs(roll - np.deg2rad(2.0)) < np.deg2rad(0.1)  # roll from the link
     cov[:3, :3] = np.diag(np.deg2rad([1.0, 0.01, 0.01]) ** 2)  # a view that fixes the tilt
     np.testing.assert_allclose(bend_fused_start(np.eye(4), tilted, cov, np.deg2rad(0.33)), tilted, atol=1e-3)
+
+
+def test_a_wrong_link_that_wins_its_nodes_vote_is_outvoted_down_the_chain():
+    # Shape 204 with ring70-peek: node 5 seen by 1 (a triplet with a foreign LED, 0.9 m
+    # off) and by 4, whose triplet was ambiguous, so the unambiguous wrong view wins the
+    # node; everything camera 4 sees beyond then disagrees with the chain it starts.
+    poses = _bent_chain(10, 1)
+    cov = np.eye(6) * 1e-4
+    pairs = [(0, 1), (1, 2), (2, 3), (3, 4), (1, 5), (4, 5), (4, 6), (4, 7), (5, 6), (5, 7), (6, 7), (6, 8),
+             (7, 8), (7, 9), (8, 9)]
+    links = []
+    for i, j in pairs:
+        measured = invert_pose(poses[i]) @ poses[j]
+        if (i, j) == (1, 5):
+            measured[:3, 3] += [0.0, 0.9, 0.0]
+        links.append(Link(i, j, measured, cov, ambiguous=(i, j) == (4, 5)))
+    start = consensus_start(10, links, poses[0])
+    assert set(start.rejected) == {(1, 5)}
+    assert "outvoted down the chain" in start.rejected[(1, 5)]
+    for k in range(10):
+        np.testing.assert_allclose(start.world_from_node[k][:3, 3], poses[k][:3, 3], atol=1e-9)
+    # With the walk alone, the wrong view would have stood and camera 4's three views
+    # beyond node 4 gone: a walk that keeps fewer links never replaces it.
+    assert len(start.links) == len(links) - 1
