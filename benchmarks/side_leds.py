@@ -5,10 +5,10 @@
    camera i to each LED past the tether between the nodes (a tube of radius
    8 mm round its centreline) and past each intermediate node's body
    (a cylinder round its axis): a negative clearance is what hides the LED.
-2. The robot's error, σ, verdict and links used for ring28, ring70-peek and an
-   unregistered variant, ring70-up30 (the 70 mm ring with its side LEDs at +30° and
-   150°: 35 mm above the axis, above the camera's 20 mm, so the rays rise away from the
-   tether), on the s-curve and tuning shapes 1..N (shape seed = noise seed).
+2. The robot's error, σ, verdict and links used for ring28, ring70-peek and
+   ring70-up30 (the 70 mm ring with its side LEDs at +30° and 150°: 35 mm above the
+   axis, above the camera's 20 mm, so the rays rise away from the tether), on the
+   s-curve and tuning shapes 1..N (shape seed = noise seed).
 
     python3 benchmarks/side_leds.py [--shapes 6] [--hardware-error default]
 """
@@ -19,21 +19,12 @@ import argparse
 
 import numpy as np
 
-from camchain import NODE_DESIGNS, NodeDesign
 from render import make_shape, run_closed_loop
 
 VARIANT = "ring70-up30"
 #: the rendered tether's radius (camchain.constants.TETHER_RADIUS_M, the 16 mm umbilical:
 #: benchmarks use the public API only)
 TETHER_RADIUS_M = 0.008
-
-
-def register_variant() -> None:
-    """ring70-peek's layout with LEDs 0 and 2 moved to +30° and 150° on the 70 mm ring."""
-    leds = NODE_DESIGNS["ring70-peek"].led_positions_in_node.copy()
-    for k, angle in ((0, np.deg2rad(30.0)), (2, np.deg2rad(150.0))):
-        leds[k, 1:] = 0.070 * np.cos(angle), 0.070 * np.sin(angle)
-    NODE_DESIGNS[VARIANT] = NodeDesign(VARIANT, leds, "70 mm ring, side LEDs at +30° (a study, not registered)")
 
 
 def _clearance_m(a: np.ndarray, b: np.ndarray, points: np.ndarray) -> float:
@@ -86,7 +77,6 @@ def main() -> None:
     p.add_argument("--shapes", type=int, default=6, help="tuning shapes 1..N (default 6)")
     p.add_argument("--hardware-error", default=None, help="as camchain run (default: perfect nodes)")
     args = p.parse_args()
-    register_variant()
     occlusion_table()
     design_table(args.shapes, args.hardware_error)
 

@@ -222,6 +222,12 @@ AXIAL_FORWARD_M = 0.10
 #: (20 mm above its axis) to the side LEDs of the node two ahead passes the next node's
 #: 30 mm body by ≥ 2.6 mm; ring70's at −30° graze it and are hidden (only its top LED peeks).
 PEEK_SIDE_ANGLE_RAD = np.deg2rad(-10.0)
+#: ring70-up30's side LEDs, 35 mm above the axis: above the camera (20 mm up), so the ray
+#: from a camera to the side LEDs of a node ahead rises away from the tether between them,
+#: which hides ring70-peek's on the bends (`benchmarks/side_leds.py`), and stays off the
+#: horizon where the nodes' LEDs line up; past the next node's body it clears at a radial
+#: 41 mm.
+UP30_SIDE_ANGLE_RAD = np.deg2rad(30.0)
 AXIAL_TOP_RADIUS_M = 0.045
 NODE_DESIGNS: dict[str, NodeDesign] = {
     d.name: d
@@ -235,6 +241,8 @@ NODE_DESIGNS: dict[str, NodeDesign] = {
                    "ring70 with its top LED 10 cm forward on a standoff"),
         NodeDesign("ring70-peek", _wide_ring(0.070, PEEK_SIDE_ANGLE_RAD),
                    "ring70 with its side LEDs at −10°/190°: the node two ahead peeks past the next one whole"),
+        NodeDesign("ring70-up30", _wide_ring(0.070, UP30_SIDE_ANGLE_RAD),
+                   "ring70 with its side LEDs at +30°/150°, above the camera: no ray to them grazes the tether"),
     )
 }
 DEFAULT_DESIGN = "ring28"
