@@ -40,15 +40,16 @@ def second_opinion_holds(
     The contradiction says a wrong link outweighed a right one, not which is which: a
     triplet with one foreign LED (another node's, where a side LED is hidden) keeps its
     node while the right link beside it is rejected. Set aside, the wrong link's rivals
-    come back. So, as in RANSAC (Fischler & Bolles 1981), the solve that agrees with
-    more of its links wins: the second must use more links than the first (which counted
-    the culprit), place as many nodes, and contradict none of its links before the
-    culprit's node."""
+    come back. So the second replaces the first if it agrees with its links and loses no
+    other: it must use as many links besides the culprit (which the first counted), place
+    as many nodes, and contradict none of its links up to the culprit's node. A node
+    still placed has another view, so the culprit was one link against the rest, the
+    case of outlier rejection by consensus (RANSAC: Fischler & Bolles 1981)."""
     def used(reports: dict[tuple[int, int], Any]) -> int:
         return sum(1 for r in reports.values() if r.used)
 
     later = first_contradiction(second, second_reports)
-    return (used(second_reports) > used(first_reports)
+    return (used(second_reports) >= used(first_reports) - 1
             and len(second.world_from_node) >= len(first.world_from_node)
             and (later is None or later[0][1] > culprit[1]))
 

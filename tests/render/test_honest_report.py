@@ -144,7 +144,7 @@ def test_a_self_contradicting_chain_is_flagged_not_vouched_for():
     assert est2.status[1] == "localised"
 
 
-def test_a_second_solve_without_the_contradicting_link_replaces_the_first_only_if_it_keeps_more():
+def test_a_second_solve_without_the_contradicting_link_replaces_the_first_only_if_it_loses_nothing_else():
     from camchain.graph.solve import ChainEstimate
     from camchain.pipeline import INCONSISTENT_LINK_CHI2, LinkReport, first_contradiction, second_opinion_holds
 
@@ -154,15 +154,15 @@ def test_a_second_solve_without_the_contradicting_link_replaces_the_first_only_i
         return est, {key: LinkReport(*key, used=key in used) for key in chi2}
 
     # First: 1→4 (a triplet with a foreign LED) kept alone into node 4, contradicted.
-    first, first_reports = solved({(0, 1): 1.0, (1, 4): 10 * INCONSISTENT_LINK_CHI2, (3, 4): 1e5, (4, 5): 1e5},
-                                  {(0, 1), (1, 4)})
+    first, first_reports = solved({(0, 1): 1.0, (1, 4): 10 * INCONSISTENT_LINK_CHI2, (3, 4): 1e5, (4, 5): 2.0},
+                                  {(0, 1), (1, 4), (4, 5)})
     assert first_contradiction(first, first_reports) == ((1, 4), 10 * INCONSISTENT_LINK_CHI2)
-    # Without it, its two rivals come back and nothing contradicts: the second wins.
+    # Without it, its rival comes back and nothing contradicts: the second wins.
     second, second_reports = solved({(0, 1): 1.0, (3, 4): 2.0, (4, 5): 3.0}, {(0, 1), (3, 4), (4, 5)})
     assert second_opinion_holds(first, first_reports, second, second_reports, (1, 4))
-    # No more links used: the first stands (the contradiction stays flagged).
-    same, same_reports = solved({(0, 1): 1.0, (3, 4): 2.0}, {(0, 1), (3, 4)})
-    assert not second_opinion_holds(first, first_reports, same, same_reports, (1, 4))
+    # Another link lost besides the culprit: the first stands (the contradiction stays flagged).
+    fewer_links, fewer_links_reports = solved({(0, 1): 1.0, (3, 4): 2.0, (4, 5): 1e5}, {(0, 1)})
+    assert not second_opinion_holds(first, first_reports, fewer_links, fewer_links_reports, (1, 4))
     # A node lost, or a contradiction nearer the base: the first stands.
     fewer, fewer_reports = solved({(0, 1): 1.0, (3, 4): 2.0, (4, 5): 3.0}, {(0, 1), (3, 4), (4, 5)}, nodes=5)
     assert not second_opinion_holds(first, first_reports, fewer, fewer_reports, (1, 4))
