@@ -139,6 +139,8 @@ class CameraModel:
         for _ in range(3):  # Gauss-Newton polish on the forward model
             rays = np.column_stack([xy, np.ones(len(xy))])
             residual = self.project(rays) - pixels_uv
+            if np.all(np.abs(residual) <= 1e-10):
+                break  # OpenCV's iteration converged already (the usual case inside the image)
             jac = self.project_jacobian(rays)[:, :, :2]  # d(uv)/d(x, y) at z = 1
             step = np.linalg.solve(jac, residual[:, :, None])[:, :, 0]
             xy = xy - step

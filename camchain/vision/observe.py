@@ -27,7 +27,17 @@ from camchain.vision.pnp import (
     p3p_solutions,
     solve_triplet,
 )
-from camchain.vision.pnp_batch import degeneracies, p3p_roots, recovered_roots, reprojects, solve_batch
+from camchain.vision.pnp_batch import (
+    degeneracies,
+    p3p_roots,
+    recovered_roots,
+    reprojects,
+    screen,
+    solve_batch,
+)
+from camchain.vision.pnp_fast import ranked_roots
+from camchain.vision.pnp_fast import recovered_roots as fast_recovered_roots
+from camchain.vision.pnp_fast import solutions as fast_solutions
 from camchain.vision.triplets import Triplet, TripletConfig, select_triplets, triplet_candidates
 
 
@@ -149,6 +159,7 @@ def solve_candidates(
     reach_slack: float,
     max_curvature_per_m: float,
     batched: bool = True,
+    fast: bool = True,
 ) -> tuple[list[Triplet], dict[int, PnpSolution], dict[int, str]]:
     """PnP every candidate; keep the plausible; pick one per node by shape + prior cost.
 
@@ -157,11 +168,13 @@ def solve_candidates(
     the prior at once (`camchain.vision.pnp_batch`); False: one `solve_triplet` per
     candidate, the reference it must agree with (the same poses to rounding).
     """
-    if batched:
-        return _solve_candidates_batched(candidates, chain, cam_id, camera, reach_slack=reach_slack,
-                                         max_curvature_per_m=max_curvature_per_m)
-    node_from_cam = chain.nodes[cam_id].node_from_cam
     lens = camera.camera if isinstance(camera, Frame) else camera  # a Frame: older callers
+    if batched and not candidates:
+        return [], {}, {}
+    if batched:
+        path = _solve_candidates_fast if fast else _solve_candidates_batched
+        return path(candidates, chain, cam_id, lens, reach_slack=reach_slack, max_curvature_per_m=max_curvature_per_m)
+    node_from_cam = chain.nodes[cam_id].node_from_cam
 
     roots: dict[tuple[int, tuple[int, int, int]], list[np.ndarray]] = {}
 
@@ -189,11 +202,7 @@ def solve_candidates(
             solved[(trip.node_id, trip.blob_index)] = solution
     # Recovering the P3P roots noise made complex costs ~10 P3P solves: spend it on the
     # triplet chosen for each node, and on the best-shaped one of a node none passed.
-    chosen = _choose(candidates, solved)
-    retry = {(t.node_id, t.blob_index) for t in chosen}
-    for trip in sorted(candidates, key=lambda t: t.score):
-        if trip.node_id not in {t.node_id for t in chosen} and trip.node_id not in {k[0] for k in retry}:
-            retry.add((trip.node_id, trip.blob_index))
+    retry = _retry_keys(candidates, _choose(candidates, solved))
     for trip in candidates:
         key = (trip.node_id, trip.blob_index)
         leds = chain.nodes[trip.node_id].led_positions_in_node
@@ -209,6 +218,16 @@ def solve_candidates(
     return chosen, solutions, notes
 
 
+def _retry_keys(candidates: list[Triplet], chosen: list[Triplet]) -> set[tuple[int, tuple[int, int, int]]]:
+    """The candidates worth a root recovery: the triplet chosen for each node, and the
+    best-shaped one of each node none was chosen for."""
+    retry = {(t.node_id, t.blob_index) for t in chosen}
+    for trip in sorted(candidates, key=lambda t: t.score):
+        if trip.node_id not in {t.node_id for t in chosen} and trip.node_id not in {k[0] for k in retry}:
+            retry.add((trip.node_id, trip.blob_index))
+    return retry
+
+
 def _choose(candidates: list[Triplet], solved: dict[tuple[int, tuple[int, int, int]], PnpSolution]) -> list[Triplet]:
     """One triplet per node among the solved candidates, by shape + prior cost."""
     plausible = [
@@ -220,24 +239,14 @@ def _choose(candidates: list[Triplet], solved: dict[tuple[int, tuple[int, int, i
 
 
 def _solve_candidates_batched(
-    candidates: list[Triplet], chain: ChainSpec, cam_id: int, camera: CameraModel | Frame, *,
+    candidates: list[Triplet], chain: ChainSpec, cam_id: int, lens: CameraModel, *,
     reach_slack: float, max_curvature_per_m: float,
 ) -> tuple[list[Triplet], dict[int, PnpSolution], dict[int, str]]:
     """`solve_candidates` with the candidates' P3P, prior and recovery batched."""
     node_from_cam = chain.nodes[cam_id].node_from_cam
-    lens = camera.camera if isinstance(camera, Frame) else camera
-    keys = list(dict.fromkeys((t.node_id, t.blob_index) for t in candidates))  # each once, first-seen order
-    trips = {(t.node_id, t.blob_index): t for t in reversed(candidates)}  # the first with each key
-    if not keys:
-        return [], {}, {}
-    table = _candidate_table([trips[k] for k in keys], chain, cam_id, reach_slack, max_curvature_per_m)
+    keys, table, why, usable, roots, owner = _real_roots(candidates, chain, cam_id, lens, reach_slack,
+                                                         max_curvature_per_m)
     leds, pixels, sigma, bounds, body, spans, led_sigma = table
-    why = degeneracies(pixels, lens)
-    usable = np.array([not w for w in why])
-    roots, owner = p3p_roots(leds[usable], pixels[usable], lens)
-    owner = np.flatnonzero(usable)[owner]
-    keep = reprojects(roots, leds[owner], pixels[owner], lens)
-    roots, owner = roots[keep], owner[keep]
     found = [roots[owner == c] for c in range(len(keys))]
 
     def solve(index: np.ndarray, extra: list[list[np.ndarray]]) -> list[tuple[PnpSolution | None, str]]:
@@ -259,11 +268,7 @@ def _solve_candidates_batched(
             solved[key] = solution
     # Root recovery (~10 P3P solves each) for the triplet chosen per node, and for the
     # best-shaped one of a node none passed, as in the per-candidate path.
-    chosen = _choose(candidates, solved)
-    retry = {(t.node_id, t.blob_index) for t in chosen}
-    for trip in sorted(candidates, key=lambda t: t.score):
-        if trip.node_id not in {t.node_id for t in chosen} and trip.node_id not in {k[0] for k in retry}:
-            retry.add((trip.node_id, trip.blob_index))
+    retry = _retry_keys(candidates, _choose(candidates, solved))
     again = np.array([c for c, key in enumerate(keys) if key in retry and usable[c]], dtype=int)
     if again.size:
         extra = recovered_roots(leds[again], pixels[again], sigma[again], lens, [found[c] for c in again])
@@ -276,6 +281,76 @@ def _solve_candidates_batched(
     solutions = {t.node_id: solved[(t.node_id, t.blob_index)] for t in chosen}
     notes = {j: reason for j, reason in failures.items() if j not in solutions}
     return chosen, solutions, notes
+
+
+def _solve_candidates_fast(
+    candidates: list[Triplet], chain: ChainSpec, cam_id: int, lens: CameraModel, *,
+    reach_slack: float, max_curvature_per_m: float,
+) -> tuple[list[Triplet], dict[int, PnpSolution], dict[int, str]]:
+    """`solve_candidates` doing only what the choice needs (`camchain.vision.pnp_fast`):
+    the prior on every root at once, the choice from the prior costs, the lost roots of
+    the retried triplets from their quartics, covariances for the chosen ones only."""
+    node_from_cam = chain.nodes[cam_id].node_from_cam
+    keys, table, why, usable, roots, owner = _real_roots(candidates, chain, cam_id, lens, reach_slack,
+                                                         max_curvature_per_m)
+    leds, pixels, sigma, bounds, body, spans, led_sigma = table
+    screened = screen(roots, leds[owner], sigma[owner], lens, node_from_cam, bounds[owner], body[owner], spans[owner])
+    rows = ranked_roots(*screened[:3], owner, len(keys))
+    best = {key: float(screened[2][rows[c][0]]) for c, key in enumerate(keys) if rows[c]}
+    # Root recovery for the triplet chosen per node, and for the best-shaped one of a
+    # node none passed, as in the per-candidate path.
+    chosen = _choose_by_cost(candidates, best)
+    retry = _retry_keys(candidates, chosen)
+    again = np.array([c for c, key in enumerate(keys) if key in retry and usable[c]], dtype=int)
+    if again.size:
+        mine = np.isin(owner, again)
+        new, new_owner = fast_recovered_roots(leds, pixels, sigma, lens, roots[mine], owner[mine], again)
+        if len(new):
+            extra_screened = screen(new, leds[new_owner], sigma[new_owner], lens, node_from_cam, bounds[new_owner],
+                                    body[new_owner], spans[new_owner])
+            roots, owner = np.concatenate([roots, new]), np.concatenate([owner, new_owner])
+            screened = tuple(np.concatenate([a, b]) for a, b in zip(screened, extra_screened))
+            rows = ranked_roots(*screened[:3], owner, len(keys))
+            best = {key: float(screened[2][rows[c][0]]) for c, key in enumerate(keys) if rows[c]}
+            chosen = _choose_by_cost(candidates, best)
+    index = {key: c for c, key in enumerate(keys)}
+    counts = np.bincount(owner, minlength=len(keys)).tolist()
+    solved = fast_solutions({index[(t.node_id, t.blob_index)]: rows[index[(t.node_id, t.blob_index)]] for t in chosen},
+                            roots, screened[3], screened[2], dict(enumerate(counts)), leds, pixels, sigma, led_sigma,
+                            lens)
+    solutions = {t.node_id: solved[index[(t.node_id, t.blob_index)]] for t in chosen}
+    notes: dict[int, str] = {}
+    for c, key in enumerate(keys):
+        if key[0] not in solutions and key[0] not in notes and not rows[c]:
+            notes[key[0]] = (f"rejected: no P3P solution ({why[c]})" if why[c] else "rejected: no P3P solution"
+                             if not counts[c] else
+                             "rejected: no P3P solution faces the camera, within reach, with a plausible bend")
+    return chosen, solutions, notes
+
+
+def _choose_by_cost(candidates: list[Triplet], best: dict[tuple[int, tuple[int, int, int]], float]) -> list[Triplet]:
+    """`_choose` from each solved candidate's prior cost alone."""
+    plausible = [Triplet(t.node_id, t.blob_index, t.uv_px, t.sigma_px, t.range_guess_m,
+                         t.score + best[(t.node_id, t.blob_index)])
+                 for t in candidates if (t.node_id, t.blob_index) in best]
+    return select_triplets(plausible)[0]
+
+
+def _real_roots(candidates: list[Triplet], chain: ChainSpec, cam_id: int, lens: CameraModel, reach_slack: float,
+                max_curvature_per_m: float):  # type: ignore[no-untyped-def]
+    """The candidates' distinct (node, blobs) keys in first-seen order, their
+    `_candidate_table`, degeneracies (and which have none), and every root
+    ``cv2.solveP3P`` gives that reprojects (R, 4, 4) with the (R,) key index each is of."""
+    keys = list(dict.fromkeys((t.node_id, t.blob_index) for t in candidates))  # each once, first-seen order
+    trips = {(t.node_id, t.blob_index): t for t in reversed(candidates)}  # the first with each key
+    table = _candidate_table([trips[k] for k in keys], chain, cam_id, reach_slack, max_curvature_per_m)
+    leds, pixels = table[:2]
+    why = degeneracies(pixels, lens)
+    usable = np.array([not w for w in why])
+    roots, owner = p3p_roots(leds[usable], pixels[usable], lens)
+    owner = np.flatnonzero(usable)[owner]
+    keep = reprojects(roots, leds[owner], pixels[owner], lens)
+    return keys, table, why, usable, roots[keep], owner[keep]
 
 
 def _candidate_table(trips: list[Triplet], chain: ChainSpec, cam_id: int, reach_slack: float,

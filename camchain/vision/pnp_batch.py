@@ -218,10 +218,20 @@ def recovered_roots(
                 kept.append(i)
         seeds += list(roots[kept])
         seed_owner += [c] * len(kept)
+    return polished_roots(seeds, np.array(seed_owner, dtype=int), leds, pixels, sigma_px, camera, found)
+
+
+def polished_roots(
+    seeds: list[np.ndarray], seed_owner: np.ndarray, leds: np.ndarray, pixels: np.ndarray, sigma_px: np.ndarray,
+    camera: CameraModel, found: list[np.ndarray],
+) -> list[list[np.ndarray]]:
+    """Per triple, its seeds polished on its pixels (`polish`) that fit them within 3σ
+    (RMS), reproject as a root does, and are neither a root found nor a twin of a seed
+    kept before them: at most 4 − len(found[c]), the best-fitting first."""
     extra: list[list[np.ndarray]] = [[] for _ in range(len(leds))]
-    if not seeds:
+    if not len(seeds):
         return extra
-    owner = np.array(seed_owner)
+    owner = np.asarray(seed_owner, dtype=int)
     poses, alive = polish(np.array(seeds), leds[owner], pixels[owner], camera, owner)
     points = leds[owner] @ poses[:, :3, :3].transpose(0, 2, 1) + poses[:, None, :3, 3]  # transform_points
     with np.errstate(all="ignore"):
@@ -231,7 +241,7 @@ def recovered_roots(
     # near_double_roots skips a polished seed that is a root found or one kept before it:
     # the same-solution tests of every pair at once, the sequence in a loop of booleans.
     known = np.zeros(len(poses), bool)
-    for c in set(seed_owner):
+    for c in set(owner.tolist()):
         if len(found[c]):
             mine = owner == c
             known[mine] = _same_solutions(found[c], poses[mine]).any(axis=0)

@@ -165,10 +165,13 @@ def pose_covariances(
     led_sigma_m: np.ndarray | float = 0.0,
     *,
     widen: bool = False,
+    exact: bool = True,
 ) -> np.ndarray:
     """`pose_covariance` of N poses at once, (N, 6, 6), bit for bit: the same operations
     on stacked arrays (stacked matmul and LAPACK calls give each slice the bits of the
     single call; only the small least-squares fits stay one call per pose and axis).
+    ``exact=False``: those fits stacked too (one QR of every pose's and axis's five
+    other columns), the same to rounding, not to the bit.
 
     cam_from_node : (N, 4, 4); leds_in_node : (N, K, 3) metres, node frame; sigma_px :
     (N, K) pixels; led_sigma_m : (N,) or a scalar, metres per axis.
@@ -198,6 +201,8 @@ def pose_covariances(
     pixels = camera.project(np.concatenate([points_in_cam[:, None], turned], axis=1).reshape(-1, 3))
     pixels = pixels.reshape(count, 7, 2 * k)
     second = (pixels[:, 1::2] + pixels[:, 2::2] - 2.0 * pixels[:, :1]) / _SECOND_DIFFERENCE_STEP_RAD**2  # (N, 3, 2K)
+    if not exact:
+        return _widened(cov, jac, whitener, second)
     u, w = np.empty((count, 3, 2 * k)), np.empty((count, 3, 2 * k))
     for axis in range(3):
         others = np.delete(jac, axis, axis=2)
@@ -210,6 +215,21 @@ def pose_covariances(
     variance = np.array([e**2 for e in extents.ravel()]).reshape(count, 3)
     axes = np.arange(3)
     cov[:, axes, axes] = np.maximum(cov[:, axes, axes], variance)  # widen only: still PSD
+    return cov
+
+
+def _widened(cov: np.ndarray, jac: np.ndarray, whitener: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """`pose_covariances`' widening with every least-squares fit in one batch: per pose
+    and rotation axis a, u and w are J_a and W^½·∂²π/∂α² with their projection onto the
+    other five columns removed (P⊥ = I − QQᵀ, Q from the QR of those columns)."""
+    count, rows = jac.shape[:2]
+    others = np.stack([np.delete(jac, axis, axis=2) for axis in range(3)], axis=1)  # (N, 3, 2K, 5)
+    rhs = np.stack([jac.transpose(0, 2, 1)[:, :3], np.einsum("nij,naj->nai", whitener, second)], axis=3)  # (N, 3, 2K, 2)
+    q = np.linalg.qr(others.reshape(-1, rows, 5))[0].reshape(count, 3, rows, 5)
+    residual = rhs - q @ (q.transpose(0, 1, 3, 2) @ rhs)
+    extents = likelihood_extents_rad(residual[..., 0].reshape(-1, rows), 0.5 * residual[..., 1].reshape(-1, rows))
+    axes = np.arange(3)
+    cov[:, axes, axes] = np.maximum(cov[:, axes, axes], extents.reshape(count, 3) ** 2)  # widen only: still PSD
     return cov
 
 

@@ -170,40 +170,52 @@ def triplet_candidates(
     spelled = _spelled([blobs[i].colour.letter for i in coloured], tris)
     with np.errstate(divide="ignore", invalid="ignore"):
         side_ratio = sides.max(axis=1) / sides.min(axis=1)
-    candidates: list[Triplet] = []
-    matches: dict[tuple[float, str, str], list] = {}  # a frame has few distinct colour triples
-    for t, tri in enumerate(tris):
-        cross = float(crosses[t])
-        code = (np.sign(cross), spelled[0][t], spelled[1][t])
+    # Which node codes each triangle spells, then every match's order, range and score
+    # as arrays.
+    entries = _code_matches(crosses, inside, spelled, wanted, sign_cache, covered)
+    if not entries:
+        return []
+    t_of, node_of, shift_of, flip_of = (np.array(column) for column in zip(*entries))
+    range_guess = camera.fx * np.array([side_cache[n] for n in node_of.tolist()]) / median_side[t_of]
+    reach = (node_of - camera_node_id) * chain.spacing_m * (1 + cfg.range_slack) + cfg.range_margin_m
+    near = ~(range_guess > reach)
+    t_of, node_of, shift_of, flip_of, range_guess = t_of[near], node_of[near], shift_of[near], flip_of[near], \
+        range_guess[near]
+    # Each match's blobs in the node's LED order: corners in image order (the last two
+    # swapped when read flipped) read the code rotated by shift, so LED j is corner
+    # (j − shift) mod 3.
+    ordered = np.where(flip_of[:, None], tris[t_of][:, [0, 2, 1]], tris[t_of])
+    leds_in_image = np.take_along_axis(ordered, (np.arange(3)[None, :] - shift_of[:, None]) % 3, axis=1)
+    # The three LEDs share a range, so their brightness is alike (flux, not peak: the
+    # nearest LEDs clip, their flux still grows); a faint speck beside two bright LEDs
+    # is more likely a fringe than the third.
+    flux = own_flux[leds_in_image]
+    shape_score = (side_ratio[t_of] - 1.0) + cfg.brightness_weight * np.abs(
+        np.log(flux / flux.max(axis=1, keepdims=True))).sum(axis=1)
+    index = np.asarray(coloured)[leds_in_image]
+    uv = np.array([b.uv_px for b in blobs])[index] if len(index) else np.zeros((0, 3, 2))
+    sigma = np.array([b.sigma_px for b in blobs])[index] if len(index) else np.zeros((0, 3))
+    return [
+        Triplet(node_id=n, blob_index=idx, uv_px=u, sigma_px=g, range_guess_m=r, score=q)  # type: ignore[arg-type]
+        for n, idx, u, g, r, q in zip(node_of.tolist(), map(tuple, index.tolist()), uv, sigma, range_guess.tolist(),
+                                      shape_score.tolist())
+    ]
+
+
+def _code_matches(crosses, inside, spelled, wanted, sign_cache, covered):  # type: ignore[no-untyped-def]
+    """(triangle, node, shift, read flipped) for every node code a triangle spells
+    (`_match_codes`), in triangle order, but not a node whose body covers its triangle
+    when a blob lies inside it. Pure Python: a frame has few distinct colour triples."""
+    entries: list[tuple[int, int, int, bool]] = []
+    matches: dict[tuple[float, str, str], list] = {}
+    for t, (cross, inner) in enumerate(zip(crosses.tolist(), inside.tolist())):
+        code = (float(np.sign(cross)), spelled[0][t], spelled[1][t])
         if code not in matches:
             matches[code] = _match_codes(*code, wanted, sign_cache)
         for node_id, shift, sign in matches[code]:
-            if inside[t] and covered[node_id]:
-                continue
-            leds_in_image = _ordered(tri, cross, sign, shift)
-            range_guess = camera.fx * side_cache[node_id] / float(median_side[t])
-            k = node_id - camera_node_id
-            if range_guess > k * chain.spacing_m * (1 + cfg.range_slack) + cfg.range_margin_m:
-                continue
-            idx = tuple(coloured[i] for i in leds_in_image)
-            # The three LEDs share a range, so their brightness is alike (flux, not
-            # peak: the nearest LEDs clip, their flux still grows); a faint
-            # speck beside two bright LEDs is more likely a fringe than the third.
-            flux = own_flux[leds_in_image]
-            shape_score = float(side_ratio[t] - 1.0) + cfg.brightness_weight * float(
-                np.abs(np.log(flux / flux.max())).sum()
-            )
-            candidates.append(
-                Triplet(
-                    node_id=node_id,
-                    blob_index=idx,  # type: ignore[arg-type]
-                    uv_px=np.array([blobs[i].uv_px for i in idx]),
-                    sigma_px=np.array([blobs[i].sigma_px for i in idx]),
-                    range_guess_m=range_guess,
-                    score=shape_score,
-                )
-            )
-    return candidates
+            if not (inner and covered[node_id]):
+                entries.append((t, node_id, shift, code[0] != sign))
+    return entries
 
 
 def _spelled(names: list[str], tris: np.ndarray) -> tuple[list[str], list[str]]:
@@ -321,19 +333,6 @@ def _match_codes(cross_sign: float, letters: str, flipped: str, wanted, sign_cac
                 if wanted_node == node_id:
                     matches.append((node_id, shift, sign))
     return matches
-
-
-def _ordered(tri: np.ndarray, cross: float, sign: float, shift: int) -> list[int]:
-    """Blob indices (into the coloured list) in the node's LED order 0, 1, 2.
-
-    ``ordered`` reads the node's code rotated by ``shift``: ordered[m] is LED
-    (m + shift) % 3.
-    """
-    ordered = tri if np.sign(cross) == sign else tri[[0, 2, 1]]
-    leds = [0, 0, 0]
-    for m in range(3):
-        leds[(m + shift) % 3] = int(ordered[m])
-    return leds
 
 
 def select_triplets(candidates: list[Triplet]) -> tuple[list[Triplet], dict[int, str]]:

@@ -1,7 +1,8 @@
 """The batched P3P front end (`camchain.vision.pnp_batch`, `pose_covariances`,
-`solve_candidates(batched=True)`) against the per-triplet reference it replaces, on
-random poses and random frames of candidates: the same choices and reasons, the same
-poses and covariances bit for bit."""
+`solve_candidates(batched=True, fast=False)`) against the per-triplet reference it
+replaces, on random poses and random frames of candidates: the same choices and
+reasons, the same poses and covariances bit for bit; and the fast path
+(``fast=True``) against the same reference: the same choices, to rounding."""
 
 from __future__ import annotations
 
@@ -103,11 +104,12 @@ def random_candidates(rng):
     return candidates
 
 
+@pytest.mark.parametrize("fast", [False, True])
 @pytest.mark.parametrize("seed", range(12))
-def test_batched_solve_candidates_is_the_per_candidate_path(seed):
+def test_batched_solve_candidates_is_the_per_candidate_path(seed, fast):
     candidates = random_candidates(np.random.default_rng(seed))
     kwargs = dict(reach_slack=0.1, max_curvature_per_m=0.3)
-    chosen, solutions, notes = solve_candidates(candidates, CHAIN, 0, CAM, **kwargs)
+    chosen, solutions, notes = solve_candidates(candidates, CHAIN, 0, CAM, fast=fast, **kwargs)
     ref_chosen, ref_solutions, ref_notes = solve_candidates(candidates, CHAIN, 0, CAM, batched=False, **kwargs)
     assert [(t.node_id, t.blob_index, t.competitors) for t in chosen] == \
         [(t.node_id, t.blob_index, t.competitors) for t in ref_chosen]
@@ -115,6 +117,14 @@ def test_batched_solve_candidates_is_the_per_candidate_path(seed):
     assert solutions.keys() == ref_solutions.keys()
     for j, solution in solutions.items():
         ref = ref_solutions[j]
+        if fast:
+            # `camchain.vision.pnp_fast`: the chosen pose and its covariance to rounding;
+            # the recovered alternatives come from other seeds (`test_pnp_fast`).
+            np.testing.assert_allclose(solution.cam_from_node, ref.cam_from_node, atol=1e-9)
+            np.testing.assert_allclose(solution.covariance, ref.covariance, rtol=1e-6, atol=1e-12)
+            np.testing.assert_allclose([solution.prior_cost_rad, solution.reprojection_px],
+                                       [ref.prior_cost_rad, ref.reprojection_px], rtol=1e-6, atol=1e-9)
+            continue
         assert (solution.candidates, solution.plausible, solution.prior_cost_rad, solution.runner_up_cost_rad,
                 solution.reprojection_px) == (ref.candidates, ref.plausible, ref.prior_cost_rad, ref.runner_up_cost_rad,
                                               ref.reprojection_px)
