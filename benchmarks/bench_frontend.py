@@ -10,9 +10,14 @@ on a shared machine CPU time is steadier than the wall clock, which is printed t
   the same frames), with whether both found the same blobs, and a floor: one bare
   31×31 top-hat of the frame, the cheapest thing a detector must do;
 - identification (triplet candidates from the blobs) and P3P (solve, physical prior,
-  choice, covariances, root recovery): the batched path against the per-candidate
-  reference (``solve_candidates(batched=False)``) on the same candidates, with whether
-  both agree bit for bit, and a floor: one bare cv2.solveP3P per candidate triplet.
+  choice, covariances, root recovery): the fast path (the default; lost near-double
+  roots from Grunert's quartic, covariances for the chosen triplets only) against
+  today's batched path (``solve_candidates(fast=False)``, the baseline: jittered solves
+  and Gauss–Newton for the lost roots) and the per-candidate reference
+  (``batched=False``) on the same candidates, with whether the fast path chose the same
+  triplets as the baseline (and how far its chosen poses moved, how many solutions hold
+  other recovered alternatives), whether the baseline agrees with the reference bit for
+  bit, and a floor: one bare cv2.solveP3P per candidate triplet.
 
     python3 benchmarks/bench_frontend.py [--length 30] [--turbidity 0.3,1.0] [--repeat 3] [--threads 1]
 """
@@ -61,6 +66,18 @@ def same_solutions(a, b) -> bool:  # type: ignore[no-untyped-def]
                 np.array_equal(x, y) for x, y in zip(arrays(a[1][j]), arrays(b[1][j]))) for j in a[1])
 
 
+def fast_agreement(fast, today) -> tuple[bool, float, int]:  # type: ignore[no-untyped-def]
+    """The fast path against today's: the same triplets chosen (as a set), the largest
+    difference of a chosen pose (max |Δ| of its 4×4 entries, metres for the translation),
+    how many solutions hold a different number of alternatives (recovered roots)."""
+    same = {(t.node_id, t.blob_index) for t in fast[0]} == {(t.node_id, t.blob_index) for t in today[0]}
+    shared = fast[1].keys() & today[1].keys()
+    moved = max((float(np.abs(fast[1][j].node_i_from_node_j - today[1][j].node_i_from_node_j).max()) for j in shared),
+                default=0.0)
+    return same and fast[1].keys() == today[1].keys(), moved, sum(
+        len(fast[1][j].alternatives) != len(today[1][j].alternatives) for j in shared)
+
+
 def bench(length_m: float, turbidity: float, repeat: int) -> None:
     chain = ChainSpec(length_m=length_m)
     sim = simulate_chain(chain, make_shape("s-curve", length_m), WaterModel(turbidity), np.random.default_rng(1),
@@ -80,13 +97,15 @@ def bench(length_m: float, turbidity: float, repeat: int) -> None:
                        pairs, repeat)
     items = list(zip(frames, candidates))
 
-    def p3p(item, batched=True):  # type: ignore[no-untyped-def]
+    def p3p(item, batched=True, fast=True):  # type: ignore[no-untyped-def]
         return solve_candidates(item[1], chain, item[0].node_id, item[0].camera, reach_slack=cfg.reach_slack,
-                                max_curvature_per_m=cfg.max_curvature_per_m, batched=batched)
+                                max_curvature_per_m=cfg.max_curvature_per_m, batched=batched, fast=fast)
 
-    pnp_ms = best_ms(p3p, items, repeat)
+    fast_pnp_ms = best_ms(p3p, items, repeat)
+    pnp_ms = best_ms(lambda item: p3p(item, fast=False), items, repeat)
     reference_pnp_ms = best_ms(lambda item: p3p(item, batched=False), items, repeat)
-    same_pnp = all(same_solutions(p3p(item), p3p(item, batched=False)) for item in items)
+    same_pnp = all(same_solutions(p3p(item, fast=False), p3p(item, batched=False)) for item in items)
+    agreement = [fast_agreement(p3p(item), p3p(item, fast=False)) for item in items]
     leds = {j: chain.nodes[j].led_positions_in_node for j in range(chain.node_count)}
 
     def bare_p3p(item):  # type: ignore[no-untyped-def]
@@ -104,11 +123,17 @@ def bench(length_m: float, turbidity: float, repeat: int) -> None:
         f"{reference_ms[0] / fast_ms[0]:4.1f}× (same blobs: {'yes' if same else 'NO'}, "
         f"{sum(len(d.blobs) for d in detections) / n:.1f} per frame) | bare 31×31 top-hat {fmt(tophat_ms)}\n"
         f"  identification  {fmt(ident_ms)} ({sum(map(len, candidates)) / n:.1f} candidate triplets per frame)\n"
-        f"  P3P             {fmt(pnp_ms)} | per-candidate reference (batched=False) {fmt(reference_pnp_ms)}, "
+        f"  P3P (fast)      {fmt(fast_pnp_ms)} | today's batched path (fast=False) {fmt(pnp_ms)}, "
+        f"{pnp_ms[0] / fast_pnp_ms[0]:4.1f}× (same triplets chosen: "
+        f"{'yes' if all(a[0] for a in agreement) else 'NO'}; chosen poses moved ≤ "
+        f"{max(a[1] for a in agreement):.3f}; {sum(a[2] for a in agreement)} of "
+        f"{sum(len(p3p(item)[1]) for item in items)} solutions with other recovered alternatives)\n"
+        f"  P3P (today's)   {fmt(pnp_ms)} | per-candidate reference (batched=False) {fmt(reference_pnp_ms)}, "
         f"{reference_pnp_ms[0] / pnp_ms[0]:4.1f}× (same choices, poses and covariances bit for bit: "
         f"{'yes' if same_pnp else 'NO'}) | bare cv2.solveP3P per candidate {fmt(bare_ms)}\n"
-        f"  P3P + identification {fmt((pnp_ms[0] + ident_ms[0], pnp_ms[1] + ident_ms[1]))} "
-        f"(reference {fmt((reference_pnp_ms[0] + ident_ms[0], reference_pnp_ms[1] + ident_ms[1]))})",
+        f"  P3P + identification {fmt((fast_pnp_ms[0] + ident_ms[0], fast_pnp_ms[1] + ident_ms[1]))} "
+        f"(today's {fmt((pnp_ms[0] + ident_ms[0], pnp_ms[1] + ident_ms[1]))}; "
+        f"reference {fmt((reference_pnp_ms[0] + ident_ms[0], reference_pnp_ms[1] + ident_ms[1]))})",
         flush=True,
     )
 
