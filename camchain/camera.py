@@ -106,9 +106,10 @@ class CameraModel:
         x, y = xy[:, 0], xy[:, 1]
         r2 = x * x + y * y
         radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-        xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
-        yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
-        return np.stack([xd, yd], axis=1)
+        distorted = np.empty((len(x), 2))
+        distorted[:, 0] = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+        distorted[:, 1] = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+        return distorted
 
     def project(self, points_in_cam: np.ndarray) -> np.ndarray:
         """(N, 3) points in the optical frame -> (N, 2) pixels (u, v).
@@ -120,8 +121,10 @@ class CameraModel:
         with np.errstate(divide="ignore", invalid="ignore"):
             xy = points_in_cam[:, :2] / z[:, None]
         xy[z <= 0] = np.nan
-        xyd = self.distort_normalised(xy)
-        return np.stack([self.fx * xyd[:, 0] + self.cx, self.fy * xyd[:, 1] + self.cy], axis=1)
+        pixels = self.distort_normalised(xy)
+        pixels[:, 0] = self.fx * pixels[:, 0] + self.cx
+        pixels[:, 1] = self.fy * pixels[:, 1] + self.cy
+        return pixels
 
     def unproject(self, pixels_uv: np.ndarray) -> np.ndarray:
         """(N, 2) pixels -> (N, 3) rays (x, y, 1) in the optical frame (undistorted).
@@ -159,12 +162,17 @@ class CameraModel:
         dxd_dy = 2 * x * y * dradial_dr2 + 2 * p1 * x + 2 * p2 * y
         dyd_dx = 2 * x * y * dradial_dr2 + 2 * p1 * x + 2 * p2 * y
         dyd_dy = radial + 2 * y * y * dradial_dr2 + 6 * p1 * y + 2 * p2 * x
-        # d(x, y)/d(X, Y, Z)
-        dx = np.stack([1 / Z, np.zeros_like(Z), -X / Z**2], axis=1)
-        dy = np.stack([np.zeros_like(Z), 1 / Z, -Y / Z**2], axis=1)
-        du = self.fx * (dxd_dx[:, None] * dx + dxd_dy[:, None] * dy)
-        dv = self.fy * (dyd_dx[:, None] * dx + dyd_dy[:, None] * dy)
-        return np.stack([du, dv], axis=1)
+        # d(x, y)/d(X, Y, Z) = [[1/Z, 0, −X/Z²], [0, 1/Z, −Y/Z²]], chained (filled in place:
+        # the same products and sums as the stacked matrices, without them)
+        inv_z, dx_dz, dy_dz = 1 / Z, -X / Z**2, -Y / Z**2
+        jac = np.empty((len(Z), 2, 3))
+        jac[:, 0, 0] = self.fx * (dxd_dx * inv_z + dxd_dy * 0.0)
+        jac[:, 0, 1] = self.fx * (dxd_dx * 0.0 + dxd_dy * inv_z)
+        jac[:, 0, 2] = self.fx * (dxd_dx * dx_dz + dxd_dy * dy_dz)
+        jac[:, 1, 0] = self.fy * (dyd_dx * inv_z + dyd_dy * 0.0)
+        jac[:, 1, 1] = self.fy * (dyd_dx * 0.0 + dyd_dy * inv_z)
+        jac[:, 1, 2] = self.fy * (dyd_dx * dx_dz + dyd_dy * dy_dz)
+        return jac
 
     def in_image(self, pixels_uv: np.ndarray, margin_px: float = 0.0) -> np.ndarray:
         """(N,) bool: finite and inside the image, ``margin_px`` from its border."""

@@ -81,9 +81,10 @@ class LedColour(enum.Enum):
     @property
     def channel(self) -> int:
         """Index of the dominant channel (0 = R, 1 = G, 2 = B)."""
-        return int(np.argmax(self.value))
+        return _CHANNELS[self.name]
 
 
+_CHANNELS = {colour.name: int(np.argmax(colour.value)) for colour in LedColour}  # read per blob per frame
 G, B, R = LedColour.GREEN, LedColour.BLUE, LedColour.RED
 LED_CODES: tuple[tuple[LedColour, LedColour, LedColour], ...] = (
     (G, G, B),

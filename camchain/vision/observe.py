@@ -294,8 +294,10 @@ def _solve_candidates_fast(
     keys, table, why, usable, roots, owner = _real_roots(candidates, chain, cam_id, lens, reach_slack,
                                                          max_curvature_per_m)
     leds, pixels, sigma, bounds, body, spans, led_sigma = table
-    screened = screen(roots, leds[owner], sigma[owner], lens, node_from_cam, bounds[owner], body[owner], spans[owner])
-    rows = ranked_roots(*screened[:3], owner, len(keys))
+    screened = screen(roots, leds[owner], sigma[owner], lens, node_from_cam, bounds[owner], body[owner], spans[owner],
+                      gated=False)
+    rows = ranked_roots(screened[0], screened[2], roots, leds[owner], sigma[owner], lens, spans[owner], owner,
+                        len(keys))
     best = {key: float(screened[2][rows[c][0]]) for c, key in enumerate(keys) if rows[c]}
     # Root recovery for the triplet chosen per node, and for the best-shaped one of a
     # node none passed, as in the per-candidate path.
@@ -307,10 +309,11 @@ def _solve_candidates_fast(
         new, new_owner = fast_recovered_roots(leds, pixels, sigma, lens, roots[mine], owner[mine], again)
         if len(new):
             extra_screened = screen(new, leds[new_owner], sigma[new_owner], lens, node_from_cam, bounds[new_owner],
-                                    body[new_owner], spans[new_owner])
+                                    body[new_owner], spans[new_owner], gated=False)
             roots, owner = np.concatenate([roots, new]), np.concatenate([owner, new_owner])
             screened = tuple(np.concatenate([a, b]) for a, b in zip(screened, extra_screened))
-            rows = ranked_roots(*screened[:3], owner, len(keys))
+            rows = ranked_roots(screened[0], screened[2], roots, leds[owner], sigma[owner], lens, spans[owner], owner,
+                                len(keys))
             best = {key: float(screened[2][rows[c][0]]) for c, key in enumerate(keys) if rows[c]}
             chosen = _choose_by_cost(candidates, best)
     index = {key: c for c, key in enumerate(keys)}

@@ -54,9 +54,10 @@ def p3p_roots(leds_in_node: np.ndarray, pixels_uv: np.ndarray, camera: CameraMod
     """Every ``cv2.solveP3P`` root of C (3, 3) LED / (3, 2) pixel triples (checked and
     non-degenerate): (R, 4, 4) ``cam_from_node`` and (R,) the triple each belongs to."""
     rvecs, tvecs, owner = [], [], []
+    intrinsics, dist = camera.K, camera.dist
     for c, (leds, pixels) in enumerate(zip(leds_in_node, pixels_uv)):
         n, r, t = cv2.solveP3P(np.ascontiguousarray(leds), np.ascontiguousarray(pixels).reshape(-1, 1, 2),
-                               camera.K, camera.dist, flags=cv2.SOLVEPNP_P3P)
+                               intrinsics, dist, flags=cv2.SOLVEPNP_P3P)
         rvecs += r[:n]
         tvecs += t[:n]
         owner += [c] * n
@@ -111,13 +112,14 @@ def hidden_by_own_bodies(cam_from_node: np.ndarray, leds: np.ndarray, body_m: np
 
 def screen(
     cam_from_node: np.ndarray, leds: np.ndarray, sigma_px: np.ndarray, camera: CameraModel, node_from_cam: np.ndarray,
-    bounds_m: np.ndarray, body_m: np.ndarray, spans: np.ndarray,
+    bounds_m: np.ndarray, body_m: np.ndarray, spans: np.ndarray, gated: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """`solve_triplet`'s tests of R roots at once, each with its triple's (R, 3, 3) LEDs,
     (R, 3) σ, (R, 2) (farthest, nearest) range, (R, 2) body (NaN: none) and (R,) spans.
 
     Returns (R,) plausible (passes the 45° gate), (R,) loose (beyond the tight bend
-    gate), (R,) prior cost rad, (R, 4, 4) node_i_from_node_j.
+    gate; all False when not ``gated``: `beyond_tight_gate` later), (R,) prior cost rad,
+    (R, 4, 4) node_i_from_node_j.
     """
     count = len(cam_from_node)
     if count == 0:
@@ -140,15 +142,25 @@ def screen(
         predicted = 2.0 * chord[:, :1] * chord - np.array([1.0, 0.0, 0.0])
         cost = np.arccos(np.clip(np.einsum("ni,ni->n", node_i_from_node_j[:, :3, 0], predicted), -1, 1))
     ok &= ~(cost > MAX_PRIOR_COST_RAD)
-    loose = np.zeros(count, bool)
+    loose = beyond_tight_gate(cam_from_node, leds, sigma_px, camera, cost, spans, ok if gated else np.zeros(count, bool))
+    return ok, loose, cost, node_i_from_node_j
+
+
+def beyond_tight_gate(
+    cam_from_node: np.ndarray, leds: np.ndarray, sigma_px: np.ndarray, camera: CameraModel, cost: np.ndarray,
+    spans: np.ndarray, which: np.ndarray,
+) -> np.ndarray:
+    """(R,) True for the roots of (R,) ``which`` whose prior cost is beyond the tight bend
+    gate, `MAX_BEND_ASYMMETRY_PER_SPAN_RAD` per span + 3 σ of the tilt (first order)."""
+    loose = np.zeros(len(cost), bool)
     tight = MAX_BEND_ASYMMETRY_PER_SPAN_RAD * spans
-    check = np.flatnonzero(ok & (cost > tight))
+    check = np.flatnonzero(which & (cost > tight))
     if check.size:
         cov = pose_covariances(cam_from_node[check], leds[check], camera, sigma_px[check])
         tilt = np.sqrt(np.maximum(cov[:, 1, 1], cov[:, 2, 2]))  # about node j's y and z
         gate = np.minimum(MAX_PRIOR_COST_RAD, tight[check] + 3.0 * tilt)
         loose[check] = cost[check] > gate
-    return ok, loose, cost, node_i_from_node_j
+    return loose
 
 
 def solve_batch(

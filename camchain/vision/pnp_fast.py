@@ -14,15 +14,23 @@ import numpy as np
 
 from camchain.camera import CameraModel
 from camchain.vision.p3p_quartic import bearings, grunert_quartics, poses_from_ratios, quartic_roots
-from camchain.vision.pnp import PnpSolution, _same_solutions
-from camchain.vision.pnp_batch import reprojects
+from camchain.vision.pnp import MAX_P3P_RESIDUAL_PX, PnpSolution, _same_solutions
+from camchain.vision.pnp_batch import beyond_tight_gate
 from camchain.vision.pnp_covariance import pose_covariances
 
 
-def ranked_roots(ok: np.ndarray, loose: np.ndarray, cost: np.ndarray, owner: np.ndarray, count: int) -> list[list[int]]:
+def ranked_roots(
+    ok: np.ndarray, cost: np.ndarray, roots: np.ndarray, leds: np.ndarray, sigma_px: np.ndarray, camera: CameraModel,
+    spans: np.ndarray, owner: np.ndarray, count: int,
+) -> list[list[int]]:
     """Per triple (``count`` of them), the indices of its plausible roots, best prior cost
     first: those within the tight bend gate, or, when none is, those the 45° gate lets
-    through (as `solve_triplet`). (R,) ok, loose, cost and owner, one per root."""
+    through (as `solve_triplet`). (R,) ok, cost, (R, 4, 4) roots with their (R, 3, 3)
+    LEDs, (R, 3) σ, (R,) spans and (R,) owner. The tight gate (a covariance per root) is
+    computed only where it can change the ranking: for triples with two plausible roots
+    or more."""
+    several = np.bincount(owner[ok], minlength=count)[owner] >= 2
+    loose = beyond_tight_gate(roots, leds, sigma_px, camera, cost, spans, ok & several)
     tight: list[list[int]] = [[] for _ in range(count)]
     wide: list[list[int]] = [[] for _ in range(count)]
     for r, (passes, beyond, c) in enumerate(zip(ok.tolist(), loose.tolist(), owner.tolist())):
@@ -100,11 +108,13 @@ def recovered_roots(
         points = np.einsum("nij,nkj->nki", poses[:, :3, :3], leds[owner]) + poses[:, None, :3, 3]
         residual = camera.project(np.nan_to_num(points.reshape(-1, 3))).reshape(len(poses), -1, 2) - pixels[owner]
         fit = np.sqrt(np.mean(np.sum(residual**2, axis=2) / sigma_px[owner] ** 2, axis=1))
-    keep = np.all(np.isfinite(poses.reshape(len(poses), 16)), axis=1) & (fit <= 3.0)
-    keep &= reprojects(np.where(keep[:, None, None], poses, np.nan), leds[owner], pixels[owner], camera)
-    if len(found):
-        keep &= ~(_same_solutions(poses, found) & (owner[:, None] == found_owner[None, :])).any(axis=1)
-    twins = _same_solutions(poses, poses) & (owner[:, None] == owner[None, :])
+        # within 3σ, and a root's own contract (`reprojects`): in front, on the pixels
+        keep = (fit <= 3.0) & (np.abs(residual).max(axis=(1, 2)) <= MAX_P3P_RESIDUAL_PX)
+    # the same solution as a root found, or as another pose (of its own triple each)
+    same = _same_solutions(poses, np.concatenate([found, poses])) & (
+        owner[:, None] == np.concatenate([found_owner, owner])[None, :])
+    keep &= ~same[:, :len(found)].any(axis=1)
+    twins = same[:, len(found):]
     kept: list[int] = []
     for s in np.flatnonzero(keep).tolist():
         if not twins[s, kept].any():

@@ -165,7 +165,7 @@ def triplet_candidates(
     inside = _blobs_inside(pts, xy, tris, peaks_all)
     edge1, edge2 = pts[:, 1] - pts[:, 0], pts[:, 2] - pts[:, 0]
     crosses = edge1[:, 0] * edge2[:, 1] - edge1[:, 1] * edge2[:, 0]
-    median_side = np.median(sides, axis=1)
+    median_side = np.sort(sides, axis=1)[:, 1]  # the median of three
     own_flux = np.array([max(blobs[i].flux_rgb[blobs[i].colour.channel], 1e-3) for i in coloured])
     spelled = _spelled([blobs[i].colour.letter for i in coloured], tris)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -193,8 +193,7 @@ def triplet_candidates(
     shape_score = (side_ratio[t_of] - 1.0) + cfg.brightness_weight * np.abs(
         np.log(flux / flux.max(axis=1, keepdims=True))).sum(axis=1)
     index = np.asarray(coloured)[leds_in_image]
-    uv = np.array([b.uv_px for b in blobs])[index] if len(index) else np.zeros((0, 3, 2))
-    sigma = np.array([b.sigma_px for b in blobs])[index] if len(index) else np.zeros((0, 3))
+    uv, sigma = uv_all[leds_in_image], np.array([blobs[i].sigma_px for i in coloured])[leds_in_image]
     return [
         Triplet(node_id=n, blob_index=idx, uv_px=u, sigma_px=g, range_guess_m=r, score=q)  # type: ignore[arg-type]
         for n, idx, u, g, r, q in zip(node_of.tolist(), map(tuple, index.tolist()), uv, sigma, range_guess.tolist(),
