@@ -363,7 +363,7 @@ def _candidate_table(trips: list[Triplet], chain: ChainSpec, cam_id: int, reach_
     robot's body is not the node cylinder its spec describes), spans (C,), LED σ (C,);
     the same input checks as `solve_triplet` (`ConfigError`)."""
     nodes = sorted({t.node_id for t in trips})
-    leds_of = {j: _check_p3p_input(chain.nodes[j].led_positions_in_node, np.zeros((3, 2)))[0] for j in nodes}
+    leds_of = {j: _checked_leds(chain, j) for j in nodes}
     bounds_of = {j: range_bounds_m(chain, j - cam_id, reach_slack, max_curvature_per_m) for j in nodes}
     if any(np.isnan(b).any() for b in bounds_of.values()):
         raise ConfigError(f"range bounds must be numbers, got {bounds_of}")
@@ -377,9 +377,27 @@ def _candidate_table(trips: list[Triplet], chain: ChainSpec, cam_id: int, reach_
         for t in trips:  # the per-candidate checks, for their message
             _check_p3p_input(leds_of[t.node_id], t.uv_px)
             _check_sigma(t.sigma_px)
-    body = np.array([(chain.nodes[t.node_id].body_radius_m, chain.nodes[t.node_id].body_length_m)
-                     if chain.nodes[t.node_id].has_camera else (np.nan, np.nan) for t in trips], dtype=float)
-    return (np.array([leds_of[t.node_id] for t in trips]), pixels, sigma,
-            np.array([bounds_of[t.node_id] for t in trips], dtype=float), body,
-            np.array([t.node_id - cam_id for t in trips], dtype=float),
-            np.array([chain.nodes[t.node_id].led_sigma_m for t in trips], dtype=float))
+    # per node once, then one row per candidate
+    specs = [chain.nodes[j] for j in nodes]
+    at = {j: k for k, j in enumerate(nodes)}
+    row = np.array([at[t.node_id] for t in trips])
+    body = np.array([(n.body_radius_m, n.body_length_m) if n.has_camera else (np.nan, np.nan) for n in specs])
+    return (np.array([leds_of[j] for j in nodes])[row], pixels, sigma,
+            np.array([bounds_of[j] for j in nodes], dtype=float)[row], body[row],
+            (np.array(nodes, dtype=float) - cam_id)[row], np.array([n.led_sigma_m for n in specs], dtype=float)[row])
+
+
+_LEDS: dict[tuple[int, int], tuple[ChainSpec, np.ndarray]] = {}
+
+
+def _checked_leds(chain: ChainSpec, node_id: int) -> np.ndarray:
+    """Node ``node_id``'s LED positions through `_check_p3p_input` (`ConfigError` if they
+    form no triangle), once per chain object and node (a `ChainSpec` is frozen; the
+    entry holds the chain, so its id is not reused while cached)."""
+    hit = _LEDS.get((id(chain), node_id))
+    if hit is None or hit[0] is not chain:
+        if len(_LEDS) > 4096:
+            _LEDS.clear()
+        hit = _LEDS[(id(chain), node_id)] = (chain, _check_p3p_input(chain.nodes[node_id].led_positions_in_node,
+                                                                      np.zeros((3, 2)))[0])
+    return hit[1]

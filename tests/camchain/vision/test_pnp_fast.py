@@ -1,7 +1,8 @@
-"""The fast P3P path (`solve_candidates(fast=True)`, `camchain.vision.pnp_fast`): Grunert's
-quartic holds every P3P root, the roots noise made complex are still recovered from it
-(as often as by the jittered solves it replaces), and a frame's choices, reasons and
-poses are the per-candidate reference's."""
+"""The fast P3P path's rules (`camchain.vision.pnp_fast`): Grunert's quartic holds every
+P3P root, the roots noise made complex are still recovered from it, as often as by the
+jittered solves it replaces, and the tight bend gate it skips where a triple has one
+plausible root ranks as the gate on every root would. (Its choices against the
+per-candidate reference: `test_pnp_batch`.)"""
 
 from __future__ import annotations
 
@@ -12,7 +13,8 @@ from camchain.geometry import make_pose, rotation_angle_rad, rotation_from_rotve
 from camchain.spec import default_led_positions
 from camchain.vision.p3p_quartic import bearings, grunert_quartics, poses_from_ratios, quartic_roots
 from camchain.vision.pnp import near_double_roots, p3p_solutions
-from camchain.vision.pnp_fast import recovered_roots
+from camchain.vision.pnp_batch import beyond_tight_gate
+from camchain.vision.pnp_fast import ranked_roots, recovered_roots
 
 from test_pnp_batch import random_views  # the chosen poses: test_pnp_batch
 
@@ -72,3 +74,23 @@ def test_roots_noise_made_complex_are_recovered_from_the_quartic():
         # 600 views: > 2°: real roots 60.0 %, jittered 59.7 %, quartic 58.7 %)
         assert np.mean(errors["quartic"] <= limit) >= np.mean(errors["jittered"] <= limit) - 0.01
     assert np.any(errors["quartic"][lost] < 1.0)  # a lost root brought back, not only kept
+
+
+def test_the_tight_gate_is_skipped_only_where_it_cannot_change_the_ranking():
+    # ranked_roots computes the tight bend gate (a covariance per root) only for triples
+    # with two plausible roots or more; against the gate on every plausible root.
+    rng = np.random.default_rng(12)
+    poses = random_views(rng, 300)
+    leds = np.repeat(LEDS[None], len(poses), axis=0)
+    sigma = rng.uniform(0.05, 0.4, (len(poses), 3))
+    spans = rng.integers(1, 5, len(poses)).astype(float)
+    cost = rng.uniform(0.0, 0.75, len(poses))
+    ok = rng.random(len(poses)) < 0.7
+    owner = np.sort(rng.integers(0, 120, len(poses)))
+    rows = ranked_roots(ok, cost, poses, leds, sigma, CAM, spans, owner, 120)
+    loose = beyond_tight_gate(poses, leds, sigma, CAM, cost, spans, ok)
+    for c in range(120):
+        mine = np.flatnonzero(owner == c)
+        scored = [r for r in mine if ok[r] and not loose[r]] or [r for r in mine if ok[r] and loose[r]]
+        assert rows[c] == sorted(scored, key=lambda r: cost[r])  # as solve_triplet ranks them
+    assert loose[ok].any() and not loose[ok].all()  # the gate decided some
