@@ -208,7 +208,7 @@ def _code_matches(crosses, inside, spelled, wanted, sign_cache, covered):  # typ
     entries: list[tuple[int, int, int, bool]] = []
     matches: dict[tuple[float, str, str], list] = {}
     for t, (cross, inner) in enumerate(zip(crosses.tolist(), inside.tolist())):
-        code = (float(np.sign(cross)), spelled[0][t], spelled[1][t])
+        code = (float((cross > 0) - (cross < 0)), spelled[0][t], spelled[1][t])  # np.sign, without numpy's call
         if code not in matches:
             matches[code] = _match_codes(*code, wanted, sign_cache)
         for node_id, shift, sign in matches[code]:
