@@ -159,19 +159,18 @@ class CameraModel:
         radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
         dradial_dr2 = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
         dxd_dx = radial + 2 * x * x * dradial_dr2 + 2 * p1 * y + 6 * p2 * x
-        dxd_dy = 2 * x * y * dradial_dr2 + 2 * p1 * x + 2 * p2 * y
-        dyd_dx = 2 * x * y * dradial_dr2 + 2 * p1 * x + 2 * p2 * y
+        dxd_dy = 2 * x * y * dradial_dr2 + 2 * p1 * x + 2 * p2 * y  # = d(y_d)/dx as well
         dyd_dy = radial + 2 * y * y * dradial_dr2 + 6 * p1 * y + 2 * p2 * x
-        # d(x, y)/d(X, Y, Z) = [[1/Z, 0, −X/Z²], [0, 1/Z, −Y/Z²]], chained (filled in place:
-        # the same products and sums as the stacked matrices, without them)
+        # d(x, y)/d(X, Y, Z) = [[1/Z, 0, −X/Z²], [0, 1/Z, −Y/Z²]], chained (filled in place,
+        # without the products by its zeros)
         inv_z, dx_dz, dy_dz = 1 / Z, -X / Z**2, -Y / Z**2
         jac = np.empty((len(Z), 2, 3))
-        jac[:, 0, 0] = self.fx * (dxd_dx * inv_z + dxd_dy * 0.0)
-        jac[:, 0, 1] = self.fx * (dxd_dx * 0.0 + dxd_dy * inv_z)
+        jac[:, 0, 0] = self.fx * (dxd_dx * inv_z)
+        jac[:, 0, 1] = self.fx * (dxd_dy * inv_z)
         jac[:, 0, 2] = self.fx * (dxd_dx * dx_dz + dxd_dy * dy_dz)
-        jac[:, 1, 0] = self.fy * (dyd_dx * inv_z + dyd_dy * 0.0)
-        jac[:, 1, 1] = self.fy * (dyd_dx * 0.0 + dyd_dy * inv_z)
-        jac[:, 1, 2] = self.fy * (dyd_dx * dx_dz + dyd_dy * dy_dz)
+        jac[:, 1, 0] = self.fy * (dxd_dy * inv_z)
+        jac[:, 1, 1] = self.fy * (dyd_dy * inv_z)
+        jac[:, 1, 2] = self.fy * (dxd_dy * dx_dz + dyd_dy * dy_dz)
         return jac
 
     def in_image(self, pixels_uv: np.ndarray, margin_px: float = 0.0) -> np.ndarray:
