@@ -166,7 +166,10 @@ def solve_candidates(
     Returns the chosen triplets, their solutions, and for nodes whose candidates all
     failed the physical prior, the reason. ``batched``: every candidate's roots through
     the prior at once (`camchain.vision.pnp_batch`); False: one `solve_triplet` per
-    candidate, the reference it must agree with (the same poses to rounding).
+    candidate, the reference it must agree with (the same poses to rounding). ``fast``
+    (with ``batched``): only what the choice needs, the lost near-double roots from the
+    P3P quartic (`camchain.vision.pnp_fast`): the same choices and chosen poses except
+    where a recovered root differs; False: the batched path, the reference's bits.
     """
     lens = camera.camera if isinstance(camera, Frame) else camera  # a Frame: older callers
     if batched and not candidates:

@@ -12,8 +12,8 @@ Why here: ``cv2.solveP3P`` returns the real roots only. Seen nearly face-on, two
 lie close together (the tilt ambiguity); centroid noise of a fraction of a pixel makes
 that pair complex and the solver returns neither, the true pose among them. The pair is
 then v = x ± iy with y small, and the real part x is where the double root was: the
-seed from which Gauss–Newton on the measured pixels finds the pose that fits them best
-(`camchain.vision.pnp_fast`). One batched eigenvalue call gives every triple's roots.
+pose there is the hypothesis the pair stood for (`camchain.vision.pnp_fast`). One
+batched eigenvalue call gives every triple's roots.
 """
 
 from __future__ import annotations
