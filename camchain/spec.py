@@ -32,9 +32,11 @@ among the next four and fix which detected blob is which LED.
 
 Node designs
 ------------
-The layout above is the design ``ring28`` (the thesis's node and the default; a
-dataset that names no design was built to it). `NODE_DESIGNS` names others
-(``ChainSpec(design=...)``, ``camchain run --node-design``): ``ring70`` (LEDs on
+The layout above is the design ``ring28`` (the thesis's node; a dataset that names
+no design was built to it). `NODE_DESIGNS` names others (``ChainSpec(design=...)``,
+``camchain run --node-design``), and `DEFAULT_DESIGN` is ``ring70-up30`` (the 70 mm
+ring with its side LEDs at +30°/150°, above the camera; see the README's "Node designs"
+for why): ``ring70`` (LEDs on
 standoffs on a 70 mm ring, outside the body's silhouette, so a node behind the next
 one peeks past it), ``ring70-peek`` (``ring70`` with its side LEDs raised to −10°, so
 on a straight run all three LEDs of the node two ahead clear the next node's body),
@@ -232,7 +234,7 @@ AXIAL_TOP_RADIUS_M = 0.045
 NODE_DESIGNS: dict[str, NodeDesign] = {
     d.name: d
     for d in (
-        NodeDesign("ring28", default_led_positions(), "28 mm ring on the back face, face-on (the thesis's node; the default)"),
+        NodeDesign("ring28", default_led_positions(), "28 mm ring on the back face, face-on (the thesis's node, and what a dataset naming no design was built to)"),
         NodeDesign("ring70", _wide_ring(0.070),
                    "70 mm ring on standoffs round the back face, face-on, outside the body's silhouette"),
         NodeDesign("axial", _axial_leds(constants.LED_RING_RADIUS_M, AXIAL_TOP_RADIUS_M, AXIAL_FORWARD_M),
@@ -242,10 +244,10 @@ NODE_DESIGNS: dict[str, NodeDesign] = {
         NodeDesign("ring70-peek", _wide_ring(0.070, PEEK_SIDE_ANGLE_RAD),
                    "ring70 with its side LEDs at −10°/190°: the node two ahead peeks past the next one whole"),
         NodeDesign("ring70-up30", _wide_ring(0.070, UP30_SIDE_ANGLE_RAD),
-                   "ring70 with its side LEDs at +30°/150°, above the camera: no ray to them grazes the tether"),
+                   "ring70 with its side LEDs at +30°/150°, above the camera: no ray to them grazes the tether (the default)"),
     )
 }
-DEFAULT_DESIGN = "ring28"
+DEFAULT_DESIGN = "ring70-up30"
 #: The design of a dataset that names none: the thesis's 28 mm ring, whatever the
 #: default becomes (a dataset written by `camchain run` always names its design).
 LEGACY_DESIGN = "ring28"

@@ -21,9 +21,11 @@ def test_the_designs_the_issue_asks_for():
         assert np.all(led_axis_distance_m(design.led_positions_in_node) <= 0.070 + 1e-9)
 
 
-def test_ring28_is_the_thesis_node_exactly_and_the_default():
+def test_ring28_is_the_thesis_node_exactly_and_the_legacy_design():
     assert np.array_equal(node_design("ring28").led_positions_in_node, default_led_positions())
-    assert ChainSpec(length_m=5.0).design == "ring28" == LEGACY_DESIGN
+    assert LEGACY_DESIGN == "ring28"
+    # The default is ring70-up30 (README, "Node designs": the evaluation that chose it).
+    assert ChainSpec(length_m=5.0).design == "ring70-up30"
     chain = ChainSpec(length_m=5.0, design="ring28")
     for k, node in enumerate(chain.nodes):
         assert np.array_equal(node.led_positions_in_node, default_led_positions())

@@ -137,7 +137,8 @@ def test_localise_measures_the_spans_it_sees_and_stays_consistent():
     from render.simulate import simulate_chain
     from render.water import WaterModel
 
-    chain = ChainSpec(length_m=10.0)
+    # The thesis's node, where the sheath was meant to help (README, "The sheath on every span").
+    chain = ChainSpec(length_m=10.0, design="ring28")
     sim = simulate_chain(chain, make_shape("random", chain.length_m, shape_seed=3), WaterModel(0.3),
                          np.random.default_rng(1), progress=False)
     loc = localise(sim.frames, chain, LocaliserConfig(sheath_spans=True))
