@@ -22,7 +22,10 @@ from camchain.vision.pnp_covariance import (
 )
 from camchain.vision.triplets import Triplet
 
-CHAIN = ChainSpec(length_m=10.0)
+# The thesis's node: the fast path's recovered near-double roots are not the reference's
+# jittered ones, so where one wins the choice may differ (ring70-up30, seed 7: node 1
+# at 1 m, 10 mm / 8.7° off against 15 mm / 4.3°); `test_pnp_fast` checks the recovery.
+CHAIN = ChainSpec(length_m=10.0, design="ring28")
 CAM = CHAIN.camera
 LEDS = CHAIN.nodes[1].led_positions_in_node
 NODE_FROM_CAM = CHAIN.nodes[0].node_from_cam
