@@ -2,7 +2,7 @@
 JPEG (chroma 4:2:0 or 4:4:4, a few qualities), each set localised through a
 hand-written minimal dataset.yaml, the robot scored against the run's truth.
 
-    python3 benchmarks/jpeg_quality.py [--length 30] [--qualities 95,99]
+    python3 benchmarks/jpeg_quality.py [--length 30] [--qualities 95,99] [--node-design NAME]
 
 Prints per variant the robot's error, its stated σ and status, and the links used
 (PNG, lossless, first). `camchain dataset check` warns below what this finds safe.
@@ -29,7 +29,9 @@ def hand_written(run: Path, folder: Path, length_m: float, params: list[int] | N
     """The run's frames under their own names (JPEG with ``params``, or PNG) and a minimal manifest."""
     folder.mkdir()
     (folder / "intrinsics.yaml").write_bytes((run / "camera.yaml").read_bytes())
-    lines = [f"length_m: {length_m}", "spacing_m: 1", "camera: intrinsics.yaml", "images:"]
+    # The run's node design, named: a manifest that names none is read as ring28.
+    design = json.loads((run / "dataset.json").read_text())["node_design"]
+    lines = [f"length_m: {length_m}", "spacing_m: 1", "camera: intrinsics.yaml", f"node_design: {design}", "images:"]
     for png in sorted((run / "images").glob("node_*.png")):
         node = int(png.stem.split("_")[1])
         name = f"IMG_{1000 + node}.{'jpg' if params else 'png'}"
@@ -43,11 +45,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--length", type=float, default=30.0)
     parser.add_argument("--qualities", default="95,99")
+    parser.add_argument("--node-design", default=None, help="the run's node design (default: camchain run's)")
     args = parser.parse_args()
+    design = [] if args.node_design is None else ["--node-design", args.node_design]
     with tempfile.TemporaryDirectory() as tmp:
         run = Path(tmp) / "run"
         subprocess.run([sys.executable, "-m", "camchain", "-q", "run", "--length", str(args.length), "--out", str(run),
-                        "--no-progress"], check=True, stdout=subprocess.DEVNULL)
+                        "--no-progress", *design], check=True, stdout=subprocess.DEVNULL)
         truth = np.array(json.loads((run / "result.json").read_text())["robot"]["truth_m"])
         variants: list[tuple[str, list[int] | None]] = [("PNG", None)]
         for quality in (int(q) for q in args.qualities.split(",")):
