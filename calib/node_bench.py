@@ -23,7 +23,7 @@ from calib.synth import BoardTexture, RayGrid, cast_board, downsample, ray_grid
 from camchain.camera import CameraModel, rpi_v2_camera
 from camchain.errors import CalibrationError
 from camchain.geometry import invert_pose, make_pose, rotation_from_rotvec, transform_points
-from camchain.spec import NodeSpec, default_node_spec
+from camchain.spec import DEFAULT_DESIGN, NodeSpec, default_node_spec
 
 BENCH_LED_INTENSITY = 0.25  # LEDs dimmed (PWM) on the bench so the cores do not clip
 ROOM_LIGHT = 0.9  # radiance of white paper, full-scale units
@@ -143,18 +143,19 @@ def synthesise_bench(
     supersample: int = 2,
     truth: NodeSpec | None = None,
     node_id: int = 0,
+    design: str = DEFAULT_DESIGN,
 ) -> Bench:
     """Render ``shots`` bench shots of a perturbed node with known truth.
 
     Defaults: 9x6 chessboard of 40 mm squares; node camera the RPi v2 in air at
     640x480; reference camera the RPi v2 in air at 1280x960 (fx ≈ 1060 px); the node
-    is node ``node_id`` of the design (its LED colour code), perturbed.
+    is node ``node_id`` of ``design`` (its LED colour code), perturbed.
     """
     rng = np.random.default_rng(seed)
     board = board or BoardSpec.parse(DEFAULT_BENCH_BOARD)
     node_camera = node_camera or rpi_v2_camera(in_water=False)
     reference_camera = reference_camera or rpi_v2_camera((1280, 960), in_water=False)
-    truth = truth or perturbed_node(default_node_spec(node_id), rng)
+    truth = truth or perturbed_node(default_node_spec(node_id, design=design), rng)
     corners = board.object_points()
     centre = 0.5 * (corners.min(axis=0) + corners.max(axis=0))
     world_from_ref = _look_at(np.array([-0.15, centre[1], -0.95]), np.array([0.05, centre[1], -0.2]),

@@ -23,6 +23,7 @@ from camchain.cli.common import (
     write_atomic,
     write_json_atomic,
 )
+from camchain.spec import DEFAULT_DESIGN, NODE_DESIGNS
 
 log = logging.getLogger(__name__)
 
@@ -156,6 +157,9 @@ def _register_later_commands(sub) -> None:  # type: ignore[no-untyped-def]
                    help="reference camera images, same order")
     p.add_argument("--node-id", type=non_negative_int, default=0,
                    help="node id (sets its LED colour code; default 0)")
+    p.add_argument("--node-design", choices=list(NODE_DESIGNS), default=DEFAULT_DESIGN, metavar="NAME",
+                   help="the node's nominal LED layout, the start of the fit (default %(default)s; the thesis's "
+                        "node is ring28): " + ", ".join(NODE_DESIGNS))
     p.add_argument("--reference-moved", action="store_true",
                    help="the reference camera moved between shots (default: it stayed put)")
     p.add_argument("--simulate", action="store_true", help="run on a rendered bench with known truth")
@@ -335,12 +339,13 @@ def cmd_node(args: argparse.Namespace) -> int:
     from camchain.io.node_yaml import save_node_spec
     from camchain.spec import default_node_spec
 
-    nominal = default_node_spec(args.node_id)
+    nominal = default_node_spec(args.node_id, design=args.node_design)
     truth = None
     if args.simulate:
         from calib.node_bench import synthesise_bench
 
-        bench = synthesise_bench(args.shots, args.seed, board=BoardSpec.parse(args.board), node_id=args.node_id)
+        bench = synthesise_bench(args.shots, args.seed, board=BoardSpec.parse(args.board), node_id=args.node_id,
+                                 design=args.node_design)
         shots, node_cam, ref_cam, truth = bench.shots, bench.node_camera, bench.reference_camera, bench.truth
     else:
         if not (args.node_camera and args.reference_camera):
