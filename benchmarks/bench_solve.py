@@ -12,7 +12,7 @@ which `camchain run` computes for scoring only (result.json's "bound"). Also pri
 the robot's error under both (they should agree to numerical noise).
 
     python3 benchmarks/bench_solve.py [--cases s-curve:30,random:30:3,random:30:7:hw,s-curve:120]
-        [--baseline REV] [--reps 3]
+        [--baseline REV] [--reps 3] [--node-design NAME]
 
 A case is SCENARIO:LENGTH_M[:SHAPE_SEED][:hw] (hw: --hardware-error default); seed =
 shape seed (1 for the s-curve). The workers inherit the environment: on a shared machine
@@ -38,7 +38,7 @@ DEFAULT_CASES = "s-curve:30,random:30:3,random:30:7:hw,random:30:8:hw,random:30:
 REPO = Path(__file__).resolve().parents[1]
 
 
-def render_case(spec: str, folder: Path) -> Path:
+def render_case(spec: str, folder: Path, design: dict) -> Path:
     """Render one case; pickle its frames, the localiser's chain and the robot's truth."""
     from render import run_closed_loop
 
@@ -46,7 +46,7 @@ def render_case(spec: str, folder: Path) -> Path:
     scenario, length = parts[0], float(parts[1])
     shape_seed = int(parts[2]) if len(parts) > 2 and parts[2] != "hw" else 1
     out = run_closed_loop(scenario=scenario, length_m=length, shape_seed=shape_seed, seed=shape_seed,
-                          hardware_error="default" if parts[-1] == "hw" else None, progress=False)
+                          hardware_error="default" if parts[-1] == "hw" else None, progress=False, **design)
     robot = out.chain.robot_id
     path = folder / f"case{len(list(folder.iterdir()))}.pkl"
     with open(path, "wb") as f:
@@ -94,6 +94,7 @@ def main() -> None:
     p.add_argument("--baseline", default="merge-base", help="git revision of the old code (default: the merge "
                                                              "base of HEAD and main)")
     p.add_argument("--reps", type=int, default=3)
+    p.add_argument("--node-design", default=None, help="the chain's node design (default: camchain's default)")
     p.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.worker:
@@ -106,7 +107,8 @@ def main() -> None:
         baseline_tree(args.baseline, old_dir)
         specs = args.cases.split(",")
         t0 = time.perf_counter()
-        paths = [render_case(spec, cases_dir) for spec in specs]
+        design = {} if args.node_design is None else {"node_design": args.node_design}
+        paths = [render_case(spec, cases_dir, design) for spec in specs]
         print(f"rendered {len(specs)} cases in {time.perf_counter() - t0:.0f} s", flush=True)
         best: dict[str, list[dict]] = {}
         for _ in range(args.reps):  # alternate, so both see the same load
