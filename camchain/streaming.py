@@ -43,6 +43,7 @@ from camchain.graph.stream_factors import (
 )
 from camchain.pipeline import LocaliserConfig, localise
 from camchain.stream_late import GATE_CHI2, LateFrames  # noqa: F401 (GATE_CHI2: where it was)
+from camchain.stream_schedule import RELINEARIZE_THRESHOLD, UPDATE_STEPS, relinearise, smoother_params  # noqa: F401
 from camchain.stream_track import TrackState, track_epoch
 from camchain.stream_data import EpochInput, StreamEstimate
 from camchain.spec import ChainSpec
@@ -51,16 +52,13 @@ from camchain.vision.detect import FrameDetections
 
 log = logging.getLogger(__name__)
 
-#: iSAM2 relinearises a variable whose update exceeds this (rad, m).
-RELINEARIZE_THRESHOLD = 1e-4
 #: A real-time loop (`Localiser`'s ``relinearize_skip``, ``marginalise_every``): iSAM2
-#: relinearises only every 10th update, and the window drops 10 epochs at once. Each
+#: relinearises only every 10th epoch, the one that drops 10 epochs at once. Each
 #: relinearisation of the calibration shared by every epoch, and each marginalisation,
-#: re-eliminates the whole window (about 0.2 s on a 10 m chain, `benchmarks/stream_update.py`);
-#: between them an update is a partial elimination of the newest epoch (~30 ms).
+#: re-eliminates the whole window (`camchain.stream_schedule`); between them an update
+#: is a partial elimination of the newest epoch.
 REALTIME_RELINEARIZE_SKIP = 10
 REALTIME_MARGINALISE_EVERY = 10
-UPDATE_STEPS = 2  # each iSAM2 update is one Gauss–Newton step: one more for each new epoch
 #: Epochs a node's velocity is taken over (`Localiser._twist_estimate`), for the motion
 #: between an epoch's time and each camera's own capture. On a fast synthetic sway
 #: (tests/camchain/test_streaming.py) 1, 2, 3, 5 epochs gave nodes NEES 3.0, 3.5, 4.5,
@@ -83,11 +81,19 @@ class Localiser(LateFrames):
     everything so far (smoothed); ``calibration()`` the self-calibrated mounts.
     ``add_epoch`` takes an epoch's measurements directly (LED pixels from the bus, or a
     snapshot already computed).
+
+    iSAM2's schedule (`camchain.stream_schedule`): ``relinearize_skip`` epochs between
+    relinearisations (1: at every update), ``marginalise_every`` epochs dropped at once,
+    ``hold_calibration`` (the static calibration relinearised only once it has moved by
+    `stream_schedule.CALIBRATION_HOLD`; False: at the per-epoch threshold, as before),
+    ``smoothed_covariances`` (False: an epoch leaving the window keeps its poses, its
+    covariances NaN).
     """
 
     def __init__(self, chain: ChainSpec, config: LocaliserConfig | None = None, motion: MotionModel | None = None,
                  *, window: int = WINDOW_EPOCHS, covariances: str = "all", tracking: bool = False,
-                 check_epochs: int = CHECK_EPOCHS, relinearize_skip: int = 1, marginalise_every: int = 1):
+                 check_epochs: int = CHECK_EPOCHS, relinearize_skip: int = 1, marginalise_every: int = 1,
+                 hold_calibration: bool = True, smoothed_covariances: bool = True):
         if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
             raise ConfigError(f"the smoother's window must be a whole number of epochs >= 1, got {window!r}")
         if covariances not in ("all", "robot", "none"):
@@ -105,20 +111,17 @@ class Localiser(LateFrames):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ConfigError(f"{name} must be a whole number >= 1, got {value!r}")
         self.relinearize_skip, self.marginalise_every = int(relinearize_skip), int(marginalise_every)
+        # An epoch leaving the window keeps its smoothed covariances (``covariances``'s
+        # nodes) only when asked: each is a walk of the Bayes tree from deep below the
+        # root (~0.3 s on a 30 m chain, ten at once with ``marginalise_every=10``).
+        self.smoothed_covariances = bool(smoothed_covariances)
         self._track = TrackState()
         self.track_log: list[tuple[int, str]] = []  # (epoch, why) of each snapshot tracking fell back to
         self.chain = chain
         self.config = config or LocaliserConfig()
         self.motion = motion or MotionModel()
         self.window = int(window)
-        params = gtsam.ISAM2Params()
-        params.setRelinearizeThreshold(RELINEARIZE_THRESHOLD)
-        params.relinearizeSkip = self.relinearize_skip
-        # Cholesky first; the ties (σ 1e-4) beside the weak start priors (σ 10 rad, 100 m)
-        # span twelve orders of information, and Cholesky gave up on a 10 Hz sequence's
-        # first epoch: then the smoother restarts with QR (about 4× slower per update
-        # here), as the batch refinement falls back to QR for the same reason.
-        params.setFactorization("CHOLESKY")
+        params = smoother_params(self.relinearize_skip, hold_calibration)
         # Fixed lag over epoch numbers (the keys' timestamps): an epoch more than `window`
         # behind the latest is marginalised into a prior on what remains; the static
         # calibration is always kept (its timestamp is renewed every update).
@@ -358,6 +361,11 @@ class Localiser(LateFrames):
         self._isam = gtsam.IncrementalFixedLagSmoother(float(self.window), params)
         self._static, self._values, self._first_live = set(), gtsam.Values(), epoch
 
+    def _poses_only(self, epoch: int) -> StreamEstimate:
+        """Epoch ``epoch``'s smoothed poses, its covariances not computed (NaN)."""
+        poses = self._epoch_poses(epoch)
+        return StreamEstimate(epoch, self._times[epoch], poses, {n: np.full((6, 6), np.nan) for n in poses})
+
     def _epoch_poses(self, epoch: int) -> dict[int, np.ndarray]:
         if epoch in self._done:
             return dict(self._done[epoch].world_from_node)
@@ -525,7 +533,7 @@ class Localiser(LateFrames):
         self._isam.setSmootherLag(float(lag))
         t0 = time.perf_counter()
         for epoch in range(len(self._done), latest - lag):  # keys stamped < latest − lag go
-            self._done[epoch] = self.estimate(epoch)
+            self._done[epoch] = self.estimate(epoch) if self.smoothed_covariances else self._poses_only(epoch)
         t1 = time.perf_counter()
         stamps: dict[int, float] = {}
         for key in values.keys():
@@ -537,7 +545,6 @@ class Localiser(LateFrames):
                 stamps[key] = float(gtsam.Symbol(key).index() // EPOCH_STRIDE)
         stamps.update({key: float(latest) for key in self._static})
         self._isam.update(graph, values, stamps)
-        for _ in range(UPDATE_STEPS):
-            self._isam.update()
+        relinearise(self._isam, self.relinearize_skip, latest, [k for k in values.keys() if k not in self._static])
         self._values = self._isam.calculateEstimate()
         self._solve_s = (time.perf_counter() - t1, t1 - t0)
