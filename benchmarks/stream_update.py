@@ -3,11 +3,22 @@ LED pixels (no rendering, no batch snapshot): a chain bending evenly and swaying
 every LED of the next four nodes projected with 0.1 px noise, the default hardware
 tolerance stated (mount 0.25°, 0.5 mm; LEDs 0.5 mm). Prints the median, mean and largest
 update over the epochs after the window fills (all of it, the iSAM2 updates, the robot's
-marginal covariance), for each chain length and window, with today's iSAM2 settings
-(relinearise and marginalise every update: the baseline) and the real-time loop's
-(``relinearize_skip=10, marginalise_every=10``) in the same run.
+marginal covariance), for each chain length and window, in the same run:
+
+- ``today``: today's default schedule, the baseline (``hold_calibration=False``: every
+  update relinearises whatever moved past 1e-4, the static calibration too, and
+  marginalises the epoch leaving, keeping its smoothed covariance);
+- ``default``: the default now (the static calibration held until it moves 1e-3);
+- ``realtime``: the real-time loop (``relinearize_skip=10, marginalise_every=10,
+  smoothed_covariances=False``: relinearise in every 10th epoch, the one that drops ten
+  epochs at once, and no marginals for the epochs leaving).
+
+Note the sway is the same angle per span at every length, so the far end moves faster
+on a longer chain (0.8 m/s at 11 nodes, 5.6 m/s at 31) than the motion model's 0.2 m/s:
+a stress test of the cost, not of accuracy.
 
     python3 benchmarks/stream_update.py [--lengths 10,30,120] [--windows 3,10] [--epochs 25]
+        [--modes today,default,realtime]
     python3 benchmarks/stream_update.py --motion [--length 10] [--seed 1]
 
 ``--motion`` instead prints how far the dynamic scenario's nodes really move between
@@ -100,7 +111,9 @@ def main() -> None:
     p.add_argument("--lengths", default="10,30")
     p.add_argument("--windows", default="3,10")
     p.add_argument("--epochs", type=int, default=25)
-    p.add_argument("--today-max-nodes", type=int, default=40, help="skip today's settings on longer chains (slow)")
+    p.add_argument("--modes", default="today,default,realtime", help="which schedules (see above)")
+    p.add_argument("--today-max-nodes", type=int, default=40, help="skip today's and the default schedule on longer "
+                   "chains (slow)")
     p.add_argument("--motion", action="store_true", help="the dynamic scenario's node motion instead")
     p.add_argument("--length", type=float, default=10.0, help="with --motion")
     p.add_argument("--seed", type=int, default=1, help="with --motion")
@@ -114,7 +127,9 @@ def main() -> None:
             n, mount_sigma_rad=np.deg2rad(0.25), mount_sigma_m=5e-4, led_sigma_m=5e-4) for n in chain.nodes))
         for window in (int(v) for v in args.windows.split(",")):
             for name, options in MODES:
-                if name == "today" and chain.node_count > args.today_max_nodes:
+                if name not in args.modes.split(","):
+                    continue
+                if name != "realtime" and chain.node_count > args.today_max_nodes:
                     print(f"{chain.node_count:4d} nodes, window {window:2d}, {name:8s}: skipped (--today-max-nodes)")
                     continue
                 times = _updates(chain, window, args.epochs, options)
@@ -124,9 +139,9 @@ def main() -> None:
                       + f" ms (first epoch, empty smoother: {times[0]['smoother'] * 1e3:5.1f} ms)", flush=True)
 
 
-#: Today's settings (every update relinearises and marginalises: the baseline) and the
-#: real-time loop's (`Localiser(relinearize_skip=10, marginalise_every=10)`).
-MODES = (("today", {}), ("realtime", {"relinearize_skip": 10, "marginalise_every": 10}))
+#: Today's schedule (the baseline), the default now, and the real-time loop's.
+MODES = (("today", {"hold_calibration": False}), ("default", {}),
+         ("realtime", {"relinearize_skip": 10, "marginalise_every": 10, "smoothed_covariances": False}))
 
 
 def _updates(chain: ChainSpec, window: int, epochs: int, options: dict) -> list[dict[str, float]]:  # type: ignore[type-arg]

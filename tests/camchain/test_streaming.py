@@ -287,3 +287,32 @@ def test_a_failed_update_restarts_the_smoother_and_keeps_the_sequence():
     poses = true_poses(spec, 4 * PERIOD_S)
     loc.add_epoch(EpochInput(4 * PERIOD_S, start_near(poses, rng), pixels(spec, poses, rng)))  # and it goes on
     assert np.isfinite(loc.estimate(4).covariance[5]).all()
+
+
+def test_the_real_time_schedule_keeps_the_estimate_and_leaves_the_old_covariances_out():
+    """Relinearising every third epoch (the one that marginalises three at once), the
+    leaving epochs' marginals skipped: after a relinearising epoch (the last, 9), the
+    same poses as relinearising every update, within a fraction of their σ, and every
+    epoch's poses kept; the default holds the static calibration and agrees with the
+    schedule before the hold."""
+    spec = chain(MOUNT_SIGMA)
+    runs = {}
+    for name, options in (("before", {"hold_calibration": False}), ("default", {}),
+                          ("realtime", {"relinearize_skip": 3, "marginalise_every": 3, "smoothed_covariances": False})):
+        rng = np.random.default_rng(23)
+        loc = Localiser(spec, window=3, **options)
+        for k in range(10):
+            poses = true_poses(spec, k * PERIOD_S)
+            loc.add_epoch(EpochInput(k * PERIOD_S, start_near(poses, rng), pixels(spec, poses, rng)))
+        runs[name] = loc
+    for k in range(10):
+        ref = runs["before"].estimate(k)
+        for name, within in (("default", 0.05), ("realtime", 0.5)):  # (seen: 0.001 σ, 0.36 σ)
+            est = runs[name].estimate(k)
+            assert set(est.world_from_node) == set(ref.world_from_node)
+            for node, pose in est.world_from_node.items():
+                sigma = np.sqrt(np.diag(ref.position_cov_world(node)))
+                assert np.all(np.abs(pose[:3, 3] - ref.world_from_node[node][:3, 3]) < within * sigma + 1e-9), (name, k, node)
+    assert np.isnan(runs["realtime"].estimate(0).covariance[5]).all()  # left the window, not computed
+    assert np.isfinite(runs["before"].estimate(0).covariance[5]).all()
+    assert np.isfinite(runs["realtime"].estimate(9).covariance[5]).all()  # the latest epoch's, as ever
