@@ -6,7 +6,7 @@ every epoch the batch localiser on the new frames (the snapshot), then iSAM2
 relinearising and marginalising every update, every node's covariance. The real-time
 path replays the same frames through
 ``Localiser(tracking=True, relinearize_skip=10, marginalise_every=10, covariances="robot",
-smoothed_covariances=False)``:
+hold_calibration=True, smoothed_covariances=False)``:
 each camera's LEDs tracked from the last epoch (a snapshot only at the start, every
 ``--check-epochs``, or when a track is lost or ambiguous). Prints per seed and over
 the seeds: the robot's RMS error frame by frame (each snapshot on its own), filtered
@@ -71,7 +71,8 @@ def replay(chain, sets, check_epochs: int) -> dict:  # type: ignore[no-untyped-d
     """The frame sets through the real-time path; its robot errors, NEES and timings."""
     robot = chain.node_count - 1
     stream = Localiser(chain, LocaliserConfig(bend_sigma_rad="physics"), tracking=True, check_epochs=check_epochs,
-                       relinearize_skip=10, marginalise_every=10, covariances="robot", smoothed_covariances=False)
+                       relinearize_skip=10, marginalise_every=10, covariances="robot", hold_calibration=True,
+                       smoothed_covariances=False)
     filtered, timings = [], []
     for time_s, frames, _ in sets:
         for frame in frames:

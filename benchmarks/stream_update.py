@@ -5,20 +5,21 @@ tolerance stated (mount 0.25°, 0.5 mm; LEDs 0.5 mm). Prints the median, mean an
 update over the epochs after the window fills (all of it, the iSAM2 updates, the robot's
 marginal covariance), for each chain length and window, in the same run:
 
-- ``today``: today's default schedule, the baseline (``hold_calibration=False``: every
-  update relinearises whatever moved past 1e-4, the static calibration too, and
-  marginalises the epoch leaving, keeping its smoothed covariance);
-- ``default``: the default now (the static calibration held until it moves 1e-3);
+- ``today``: the default schedule, the baseline (every update relinearises whatever
+  moved past 1e-4, the static calibration too, and marginalises the epoch leaving,
+  keeping its smoothed covariance);
+- ``hold``: the same with ``hold_calibration=True`` (the static calibration held until it
+  moves 1e-3);
 - ``realtime``: the real-time loop (``relinearize_skip=10, marginalise_every=10,
-  smoothed_covariances=False``: relinearise in every 10th epoch, the one that drops ten
-  epochs at once, and no marginals for the epochs leaving).
+  hold_calibration=True, smoothed_covariances=False``: relinearise in every 10th epoch,
+  the one that drops ten epochs at once, and no marginals for the epochs leaving).
 
 Note the sway is the same angle per span at every length, so the far end moves faster
 on a longer chain (0.8 m/s at 11 nodes, 5.6 m/s at 31) than the motion model's 0.2 m/s:
 a stress test of the cost, not of accuracy.
 
     python3 benchmarks/stream_update.py [--lengths 10,30,120] [--windows 3,10] [--epochs 25]
-        [--modes today,default,realtime]
+        [--modes today,hold,realtime]
     python3 benchmarks/stream_update.py --motion [--length 10] [--seed 1]
 
 ``--motion`` instead prints how far the dynamic scenario's nodes really move between
@@ -111,7 +112,7 @@ def main() -> None:
     p.add_argument("--lengths", default="10,30")
     p.add_argument("--windows", default="3,10")
     p.add_argument("--epochs", type=int, default=25)
-    p.add_argument("--modes", default="today,default,realtime", help="which schedules (see above)")
+    p.add_argument("--modes", default="today,hold,realtime", help="which schedules (see above)")
     p.add_argument("--today-max-nodes", type=int, default=40, help="skip today's and the default schedule on longer "
                    "chains (slow)")
     p.add_argument("--motion", action="store_true", help="the dynamic scenario's node motion instead")
@@ -139,9 +140,11 @@ def main() -> None:
                       + f" ms (first epoch, empty smoother: {times[0]['smoother'] * 1e3:5.1f} ms)", flush=True)
 
 
-#: Today's schedule (the baseline), the default now, and the real-time loop's.
-MODES = (("today", {"hold_calibration": False}), ("default", {}),
-         ("realtime", {"relinearize_skip": 10, "marginalise_every": 10, "smoothed_covariances": False}))
+#: Today's schedule (the default, the baseline), it with the calibration held, and the
+#: real-time loop's.
+MODES = (("today", {}), ("hold", {"hold_calibration": True}),
+         ("realtime", {"relinearize_skip": 10, "marginalise_every": 10, "hold_calibration": True,
+                       "smoothed_covariances": False}))
 
 
 def _updates(chain: ChainSpec, window: int, epochs: int, options: dict) -> list[dict[str, float]]:  # type: ignore[type-arg]

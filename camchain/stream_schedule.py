@@ -23,9 +23,9 @@ RELINEARIZE_THRESHOLD = 1e-4
 #: ... and a static one (M, P: rad, m; K: px for fx, fy, s, u0, v0, 1 for the distortion)
 #: only past these: 1e-3 rad is 0.06°, a quarter of a 0.25° mount σ; 1e-3 m two LED σ;
 #: 0.05 px a tenth of a pixel's σ. A tie's error is second order in the static's step
-#: (~1e-6 rad against its 1e-4 σ). Measured: ~10 % less CPU per update on the real-time
-#: schedule at 31 nodes, none to speak of with relinearisation at every update
-#: (`benchmarks/stream_update.py`, ``hold_calibration``).
+#: (~1e-6 rad against its 1e-4 σ). Off by default (the accuracy-first path stays as it
+#: was); on in the real-time loop: ~10 % less CPU per update there at 31 nodes, 30 % with
+#: relinearisation at every update at 11 nodes (`benchmarks/stream_update.py`).
 CALIBRATION_HOLD = {"m": np.full(6, 1e-3), "p": np.full(3, 1e-3), "k": np.array([0.05] * 5 + [1e-4] * 4)}
 #: Each relinearising epoch adds its factors and then takes this many further Gauss–Newton
 #: steps (relinearise, re-eliminate, solve).
@@ -34,9 +34,9 @@ UPDATE_STEPS = 2
 EPOCH_VARIABLES = "xclqb"
 
 
-def smoother_params(relinearize_skip: int, hold_calibration: bool = True) -> gtsam.ISAM2Params:
+def smoother_params(relinearize_skip: int, hold_calibration: bool = False) -> gtsam.ISAM2Params:
     """iSAM2's parameters: Cholesky, the thresholds above (``hold_calibration=False``:
-    `RELINEARIZE_THRESHOLD` for every variable, the schedule before the hold), and
+    `RELINEARIZE_THRESHOLD` for every variable, as before the hold), and
     relinearisation either at every ``update()`` (``relinearize_skip=1``) or only when
     `relinearise` forces it (every ``relinearize_skip`` epochs)."""
     params = gtsam.ISAM2Params()

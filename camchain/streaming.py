@@ -85,7 +85,7 @@ class Localiser(LateFrames):
     iSAM2's schedule (`camchain.stream_schedule`): ``relinearize_skip`` epochs between
     relinearisations (1: at every update), ``marginalise_every`` epochs dropped at once,
     ``hold_calibration`` (the static calibration relinearised only once it has moved by
-    `stream_schedule.CALIBRATION_HOLD`; False: at the per-epoch threshold, as before),
+    `stream_schedule.CALIBRATION_HOLD`; default False: at the per-epoch threshold),
     ``smoothed_covariances`` (False: an epoch leaving the window keeps its poses, its
     covariances NaN).
     """
@@ -93,7 +93,7 @@ class Localiser(LateFrames):
     def __init__(self, chain: ChainSpec, config: LocaliserConfig | None = None, motion: MotionModel | None = None,
                  *, window: int = WINDOW_EPOCHS, covariances: str = "all", tracking: bool = False,
                  check_epochs: int = CHECK_EPOCHS, relinearize_skip: int = 1, marginalise_every: int = 1,
-                 hold_calibration: bool = True, smoothed_covariances: bool = True):
+                 hold_calibration: bool = False, smoothed_covariances: bool = True):
         if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
             raise ConfigError(f"the smoother's window must be a whole number of epochs >= 1, got {window!r}")
         if covariances not in ("all", "robot", "none"):

@@ -293,12 +293,13 @@ def test_the_real_time_schedule_keeps_the_estimate_and_leaves_the_old_covariance
     """Relinearising every third epoch (the one that marginalises three at once), the
     leaving epochs' marginals skipped: after a relinearising epoch (the last, 9), the
     same poses as relinearising every update, within a fraction of their σ, and every
-    epoch's poses kept; the default holds the static calibration and agrees with the
-    schedule before the hold."""
+    epoch's poses kept; holding the static calibration agrees with relinearising it at
+    the per-epoch threshold."""
     spec = chain(MOUNT_SIGMA)
     runs = {}
-    for name, options in (("before", {"hold_calibration": False}), ("default", {}),
-                          ("realtime", {"relinearize_skip": 3, "marginalise_every": 3, "smoothed_covariances": False})):
+    for name, options in (("before", {}), ("hold", {"hold_calibration": True}),
+                          ("realtime", {"relinearize_skip": 3, "marginalise_every": 3, "hold_calibration": True,
+                                        "smoothed_covariances": False})):
         rng = np.random.default_rng(23)
         loc = Localiser(spec, window=3, **options)
         for k in range(10):
@@ -307,7 +308,7 @@ def test_the_real_time_schedule_keeps_the_estimate_and_leaves_the_old_covariance
         runs[name] = loc
     for k in range(10):
         ref = runs["before"].estimate(k)
-        for name, within in (("default", 0.05), ("realtime", 0.5)):  # (seen: 0.001 σ, 0.36 σ)
+        for name, within in (("hold", 0.05), ("realtime", 0.5)):  # (seen: 0.001 σ, 0.36 σ)
             est = runs[name].estimate(k)
             assert set(est.world_from_node) == set(ref.world_from_node)
             for node, pose in est.world_from_node.items():
