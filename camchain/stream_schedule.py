@@ -23,9 +23,10 @@ RELINEARIZE_THRESHOLD = 1e-4
 #: ... and a static one (M, P: rad, m; K: px for fx, fy, s, u0, v0, 1 for the distortion)
 #: only past these: 1e-3 rad is 0.06°, a quarter of a 0.25° mount σ; 1e-3 m two LED σ;
 #: 0.05 px a tenth of a pixel's σ. A tie's error is second order in the static's step
-#: (~1e-6 rad against its 1e-4 σ). Off by default (the accuracy-first path stays as it
-#: was); on in the real-time loop: ~10 % less CPU per update there at 31 nodes, 30 % with
-#: relinearisation at every update at 11 nodes (`benchmarks/stream_update.py`).
+#: (~1e-6 rad against its 1e-4 σ). On in the real-time loop (~10 % less CPU per update
+#: there at 31 nodes, `benchmarks/stream_update.py`); off by default: on the default
+#: schedule it saved 1–30 % at 11 nodes but moved seed 2 of
+#: `benchmarks/stream_vs_batch.py` from 0.417 to 0.450 m smoothed.
 CALIBRATION_HOLD = {"m": np.full(6, 1e-3), "p": np.full(3, 1e-3), "k": np.array([0.05] * 5 + [1e-4] * 4)}
 #: Each relinearising epoch adds its factors and then takes this many further Gauss–Newton
 #: steps (relinearise, re-eliminate, solve).
@@ -70,7 +71,8 @@ def relinearise(smoother: gtsam.IncrementalFixedLagSmoother, relinearize_skip: i
     call) or ``epoch`` is a multiple of it, none in between (an update without new
     factors or relinearisation changes nothing). A forced step re-eliminates what moved
     in a new order, ``last_keys`` (the newest epoch's) last, as iSAM2 orders new keys:
-    at the root, where the next update re-eliminates anyway and a marginal is short."""
+    at the root, where the next update re-eliminates anyway and the robot's marginal is
+    short (unordered, it took up to 5.2 s after such a step at 31 nodes; so, 0.15 s)."""
     if relinearize_skip == 1:
         for _ in range(UPDATE_STEPS):
             smoother.update()

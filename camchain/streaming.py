@@ -111,9 +111,9 @@ class Localiser(LateFrames):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ConfigError(f"{name} must be a whole number >= 1, got {value!r}")
         self.relinearize_skip, self.marginalise_every = int(relinearize_skip), int(marginalise_every)
-        # An epoch leaving the window keeps its smoothed covariances (``covariances``'s
-        # nodes) only when asked: each is a walk of the Bayes tree from deep below the
-        # root (~0.3 s on a 30 m chain, ten at once with ``marginalise_every=10``).
+        # An epoch leaving the window keeps its smoothed covariances only when asked: each
+        # is a walk of the Bayes tree from deep below the root (~0.3 s at 31 nodes, ten at
+        # once with marginalise_every=10, minutes after nine partial updates, skip 10).
         self.smoothed_covariances = bool(smoothed_covariances)
         self._track = TrackState()
         self.track_log: list[tuple[int, str]] = []  # (epoch, why) of each snapshot tracking fell back to
