@@ -67,9 +67,8 @@ VELOCITY_EPOCHS = 1
 #: Epochs kept in the smoother: 1 s at 10 Hz; the cost of an update grows with it (older
 #: epochs still move when the static calibration does).
 WINDOW_EPOCHS = 10
-#: With tracking, a full snapshot at least every this many epochs (0.5 s at 10 Hz): new
-#: views come in and the tracks are checked against a fresh identification (every 10
-#: epochs let the robot drift further on seed 1 of benchmarks/stream_track.py).
+#: With tracking, a full snapshot at least every this many epochs (0.5 s at 10 Hz), the
+#: tracks checked against it (10 let the robot drift further: stream_track.py, seed 1).
 CHECK_EPOCHS = 5
 
 
@@ -87,13 +86,14 @@ class Localiser(LateFrames):
     ``hold_calibration`` (the static calibration relinearised only once it has moved by
     `stream_schedule.CALIBRATION_HOLD`; default False: at the per-epoch threshold),
     ``smoothed_covariances`` (False: an epoch leaving the window keeps its poses, its
-    covariances NaN).
+    covariances NaN; None, the default: False with ``relinearize_skip`` > 1, where each
+    takes minutes at 31 nodes).
     """
 
     def __init__(self, chain: ChainSpec, config: LocaliserConfig | None = None, motion: MotionModel | None = None,
                  *, window: int = WINDOW_EPOCHS, covariances: str = "all", tracking: bool = False,
                  check_epochs: int = CHECK_EPOCHS, relinearize_skip: int = 1, marginalise_every: int = 1,
-                 hold_calibration: bool = False, smoothed_covariances: bool = True):
+                 hold_calibration: bool = False, smoothed_covariances: bool | None = None):
         if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
             raise ConfigError(f"the smoother's window must be a whole number of epochs >= 1, got {window!r}")
         if covariances not in ("all", "robot", "none"):
@@ -111,10 +111,10 @@ class Localiser(LateFrames):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ConfigError(f"{name} must be a whole number >= 1, got {value!r}")
         self.relinearize_skip, self.marginalise_every = int(relinearize_skip), int(marginalise_every)
-        # An epoch leaving the window keeps its smoothed covariances only when asked: each
-        # is a walk of the Bayes tree from deep below the root (~0.3 s at 31 nodes, ten at
-        # once with marginalise_every=10, minutes after nine partial updates, skip 10).
-        self.smoothed_covariances = bool(smoothed_covariances)
+        # A leaving epoch's covariance walks the Bayes tree from deep below the root: ~0.3 s
+        # at 31 nodes, minutes after nine partial updates (relinearize_skip 10).
+        self.smoothed_covariances = (self.relinearize_skip == 1 if smoothed_covariances is None
+                                     else bool(smoothed_covariances))
         self._track = TrackState()
         self.track_log: list[tuple[int, str]] = []  # (epoch, why) of each snapshot tracking fell back to
         self.chain = chain

@@ -317,3 +317,13 @@ def test_the_real_time_schedule_keeps_the_estimate_and_leaves_the_old_covariance
     assert np.isnan(runs["realtime"].estimate(0).covariance[5]).all()  # left the window, not computed
     assert np.isfinite(runs["before"].estimate(0).covariance[5]).all()
     assert np.isfinite(runs["realtime"].estimate(9).covariance[5]).all()  # the latest epoch's, as ever
+
+
+def test_a_real_time_schedule_leaves_the_leaving_epochs_covariances_out_unless_asked():
+    from camchain import ChainSpec, Localiser
+
+    chain = ChainSpec(length_m=3.0)
+    assert Localiser(chain).smoothed_covariances
+    assert not Localiser(chain, relinearize_skip=10).smoothed_covariances  # minutes each at 31 nodes
+    assert Localiser(chain, relinearize_skip=10, smoothed_covariances=True).smoothed_covariances
+    assert not Localiser(chain, smoothed_covariances=False).smoothed_covariances
