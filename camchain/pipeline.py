@@ -10,7 +10,6 @@ recorded.
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import logging
 import time
@@ -166,22 +165,24 @@ def localise(
     observations, failed = _observe_all(chain, by_node, cfg, reports, timings, progress, detections or {})
     links = _links_from(observations, reports)
     t0 = time.perf_counter()
-    fresh = copy.deepcopy(reports)
+    # The reports as the solve finds them (it sets only their reasons and use; the P3P
+    # solutions are shared, never changed): where a second solve starts from.
+    fresh = {key: dataclasses.replace(r) for key, r in reports.items()}
     solved = _solve_all(chain, links, observations, by_node, reports, cfg, extra_factors, timings)
-    # A second opinion where the chain contradicts a link it kept (`second_opinion`).
+    # A second opinion where the chain contradicts a link it kept (`verdicts.second_opinion_holds`).
     banned: dict[tuple[int, int], float] = {}
     while len(banned) < MAX_SECOND_OPINIONS and (culprit := first_contradiction(solved[0], reports)) is not None:
         banned[culprit[0]] = culprit[1]
-        trial_reports = copy.deepcopy(fresh)
+        trial_reports = {key: dataclasses.replace(r) for key, r in fresh.items()}
         trial = _solve_all(chain, [ln for ln in links if (ln.from_id, ln.to_id) not in banned], observations,
                            by_node, trial_reports, cfg, extra_factors, timings, set(banned))
         if not second_opinion_holds(solved[0], reports, trial[0], trial_reports, culprit[0]):
             break
         log.info("link %d->%d contradicted the chain (χ² = %.0f): solved again without it, the chain agrees "
-                 "with more of its links", *culprit[0], culprit[1])
+                 "with its other links", *culprit[0], culprit[1])
         for key, chi2 in banned.items():
-            trial_reports[key].reason = (f"rejected: a second solve without it kept more links (it contradicted "
-                                         f"the first, χ² = {chi2:.0f})")
+            trial_reports[key].reason = (f"rejected: the chain solved without it agrees with its other links (it "
+                                         f"contradicted the first solve, χ² = {chi2:.0f})")
         solved, reports = trial, trial_reports
     estimate, leds_used, pose_links = solved
     timings["solve"] += time.perf_counter() - t0
