@@ -29,7 +29,8 @@ Score
     `score_nodes`, `build_result` (the camchain.result/1 record), `format_table`;
     `cramer_rao_bound` → `ChainBound` (the bound of every node for the same
     detections); `summarise_trials` / `format_trials` (the statistics of a sweep,
-    camchain.eval/1); `format_design` / `markdown_design` (a node-design study's
+    camchain.eval/1; `ACCURACY_TARGETS` / `judge_target`: the accuracy issue's targets and a
+    sweep judged against one, ``camchain eval --target``); `format_design` / `markdown_design` (a node-design study's
     table, camchain.design/1: `render.run_design_study`, ``camchain design``).
 Errors
     `CamchainError` and its subclasses (`ConfigError`, `DetectionError`, ...).
@@ -66,13 +67,14 @@ from camchain.streaming import Localiser
 from camchain.graph.stream_factors import MotionModel
 from camchain.spec import NODE_DESIGNS, ChainSpec, LedColour, NodeDesign, NodeSpec, default_node_spec, node_design
 from camchain.trials import format_trials, summarise_trials
+from camchain.targets import TARGETS as ACCURACY_TARGETS, judge_target
 from camchain.design import format_design, markdown_design
 
 __version__ = "0.1.0"
 __all__ = [
     "AidingKind", "AidingReadings", "SensorModel", "aiding_factors", "parse_aiding",
     "CalibrationError", "CamchainError", "CameraModel", "ChainBound", "ChainEstimate", "ExtraFactors",
-    "cramer_rao_bound", "format_trials", "summarise_trials", "format_design", "markdown_design", "ChainSpec", "ChainTruth",
+    "cramer_rao_bound", "format_trials", "summarise_trials", "ACCURACY_TARGETS", "judge_target", "format_design", "markdown_design", "ChainSpec", "ChainTruth",
     "ConfigError", "Dataset", "DetectionError", "FlexError", "Frame", "LedColour", "Localisation",
     "LocaliserConfig", "NODE_DESIGNS", "NodeDesign", "NodeSpec", "RenderError", "SolveError", "TetherModelError", "__version__",
     "build_result", "default_node_spec", "format_table", "load_camera_model", "load_dataset",

@@ -24,12 +24,14 @@ from camchain.cli.sweep import where
 from camchain.spec import DEFAULT_DESIGN, NODE_DESIGNS
 from camchain.io.dataset import check_chain_size
 from camchain.io.files import write_json_atomic
+from camchain.targets import TARGETS, TARGETS_HEADER, judge_target
 from camchain.trials import MARKDOWN_HEADER, SCHEMA, format_trials, markdown_row, summarise_trials
 from render.evaluation import FIRST_HELD_OUT_SHAPE_SEED, make_trials, run_trials
 
 log = logging.getLogger(__name__)
 
 
+_TARGET_LINES = "\n".join(f"  {t.name:11s} {t.label}: {t.options}" for t in TARGETS.values())
 HELP = f"""\
 Run N closed loops (render → detect → P3P → solve → score) and report whether the
 accuracy and its stated uncertainty hold: the robot's error (median, RMS, 95th
@@ -50,6 +52,13 @@ fails is reported and the sweep goes on.
 With --out DIR: DIR/eval.json (schema {SCHEMA}: options, every trial's record, the
 summary), DIR/eval.png (error against σ and bound; NEES against its band) and
 DIR/report.html (the sweep at a glance: `camchain report --help`).
+
+With --target NAME the sweep is also judged against one of the accuracy issue's targets
+(robot median and RMS ≤ the limit, mean NEES inside its band, RMS ≤ 1.3 × the bound, on
+≥ 20 random 30 m shapes with the default hardware error): it prints the targets-table
+row and eval.json gets a "target" record. The run's options must be the target's:
+{_TARGET_LINES}
+All four in one go: `python3 benchmarks/accuracy_targets.py`.
 """
 
 
@@ -70,6 +79,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # noqa: SLF001
                    help="the nodes' LED layout (default %(default)s; one of " + ", ".join(NODE_DESIGNS) + ")")
     p.add_argument("--markdown", metavar="LABEL",
                    help="also print the summary as a row of the README's accuracy table, labelled LABEL")
+    p.add_argument("--target", choices=list(TARGETS), default=None, metavar="NAME",
+                   help="judge the sweep against one of the accuracy issue's targets (" + ", ".join(TARGETS)
+                        + "; see above) and print its row")
     p.set_defaults(func=_main)
 
 
@@ -84,6 +96,9 @@ def run_options(args: argparse.Namespace) -> dict[str, Any]:
 def _main(args: argparse.Namespace) -> int:
     check_chain_size(args.length, args.spacing)
     options = run_options(args)
+    target = TARGETS[args.target] if args.target else None
+    if target is not None:
+        target.check_options(options)
     out_dir = prepare_sweep_dir(args.out, args.force, "eval.json", "an evaluation") if args.out else None
     trials = make_trials(args.trials, first_shape_seed=args.first_shape_seed, seed=args.seed, **options)
     t0 = time.perf_counter()
@@ -99,6 +114,9 @@ def _main(args: argparse.Namespace) -> int:
         "trials": records,
         "seconds": time.perf_counter() - t0,
     }
+    if target is not None:
+        document["target"] = judge_target(target, summary, document["options"],
+                                          default_hardware=_default_hardware(args.hardware_error))
     if args.json:
         print(json.dumps(document, indent=2))
     else:
@@ -107,6 +125,9 @@ def _main(args: argparse.Namespace) -> int:
         if args.markdown:
             print(MARKDOWN_HEADER)
             print(markdown_row(summary, args.markdown))
+        if target is not None:
+            print(TARGETS_HEADER)
+            print(document["target"]["row"])
     if out_dir is not None:
         _save(Path(out_dir), document, records, summary)
         if not args.json:
@@ -123,3 +144,9 @@ def _save(out_dir: Path, document: dict[str, Any], records: list[dict[str, Any]]
         write_json_atomic(out_dir / "eval.json", document)
         plot_trials(records, summary, out_dir / "eval.png")
         write_report(out_dir)
+
+
+def _default_hardware(spec: str | None) -> bool:
+    from render.hardware import HardwareError
+
+    return spec is not None and HardwareError.parse(spec) == HardwareError()

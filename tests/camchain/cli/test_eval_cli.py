@@ -16,6 +16,8 @@ from render import run_closed_loop
         (["--hardware-error", "lots"], "hardware"),
         (["--scenario", "dynamic"], "invalid choice"),
         (["--jobs", "0"], "--jobs"),
+        (["--target", "accel"], "needs --aiding accel"),
+        (["--target", "cameras", "--aiding", "depth"], "no --aiding"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(argv, message, capsys):
@@ -43,6 +45,18 @@ def test_a_small_sweep_writes_its_record_and_picture(tmp_path, capsys):
     # An earlier evaluation is not replaced without --force.
     assert main(argv) == 2
     assert "already holds an evaluation" in capsys.readouterr().err
+
+
+def test_a_target_is_judged_and_recorded_but_not_met_off_its_conditions(tmp_path, capsys):
+    out = tmp_path / "ev"
+    argv = ["eval", "--trials", "1", "--length", "4", "--jobs", "1", "--no-progress", "--hardware-error", "default",
+            "--target", "cameras", "--out", str(out)]
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "| ≤ 0.30 m, cameras only, c = 0.3 |" in printed
+    target = json.loads((out / "eval.json").read_text())["target"]
+    assert target["target"] == "cameras" and target["met"] is False
+    assert target["conditions_missing"] == ["1 trials < 20", "4 m, not 30 m"]
 
 
 def test_sheath_spans_reach_the_localiser_and_the_record(tmp_path, capsys):
