@@ -5,8 +5,7 @@ LEDs form an isosceles triangle, sides 53/32/32 mm, whose longest-to-shortest si
 tilt stretches to at most ``max_side_ratio``),
 no other blob inside it, a size that puts it at a range the tether allows
 (range ≤ k·spacing·(1 + slack) for the k-th node ahead: a chord is never longer than
-its arc; the size bounds the range from below only, since a tilt shrinks the image:
-`min_foreshortening`), and colours, read in image cyclic order, that spell the code of one of the
+its arc), and colours, read in image cyclic order, that spell the code of one of the
 next four nodes (see `camchain.spec`). The cyclic order fixes the correspondence.
 
 What depends on the node design is derived from the spec's LED positions: the image
@@ -59,8 +58,7 @@ class Triplet:
     blob_index : (3,) indices into FrameDetections.blobs
     uv_px : (3, 2) centroids, pixels
     sigma_px : (3,) centroid noise, pixels
-    range_guess_m : range implied by the triangle's size (pinhole, face-on); a tilted
-        view's triangle looks smaller, so this over-estimates it by up to 1/cos(tilt)
+    range_guess_m : range implied by the triangle's size (pinhole, no tilt)
     score : lower is better (shape quality)
     competitors : how many other candidates claimed the same node
     """
@@ -112,38 +110,13 @@ def _cross(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def _led_side_m(chain: ChainSpec, node_id: int) -> float:
-    """Median side of the LED triangle as seen along the node's axis (its (y, z) shadow).
+    """Mean side of the LED triangle as seen along the node's axis (its (y, z) shadow).
 
     What sets the triangle's size in the image of a camera behind the node: an LED set
     forward along the axis adds to its 3D sides, not to its image (for a face-on
-    layout the two are the same). The median, as the image side it is compared with
-    (`triplet_candidates`): the mean of an isosceles triangle's sides is not its median
-    (53/32/32 mm: 22 % more; ``ring70-up30``'s 121/70/70 mm: 24 %), and the range guessed
-    from the mean of one and the median of the other was that much too far."""
+    layout the two are the same)."""
     leds_yz = chain.nodes[node_id].led_positions_in_node[:, 1:]
-    return float(np.median([np.linalg.norm(leds_yz[a] - leds_yz[b]) for a, b in ((0, 1), (1, 2), (2, 0))]))
-
-
-def min_foreshortening(chain: ChainSpec, node_id: int) -> float:
-    """The smallest median side of node ``node_id``'s LED triangle seen from any view a
-    camera can have, over its median side seen along the axis (`_led_side_m`).
-
-    The size-based range guess assumes the axial view; any other view is tilted by some
-    θ ≤ MAX_FACING_ANGLE_RAD from the node's −x (the LEDs face the base: P3P rejects any
-    pose beyond it). A tilt only shortens a face-on triangle's sides, each by a factor in
-    [cos θ, 1], so the median side by at least cos θ: the guess over-estimates the range
-    by up to 1/this factor and never under-estimates it (for a face-on ring the factor is
-    cos 80° ≈ 0.17; a side that leaves the plane can shrink to nothing, factor ≈ 0).
-    Orthographic (the LEDs' depth spread is a few % of the range); the minimum over a
-    grid of view directions within the facing cone.
-    """
-    leds = chain.nodes[node_id].led_positions_in_node
-    sides = np.array([leds[b] - leds[a] for a, b in ((0, 1), (1, 2), (2, 0))])  # (3, 3)
-    tilt, turn = np.meshgrid(np.linspace(0.0, MAX_FACING_ANGLE_RAD, 41), np.linspace(0.0, 2 * np.pi, 73))
-    views = np.stack([np.cos(tilt), np.sin(tilt) * np.cos(turn), np.sin(tilt) * np.sin(turn)], axis=-1).reshape(-1, 3)
-    along = sides @ views.T  # (3, V)
-    seen = np.sqrt(np.maximum((sides**2).sum(axis=1)[:, None] - along**2, 0.0))  # each side across each view
-    return float(np.min(np.median(seen, axis=0)) / _led_side_m(chain, node_id))
+    return float(np.mean([np.linalg.norm(leds_yz[a] - leds_yz[b]) for a, b in ((0, 1), (1, 2), (2, 0))]))
 
 
 def triplet_candidates(
@@ -177,7 +150,7 @@ def triplet_candidates(
     rays = camera.unproject(uv_all)
     xy = rays[:, :2] * camera.fx  # pinhole pixels, scale of fx
     peaks_all = np.array([blobs[i].peak_dn for i in coloured])
-    wanted, sign_cache, side_cache, shrink_cache, covered = _cached_node_tables(chain, ahead)
+    wanted, sign_cache, side_cache, covered = _cached_node_tables(chain, ahead)
     # A node's LEDs are among each other's nearest blobs when its body fills the
     # triangle; LEDs on standoffs frame the water where the other nodes ahead show (up
     # to three LEDs each), so look that much farther.
@@ -205,9 +178,7 @@ def triplet_candidates(
     t_of, node_of, shift_of, flip_of = (np.array(column) for column in zip(*entries))
     range_guess = camera.fx * np.array([side_cache[n] for n in node_of.tolist()]) / median_side[t_of]
     reach = (node_of - camera_node_id) * chain.spacing_m * (1 + cfg.range_slack) + cfg.range_margin_m
-    # The size bounds the range from below only (`min_foreshortening`): the range guess
-    # shrunk by the most a tilt can foreshorten must be within reach.
-    near = ~(range_guess * np.array([shrink_cache[n] for n in node_of.tolist()]) > reach)
+    near = ~(range_guess > reach)
     t_of, node_of, shift_of, flip_of, range_guess = t_of[near], node_of[near], shift_of[near], flip_of[near], \
         range_guess[near]
     # Each match's blobs in the node's LED order: corners in image order (the last two
@@ -281,8 +252,8 @@ def _cached_node_tables(chain: ChainSpec, ahead: list[int]):  # type: ignore[no-
 
 def _node_tables(chain: ChainSpec, ahead: list[int]):  # type: ignore[no-untyped-def]
     """Per node ahead, from its spec: the code rotations wanted (letters -> [(node,
-    shift)]), its image order signs, its triangle's side along its axis, the most a tilt
-    shrinks it (`min_foreshortening`), and whether its body covers the triangle."""
+    shift)]), its image order signs, its triangle's side along its axis, and whether its
+    body covers the triangle."""
     wanted: dict[str, list[tuple[int, int]]] = {}
     for node_id in ahead:
         letters = chain.nodes[node_id].code_letters
@@ -290,9 +261,8 @@ def _node_tables(chain: ChainSpec, ahead: list[int]):  # type: ignore[no-untyped
             wanted.setdefault(letters[shift:] + letters[:shift], []).append((node_id, shift))
     signs = {n: image_order_signs(chain, n) for n in ahead}
     sides = {n: _led_side_m(chain, n) for n in ahead}
-    shrink = {n: min_foreshortening(chain, n) for n in ahead}
     covered = {n: _triangle_on_body(chain, n) for n in ahead}
-    return wanted, signs, sides, shrink, covered
+    return wanted, signs, sides, covered
 
 
 def _check_blobs(detections: FrameDetections, camera: CameraModel) -> None:
