@@ -12,10 +12,11 @@ which `camchain run` computes for scoring only (result.json's "bound"). Also pri
 the robot's error under both (they should agree to numerical noise).
 
     python3 benchmarks/bench_solve.py [--cases s-curve:30,random:30:3,random:30:7:hw,s-curve:120]
-        [--baseline REV] [--reps 3] [--node-design NAME]
+        [--baseline REV] [--reps 3] [--node-design NAME] [--cache DIR]
 
 A case is SCENARIO:LENGTH_M[:SHAPE_SEED][:hw] (hw: --hardware-error default); seed =
-shape seed (1 for the s-curve). The workers inherit the environment: on a shared machine
+shape seed (1 for the s-curve). With ``--cache DIR`` a rendered case is kept there
+(named by case and node design) and reused by later runs. The workers inherit the environment: on a shared machine
 OPENBLAS_NUM_THREADS=1 keeps BLAS from oversubscribing the cores (the old dense
 variance-component estimate and the dense marginals fallback suffer most from it).
 """
@@ -38,8 +39,15 @@ DEFAULT_CASES = "s-curve:30,random:30:3,random:30:7:hw,random:30:8:hw,random:30:
 REPO = Path(__file__).resolve().parents[1]
 
 
-def render_case(spec: str, folder: Path, design: dict) -> Path:
+def render_case(spec: str, folder: Path, design: dict, cache: Path | None = None) -> Path:
     """Render one case; pickle its frames, the localiser's chain and the robot's truth."""
+    if cache is not None:
+        name = "_".join([spec.replace(":", "-"), design.get("node_design", "default")])
+        path = cache / f"{name}.pkl"
+        if not path.exists():
+            cache.mkdir(parents=True, exist_ok=True)
+            render_case(spec, folder, design).replace(path)
+        return path
     from render import run_closed_loop
 
     parts = spec.split(":")
@@ -67,7 +75,8 @@ def worker(paths: list[str]) -> None:
         robot = case["chain"].robot_id
         pose = loc.estimate.world_from_node.get(robot)
         err = float(np.linalg.norm(pose[:3, 3] - case["robot_truth"][:3, 3])) if pose is not None else None
-        out.append({"solve_s": loc.timings_s["solve"], "robot_error_m": err})
+        used = sorted((r.from_id, r.to_id) for r in loc.links if r.used)
+        out.append({"solve_s": loc.timings_s["solve"], "robot_error_m": err, "links_used": used})
     print(json.dumps(out))
 
 
@@ -95,6 +104,7 @@ def main() -> None:
                                                              "base of HEAD and main)")
     p.add_argument("--reps", type=int, default=3)
     p.add_argument("--node-design", default=None, help="the chain's node design (default: camchain's default)")
+    p.add_argument("--cache", type=Path, default=None, help="keep rendered cases in DIR and reuse them")
     p.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.worker:
@@ -108,7 +118,7 @@ def main() -> None:
         specs = args.cases.split(",")
         t0 = time.perf_counter()
         design = {} if args.node_design is None else {"node_design": args.node_design}
-        paths = [render_case(spec, cases_dir, design) for spec in specs]
+        paths = [render_case(spec, cases_dir, design, args.cache) for spec in specs]
         print(f"rendered {len(specs)} cases in {time.perf_counter() - t0:.0f} s", flush=True)
         best: dict[str, list[dict]] = {}
         for _ in range(args.reps):  # alternate, so both see the same load
@@ -122,8 +132,10 @@ def main() -> None:
             def err(r: dict) -> str:
                 return "-" if r["robot_error_m"] is None else f"{r['robot_error_m']:.4f} m"
 
+            same = "same" if old.get("links_used") == new.get("links_used") else "DIFFER"
             print(f"{spec:22s} {nodes:4d} nodes: solve old {old['solve_s']:6.2f} s, new {new['solve_s']:6.2f} s "
-                  f"({old['solve_s'] / new['solve_s']:4.1f}x) | robot error old {err(old)}, new {err(new)}")
+                  f"({old['solve_s'] / new['solve_s']:4.1f}x) | robot error old {err(old)}, new {err(new)} "
+                  f"| links used {len(new.get('links_used', []))} ({same})")
 
 
 if __name__ == "__main__":

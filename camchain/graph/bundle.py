@@ -32,7 +32,7 @@ from camchain.graph.solve import (
     BASE_SIGMA, HUBER_K, ChainEstimate, ExtraFactors, Link, marginals_of, pose3, worst_per_neighbourhood,
 )
 from camchain.spec import ChainSpec
-from camchain.graph.tether_prior import smooth_bend_factor
+from camchain.graph.tether_prior import BendBatch, smooth_bend_factor
 from camchain.graph.variance import variance_factor
 
 log = logging.getLogger(__name__)
@@ -207,10 +207,11 @@ def build_led_graph(
         # the tether turned sharply (a wrap then a straight run is not an even bend). A
         # sheath-span measurement (Link.sheath_span) adds to the prior instead.
         sheath_spans = {(ln.from_id, ln.to_id) for ln in pose_links if not ln.sheath_span}
+        batch = BendBatch()
         for a, b in zip(nodes[:-1], nodes[1:]):
             if (a, b) not in sheath_spans:
                 graph.add(smooth_bend_factor(X(a), X(b), bend_sigma_rad * (b - a) ** 2,  # σ grows as span² (tether_prior)
-                                               None if unit_weights else 5.0))
+                                               None if unit_weights else 5.0, batch))
                 bend_factors.append(graph.size() - 1)
     for factor in extra_factors(nodes) if extra_factors is not None else ():
         graph.add(factor)

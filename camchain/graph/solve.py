@@ -236,12 +236,12 @@ def solve_chain(
         )
         graph.add(gtsam.BetweenFactorPose3(X(link.from_id), X(link.to_id), pose3(link.node_i_from_node_j), noise))
     if bend_sigma_rad is not None:
-        from camchain.graph.tether_prior import smooth_bend_factor
+        from camchain.graph.tether_prior import BendBatch, smooth_bend_factor
 
-        ordered = sorted(reachable)
+        ordered, batch = sorted(reachable), BendBatch()
         for a, b in zip(ordered[:-1], ordered[1:]):
             if (a, b) not in (no_bend_prior or set()):
-                graph.add(smooth_bend_factor(X(a), X(b), bend_sigma_rad * (b - a) ** 2))  # σ grows as span²
+                graph.add(smooth_bend_factor(X(a), X(b), bend_sigma_rad * (b - a) ** 2, batch=batch))  # σ grows as span²
     extras = list(extra_factors(sorted(reachable))) if extra_factors is not None else []
     if extras:
         # Warm start: solve the cameras' graph first, then add the aiding factors. From

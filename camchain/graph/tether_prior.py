@@ -78,21 +78,96 @@ def bend_residual(
     return r, jac_i, jac_j
 
 
-def _error(this: gtsam.CustomFactor, values: gtsam.Values, jacobians) -> np.ndarray:  # type: ignore[no-untyped-def]
-    key_i, key_j = this.keys()
-    pose_i, pose_j = values.atPose3(key_i).matrix(), values.atPose3(key_j).matrix()
+def bend_residuals_batch(
+    world_from_i: np.ndarray, world_from_j: np.ndarray, jacobians: bool = True
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """`bend_residual` of N pose pairs at once: (N, 4, 4) each side -> r (N, 3) and, with
+    ``jacobians``, dr/dξ_i and dr/dξ_j (N, 3, 6); the same formulas, vectorised."""
+    rot_i, rot_j = world_from_i[:, :3, :3], world_from_j[:, :3, :3]
+    x_i, d = rot_i[:, :, 0], world_from_j[:, :3, 3] - world_from_i[:, :3, 3]
+    length = np.maximum(np.sqrt(np.einsum("nk,nk->n", d, d)), 1e-9)
+    c = d / length[:, None]
+    cx = np.einsum("nk,nk->n", c, x_i)
+    r = rot_j[:, :, 0] + x_i - 2.0 * cx[:, None] * c
+    if not jacobians:
+        return r, None, None
+    cc = c[:, :, None] * c[:, None, :]
+    dr_dd = (-2.0 / length)[:, None, None] * ((cx[:, None, None] * _I3 + c[:, :, None] * x_i[:, None, :]) @ (_I3 - cc))
+    turned_i = (_I3 - 2.0 * cc) @ rot_i
+    jac_i = np.zeros((len(r), 3, 6))
+    jac_j = np.zeros((len(r), 3, 6))
+    jac_i[:, :, 1], jac_i[:, :, 2] = -turned_i[:, :, 2], turned_i[:, :, 1]
+    jac_i[:, :, 3:] = -dr_dd @ rot_i
+    jac_j[:, :, 1], jac_j[:, :, 2] = -rot_j[:, :, 2], rot_j[:, :, 1]
+    jac_j[:, :, 3:] = dr_dd @ rot_j
+    return r, jac_i, jac_j
+
+
+class BendBatch:
+    """The smooth-bend factors of one graph, evaluated together: gtsam calls each
+    factor's Python error function in turn (~40 µs each, most of a 121-node chain's
+    linearisation); the first call at a new set of values computes every factor's
+    residual and Jacobians in one vectorised pass (`bend_residuals_batch`), the others
+    read theirs. A cached entry is used only if both its poses are bit-for-bit the ones
+    it was computed from, so the answer is that of the factor alone."""
+
+    def __init__(self) -> None:
+        self.pairs: list[tuple[int, int]] = []
+        # (pose bytes per factor, r, jac_i, jac_j); replaced whole, never edited
+        self._cache: tuple[list[bytes], np.ndarray, np.ndarray | None, np.ndarray | None] | None = None
+
+    def add(self, key_i: int, key_j: int) -> int:
+        self.pairs.append((key_i, key_j))
+        return len(self.pairs) - 1
+
+    def evaluate(self, index: int, values: gtsam.Values, jacobians) -> np.ndarray:  # type: ignore[no-untyped-def]
+        key_i, key_j = self.pairs[index]
+        pose_i, pose_j = values.atPose3(key_i).matrix(), values.atPose3(key_j).matrix()
+        stamp = pose_i.tobytes() + pose_j.tobytes()
+        cache = self._cache
+        if cache is None or cache[0][index] != stamp or (jacobians is not None and cache[2] is None):
+            cache = self._compute(values, jacobians is not None)
+        if cache is None or cache[0][index] != stamp:  # values without every factor's keys
+            return _error_alone(pose_i, pose_j, jacobians)
+        if jacobians is not None:
+            jacobians[0], jacobians[1] = cache[2][index], cache[3][index]  # type: ignore[index]
+        return cache[1][index]
+
+    def _compute(self, values: gtsam.Values, with_jacobians: bool):  # type: ignore[no-untyped-def]
+        keys = {k for pair in self.pairs for k in pair}
+        if not all(values.exists(k) for k in keys):
+            return None
+        pose = {k: values.atPose3(k).matrix() for k in keys}
+        world_from_i = np.array([pose[a] for a, _ in self.pairs])
+        world_from_j = np.array([pose[b] for _, b in self.pairs])
+        r, jac_i, jac_j = bend_residuals_batch(world_from_i, world_from_j, with_jacobians)
+        stamps = [pose[a].tobytes() + pose[b].tobytes() for a, b in self.pairs]
+        self._cache = (stamps, r, jac_i, jac_j)
+        return self._cache
+
+
+def _error_alone(pose_i: np.ndarray, pose_j: np.ndarray, jacobians) -> np.ndarray:  # type: ignore[no-untyped-def]
     if jacobians is None:  # gtsam asks for the error alone (the optimiser's cost): skip the Jacobians
         return _reflection_residual(pose_i[:3, 0], pose_j[:3, 0], pose_j[:3, 3] - pose_i[:3, 3])[0]
     r, jacobians[0], jacobians[1] = bend_residual(pose_i[:3, :3], pose_i[:3, 3], pose_j[:3, :3], pose_j[:3, 3])
     return r
 
 
+def _error(this: gtsam.CustomFactor, values: gtsam.Values, jacobians) -> np.ndarray:  # type: ignore[no-untyped-def]
+    key_i, key_j = this.keys()
+    return _error_alone(values.atPose3(key_i).matrix(), values.atPose3(key_j).matrix(), jacobians)
+
+
 def smooth_bend_factor(
-    key_i: int, key_j: int, sigma_rad: float, robust_k: float | None = 5.0
+    key_i: int, key_j: int, sigma_rad: float, robust_k: float | None = 5.0, batch: BendBatch | None = None,
 ) -> gtsam.CustomFactor:
     """Factor pulling node j's axis towards node i's axis reflected about their chord
-    (``robust_k`` None: plain Gaussian, as the Cramér–Rao bound needs)."""
+    (``robust_k`` None: plain Gaussian, as the Cramér–Rao bound needs). ``batch``: the
+    graph's `BendBatch`, to evaluate its bend factors together (the same numbers)."""
     base = gtsam.noiseModel.Isotropic.Sigma(3, sigma_rad)
     noise = base if robust_k is None else gtsam.noiseModel.Robust.Create(
         gtsam.noiseModel.mEstimator.Huber.Create(robust_k), base)
-    return gtsam.CustomFactor(noise, [key_i, key_j], _error)
+    if batch is None:
+        return gtsam.CustomFactor(noise, [key_i, key_j], _error)
+    index = batch.add(key_i, key_j)
+    return gtsam.CustomFactor(noise, [key_i, key_j], lambda this, values, jac: batch.evaluate(index, values, jac))

@@ -30,3 +30,27 @@ def test_jacobians_match_numerical_derivatives_in_gtsam_tangent_space():
         num_j = (res(pose_i, pose_j.retract(d)) - res(pose_i, pose_j.retract(-d))) / (2 * h)
         np.testing.assert_allclose(jac_i[:, k], num_i, atol=1e-6)
         np.testing.assert_allclose(jac_j[:, k], num_j, atol=1e-6)
+
+
+def test_batched_bend_factors_equal_the_single_ones():
+    from gtsam.symbol_shorthand import X
+
+    from camchain.graph.tether_prior import BendBatch, smooth_bend_factor
+
+    rng = np.random.default_rng(3)
+    values = gtsam.Values()
+    for k in range(12):
+        values.insert(X(k), gtsam.Pose3(gtsam.Rot3.Expmap(rng.normal(0, 0.3, 3)), rng.normal(0, 1, 3)))
+    batch = BendBatch()
+    batched = [smooth_bend_factor(X(k), X(k + 1), 0.01, 5.0, batch) for k in range(11)]
+    single = [smooth_bend_factor(X(k), X(k + 1), 0.01, 5.0) for k in range(11)]
+    for step in range(2):  # a second set of values: the cache must not answer for the first
+        for a, b in zip(batched, single):
+            assert abs(a.error(values) - b.error(values)) < 1e-12 * max(1.0, b.error(values))
+            np.testing.assert_allclose(a.linearize(values).augmentedJacobian(),
+                                       b.linearize(values).augmentedJacobian(), atol=1e-10)
+        values.update(X(5), values.atPose3(X(5)).retract(np.full(6, 0.1)))
+    partial = gtsam.Values()  # values without every factor's keys: each factor alone
+    partial.insert(X(0), values.atPose3(X(0)))
+    partial.insert(X(1), values.atPose3(X(1)))
+    np.testing.assert_allclose(batched[0].unwhitenedError(partial), single[0].unwhitenedError(partial), atol=1e-15)
