@@ -28,7 +28,7 @@ from camchain import constants
 from camchain.camera import CameraModel
 from camchain.errors import SolveError
 from camchain.geometry import transform_points
-from camchain.graph.dogleg import DoglegRun, dogleg_optimize
+from camchain.graph.optimizers import OptimiserRun, dogleg_optimize
 from camchain.graph.solve import (
     BASE_SIGMA, HUBER_K, ChainEstimate, ExtraFactors, Link, marginals_of, pose3, worst_per_neighbourhood,
 )
@@ -265,7 +265,7 @@ def _optimise(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, keys: lis
     converges in 24 steps (0.2 s), Levenberg–Marquardt crawls to its 400-step limit
     (4 s) at a higher error. A truly indeterminate graph gets very weak priors at the
     initial values (σ 10 rad and 100 m) and a last Levenberg–Marquardt try."""
-    try:  # gtsam's Cholesky dogleg, its iterates exactly, driven from Python (camchain.graph.dogleg: 2x faster)
+    try:  # gtsam's Cholesky dogleg, its iterates exactly, driven from Python (camchain.graph.optimizers: 2x faster)
         return dogleg_optimize(graph, values, max_iterations=400, relative_tol=relative_tol, absolute_tol=1e-12)
     except RuntimeError:
         log.debug("dogleg with MULTIFRONTAL_CHOLESKY failed on the LED graph")
@@ -295,7 +295,7 @@ class Solved:
     """One optimised LED graph: the graph, its optimiser, the optimum and the bend σ."""
 
     built: LedGraph
-    optimizer: gtsam.NonlinearOptimizer | DoglegRun
+    optimizer: gtsam.NonlinearOptimizer | OptimiserRun
     result: gtsam.Values
     bend_sigma_rad: float | None
 

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from gtsam.symbol_shorthand import L, X
 
-from camchain.graph.dogleg import dogleg_optimize
+from camchain.graph.optimizers import dogleg_optimize, lm_optimize
 from camchain.graph.tether_prior import BendBatch, smooth_bend_factor
 
 
@@ -38,6 +38,22 @@ def test_the_same_iterates_as_gtsams_dogleg(seed, relative_tol):
     theirs = gtsam.DoglegOptimizer(graph, start, params)
     expected = theirs.optimize()
     run, result = dogleg_optimize(graph, start, max_iterations=400, relative_tol=relative_tol, absolute_tol=1e-12)
+    assert run.iterations() == theirs.iterations() > 1
+    for k in range(10):
+        np.testing.assert_allclose(result.atPose3(X(k)).matrix(), expected.atPose3(X(k)).matrix(), atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("relative_tol", [1e-3, 1e-10])
+def test_the_same_iterates_as_gtsams_levenberg_marquardt(seed, relative_tol):
+    graph, start = _graph_and_start(seed)
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(100)
+    params.setRelativeErrorTol(relative_tol)
+    params.setAbsoluteErrorTol(1e-12)
+    theirs = gtsam.LevenbergMarquardtOptimizer(graph, start, params)
+    expected = theirs.optimize()
+    run, result = lm_optimize(graph, start, max_iterations=100, relative_tol=relative_tol, absolute_tol=1e-12)
     assert run.iterations() == theirs.iterations() > 1
     for k in range(10):
         np.testing.assert_allclose(result.atPose3(X(k)).matrix(), expected.atPose3(X(k)).matrix(), atol=1e-12)
