@@ -218,17 +218,22 @@ def build_led_graph(
         graph.add(factor)
     mount_keys = _add_mounts(chain, world_from_node, sorted({o.cam_id for o in obs}), graph, values)
     factor_link = []
+    noises: dict[float, gtsam.noiseModel.Base] = {}  # one (immutable) noise model per σ, one mount per camera
+    mounts: dict[int, gtsam.Pose3] = {}
     for o in obs:
-        base = gtsam.noiseModel.Isotropic.Sigma(2, float(o.sigma_px))
-        noise = (gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(HUBER_K), base)
-                 if robust and not unit_weights else base)
+        noise = noises.get(float(o.sigma_px))
+        if noise is None:
+            base = gtsam.noiseModel.Isotropic.Sigma(2, float(o.sigma_px))
+            noise = noises[float(o.sigma_px)] = (
+                gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(HUBER_K), base)
+                if robust and not unit_weights else base)
         uv, led = np.asarray(o.uv_px, dtype=float), L(3 * o.node_id + o.led_index)
         if o.cam_id in mount_keys:
             factor = gtsam.GenericProjectionFactorCal3DS2(uv, noise, C(o.cam_id), led, cal)
         else:
-            factor = gtsam.GenericProjectionFactorCal3DS2(
-                uv, noise, X(o.cam_id), led, cal, False, False, pose3(chain.nodes[o.cam_id].node_from_cam)
-            )
+            if o.cam_id not in mounts:
+                mounts[o.cam_id] = pose3(chain.nodes[o.cam_id].node_from_cam)
+            factor = gtsam.GenericProjectionFactorCal3DS2(uv, noise, X(o.cam_id), led, cal, False, False, mounts[o.cam_id])
         graph.add(factor)
         factor_link.append((graph.size() - 1, (o.cam_id, o.node_id), float(o.sigma_px)))
     keys = [X(n) for n in nodes] + [L(3 * n + k) for n, k in seen] + [C(c) for c in sorted(mount_keys)]

@@ -132,17 +132,18 @@ def _vote(j: int, live: list[Link], placed: dict[int, np.ndarray]) -> list[tuple
             candidates.append((link, pose, cov, placed[link.from_id] @ pose))
     best_support: list[int] = []
     best_key = None
-    for link_a, _, _, pred_a in candidates:
+    # Per candidate, once: its link's range, its key and its predicted position.
+    ranges = [np.linalg.norm(c[0].node_i_from_node_j[:3, 3]) for c in candidates]
+    link_keys = [(c[0].from_id, c[0].to_id) for c in candidates]
+    positions = [c[3][:3, 3] for c in candidates]
+    for a, (link_a, _, _, _) in enumerate(candidates):
         support = []
         used_links = set()
-        for b, (link_b, _, _, pred_b) in enumerate(candidates):
-            gate = GATE_BASE_M + GATE_PER_M * (
-                np.linalg.norm(link_a.node_i_from_node_j[:3, 3]) + np.linalg.norm(link_b.node_i_from_node_j[:3, 3])
-            )
-            key_b = (link_b.from_id, link_b.to_id)
+        for b, key_b in enumerate(link_keys):
+            gate = GATE_BASE_M + GATE_PER_M * (ranges[a] + ranges[b])
             if key_b in used_links:
                 continue
-            if np.linalg.norm(pred_a[:3, 3] - pred_b[:3, 3]) < gate:
+            if np.linalg.norm(positions[a] - positions[b]) < gate:
                 support.append(b)
                 used_links.add(key_b)
         # More agreeing links wins; then one whose triplet was unambiguous; then the
