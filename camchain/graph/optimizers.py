@@ -33,6 +33,8 @@ import math
 import gtsam
 import numpy as np
 
+from camchain.graph.tether_prior import evaluating
+
 DELTA_MIN = 1e-5  # gtsam's smallest trust region
 
 
@@ -85,13 +87,16 @@ def dogleg_optimize(
     error = graph.error(values)
     iterations = 0
     while iterations < max_iterations and math.isfinite(error) and error > 0.0:
-        bayes_tree = graph.linearize(values).eliminateMultifrontal(ordering)
+        with evaluating(values):
+            linear = graph.linearize(values)
+        bayes_tree = linear.eliminateMultifrontal(ordering)
         dx_u, dx_n = bayes_tree.optimizeGradientSearch(), bayes_tree.optimize()
         m_error = bayes_tree.error(gtsam.VectorValues.Zero(dx_u))
         while True:
             step = dogleg_point(delta, dx_u, dx_n)
             trial = values.retract(step)
-            trial_error = graph.error(trial)
+            with evaluating(trial):
+                trial_error = graph.error(trial)
             new_m_error = bayes_tree.error(step)
             if abs(error - trial_error) < 1e-15 or abs(m_error - new_m_error) < 1e-15:
                 rho = 0.5
@@ -137,7 +142,8 @@ def lm_optimize(
     dims = [(key, len(zeros.at(key))) for key in values.keys()]  # gtsam damps every variable, in key order
     while True:
         before = error
-        linear = graph.linearize(values)
+        with evaluating(values):
+            linear = graph.linearize(values)
         while True:  # tryLambda until it gives a step or gives up
             damped = gtsam.GaussianFactorGraph()
             damped.push_back(linear)
@@ -154,7 +160,8 @@ def lm_optimize(
                 linear_change = old_linear - linear.error(delta)
                 if linear_change >= 0:
                     trial = values.retract(delta)
-                    trial_error = graph.error(trial)
+                    with evaluating(trial):
+                        trial_error = graph.error(trial)
                     change = error - trial_error
                     if linear_change > np.finfo(float).eps * old_linear:
                         step_ok = change / linear_change > MIN_MODEL_FIDELITY

@@ -12,6 +12,10 @@ fact that resolves the P3P ambiguity in `camchain.vision.pnp`.
 
 from __future__ import annotations
 
+import contextlib
+import itertools
+from collections.abc import Iterator
+
 import gtsam
 import numpy as np
 
@@ -109,31 +113,44 @@ class BendBatch:
     linearisation); the first call at a new set of values computes every factor's
     residual and Jacobians in one vectorised pass (`bend_residuals_batch`), the others
     read theirs. A cached entry is used only if both its poses are bit-for-bit the ones
-    it was computed from, so the answer is that of the factor alone."""
+    it was computed from, so the answer is that of the factor alone; inside
+    `evaluating(values)` (the Python optimisers, `camchain.graph.optimizers`) it is
+    used for those very values without comparing (a third of the cost of a call)."""
 
     def __init__(self) -> None:
         self.pairs: list[tuple[int, int]] = []
-        # (pose bytes per factor, r, jac_i, jac_j); replaced whole, never edited
-        self._cache: tuple[list[bytes], np.ndarray, np.ndarray | None, np.ndarray | None] | None = None
+        # (the `evaluating` context it was computed in or None, pose bytes per factor or
+        # None, r, jac_i, jac_j); replaced whole, never edited
+        self._cache: tuple | None = None
 
     def add(self, key_i: int, key_j: int) -> int:
         self.pairs.append((key_i, key_j))
         return len(self.pairs) - 1
 
     def evaluate(self, index: int, values: gtsam.Values, jacobians) -> np.ndarray:  # type: ignore[no-untyped-def]
+        cache = self._cache
+        if _TRUSTED and values is _TRUSTED[-1][0]:  # inside `evaluating(values)`: no pose comparison
+            context = _TRUSTED[-1][1]
+            if cache is None or cache[0] != context or (jacobians is not None and cache[3] is None):
+                cache = self._compute(values, jacobians is not None, context)
+            if cache is not None:
+                return self._answer(cache, index, jacobians)
         key_i, key_j = self.pairs[index]
         pose_i, pose_j = values.atPose3(key_i).matrix(), values.atPose3(key_j).matrix()
         stamp = pose_i.tobytes() + pose_j.tobytes()
-        cache = self._cache
-        if cache is None or cache[0][index] != stamp or (jacobians is not None and cache[2] is None):
-            cache = self._compute(values, jacobians is not None)
-        if cache is None or cache[0][index] != stamp:  # values without every factor's keys
+        if cache is None or cache[1] is None or cache[1][index] != stamp or (jacobians is not None and cache[3] is None):
+            cache = self._compute(values, jacobians is not None, None)
+        if cache is None or cache[1][index] != stamp:  # values without every factor's keys
             return _error_alone(pose_i, pose_j, jacobians)
-        if jacobians is not None:
-            jacobians[0], jacobians[1] = cache[2][index], cache[3][index]  # type: ignore[index]
-        return cache[1][index]
+        return self._answer(cache, index, jacobians)
 
-    def _compute(self, values: gtsam.Values, with_jacobians: bool):  # type: ignore[no-untyped-def]
+    @staticmethod
+    def _answer(cache: tuple, index: int, jacobians) -> np.ndarray:  # type: ignore[no-untyped-def]
+        if jacobians is not None:
+            jacobians[0], jacobians[1] = cache[3][index], cache[4][index]
+        return cache[2][index]
+
+    def _compute(self, values: gtsam.Values, with_jacobians: bool, context: int | None):  # type: ignore[no-untyped-def]
         keys = {k for pair in self.pairs for k in pair}
         if not all(values.exists(k) for k in keys):
             return None
@@ -141,9 +158,28 @@ class BendBatch:
         world_from_i = np.array([pose[a] for a, _ in self.pairs])
         world_from_j = np.array([pose[b] for _, b in self.pairs])
         r, jac_i, jac_j = bend_residuals_batch(world_from_i, world_from_j, with_jacobians)
-        stamps = [pose[a].tobytes() + pose[b].tobytes() for a, b in self.pairs]
-        self._cache = (stamps, r, jac_i, jac_j)
+        stamps = None if context is not None else [pose[a].tobytes() + pose[b].tobytes() for a, b in self.pairs]
+        self._cache = (context, stamps, r, jac_i, jac_j)
         return self._cache
+
+
+#: The values an optimiser is evaluating the graph at, and a number for that evaluation
+#: (`evaluating`); the innermost last.
+_TRUSTED: list[tuple[gtsam.Values, int]] = []
+_CONTEXTS = itertools.count()
+
+
+@contextlib.contextmanager
+def evaluating(values: gtsam.Values) -> Iterator[None]:
+    """Within it, bend factors called at ``values`` itself (the same Python object,
+    which the caller holds and leaves unchanged throughout: one `graph.linearize` or
+    `graph.error`) read their batch without comparing poses: each entry of the
+    context computes the batch once, afresh."""
+    _TRUSTED.append((values, next(_CONTEXTS)))
+    try:
+        yield
+    finally:
+        _TRUSTED.pop()
 
 
 def _error_alone(pose_i: np.ndarray, pose_j: np.ndarray, jacobians) -> np.ndarray:  # type: ignore[no-untyped-def]

@@ -54,3 +54,29 @@ def test_batched_bend_factors_equal_the_single_ones():
     partial.insert(X(0), values.atPose3(X(0)))
     partial.insert(X(1), values.atPose3(X(1)))
     np.testing.assert_allclose(batched[0].unwhitenedError(partial), single[0].unwhitenedError(partial), atol=1e-15)
+
+
+def test_bend_factors_inside_an_evaluation_context_give_the_same_numbers():
+    from gtsam.symbol_shorthand import X
+
+    from camchain.graph.tether_prior import BendBatch, evaluating, smooth_bend_factor
+
+    rng = np.random.default_rng(4)
+    values = gtsam.Values()
+    for k in range(6):
+        values.insert(X(k), gtsam.Pose3(gtsam.Rot3.Expmap(rng.normal(0, 0.3, 3)), rng.normal(0, 1, 3)))
+    batch = BendBatch()
+    graph = gtsam.NonlinearFactorGraph()
+    for k in range(5):
+        graph.add(smooth_bend_factor(X(k), X(k + 1), 0.01, 5.0, batch))
+    expected = graph.linearize(values).augmentedJacobian(), graph.error(values)
+    moved = values.retract(gtsam.VectorValues.Zero(graph.linearize(values).gradientAtZero()))
+    moved.update(X(3), values.atPose3(X(3)).retract(np.full(6, 0.2)))
+    for at in (values, moved, values):  # a new context each time: never the last one's batch
+        with evaluating(at):
+            linear, error = graph.linearize(at), graph.error(at)
+        np.testing.assert_allclose(linear.augmentedJacobian(), graph.linearize(at).augmentedJacobian(), atol=1e-12)
+        assert error == graph.error(at)
+    with evaluating(values):
+        np.testing.assert_allclose(graph.linearize(values).augmentedJacobian(), expected[0], atol=1e-12)
+        assert graph.error(moved) != expected[1]  # other values inside the context: compared as usual
