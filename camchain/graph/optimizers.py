@@ -153,7 +153,9 @@ def lm_optimize(
             step_ok = stop = False
             try:
                 delta = damped.eliminateMultifrontal(ordering).optimize()
-            except RuntimeError:  # indeterminate at this λ: damp harder
+            except RuntimeError as exc:  # indeterminate at this λ: damp harder (gtsam catches only that)
+                if "ndetermina" not in str(exc):
+                    raise
                 delta = None
             if delta is not None:
                 old_linear = linear.error(gtsam.VectorValues.Zero(delta))
