@@ -50,13 +50,17 @@ def solve_rejecting_outliers(
     def solve(with_marginals: bool) -> ChainEstimate:
         # The same links as the last solve (no link dropped, switched or readmitted
         # since): the same optimum, so only its marginals are new (zero iterations).
+        # Otherwise the solve starts from the last optimum, which differs from the new
+        # one only where the dropped, switched or readmitted links pulled (each round used
+        # to restart from the consensus start: 80 LM iterations instead of 35 on the
+        # 121-node s-curve, the same refined chain to 1e-7 m on the benchmark's seven cases).
         same = bool(last) and len(last[0][0]) == len(kept) and all(a is b for a, b in zip(last[0][0], kept))
         if same and not with_marginals:
             return last[0][1]
         estimate = solve_chain(
             chain.node_count, kept, chain.world_from_base, robust=robust,
             bend_sigma_rad=bend_sigma_rad, marginals=with_marginals,
-            initial_world_from_node=last[0][1].world_from_node if same else start.world_from_node,
+            initial_world_from_node=last[0][1].world_from_node if last else start.world_from_node,
             no_bend_prior=no_bend_prior, extra_factors=extra_factors, max_iterations=0 if same else 100,
         )
         if same:
