@@ -9,7 +9,8 @@ case's fastest (the machine is shared). "solve" is everything after detection an
 outlier rounds, sheath fallback, the joint per-LED refinement with its bend-prior
 rescaling, partial views and the marginals; it does not include the Cramér–Rao bound,
 which `camchain run` computes for scoring only (result.json's "bound"). Also printed:
-the robot's error under both (they should agree to numerical noise).
+the robot's error under both (they should agree to numerical noise) and how many links
+the new code used, "same" if the old used exactly those.
 
     python3 benchmarks/bench_solve.py [--cases s-curve:30,random:30:3,random:30:7:hw,s-curve:120]
         [--baseline REV] [--reps 3] [--node-design NAME] [--cache DIR]
