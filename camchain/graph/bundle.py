@@ -218,15 +218,11 @@ def build_led_graph(
         graph.add(factor)
     mount_keys = _add_mounts(chain, world_from_node, sorted({o.cam_id for o in obs}), graph, values)
     factor_link = []
-    noises: dict[float, gtsam.noiseModel.Base] = {}  # one (immutable) noise model per σ, one mount per camera
-    mounts: dict[int, gtsam.Pose3] = {}
+    mounts: dict[int, gtsam.Pose3] = {}  # one mount pose per camera
     for o in obs:
-        noise = noises.get(float(o.sigma_px))
-        if noise is None:
-            base = gtsam.noiseModel.Isotropic.Sigma(2, float(o.sigma_px))
-            noise = noises[float(o.sigma_px)] = (
-                gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(HUBER_K), base)
-                if robust and not unit_weights else base)
+        base = gtsam.noiseModel.Isotropic.Sigma(2, float(o.sigma_px))
+        noise = (gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(HUBER_K), base)
+                 if robust and not unit_weights else base)
         uv, led = np.asarray(o.uv_px, dtype=float), L(3 * o.node_id + o.led_index)
         if o.cam_id in mount_keys:
             factor = gtsam.GenericProjectionFactorCal3DS2(uv, noise, C(o.cam_id), led, cal)
