@@ -86,12 +86,15 @@ def dogleg_optimize(
     ordering = gtsam.Ordering.ColamdNonlinearFactorGraph(graph)
     error = graph.error(values)
     iterations = 0
+    zeros: gtsam.VectorValues | None = None
     while iterations < max_iterations and math.isfinite(error) and error > 0.0:
         with evaluating(values):
             linear = graph.linearize(values)
         bayes_tree = linear.eliminateMultifrontal(ordering)
         dx_u, dx_n = bayes_tree.optimizeGradientSearch(), bayes_tree.optimize()
-        m_error = bayes_tree.error(gtsam.VectorValues.Zero(dx_u))
+        if zeros is None:  # the same variables every iteration: one zero vector
+            zeros = gtsam.VectorValues.Zero(dx_u)
+        m_error = bayes_tree.error(zeros)
         while True:
             step = dogleg_point(delta, dx_u, dx_n)
             trial = values.retract(step)
@@ -138,7 +141,7 @@ def lm_optimize(
     lam, iterations = LAMBDA_INITIAL, 0
     if error <= 0.0 or max_iterations <= 0:
         return OptimiserRun(0), values
-    zeros = values.zeroVectors()
+    zeros = values.zeroVectors()  # the zero step
     dims = [(key, len(zeros.at(key))) for key in values.keys()]  # gtsam damps every variable, in key order
     while True:
         before = error
@@ -158,7 +161,7 @@ def lm_optimize(
                     raise
                 delta = None
             if delta is not None:
-                old_linear = linear.error(gtsam.VectorValues.Zero(delta))
+                old_linear = linear.error(zeros)
                 linear_change = old_linear - linear.error(delta)
                 if linear_change >= 0:
                     trial = values.retract(delta)
