@@ -28,11 +28,12 @@ from camchain import constants
 from camchain.camera import CameraModel
 from camchain.errors import SolveError
 from camchain.geometry import transform_points
+from camchain.graph.optimizers import OptimiserRun, dogleg_optimize
 from camchain.graph.solve import (
     BASE_SIGMA, HUBER_K, ChainEstimate, ExtraFactors, Link, marginals_of, pose3, worst_per_neighbourhood,
 )
 from camchain.spec import ChainSpec
-from camchain.graph.tether_prior import smooth_bend_factor
+from camchain.graph.tether_prior import BendBatch, smooth_bend_factor
 from camchain.graph.variance import variance_factor
 
 log = logging.getLogger(__name__)
@@ -207,15 +208,17 @@ def build_led_graph(
         # the tether turned sharply (a wrap then a straight run is not an even bend). A
         # sheath-span measurement (Link.sheath_span) adds to the prior instead.
         sheath_spans = {(ln.from_id, ln.to_id) for ln in pose_links if not ln.sheath_span}
+        batch = BendBatch()
         for a, b in zip(nodes[:-1], nodes[1:]):
             if (a, b) not in sheath_spans:
                 graph.add(smooth_bend_factor(X(a), X(b), bend_sigma_rad * (b - a) ** 2,  # σ grows as span² (tether_prior)
-                                               None if unit_weights else 5.0))
+                                               None if unit_weights else 5.0, batch))
                 bend_factors.append(graph.size() - 1)
     for factor in extra_factors(nodes) if extra_factors is not None else ():
         graph.add(factor)
     mount_keys = _add_mounts(chain, world_from_node, sorted({o.cam_id for o in obs}), graph, values)
     factor_link = []
+    mounts: dict[int, gtsam.Pose3] = {}  # one mount pose per camera
     for o in obs:
         base = gtsam.noiseModel.Isotropic.Sigma(2, float(o.sigma_px))
         noise = (gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(HUBER_K), base)
@@ -224,9 +227,9 @@ def build_led_graph(
         if o.cam_id in mount_keys:
             factor = gtsam.GenericProjectionFactorCal3DS2(uv, noise, C(o.cam_id), led, cal)
         else:
-            factor = gtsam.GenericProjectionFactorCal3DS2(
-                uv, noise, X(o.cam_id), led, cal, False, False, pose3(chain.nodes[o.cam_id].node_from_cam)
-            )
+            if o.cam_id not in mounts:
+                mounts[o.cam_id] = pose3(chain.nodes[o.cam_id].node_from_cam)
+            factor = gtsam.GenericProjectionFactorCal3DS2(uv, noise, X(o.cam_id), led, cal, False, False, mounts[o.cam_id])
         graph.add(factor)
         factor_link.append((graph.size() - 1, (o.cam_id, o.node_id), float(o.sigma_px)))
     keys = [X(n) for n in nodes] + [L(3 * n + k) for n, k in seen] + [C(c) for c in sorted(mount_keys)]
@@ -263,12 +266,15 @@ def _optimise(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, keys: lis
     converges in 24 steps (0.2 s), Levenberg–Marquardt crawls to its 400-step limit
     (4 s) at a higher error. A truly indeterminate graph gets very weak priors at the
     initial values (σ 10 rad and 100 m) and a last Levenberg–Marquardt try."""
-    for solver in ("MULTIFRONTAL_CHOLESKY", "MULTIFRONTAL_QR"):
-        try:
-            optimizer = _optimizer(gtsam.DoglegParams, gtsam.DoglegOptimizer, graph, values, solver, relative_tol)
-            return optimizer, optimizer.optimize()
-        except RuntimeError:
-            log.debug("dogleg with %s failed on the LED graph", solver)
+    try:  # gtsam's Cholesky dogleg, its iterates exactly, driven from Python (camchain.graph.optimizers: 2x faster)
+        return dogleg_optimize(graph, values, max_iterations=400, relative_tol=relative_tol, absolute_tol=1e-12)
+    except RuntimeError:
+        log.debug("dogleg with MULTIFRONTAL_CHOLESKY failed on the LED graph")
+    try:
+        optimizer = _optimizer(gtsam.DoglegParams, gtsam.DoglegOptimizer, graph, values, "MULTIFRONTAL_QR", relative_tol)
+        return optimizer, optimizer.optimize()
+    except RuntimeError:
+        log.debug("dogleg with MULTIFRONTAL_QR failed on the LED graph")
     pose_noise = gtsam.noiseModel.Diagonal.Sigmas(np.array([10.0] * 3 + [100.0] * 3))
     point_noise = gtsam.noiseModel.Isotropic.Sigma(3, 100.0)
     for key in keys:
@@ -290,7 +296,7 @@ class Solved:
     """One optimised LED graph: the graph, its optimiser, the optimum and the bend σ."""
 
     built: LedGraph
-    optimizer: gtsam.NonlinearOptimizer
+    optimizer: gtsam.NonlinearOptimizer | OptimiserRun
     result: gtsam.Values
     bend_sigma_rad: float | None
 
