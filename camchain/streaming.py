@@ -42,6 +42,7 @@ from camchain.graph.stream_factors import (
     EPOCH_STRIDE, TIE_SIGMA, MotionModel, drift, intrinsics_key, moved_led_tie, seen_led_epoch, seen_led_key, bend_key, bend_offset_drift, bend_offset_prior, bend_tie, camera_key, led_key, led_tie, motion_factor, mount_key, mount_tie, offset_key, pose_key,
 )
 from camchain.pipeline import LocaliserConfig, localise
+from camchain.stream_converge import converged
 from camchain.stream_late import GATE_CHI2, LateFrames  # noqa: F401 (GATE_CHI2: where it was)
 from camchain.stream_schedule import RELINEARIZE_THRESHOLD, UPDATE_STEPS, relinearise, smoother_params  # noqa: F401
 from camchain.stream_track import TrackState, track_epoch
@@ -87,13 +88,13 @@ class Localiser(LateFrames):
     `stream_schedule.CALIBRATION_HOLD`; default False: at the per-epoch threshold),
     ``smoothed_covariances`` (False: an epoch leaving the window keeps its poses, its
     covariances NaN; None, the default: False with ``relinearize_skip`` > 1, where each
-    takes minutes at 31 nodes).
+    takes minutes at 31 nodes), ``converge`` (`camchain.stream_converge`; None: with skip 1).
     """
 
     def __init__(self, chain: ChainSpec, config: LocaliserConfig | None = None, motion: MotionModel | None = None,
                  *, window: int = WINDOW_EPOCHS, covariances: str = "all", tracking: bool = False,
                  check_epochs: int = CHECK_EPOCHS, relinearize_skip: int = 1, marginalise_every: int = 1,
-                 hold_calibration: bool = False, smoothed_covariances: bool | None = None):
+                 hold_calibration: bool = False, smoothed_covariances: bool | None = None, converge: bool | None = None):
         if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
             raise ConfigError(f"the smoother's window must be a whole number of epochs >= 1, got {window!r}")
         if covariances not in ("all", "robot", "none"):
@@ -115,6 +116,7 @@ class Localiser(LateFrames):
         # at 31 nodes, minutes after nine partial updates (relinearize_skip 10).
         self.smoothed_covariances = (self.relinearize_skip == 1 if smoothed_covariances is None
                                      else bool(smoothed_covariances))
+        self.converge = self.relinearize_skip == 1 if converge is None else bool(converge)  # a batch step an epoch
         self._track = TrackState()
         self.track_log: list[tuple[int, str]] = []  # (epoch, why) of each snapshot tracking fell back to
         self.chain = chain
@@ -180,7 +182,7 @@ class Localiser(LateFrames):
         detections = {det.node_id: det for _, det in sorted(self._messages, key=lambda m: m[0]) if det.node_id not in latest}
         stamps = [f.timestamp_s for f in frames] + [t for t, det in self._messages if det.node_id not in latest]
         messages, self._pending, self._messages = self._messages, [], []
-        t = time_s if time_s is not None else (float(np.median(stamps)) if stamps else self._now())
+        t = time_s if time_s is not None else (float(np.median(stamps)) if stamps else (self._times or [0.0])[-1])
         times = {f.node_id: float(f.timestamp_s) for f in frames}
         times.update({det.node_id: float(tm) for tm, det in messages if det.node_id in detections})
         t0 = time.perf_counter()
@@ -345,9 +347,6 @@ class Localiser(LateFrames):
             log.warning("no covariance for %s: %s", gtsam.DefaultKeyFormatter(key),
                         str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__)
             return np.full((9, 9) if gtsam.Symbol(key).chr() == ord("k") else (6, 6), np.nan)
-
-    def _now(self) -> float:
-        return self._times[-1] if self._times else 0.0
 
     def _restart(self, epoch: int) -> None:
         """A fresh smoother from ``epoch`` on (static calibration back to its stated
@@ -546,5 +545,6 @@ class Localiser(LateFrames):
         stamps.update({key: float(latest) for key in self._static})
         self._isam.update(graph, values, stamps)
         relinearise(self._isam, self.relinearize_skip, latest, [k for k in values.keys() if k not in self._static])
-        self._values = self._isam.calculateEstimate()
+        # iSAM2's Gauss–Newton can diverge: checked by a trust-region solve (`stream_converge`)
+        self._values, self._isam = converged(self._isam, self._values, values, self.converge)
         self._solve_s = (time.perf_counter() - t1, t1 - t0)
