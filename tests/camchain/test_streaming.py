@@ -19,6 +19,7 @@ from camchain.spec import DEFAULT_DESIGN
 from camchain.graph.stream_factors import (
     MotionModel, bend_key, bend_tie, camera_key, led_key, moved_led_tie, seen_led_key, led_tie, motion_factor, mount_key, mount_tie, offset_key, pose_key,
 )
+from camchain.stream_converge import window_graph
 from camchain.stream_data import EpochInput
 from camchain.streaming import Localiser
 
@@ -327,3 +328,25 @@ def test_a_real_time_schedule_leaves_the_leaving_epochs_covariances_out_unless_a
     assert not Localiser(chain, relinearize_skip=10).smoothed_covariances  # minutes each at 31 nodes
     assert Localiser(chain, relinearize_skip=10, smoothed_covariances=True).smoothed_covariances
     assert not Localiser(chain, smoothed_covariances=False).smoothed_covariances
+
+
+def test_the_estimate_is_the_windows_optimum_when_gauss_newton_diverges():
+    """Frame sets 2.5 s apart (the dynamic scenario's 8 over its drive), each epoch's
+    start 0.1 rad off: iSAM2's Gauss–Newton steps alone left the window's error at
+    351-2e4 where a trust-region solve of the same factors reaches 75-105
+    (`camchain.stream_converge`). The estimate must be the window's optimum, and its σ
+    that of the optimum (iSAM2 rebuilt there)."""
+    spec = chain(mount_sigma_rad=MOUNT_SIGMA)
+    rng = np.random.default_rng(0)
+    loc = Localiser(spec)
+    params = gtsam.DoglegParams()
+    params.setRelativeErrorTol(1e-10)
+    for k in range(4):
+        poses = true_poses(spec, 2.5 * k)
+        loc.add_epoch(EpochInput(2.5 * k, start_near(poses, rng, 0.1), pixels(spec, poses, rng)))
+        graph = window_graph(loc._isam)
+        optimum = gtsam.DoglegOptimizer(graph, loc._values, params).optimize()
+        assert graph.error(loc._values) < 1.001 * graph.error(optimum)
+        est = loc.estimate(k)
+        sigma = np.sqrt(np.diag(est.position_cov_world(5)))
+        assert np.all(np.abs(est.world_from_node[5][:3, 3] - optimum.atPose3(pose_key(k, 5)).translation()) < 0.1 * sigma)
