@@ -15,7 +15,10 @@ batch refinement's optimiser, `camchain.graph.bundle`), and iSAM2 is rebuilt at 
 optimum when it is better: its Bayes tree is then linearised where the estimate is, so
 the marginal covariances are the estimate's (Laplace) covariance, not that of a point
 the estimate has left. A window iSAM2 already solved costs one error evaluation and a
-dogleg run that stops at once.
+dogleg run that stops at once; one that diverged, a batch solve (median update 0.13 →
+0.45 s there). `benchmarks/stream_vs_batch.py`, robot RMS (median) and NEES smoothed,
+before → after: seeds 11–20 2.41 m (0.69 m), 56.8 → 0.60 m (0.53 m), 4.0 (frame by
+frame 1.53 m); fresh seeds 21–30 1.73 m, 45.1 → 0.65 m, 5.5 (frame by frame 1.60 m).
 """
 
 from __future__ import annotations
