@@ -17,6 +17,16 @@ degrees and metres out, where the solve's robust bend prior can no longer pull i
 So each placed node's axis is also pulled towards the smooth-bend prediction (node i's
 axis reflected about the chord, `camchain.graph.tether_prior`), by the precision-weighted
 mean of the two (a one-step Kalman update of the tilt), its roll kept from the link.
+
+The position vote cannot see a face-on triplet's mirror ambiguity: seen obliquely, its
+two P3P roots put node j at the same place, tilted apart by tens of degrees, and only
+the smooth-bend prior chose between them — wrongly where the tether kinks (at a wall).
+The tilt decides what node j's own camera sees: under the wrong tilt its views of the
+nodes ahead land metres from where the cameras behind it see them. So after the
+position vote, the node's tilt is voted too (`_orient`): each root of each agreeing
+link is a hypothesis, supported by the agreeing links with a root of the same tilt and
+by the links out of node j whose predictions of a node ahead agree with another
+camera's; the prior's own choice wins ties.
 """
 
 from __future__ import annotations
@@ -25,14 +35,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from camchain.geometry import rotation_from_rotvec
-from camchain.graph.solve import Link
+from camchain.geometry import rotation_from_rotvec, rotvec_from_rotation
+from camchain.graph.solve import LINK_MIN_SIGMA_ROT_RAD, Link
 
 # Predictions of one node from different cameras agree when their positions are closer
 # than this: a base tolerance plus a share of the range, since a camera's small
 # orientation error (a few degrees) moves what it sees by range × angle.
 GATE_BASE_M = 0.08
 GATE_PER_M = 0.08
+# Two roots' tilts (node j's axis in the world) are one hypothesis when the angle between
+# them is within χ²(2 dof, 99.9 %) of their stated tilt variances plus the solve's floor
+# (`LINK_MIN_SIGMA_ROT_RAD`) each: the axis direction has two degrees of freedom.
+TILT_CHI2_2DOF = 13.82
 
 
 @dataclass
@@ -106,6 +120,7 @@ def _walk(
         chosen = _vote(j, live, placed)
         if not chosen:
             continue
+        chosen = _orient(j, chosen, into, placed, banned)
         nearest = min(chosen, key=lambda c: (c[0].ambiguous, j - c[0].from_id))
         placed[j] = nearest[3] if bend_sigma_rad is None else bend_fused_start(
             placed[nearest[0].from_id], nearest[3], nearest[2], bend_sigma_rad * (j - nearest[0].from_id) ** 2)
@@ -151,6 +166,99 @@ def _vote(j: int, live: list[Link], placed: dict[int, np.ndarray]) -> list[tuple
         if best_key is None or key > best_key:
             best_key, best_support = key, support
     return [candidates[b] for b in best_support]
+
+
+def _orient(
+    j: int, chosen: list[tuple], into: dict[int, list[Link]], placed: dict[int, np.ndarray],
+    banned: frozenset[tuple[int, int]],
+) -> list[tuple]:
+    """The agreeing links of node j (`_vote`), each with its root of the tilt that most
+    links support: the agreeing links with a root of that tilt, and the links out of node
+    j whose predictions of a node ahead agree with another placed camera's (the mirror
+    root turns those by tens of degrees: metres at range). Ties keep the prior's roots
+    (alternatives[0] of the nearest camera's link), and where a root of another tilt is
+    as well supported the links' covariances cover it (`_covering`). Unchanged when no
+    link has a second root."""
+    if all(len(c[0].alternatives) < 2 for c in chosen):
+        return chosen
+    roots = [[(pose, cov, placed[c[0].from_id] @ pose) for pose, cov in (c[0].alternatives or ((c[1], c[2]),))]
+             for c in chosen]
+    ahead = _views_ahead(j, into, placed, banned)
+    nearest = min(range(len(chosen)), key=lambda n: (chosen[n][0].ambiguous, j - chosen[n][0].from_id))
+    hypotheses = []  # (key, picks, world pose, covariance)
+    for n, link_roots in enumerate(roots):
+        for rank, (_, cov_h, world_h) in enumerate(link_roots):
+            picks = [_same_tilt(world_h, cov_h, mine) for mine in roots]
+            support = sum(p is not None for p in picks) + _ahead_support(world_h, ahead)
+            hypotheses.append(((support, rank == 0 and n == nearest, rank == 0), picks, world_h, cov_h))
+    best = max(range(len(hypotheses)), key=lambda h: hypotheses[h][0])  # first of equals: the prior's order
+    key, picks, world_h, cov_h = hypotheses[best]
+    # A hypothesis of another tilt as well supported: the views cannot tell (no other
+    # camera sees node j or what it sees), so the links cover both (`_covering`).
+    rival = next((h for h in hypotheses if h[0][0] == key[0] and _same_tilt(world_h, cov_h, [(None, h[3], h[2])])
+                  is None), None)
+    out = []
+    for m, (c, p) in enumerate(zip(chosen, picks)):
+        if p is None:
+            out.append(c)
+            continue
+        pose, cov, world = roots[m][p]
+        other = None if rival is None else rival[1][m]
+        if other is not None and other != p:
+            cov = _covering(pose, cov, roots[m][other][0])
+        out.append((c[0], pose, cov, world))
+    return out
+
+
+def _covering(pose: np.ndarray, covariance: np.ndarray, other: np.ndarray) -> np.ndarray:
+    """``covariance`` (6×6, tangent at ``pose``: ω then v, right perturbation) widened
+    to the second moment about ``pose`` of an even mixture of it and ``other``:
+    Σ + ½·δδᵀ with δ = Log(pose⁻¹·other) (first order; the other root's own Σ is about
+    the same). The two mirror roots are then ≈ 1.4σ apart, not tens of σ."""
+    delta = np.concatenate([rotvec_from_rotation(pose[:3, :3].T @ other[:3, :3]),
+                            pose[:3, :3].T @ (other[:3, 3] - pose[:3, 3])])
+    return covariance + 0.5 * np.outer(delta, delta)
+
+
+def _same_tilt(world_h: np.ndarray, cov_h: np.ndarray, link_roots: list[tuple]) -> int | None:
+    """Index of the root of ``link_roots`` (pose, covariance, world pose) whose axis is
+    nearest hypothesis ``world_h``'s, if within the tilt gate (`TILT_CHI2_2DOF`)."""
+    var_h = max(cov_h[1, 1], cov_h[2, 2])
+    best, best_angle = None, np.inf
+    for k, (_, cov, world) in enumerate(link_roots):
+        angle = float(np.arccos(np.clip(world_h[:3, 0] @ world[:3, 0], -1.0, 1.0)))
+        var = var_h + max(cov[1, 1], cov[2, 2]) + 2.0 * LINK_MIN_SIGMA_ROT_RAD**2
+        if angle**2 < TILT_CHI2_2DOF * var and angle < best_angle:
+            best, best_angle = k, angle
+    return best
+
+
+def _views_ahead(
+    j: int, into: dict[int, list[Link]], placed: dict[int, np.ndarray], banned: frozenset[tuple[int, int]],
+) -> list[tuple[Link, list[tuple[np.ndarray, float]]]]:
+    """Each link out of node j with the poses (world) that the placed cameras other
+    than j predict for its node, and their ranges (m)."""
+    out = []
+    for m in range(j + 1, max(into, default=0) + 1):
+        mine = [ln for ln in into.get(m, []) if ln.from_id == j and (j, m) not in banned]
+        others = [(placed[ln.from_id] @ ln.node_i_from_node_j, float(np.linalg.norm(ln.node_i_from_node_j[:3, 3])))
+                  for ln in into.get(m, []) if ln.from_id in placed and ln.from_id != j
+                  and (ln.from_id, ln.to_id) not in banned]
+        if mine and others:
+            out.append((mine[0], others))
+    return out
+
+
+def _ahead_support(world_from_j: np.ndarray, ahead: list[tuple[Link, list[tuple[np.ndarray, float]]]]) -> int:
+    """How many nodes ahead node j's camera, at ``world_from_j``, sees where another
+    camera does (the position gate of `_vote`)."""
+    count = 0
+    for link, others in ahead:
+        predicted = world_from_j @ link.node_i_from_node_j
+        reach = float(np.linalg.norm(link.node_i_from_node_j[:3, 3]))
+        count += any(np.linalg.norm(predicted[:3, 3] - other[:3, 3]) < GATE_BASE_M + GATE_PER_M * (reach + other_reach)
+                     for other, other_reach in others)
+    return count
 
 
 def bend_fused_start(

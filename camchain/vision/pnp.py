@@ -60,6 +60,7 @@ class PnpSolution:
     covariance : (6, 6) of node_i_from_node_j, gtsam tangent order (rotation, then
         translation), right perturbation (node_i_from_node_j · Exp(ξ))
     candidates : number of P3P solutions; plausible: how many passed the physical prior
+        (the 45° bend gate; those within the tight gate first)
     prior_cost_rad : angle between the chosen axis and the smooth-bend prediction
     runner_up_cost_rad : the same for the next plausible solution (inf if none)
     reprojection_px : RMS reprojection error of the chosen solution
@@ -455,11 +456,13 @@ def solve_triplet(
         (beyond if loose else scored).append((cost, cam_from_node, node_i_from_node_j))
     # The tight gate chooses among solutions; it never rejects the last one the 45° gate
     # lets through (it did, wrongly, on held-out shapes 104 and 114: the face-on ring's
-    # tilt σ from the linearisation is optimistic near the double root).
-    scored = scored or beyond
-    if not scored:
+    # tilt σ from the linearisation is optimistic near the double root). Nor does it
+    # drop the roots beyond it: a tether kinking at a wall bends that unevenly (a
+    # measured 35° median at 4 spans on the dynamic scenario), so they stay alternatives,
+    # after the gated ones, for the chain to choose (`camchain.graph.consensus`).
+    if not scored and not beyond:
         return None, "rejected: no P3P solution faces the camera, within reach, with a plausible bend"
-    scored.sort(key=lambda s: s[0])
+    scored = sorted(scored, key=lambda s: s[0]) + sorted(beyond, key=lambda s: s[0])
     return _solution(scored, leds_in_node, pixels_uv, sigma_px, camera, led_sigma_m, len(solutions)), ""
 
 

@@ -177,10 +177,13 @@ def solve_batch(
     chosen: list[list[int]] = []
     for c in range(len(leds)):
         mine = np.flatnonzero(owner == c)
-        scored = [r for r in mine if ok[r] and not loose[r]] or [r for r in mine if ok[r] and loose[r]]
-        for r in scored:  # the cost as solve_triplet has it (np.dot's bits, not einsum's)
+        tight = [r for r in mine if ok[r] and not loose[r]]
+        wide = [r for r in mine if ok[r] and loose[r]]
+        for r in tight + wide:  # the cost as solve_triplet has it (np.dot's bits, not einsum's)
             cost[r] = float(np.arccos(np.clip(relative[r][:3, 0] @ smooth_bend_axis(relative[r][:3, 3]), -1, 1)))
-        chosen.append(sorted(scored, key=lambda r: cost[r]))  # stable: ties keep the root order
+        # stable: ties keep the root order; the roots beyond the tight gate stay as
+        # alternatives after the others (`solve_triplet`)
+        chosen.append(sorted(tight, key=lambda r: cost[r]) + sorted(wide, key=lambda r: cost[r]))
     flat = [r for rows in chosen for r in rows]
     covariance = dict(zip(flat, pose_covariances(roots[flat], leds[owner[flat]], camera, sigma_px[owner[flat]],
                                                  led_sigma_m[owner[flat]], widen=True)))

@@ -24,7 +24,7 @@ def ranked_roots(
     spans: np.ndarray, owner: np.ndarray, count: int,
 ) -> list[list[int]]:
     """Per triple (``count`` of them), the indices of its plausible roots, best prior cost
-    first: those within the tight bend gate, or, when none is, those the 45° gate lets
+    first: those within the tight bend gate, then those beyond it the 45° gate lets
     through (as `solve_triplet`). (R,) ok, cost, (R, 4, 4) roots with their (R, 3, 3)
     LEDs, (R, 3) σ, (R,) spans and (R,) owner. The tight gate (a covariance per root) is
     computed only where it can change the ranking: for triples with two plausible roots
@@ -37,7 +37,8 @@ def ranked_roots(
         if passes:
             (wide if beyond else tight)[c].append(r)
     costs = cost.tolist()
-    return [sorted(t or w, key=costs.__getitem__) for t, w in zip(tight, wide)]  # stable: ties keep root order
+    # stable: ties keep root order
+    return [sorted(t, key=costs.__getitem__) + sorted(w, key=costs.__getitem__) for t, w in zip(tight, wide)]
 
 
 def solutions(

@@ -91,6 +91,8 @@ def test_the_tight_gate_is_skipped_only_where_it_cannot_change_the_ranking():
     loose = beyond_tight_gate(poses, leds, sigma, CAM, cost, spans, ok)
     for c in range(120):
         mine = np.flatnonzero(owner == c)
-        scored = [r for r in mine if ok[r] and not loose[r]] or [r for r in mine if ok[r] and loose[r]]
-        assert rows[c] == sorted(scored, key=lambda r: cost[r])  # as solve_triplet ranks them
+        tight = [r for r in mine if ok[r] and not loose[r]]
+        wide = [r for r in mine if ok[r] and loose[r]]
+        # as solve_triplet ranks them: within the tight gate first, then beyond it
+        assert rows[c] == sorted(tight, key=lambda r: cost[r]) + sorted(wide, key=lambda r: cost[r])
     assert loose[ok].any() and not loose[ok].all()  # the gate decided some
