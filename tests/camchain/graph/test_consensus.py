@@ -68,3 +68,38 @@ def test_a_wrong_link_that_wins_its_nodes_vote_is_outvoted_down_the_chain():
     # With the walk alone, the wrong view would have stood and camera 4's three views
     # beyond node 4 gone: a walk that keeps fewer links never replaces it.
     assert len(start.links) == len(links) - 1
+
+
+def _mirror_case():
+    """A bent chain of 5 nodes whose node 2 is seen once, by node 1's camera, as a P3P
+    pair: the prior's pick tilted 40° off (a mirror root: same place, other tilt), the
+    truth second."""
+    poses = _bent_chain(5, 3)
+    cov = np.diag([1e-4, 3e-3, 3e-3, 1e-4, 1e-4, 1e-4])  # a face-on view: tilt σ ≈ 3°
+    true_12 = invert_pose(poses[1]) @ poses[2]
+    mirror_12 = true_12 @ make_pose(rotation_from_rotvec(np.deg2rad([0.0, 40.0, 0.0])), np.zeros(3))
+    seen = Link(1, 2, mirror_12, cov, alternatives=((mirror_12, cov), (true_12, cov)))
+    return poses, cov, seen
+
+
+def test_a_mirror_root_is_outvoted_by_what_its_nodes_camera_sees_ahead():
+    poses, cov, seen = _mirror_case()
+    pairs = [(0, 1), (1, 3), (2, 3), (2, 4), (3, 4)]
+    links = [seen] + [Link(i, j, invert_pose(poses[i]) @ poses[j], cov) for i, j in pairs]
+    start = consensus_start(5, links, poses[0])
+    # Under the mirror tilt node 2's camera sees node 3 0.7 m from where node 1's does.
+    assert not start.rejected
+    for k in range(5):
+        np.testing.assert_allclose(start.world_from_node[k], poses[k], atol=1e-9)
+
+
+def test_an_undecided_mirror_root_is_covered_by_the_links_covariance():
+    poses, cov, seen = _mirror_case()
+    links = [seen] + [Link(i, j, invert_pose(poses[i]) @ poses[j], cov) for i, j in [(0, 1), (2, 3), (3, 4)]]
+    start = consensus_start(5, links, poses[0])
+    kept = next(ln for ln in start.links if (ln.from_id, ln.to_id) == (1, 2))
+    np.testing.assert_allclose(kept.node_i_from_node_j, seen.node_i_from_node_j)  # nothing else: the prior's
+    # The other root is within the kept link's σ (it was 13 σ out: a confident mirror).
+    delta = np.deg2rad([0.0, -40.0, 0.0])
+    assert delta @ np.linalg.solve(kept.covariance[:3, :3], delta) < 3.0
+    np.testing.assert_allclose(kept.covariance[3:, 3:], cov[3:, 3:])  # the roots share the place

@@ -156,3 +156,19 @@ def test_covariance_predicts_the_scatter_of_noisy_solutions():
     # Measured over seeds 5-24 (300 draws each): 0.80-0.93, mean 0.87 (this seed 0.86):
     # the stated covariance is a little conservative.
     assert 0.75 < np.linalg.norm(scatter) / np.linalg.norm(stated) < 1.0
+
+
+def test_a_kinked_spans_true_root_beyond_the_tight_gate_stays_an_alternative():
+    # Two spans: straight for 1.8 m, then a 30° kink over the last 0.2 m (a wall). The
+    # true root misses the smooth-bend prediction by 26°, beyond the tight gate (2 ×
+    # 6.3° + 3σ of tilt); its mirror root fits the pixels as well and is within it. The
+    # prior prefers the mirror; the true root must stay among the alternatives for the
+    # chain to choose (it was dropped: a confident link turned ~25° the wrong way).
+    plane = 3.67
+    truth = arc(1.8, 0.0, plane + 1.0) @ arc(0.2, np.deg2rad(30.0) / 0.2, plane)
+    sol, why = solve_triplet(LEDS, pixels_of(truth), np.full(3, 0.2), CAM, NODE_FROM_CAM, max_range_m(2), spans=2)
+    assert sol is not None, why
+    errors = [pose_error(pose, truth) for pose, _ in sol.alternatives]
+    assert errors[0][1] > np.deg2rad(10.0)  # the prior's pick is the mirror root
+    assert any(dist < 2e-3 and angle < np.deg2rad(0.5) for dist, angle in errors[1:])
+    assert sol.plausible == len(sol.alternatives) == 2
