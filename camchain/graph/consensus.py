@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from camchain.geometry import rotation_from_rotvec, rotvec_from_rotation
+from camchain.geometry import rotation_from_rotvec
 from camchain.graph.solve import LINK_MIN_SIGMA_ROT_RAD, Link
 
 # Predictions of one node from different cameras agree when their positions are closer
@@ -176,48 +176,25 @@ def _orient(
     links support: the agreeing links with a root of that tilt, and the links out of node
     j whose predictions of a node ahead agree with another placed camera's (the mirror
     root turns those by tens of degrees: metres at range). Ties keep the prior's roots
-    (alternatives[0] of the nearest camera's link), and where a root of another tilt is
-    as well supported the links' covariances cover it (`_covering`). Unchanged when no
-    link has a second root."""
+    (alternatives[0] of the nearest camera's link). Unchanged when no link has a second
+    root."""
     if all(len(c[0].alternatives) < 2 for c in chosen):
         return chosen
     roots = [[(pose, cov, placed[c[0].from_id] @ pose) for pose, cov in (c[0].alternatives or ((c[1], c[2]),))]
              for c in chosen]
     ahead = _views_ahead(j, into, placed, banned)
     nearest = min(range(len(chosen)), key=lambda n: (chosen[n][0].ambiguous, j - chosen[n][0].from_id))
-    hypotheses = []  # (key, picks, world pose, covariance)
+    hypotheses = []  # (key, picks)
     for n, link_roots in enumerate(roots):
         for rank, (_, cov_h, world_h) in enumerate(link_roots):
             picks = [_same_tilt(world_h, cov_h, mine) for mine in roots]
             support = sum(p is not None for p in picks) + _ahead_support(world_h, ahead)
-            hypotheses.append(((support, rank == 0 and n == nearest, rank == 0), picks, world_h, cov_h))
-    best = max(range(len(hypotheses)), key=lambda h: hypotheses[h][0])  # first of equals: the prior's order
-    key, picks, world_h, cov_h = hypotheses[best]
-    # A hypothesis of another tilt as well supported: the views cannot tell (no other
-    # camera sees node j or what it sees), so the links cover both (`_covering`).
-    rival = next((h for h in hypotheses if h[0][0] == key[0] and _same_tilt(world_h, cov_h, [(None, h[3], h[2])])
-                  is None), None)
-    out = []
-    for m, (c, p) in enumerate(zip(chosen, picks)):
-        if p is None:
-            out.append(c)
-            continue
-        pose, cov, world = roots[m][p]
-        other = None if rival is None else rival[1][m]
-        if other is not None and other != p:
-            cov = _covering(pose, cov, roots[m][other][0])
-        out.append((c[0], pose, cov, world))
-    return out
-
-
-def _covering(pose: np.ndarray, covariance: np.ndarray, other: np.ndarray) -> np.ndarray:
-    """``covariance`` (6×6, tangent at ``pose``: ω then v, right perturbation) widened
-    to the second moment about ``pose`` of an even mixture of it and ``other``:
-    Σ + ½·δδᵀ with δ = Log(pose⁻¹·other) (first order; the other root's own Σ is about
-    the same). The two mirror roots are then ≈ 1.4σ apart, not tens of σ."""
-    delta = np.concatenate([rotvec_from_rotation(pose[:3, :3].T @ other[:3, :3]),
-                            pose[:3, :3].T @ (other[:3, 3] - pose[:3, 3])])
-    return covariance + 0.5 * np.outer(delta, delta)
+            hypotheses.append(((support, rank == 0 and n == nearest, rank == 0), picks))
+    picks = max(hypotheses, key=lambda h: h[0])[1]  # first of equals: the prior's order
+    # (Covering a tied mirror root in the link's covariance, Σ + ½δδᵀ, was tried: the
+    # per-LED refinement's marginals ignore it, and with it the streaming smoother put
+    # dynamic seed 30's robot 78 m off, its mounts self-calibrated to 1.8°.)
+    return [c if p is None else (c[0], *roots[m][p]) for m, (c, p) in enumerate(zip(chosen, picks))]
 
 
 def _same_tilt(world_h: np.ndarray, cov_h: np.ndarray, link_roots: list[tuple]) -> int | None:

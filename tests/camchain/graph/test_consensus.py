@@ -92,14 +92,3 @@ def test_a_mirror_root_is_outvoted_by_what_its_nodes_camera_sees_ahead():
     for k in range(5):
         np.testing.assert_allclose(start.world_from_node[k], poses[k], atol=1e-9)
 
-
-def test_an_undecided_mirror_root_is_covered_by_the_links_covariance():
-    poses, cov, seen = _mirror_case()
-    links = [seen] + [Link(i, j, invert_pose(poses[i]) @ poses[j], cov) for i, j in [(0, 1), (2, 3), (3, 4)]]
-    start = consensus_start(5, links, poses[0])
-    kept = next(ln for ln in start.links if (ln.from_id, ln.to_id) == (1, 2))
-    np.testing.assert_allclose(kept.node_i_from_node_j, seen.node_i_from_node_j)  # nothing else: the prior's
-    # The other root is within the kept link's σ (it was 13 σ out: a confident mirror).
-    delta = np.deg2rad([0.0, -40.0, 0.0])
-    assert delta @ np.linalg.solve(kept.covariance[:3, :3], delta) < 3.0
-    np.testing.assert_allclose(kept.covariance[3:, 3:], cov[3:, 3:])  # the roots share the place
