@@ -27,6 +27,8 @@ import logging
 
 import gtsam
 
+from camchain.graph.optimizers import dogleg_optimize
+
 log = logging.getLogger(__name__)
 
 #: A dogleg optimum replaces iSAM2's estimate when its error is lower by this fraction:
@@ -46,16 +48,22 @@ def window_graph(smoother: gtsam.IncrementalFixedLagSmoother) -> gtsam.Nonlinear
 
 
 def _dogleg(graph: gtsam.NonlinearFactorGraph, start: gtsam.Values) -> gtsam.Values | None:
-    for solver in ("MULTIFRONTAL_CHOLESKY", "MULTIFRONTAL_QR"):  # as the batch refinement
-        params = gtsam.DoglegParams()
-        params.setLinearSolverType(solver)
-        params.setMaxIterations(400)
-        params.setRelativeErrorTol(RELATIVE_TOL)
-        params.setAbsoluteErrorTol(1e-12)
-        try:
-            return gtsam.DoglegOptimizer(graph, start, params).optimize()
-        except RuntimeError:
-            log.debug("the window's dogleg solve with %s failed", solver)
+    """As the batch refinement (`camchain.graph.bundle._optimise`): gtsam's Cholesky
+    dogleg driven from Python (`camchain.graph.optimizers`: the same iterates), then
+    gtsam's QR dogleg."""
+    try:
+        return dogleg_optimize(graph, start, max_iterations=400, relative_tol=RELATIVE_TOL, absolute_tol=1e-12)[1]
+    except RuntimeError:
+        log.debug("the window's dogleg solve with MULTIFRONTAL_CHOLESKY failed")
+    params = gtsam.DoglegParams()
+    params.setLinearSolverType("MULTIFRONTAL_QR")
+    params.setMaxIterations(400)
+    params.setRelativeErrorTol(RELATIVE_TOL)
+    params.setAbsoluteErrorTol(1e-12)
+    try:
+        return gtsam.DoglegOptimizer(graph, start, params).optimize()
+    except RuntimeError:
+        log.debug("the window's dogleg solve with MULTIFRONTAL_QR failed")
     return None
 
 

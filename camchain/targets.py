@@ -72,12 +72,6 @@ TARGETS_HEADER = ("| target | options | robot median | RMS | mean NEES (95 % ban
                   "|---|---|---|---|---|---|---|")
 
 
-def target_by_name(name: str) -> AccuracyTarget:
-    if name not in TARGETS:
-        raise ConfigError(f"unknown target {name!r}; choose from {', '.join(TARGETS)}")
-    return TARGETS[name]
-
-
 def missing_conditions(options: dict[str, Any], default_hardware: bool) -> list[str]:
     """What of the targets' common conditions a sweep does not meet (its row says so)."""
     out = []
@@ -113,7 +107,8 @@ def judge_target(target: AccuracyTarget, summary: dict[str, Any], options: dict[
     misses = _misses(target, checks, rob, unplaced)
     conditions = missing_conditions(options, default_hardware)
     met = all(checks.values()) and not conditions
-    verdict = "yes" if all(checks.values()) else "no: " + "; ".join(misses)
+    partly = ["median yes"] if checks["median"] and not checks["rms"] else []
+    verdict = "yes" if all(checks.values()) else "no: " + "; ".join(partly + misses)
     if conditions:
         verdict = f"not judged, not the target's conditions ({', '.join(conditions)}); this run: {verdict}"
     row = (f"| {target.label} | `{target.options}` | {_m(median)} | {_m(rms)} | "
@@ -138,8 +133,6 @@ def _misses(target: AccuracyTarget, checks: dict[str, bool], rob: dict[str, Any]
         out.append(f"RMS / bound {_f(rob['rms_over_bound'])} > {MAX_RMS_OVER_BOUND:g}")
     if not checks["every_robot_placed"]:
         out.append(f"{unplaced} runs without a robot estimate")
-    if checks["median"] and not checks["rms"]:
-        out[0:0] = ["median yes"]
     return out
 
 

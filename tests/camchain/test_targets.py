@@ -3,7 +3,7 @@
 import pytest
 
 from camchain.errors import ConfigError
-from camchain.targets import TARGETS, TARGETS_HEADER, judge_target, target_by_name
+from camchain.targets import TARGETS, TARGETS_HEADER, judge_target
 from camchain.trials import summarise_trials
 
 from tests.camchain.test_trials import _record
@@ -58,7 +58,3 @@ def test_a_target_refuses_a_run_not_made_for_it(name, options, needs):
         TARGETS[name].check_options(options)
     TARGETS["accel-1640"].check_options({"aiding": ["accel"], "turbidity_per_m": 0.3, "resolution_px": (1640, 1232)})
 
-
-def test_an_unknown_target_is_a_clear_error():
-    with pytest.raises(ConfigError, match="choose from cameras"):
-        target_by_name("everything")

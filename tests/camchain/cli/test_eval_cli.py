@@ -18,6 +18,7 @@ from render import run_closed_loop
         (["--jobs", "0"], "--jobs"),
         (["--target", "accel"], "needs --aiding accel"),
         (["--target", "cameras", "--aiding", "depth"], "no --aiding"),
+        (["--target", "everything"], "invalid choice"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(argv, message, capsys):

@@ -27,6 +27,13 @@ def _graph_and_start(seed: int) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Value
     return graph, values
 
 
+def _assert_same_run(run, result, theirs, expected):
+    """Ours took as many iterations as gtsam's optimiser (more than one) to the same poses."""
+    assert run.iterations() == theirs.iterations() > 1
+    for k in range(10):
+        np.testing.assert_allclose(result.atPose3(X(k)).matrix(), expected.atPose3(X(k)).matrix(), atol=1e-12)
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 @pytest.mark.parametrize("relative_tol", [1e-3, 1e-7])
 def test_the_same_iterates_as_gtsams_dogleg(seed, relative_tol):
@@ -38,9 +45,7 @@ def test_the_same_iterates_as_gtsams_dogleg(seed, relative_tol):
     theirs = gtsam.DoglegOptimizer(graph, start, params)
     expected = theirs.optimize()
     run, result = dogleg_optimize(graph, start, max_iterations=400, relative_tol=relative_tol, absolute_tol=1e-12)
-    assert run.iterations() == theirs.iterations() > 1
-    for k in range(10):
-        np.testing.assert_allclose(result.atPose3(X(k)).matrix(), expected.atPose3(X(k)).matrix(), atol=1e-12)
+    _assert_same_run(run, result, theirs, expected)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -54,6 +59,4 @@ def test_the_same_iterates_as_gtsams_levenberg_marquardt(seed, relative_tol):
     theirs = gtsam.LevenbergMarquardtOptimizer(graph, start, params)
     expected = theirs.optimize()
     run, result = lm_optimize(graph, start, max_iterations=100, relative_tol=relative_tol, absolute_tol=1e-12)
-    assert run.iterations() == theirs.iterations() > 1
-    for k in range(10):
-        np.testing.assert_allclose(result.atPose3(X(k)).matrix(), expected.atPose3(X(k)).matrix(), atol=1e-12)
+    _assert_same_run(run, result, theirs, expected)

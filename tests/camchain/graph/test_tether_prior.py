@@ -32,15 +32,22 @@ def test_jacobians_match_numerical_derivatives_in_gtsam_tangent_space():
         np.testing.assert_allclose(jac_j[:, k], num_j, atol=1e-6)
 
 
+def _random_poses(seed, count):
+    from gtsam.symbol_shorthand import X
+
+    rng = np.random.default_rng(seed)
+    values = gtsam.Values()
+    for k in range(count):
+        values.insert(X(k), gtsam.Pose3(gtsam.Rot3.Expmap(rng.normal(0, 0.3, 3)), rng.normal(0, 1, 3)))
+    return values
+
+
 def test_batched_bend_factors_equal_the_single_ones():
     from gtsam.symbol_shorthand import X
 
     from camchain.graph.tether_prior import BendBatch, smooth_bend_factor
 
-    rng = np.random.default_rng(3)
-    values = gtsam.Values()
-    for k in range(12):
-        values.insert(X(k), gtsam.Pose3(gtsam.Rot3.Expmap(rng.normal(0, 0.3, 3)), rng.normal(0, 1, 3)))
+    values = _random_poses(3, 12)
     batch = BendBatch()
     batched = [smooth_bend_factor(X(k), X(k + 1), 0.01, 5.0, batch) for k in range(11)]
     single = [smooth_bend_factor(X(k), X(k + 1), 0.01, 5.0) for k in range(11)]
@@ -61,10 +68,7 @@ def test_bend_factors_inside_an_evaluation_context_give_the_same_numbers():
 
     from camchain.graph.tether_prior import BendBatch, evaluating, smooth_bend_factor
 
-    rng = np.random.default_rng(4)
-    values = gtsam.Values()
-    for k in range(6):
-        values.insert(X(k), gtsam.Pose3(gtsam.Rot3.Expmap(rng.normal(0, 0.3, 3)), rng.normal(0, 1, 3)))
+    values = _random_poses(4, 6)
     batch = BendBatch()
     graph = gtsam.NonlinearFactorGraph()
     for k in range(5):
