@@ -21,6 +21,7 @@ from camchain import constants
 from camchain.errors import CamchainError, ConfigError
 from camchain.frames import Frame
 from camchain.graph.bundle import LedObservation, refine_with_leds
+from camchain.graph.mirror import MirrorRoot, resolve_mirrors
 from camchain.graph.outliers import solve_rejecting_outliers
 from camchain.graph.solve import ChainEstimate, ExtraFactors, Link
 from camchain.graph.tether_prior import CURVATURE_LENGTH_M, CURVATURE_RMS_PER_M, bend_sigma_for_span
@@ -37,7 +38,7 @@ from camchain.verdicts import (  # noqa: F401 (re-exported)
     second_opinion_holds,
 )
 from camchain.vision.detect import DetectorConfig, FrameDetections
-from camchain.vision.observe import CameraObservation, observe_camera, observe_detections
+from camchain.vision.observe import CameraObservation, observe_camera, observe_detections, other_roots
 from camchain.vision.pnp import PnpSolution
 from camchain.vision.sheath import fit_sheath
 from camchain.vision.sheath_span import fit_span
@@ -78,6 +79,10 @@ class LocaliserConfig:
     # per-LED refinement. Off: on the tuning shapes it changed nothing measurable (the
     # sheath is seen end-on, its end tangent only to 1–20°; README, "The sheath on every span").
     sheath_spans: bool = False
+    # Test each triplet's other physical P3P roots (a face-on triangle seen obliquely has
+    # a mirror root that fits its pixels alike) in the joint refinement: follow one the
+    # data prefer, widen the σ where they cannot tell (camchain.graph.mirror).
+    mirror_roots: bool = True
 
     def span_bend_sigma_rad(self, spacing_m: float) -> float | None:
         """The smooth-bend prior's σ for one span of ``spacing_m`` (None: no prior)."""
@@ -375,7 +380,27 @@ def _refine(
     in_graph = estimate.world_from_node
     kept = [o for o in leds if (o.cam_id, o.node_id) not in led_rejected and o.cam_id in in_graph
             and o.node_id in in_graph]
+    if cfg.mirror_roots:
+        estimate = _test_mirror_roots(chain, estimate, observations, kept, sheath_links, cfg, extra)
     return estimate, kept
+
+
+def _test_mirror_roots(
+    chain: ChainSpec, estimate: ChainEstimate, observations: dict[int, CameraObservation],
+    kept: list[LedObservation], pose_links: list[Link], cfg: LocaliserConfig, extra: ExtraFactors | None,
+) -> ChainEstimate:
+    """The refined chain tested against the other P3P roots of its triplets
+    (`camchain.graph.mirror`): followed where the data prefer one, its σ widened where
+    they cannot tell."""
+    roots = other_roots(observations, chain, reach_slack=cfg.reach_slack, max_curvature_per_m=cfg.max_curvature_per_m,
+                        links={(o.cam_id, o.node_id) for o in kept})
+    if not roots:
+        return estimate
+    candidates = [MirrorRoot(cam, node, pose) for (cam, node), poses in roots.items() for pose in poses]
+    estimate, _ = resolve_mirrors(chain, estimate, kept, chain.camera, candidates, robust=cfg.robust,
+                                  bend_sigma_rad=cfg.span_bend_sigma_rad(chain.spacing_m), pose_links=pose_links,
+                                  extra_factors=extra)
+    return estimate
 
 
 def _refine_with_partial_views(

@@ -18,6 +18,7 @@ from camchain.spec import ChainSpec
 from camchain.vision.detect import DetectorConfig, FrameDetections, detect_leds
 from camchain.errors import ConfigError
 from camchain.vision.pnp import (
+    SAME_SOLUTION_RAD,
     SIGMA_PX_RANGE,
     PnpSolution,
     _check_p3p_input,
@@ -25,6 +26,7 @@ from camchain.vision.pnp import (
     near_double_roots,
     p3p_degeneracy,
     p3p_solutions,
+    physical_roots,
     solve_triplet,
 )
 from camchain.vision.pnp_batch import (
@@ -404,3 +406,36 @@ def _checked_leds(chain: ChainSpec, node_id: int) -> np.ndarray:
         hit = _LEDS[(id(chain), node_id)] = (chain, _check_p3p_input(chain.nodes[node_id].led_positions_in_node,
                                                                       np.zeros((3, 2)))[0])
     return hit[1]
+
+
+def other_roots(
+    observations: dict[int, CameraObservation], chain: ChainSpec, *, reach_slack: float, max_curvature_per_m: float,
+    links: set[tuple[int, int]] | None = None,
+) -> dict[tuple[int, int], list[np.ndarray]]:
+    """(camera, node) -> node_i_from_node_j of every physical P3P root of its chosen
+    triplet other than the chosen solution, whatever its bend (`pnp.physical_roots`):
+    the "mirror possible" mark of a link, for the joint refinement to test
+    (`camchain.graph.mirror`). Only ``links`` if given."""
+    out: dict[tuple[int, int], list[np.ndarray]] = {}
+    for cam_id, obs in observations.items():
+        node_from_cam = chain.nodes[cam_id].node_from_cam
+        for trip in obs.triplets:
+            key = (cam_id, trip.node_id)
+            if (links is not None and key not in links) or trip.node_id not in obs.solutions:
+                continue
+            seen = chain.nodes[trip.node_id]
+            reach, nearest = range_bounds_m(chain, trip.node_id - cam_id, reach_slack, max_curvature_per_m)
+            body = (seen.body_radius_m, seen.body_length_m) if seen.has_camera else None
+            chosen = obs.solutions[trip.node_id].node_i_from_node_j
+            roots = [pose for pose in physical_roots(seen.led_positions_in_node, trip.uv_px, chain.camera, node_from_cam,
+                                                     (nearest, reach), body)
+                     if not _same_pose(pose, chosen)]
+            if roots:
+                out[key] = roots
+    return out
+
+
+def _same_pose(a: np.ndarray, b: np.ndarray) -> bool:
+    """Within the P3P stage's one-solution tolerance (`pnp.SAME_SOLUTION_RAD`, 1 cm)."""
+    cos_angle = (np.trace(a[:3, :3].T @ b[:3, :3]) - 1.0) / 2.0
+    return bool(np.arccos(np.clip(cos_angle, -1, 1)) < SAME_SOLUTION_RAD and np.linalg.norm(a[:3, 3] - b[:3, 3]) < 0.01)

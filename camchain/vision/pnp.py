@@ -432,19 +432,8 @@ def solve_triplet(
         return None, "rejected: no P3P solution"
     scored, beyond = [], []
     for cam_from_node in solutions:
-        points_in_cam = transform_points(cam_from_node, leds_in_node)
-        if np.any(points_in_cam[:, 2] <= 0):
-            continue
-        # Every LED faces the node's −x (the base) whatever the layout, and emits
-        # nothing behind it: the camera must lie within MAX_FACING_ANGLE_RAD of −x.
-        normal_in_cam = -cam_from_node[:3, 0]
-        to_camera = -cam_from_node[:3, 3] / np.linalg.norm(cam_from_node[:3, 3])
-        if np.arccos(np.clip(normal_in_cam @ to_camera, -1, 1)) > MAX_FACING_ANGLE_RAD:
-            continue
-        if body_m is not None and hidden_by_own_body(cam_from_node, leds_in_node, *body_m):
-            continue
-        node_i_from_node_j = node_from_cam @ cam_from_node
-        if not min_range_m <= np.linalg.norm(node_i_from_node_j[:3, 3]) <= max_range_m:
+        node_i_from_node_j = _physical(cam_from_node, leds_in_node, node_from_cam, (min_range_m, max_range_m), body_m)
+        if node_i_from_node_j is None:
             continue
         predicted = smooth_bend_axis(node_i_from_node_j[:3, 3])
         cost = float(np.arccos(np.clip(node_i_from_node_j[:3, 0] @ predicted, -1, 1)))
@@ -461,6 +450,43 @@ def solve_triplet(
         return None, "rejected: no P3P solution faces the camera, within reach, with a plausible bend"
     scored.sort(key=lambda s: s[0])
     return _solution(scored, leds_in_node, pixels_uv, sigma_px, camera, led_sigma_m, len(solutions)), ""
+
+
+def _physical(cam_from_node: np.ndarray, leds_in_node: np.ndarray, node_from_cam: np.ndarray,
+              range_m: tuple[float, float], body_m: tuple[float, float] | None) -> np.ndarray | None:
+    """node_i_from_node_j of a P3P root that is physical (every LED in front of the
+    camera and facing it, the node's body hiding none, the range within ``range_m`` =
+    (nearest, farthest)), else None; the bend is not judged here."""
+    points_in_cam = transform_points(cam_from_node, leds_in_node)
+    if np.any(points_in_cam[:, 2] <= 0):
+        return None
+    # Every LED faces the node's −x (the base) whatever the layout, and emits
+    # nothing behind it: the camera must lie within MAX_FACING_ANGLE_RAD of −x.
+    normal_in_cam = -cam_from_node[:3, 0]
+    to_camera = -cam_from_node[:3, 3] / np.linalg.norm(cam_from_node[:3, 3])
+    if np.arccos(np.clip(normal_in_cam @ to_camera, -1, 1)) > MAX_FACING_ANGLE_RAD:
+        return None
+    if body_m is not None and hidden_by_own_body(cam_from_node, leds_in_node, *body_m):
+        return None
+    node_i_from_node_j = node_from_cam @ cam_from_node
+    if not range_m[0] <= np.linalg.norm(node_i_from_node_j[:3, 3]) <= range_m[1]:
+        return None
+    return node_i_from_node_j
+
+
+def physical_roots(
+    leds_in_node: np.ndarray, pixels_uv: np.ndarray, camera: CameraModel, node_from_cam: np.ndarray,
+    range_m: tuple[float, float], body_m: tuple[float, float] | None = None,
+) -> list[np.ndarray]:
+    """node_i_from_node_j (4×4) of every exact P3P root of these pixels that is physical
+    (`solve_triplet`'s hard tests), whatever its bend: the hypotheses the pixels of one
+    triplet cannot tell apart (a face-on triangle seen obliquely has two, mirror images
+    in tilt, DOMAIN.md). ``range_m``: (nearest, farthest) node-to-node distance, m."""
+    leds, pixels = _check_p3p_input(leds_in_node, pixels_uv)
+    if p3p_degeneracy(leds, pixels, camera):
+        return []
+    out = (_physical(pose, leds, node_from_cam, range_m, body_m) for pose in _p3p_roots(leds, pixels, camera))
+    return [pose for pose in out if pose is not None]
 
 
 def _solution(
