@@ -93,6 +93,10 @@ def resolve_mirrors(
     loose = None if bend_sigma_rad is None else bend_sigma_rad * BEND_SCALE_RANGE[1]
     test = dataclasses.replace(reported, bend_sigma_rad=loose)
     verdicts: list[MirrorVerdict] = []
+    roots = sole_links(roots, {(o.cam_id, o.node_id) for o in observations}
+                       | {(ln.from_id, ln.to_id) for ln in pose_links or []})
+    if not roots:
+        return estimate, verdicts
     current = _solve(test, estimate.world_from_node)
     mixed: list[tuple[float, Solved]] = []
     for root in sorted(roots, key=lambda r: (r.node_id, r.cam_id)):
@@ -100,7 +104,7 @@ def resolve_mirrors(
         if start is None:
             continue
         trial = _solve(test, start)
-        if _same_chain(trial.result, current.result):
+        if _same_valley(trial.result, current.result, root.node_id):
             verdicts.append(MirrorVerdict(root, 0.0, "same"))  # the data pulled it back into the chosen valley
             continue
         d = 2.0 * (trial.built.graph.error(trial.result) - current.built.graph.error(current.result))
@@ -121,6 +125,17 @@ def resolve_mirrors(
     if mixed:
         estimate = _widened(estimate, mixed)
     return estimate, verdicts
+
+
+def sole_links(roots: list[MirrorRoot], links: set[tuple[int, int]]) -> list[MirrorRoot]:
+    """The roots of links that are the only measurement across their cut (no other link
+    a → b with a < j ≤ b): where another link ties the nodes beyond j to those before
+    it, the joint refinement has already weighed the two roots against it (measured on
+    dynamic seeds 1–15: every root tested there fell back into the chosen valley)."""
+    def crossing(j: int) -> int:
+        return sum(1 for a, b in links if a < j <= b)
+
+    return [r for r in roots if (r.cam_id, r.node_id) in links and crossing(r.node_id) == 1]
 
 
 def _poses(values: gtsam.Values) -> dict[int, np.ndarray]:
@@ -146,16 +161,12 @@ def _angle(rotation: np.ndarray) -> float:
     return float(np.arccos(np.clip((np.trace(rotation) - 1.0) / 2.0, -1.0, 1.0)))
 
 
-def _same_chain(a: gtsam.Values, b: gtsam.Values) -> bool:
-    """True when two optima put every node within `SAME_HYPOTHESIS_RAD` and 1 cm: a root
-    whose start fell back into the chosen valley."""
-    for k in a.keys():
-        if gtsam.Symbol(k).chr() != ord("x") or not b.exists(k):
-            continue
-        pa, pb = a.atPose3(k).matrix(), b.atPose3(k).matrix()
-        if _angle(pa[:3, :3].T @ pb[:3, :3]) > SAME_HYPOTHESIS_RAD or np.linalg.norm(pa[:3, 3] - pb[:3, 3]) > 0.01:
-            return False
-    return True
+def _same_valley(a: gtsam.Values, b: gtsam.Values, node: int) -> bool:
+    """True when two optima put the root's node within `SAME_HYPOTHESIS_RAD` and 5 cm: a
+    start that fell back into the chosen valley (a node nothing else pins, such as one
+    seen through a partial view, may wander without making it another hypothesis)."""
+    pa, pb = a.atPose3(X(node)).matrix(), b.atPose3(X(node)).matrix()
+    return _angle(pa[:3, :3].T @ pb[:3, :3]) < SAME_HYPOTHESIS_RAD and np.linalg.norm(pa[:3, 3] - pb[:3, 3]) < 0.05
 
 
 def _refine_from(chain: ChainSpec, estimate: ChainEstimate, observations: list[LedObservation],
