@@ -14,6 +14,14 @@ subtract). The alternative replaces the choice only when the data prefer it by m
 w_h ∝ exp(−χ²_h / 2), and each node's covariance is the mixture's second moment about
 the reported pose, Σ = Σ_h w_h (Σ_h + δ_h δ_hᵀ) (moment matching, Bar-Shalom, Li &
 Kirubarajan 2001, §11.6.6; Runnalls 2007): a stated σ that covers both valleys.
+
+Two choices keep it cheap and honest. Only a link that is the sole measurement across
+its cut (no other link from a node before j to j or beyond, `sole_links`) is tested:
+elsewhere the other links have already weighed the roots in the joint refinement. And
+the hypotheses are judged with the smooth-bend prior at the loosest σ the refinement's
+variance estimate may reach (`BEND_SCALE_RANGE`): across such a cut nothing but the
+prior tells the roots apart, and its physics σ assumes an even bend that a tether kinked
+at a wall does not keep. Off: `LocaliserConfig(mirror_roots=False)`.
 """
 
 from __future__ import annotations
@@ -88,8 +96,9 @@ def resolve_mirrors(
     # The hypotheses are judged with the bend prior as loose as the refinement would let
     # the data make it (BEND_SCALE_RANGE): where the pixels cannot tell two roots apart,
     # the prior alone does, and its physics σ assumes an even bend that a tether kinked
-    # at a wall does not keep (true bend asymmetry of 17–35° over 2–4 spans, measured on
-    # the dynamic scenario, against a σ of 1.3–5.3°).
+    # at a wall does not keep (median bend asymmetry 17–35° over 2–4 spans on the dynamic
+    # scenario, against a physics σ of 1.3–5.3°; on dynamic seed 8 frame 6 the true root
+    # of link 0→3 lost by Δχ² = 59 at the σ the refinement settled on, all of it the prior's).
     loose = None if bend_sigma_rad is None else bend_sigma_rad * BEND_SCALE_RANGE[1]
     test = dataclasses.replace(reported, bend_sigma_rad=loose)
     verdicts: list[MirrorVerdict] = []
@@ -130,8 +139,9 @@ def resolve_mirrors(
 def sole_links(roots: list[MirrorRoot], links: set[tuple[int, int]]) -> list[MirrorRoot]:
     """The roots of links that are the only measurement across their cut (no other link
     a → b with a < j ≤ b): where another link ties the nodes beyond j to those before
-    it, the joint refinement has already weighed the two roots against it (measured on
-    dynamic seeds 1–15: every root tested there fell back into the chosen valley)."""
+    it, the joint refinement has already weighed the two roots against it (on the nine
+    confidently wrong frames of dynamic seeds 1–15 the filter changed no outcome but
+    roots that fell back into the chosen valley, and cut the test's time by a fifth)."""
     def crossing(j: int) -> int:
         return sum(1 for a, b in links if a < j <= b)
 
