@@ -381,25 +381,31 @@ def _refine(
     kept = [o for o in leds if (o.cam_id, o.node_id) not in led_rejected and o.cam_id in in_graph
             and o.node_id in in_graph]
     if cfg.mirror_roots:
-        estimate = _test_mirror_roots(chain, estimate, observations, kept, sheath_links, cfg, extra)
+        estimate = _test_mirror_roots(chain, estimate, observations, kept, sheath_links, cfg, extra, reports)
     return estimate, kept
 
 
 def _test_mirror_roots(
     chain: ChainSpec, estimate: ChainEstimate, observations: dict[int, CameraObservation],
     kept: list[LedObservation], pose_links: list[Link], cfg: LocaliserConfig, extra: ExtraFactors | None,
+    reports: dict[tuple[int, int], LinkReport],
 ) -> ChainEstimate:
     """The refined chain tested against the other P3P roots of its triplets
     (`camchain.graph.mirror`): followed where the data prefer one, its σ widened where
-    they cannot tell."""
+    they cannot tell (and the link's report says so)."""
     roots = other_roots(observations, chain, reach_slack=cfg.reach_slack, max_curvature_per_m=cfg.max_curvature_per_m,
                         links={(o.cam_id, o.node_id) for o in kept})
     if not roots:
         return estimate
     candidates = [MirrorRoot(cam, node, pose) for (cam, node), poses in roots.items() for pose in poses]
-    estimate, _ = resolve_mirrors(chain, estimate, kept, chain.camera, candidates, robust=cfg.robust,
-                                  bend_sigma_rad=cfg.span_bend_sigma_rad(chain.spacing_m), pose_links=pose_links,
-                                  extra_factors=extra)
+    estimate, verdicts = resolve_mirrors(chain, estimate, kept, chain.camera, candidates, robust=cfg.robust,
+                                         bend_sigma_rad=cfg.span_bend_sigma_rad(chain.spacing_m),
+                                         pose_links=pose_links, extra_factors=extra)
+    for v in verdicts:
+        key = (v.root.cam_id, v.root.node_id)
+        if v.outcome == "mixed" and key in reports:
+            reports[key].reason = (f"ambiguous (its mirror P3P root fits within Δχ² = {v.chi2_difference:.1f}: "
+                                   "the σ beyond it covers both)")
     return estimate
 
 

@@ -38,6 +38,12 @@ class TripletConfig:
     range_margin_m: float = 0.25
     neighbours: int = 8
     brightness_weight: float = 0.15
+    # The range pre-gate's spec side: the median of the three, as the image's (True), or
+    # the mean (False, the default: it guesses every range 22–24 % too far and so refuses
+    # oblique views 2–4 spans ahead, whose mirror P3P root the bend prior picks; with the
+    # mirror test of camchain.graph.mirror the median was better on dynamic seeds 1–10,
+    # see the README, "Mirror roots in the refinement").
+    median_side: bool = False
 
     def __post_init__(self) -> None:
         if isinstance(self.neighbours, bool) or not isinstance(self.neighbours, (int, np.integer)) \
@@ -109,14 +115,17 @@ def _cross(a: np.ndarray, b: np.ndarray) -> float:
     return float(a[0] * b[1] - a[1] * b[0])
 
 
-def _led_side_m(chain: ChainSpec, node_id: int) -> float:
-    """Mean side of the LED triangle as seen along the node's axis (its (y, z) shadow).
+def _led_side_m(chain: ChainSpec, node_id: int, median: bool = False) -> float:
+    """Mean (or ``median``) side of the LED triangle as seen along the node's axis (its
+    (y, z) shadow).
 
     What sets the triangle's size in the image of a camera behind the node: an LED set
     forward along the axis adds to its 3D sides, not to its image (for a face-on
-    layout the two are the same)."""
+    layout the two are the same). The image side it is compared with is the median: the
+    mean puts the range guess 22–24 % too far (`TripletConfig.median_side`)."""
     leds_yz = chain.nodes[node_id].led_positions_in_node[:, 1:]
-    return float(np.mean([np.linalg.norm(leds_yz[a] - leds_yz[b]) for a, b in ((0, 1), (1, 2), (2, 0))]))
+    sides = [np.linalg.norm(leds_yz[a] - leds_yz[b]) for a, b in ((0, 1), (1, 2), (2, 0))]
+    return float(np.median(sides) if median else np.mean(sides))
 
 
 def triplet_candidates(
@@ -150,7 +159,7 @@ def triplet_candidates(
     rays = camera.unproject(uv_all)
     xy = rays[:, :2] * camera.fx  # pinhole pixels, scale of fx
     peaks_all = np.array([blobs[i].peak_dn for i in coloured])
-    wanted, sign_cache, side_cache, covered = _cached_node_tables(chain, ahead)
+    wanted, sign_cache, side_cache, covered = _cached_node_tables(chain, ahead, cfg.median_side)
     # A node's LEDs are among each other's nearest blobs when its body fills the
     # triangle; LEDs on standoffs frame the water where the other nodes ahead show (up
     # to three LEDs each), so look that much farther.
@@ -238,19 +247,19 @@ def _triangles(order: np.ndarray) -> np.ndarray:
 _TABLES: dict[tuple[int, tuple[int, ...]], tuple[ChainSpec, tuple]] = {}
 
 
-def _cached_node_tables(chain: ChainSpec, ahead: list[int]):  # type: ignore[no-untyped-def]
+def _cached_node_tables(chain: ChainSpec, ahead: list[int], median_side: bool = False):  # type: ignore[no-untyped-def]
     """`_node_tables`, computed once per chain object and nodes ahead (a `ChainSpec` is
     frozen; the entry holds the chain, so its id is not reused while cached)."""
-    key = (id(chain), tuple(ahead))
+    key = (id(chain), tuple(ahead), median_side)
     hit = _TABLES.get(key)
     if hit is None or hit[0] is not chain:
         if len(_TABLES) > 4096:
             _TABLES.clear()
-        hit = _TABLES[key] = (chain, _node_tables(chain, ahead))
+        hit = _TABLES[key] = (chain, _node_tables(chain, ahead, median_side))
     return hit[1]
 
 
-def _node_tables(chain: ChainSpec, ahead: list[int]):  # type: ignore[no-untyped-def]
+def _node_tables(chain: ChainSpec, ahead: list[int], median_side: bool = False):  # type: ignore[no-untyped-def]
     """Per node ahead, from its spec: the code rotations wanted (letters -> [(node,
     shift)]), its image order signs, its triangle's side along its axis, and whether its
     body covers the triangle."""
@@ -260,7 +269,7 @@ def _node_tables(chain: ChainSpec, ahead: list[int]):  # type: ignore[no-untyped
         for shift in range(3):
             wanted.setdefault(letters[shift:] + letters[:shift], []).append((node_id, shift))
     signs = {n: image_order_signs(chain, n) for n in ahead}
-    sides = {n: _led_side_m(chain, n) for n in ahead}
+    sides = {n: _led_side_m(chain, n, median_side) for n in ahead}
     covered = {n: _triangle_on_body(chain, n) for n in ahead}
     return wanted, signs, sides, covered
 
