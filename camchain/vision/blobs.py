@@ -28,7 +28,7 @@ class WindowPixels:
     weights : (N,) chroma top-hat, DN (float64); starts, area : (S,) where each
     component starts in the list and its pixel count; label : (S,) its label in its
     colour's `connectedComponentsWithStats`; first_v, first_u : (S,) its raster-first
-    pixel; components : per colour, that call's (labels, stats, (v, u) of the labels'
+    pixel; components : per colour, that call's (labels, (v, u) of the labels'
     corner, pixels) or None.
     """
 
@@ -50,7 +50,7 @@ class WindowPixels:
         for c, comp in enumerate(components):
             if comp is None:
                 continue
-            labels, stats, (lv, lu), (pv, pu) = comp
+            labels, (lv, lu), (pv, pu) = comp
             vv.append(pv)
             uu.append(pu)
             colour.append(np.full(len(pv), c))
@@ -111,17 +111,17 @@ def measure_window(pixels: WindowPixels, keep, tophats, sigma, raw, clipped, lev
     (level_image, (lv0, lu0)), noise_sigma = level
     for k in np.flatnonzero(keep & ~whole):  # several local maxima: split at real dips
         c = int(colour[k])
-        labels, stats, (lv, lu), _ = pixels.components[c]
-        x0, y0, w, h, _ = stats[pixels.label[k]]
-        in_blob = labels[y0 : y0 + h, x0 : x0 + w] == pixels.label[k]
-        v0, u0 = y0 + lv, x0 + lu  # the component's box in the window
+        labels, (lv, lu), _ = pixels.components[c]
+        segment = np.arange(starts[k], starts[k] + area[k])
+        v0, u0 = int(vv[segment].min()), int(uu[segment].min())  # the component's box in the window
+        h, w = int(vv[segment].max()) - v0 + 1, int(uu[segment].max()) - u0 + 1
+        in_blob = labels[v0 - lv : v0 - lv + h, u0 - lu : u0 - lu + w] == pixels.label[k]
         smooth, local_max, box = smoothed_of[c]
         inner = (slice(v0 - box[0].start, v0 - box[0].start + h), slice(u0 - box[1].start, u0 - box[1].start + w))
         sigma_box = noise_sigma(level_image[v0 - lv0 : v0 - lv0 + h, u0 - lu0 : u0 - lu0 + w])
         peaks = significant_peaks(local_max[inner] & in_blob, smooth[inner], sigma_box, cfg.min_dip_sigma)
         if len(peaks) > 1:
             rejected["split"] += 1
-        segment = np.arange(starts[k], starts[k] + area[k])
         part_of = nearest_peak(vv[segment] - v0, uu[segment] - u0, peaks)
         order = np.argsort(part_of, kind="stable")  # each part's pixels stay in raster order
         mine, part_of = segment[order], part_of[order]

@@ -177,7 +177,7 @@ def detect_leds(image_rgb: np.ndarray, node_id: int = -1, config: DetectorConfig
         crop = (slice(y0, y1), slice(x0, x1))
         owner = None if owners is None else (owners, index + 1)
         found += _detect_window([ch[crop] for ch in chromas], brightest[crop], image_rgb[crop], (y0, x0), owner,
-                                noise, cfg, rejected)
+                                noise, cfg, rejected, tight=cfg.roi)
     found.sort(key=lambda item: item[0])
     return FrameDetections(
         node_id, tuple(blob for _, blob in found), read_sigma,
@@ -230,13 +230,17 @@ def _filled_chromas(channels: tuple[np.ndarray, ...], brightest: np.ndarray) -> 
     wins = [cv2.compare(d, strongest, cv2.CMP_EQ) for d in dilated]
     wins[1] = cv2.bitwise_and(wins[1], cv2.bitwise_not(wins[0]))
     wins[2] = cv2.bitwise_not(cv2.bitwise_or(wins[0], wins[1]))
-    inside = clipped[box].astype(bool)
+    # chroma = (chroma outside the clipped pixels) | (the fill inside): bitwise on 0/255 masks,
+    # the values of np.copyto(..., where=clipped) without its slow masked copy.
+    inside = cv2.multiply(clipped[box], 255)
+    outside = cv2.bitwise_not(inside)
     for c in range(3):
-        np.copyto(chromas[c][box], cv2.bitwise_and(dilated[c], wins[c]), where=inside)
+        fill = cv2.bitwise_and(dilated[c], cv2.bitwise_and(wins[c], inside))
+        chromas[c][box] = cv2.bitwise_or(cv2.bitwise_and(chromas[c][box], outside), fill)
     return chromas
 
 
-def _detect_window(chromas, brightest, image_rgb, origin, owner, noise, cfg, rejected):  # type: ignore[no-untyped-def]
+def _detect_window(chromas, brightest, image_rgb, origin, owner, noise, cfg, rejected, tight=True):  # type: ignore[no-untyped-def]
     """The blobs of one window of the frame (its filled chromas, brightest channel and
     pixels), each with its sort key (colour, first pixel's v and u, part), as
     (key, LedBlob); counts rejections into ``rejected``.
@@ -244,10 +248,15 @@ def _detect_window(chromas, brightest, image_rgb, origin, owner, noise, cfg, rej
     ``origin``: (v, u) of the window's corner in the frame. ``owner``: (coarse label
     map, label) — only components whose first pixel lies in a cell of that label are
     this window's (the rest belong to another window, or lie in its margin); None keeps
-    every component.
+    every component. ``tight``: each colour's top-hat only round that colour's candidate
+    pixels (`_tophat_near_candidates`, the same values where they are read); False takes
+    it of the whole window (the reference).
     """
     kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (cfg.tophat_px, cfg.tophat_px))
-    tophats = [cv2.morphologyEx(chroma, cv2.MORPH_TOPHAT, kernel) for chroma in chromas]
+    if tight:
+        tophats = [_tophat_near_candidates(chroma, kernel, noise[0], cfg) for chroma in chromas]
+    else:
+        tophats = [cv2.morphologyEx(chroma, cv2.MORPH_TOPHAT, kernel) for chroma in chromas]
     points = [_floor_points(tophat, cfg, noise[0]) for tophat in tophats]
     present = [p for p in points if p is not None]
     if not present:
@@ -279,6 +288,28 @@ def _detect_window(chromas, brightest, image_rgb, origin, owner, noise, cfg, rej
             for key, (uv, sigma_px, flux, peak, area, sat) in measured]
 
 
+def _tophat_near_candidates(chroma: np.ndarray, kernel: np.ndarray, read_sigma: float,
+                            cfg: DetectorConfig) -> np.ndarray:
+    """The window's top-hat of ``chroma`` over the bounding box of its candidate pixels
+    (chroma above `_floor_dn`) grown by `_context_px`, zero elsewhere.
+
+    The top-hat never exceeds the chroma, so every pixel above the floor is inside the
+    box, and so is everything read round them (smoothing, peak search: within
+    `_context_px` less the opening's reach); there the box's top-hat is the window's,
+    the opening's reach (2·(tophat_px // 2)) being inside the margin."""
+    _, above = cv2.threshold(chroma, _floor_dn(cfg, read_sigma), 1, cv2.THRESH_BINARY)
+    x, y, w, h = cv2.boundingRect(above)
+    if w == 0:
+        return np.zeros_like(chroma)
+    margin = _context_px(cfg)
+    v0, u0, v1, u1 = max(y - margin, 0), max(x - margin, 0), y + h + margin, x + w + margin
+    if v0 == 0 and u0 == 0 and v1 >= chroma.shape[0] and u1 >= chroma.shape[1]:
+        return cv2.morphologyEx(chroma, cv2.MORPH_TOPHAT, kernel)
+    tophat = np.zeros_like(chroma)
+    tophat[v0:v1, u0:u1] = cv2.morphologyEx(chroma[v0:v1, u0:u1], cv2.MORPH_TOPHAT, kernel)
+    return tophat
+
+
 def _floor_points(tophat: np.ndarray, cfg: DetectorConfig, read_sigma: float) -> tuple[np.ndarray, np.ndarray] | None:
     """(vv, uu), in raster order, of the pixels whose top-hat clears the threshold's
     floor (`_floor_dn`): the only ones the threshold map can pass. None: no pixel."""
@@ -292,7 +323,7 @@ def _floor_points(tophat: np.ndarray, cfg: DetectorConfig, read_sigma: float) ->
 
 def _components(tophat: np.ndarray, points, level, noise: tuple[float, float], cfg: DetectorConfig):  # type: ignore[no-untyped-def]
     """The ``points`` (`_floor_points`) above the threshold map, max(min_threshold_dn,
-    threshold_sigma·σ(level)), as 8-connected components: (labels, stats, (v, u) of the
+    threshold_sigma·σ(level)), as 8-connected components: (labels, (v, u) of the
     labels' corner, (vv, uu) of the pixels in raster order), or None when none passes.
     ``level``: (local level, (v, u) of its corner) over a box holding the points."""
     vv, uu = points
@@ -305,8 +336,9 @@ def _components(tophat: np.ndarray, points, level, noise: tuple[float, float], c
     v0, u0 = int(vv.min()), int(uu.min())
     mask = np.zeros((int(vv.max()) - v0 + 1, int(uu.max()) - u0 + 1), np.uint8)
     mask[vv - v0, uu - u0] = 1
-    _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-    return labels, stats, (v0, u0), (vv, uu)
+    # No stats: their pass costs several times the labelling; a split reads its box off its pixels.
+    _, labels = cv2.connectedComponents(mask, connectivity=8, ltype=cv2.CV_32S)
+    return labels, (v0, u0), (vv, uu)
 
 
 def _morph_on(image: np.ndarray, box: tuple[slice, slice], op: int, cfg: DetectorConfig):  # type: ignore[no-untyped-def]
