@@ -20,6 +20,7 @@ tests and benchmarks compare against) at a fraction of its cost.
 from __future__ import annotations
 
 import logging
+import threading
 from dataclasses import dataclass, field
 
 import cv2
@@ -164,13 +165,21 @@ def detect_leds(image_rgb: np.ndarray, node_id: int = -1, config: DetectorConfig
     noise = (fit_noise_model_histogram(image_rgb) if cfg.roi else None) or fit_noise_model(image_rgb)
     read_sigma, gain = noise
     height, width = image_rgb.shape[:2]
-    channels = tuple(cv2.extractChannel(image_rgb, c) for c in range(3))
-    brightest = cv2.max(cv2.max(channels[0], channels[1]), channels[2])
-    chromas = _filled_chromas(channels, brightest)
+    if cfg.roi:  # the frame's planes in this thread's buffers: a fresh 640×480 plane costs page faults
+        channels = cv2.split(image_rgb, [_SCRATCH.plane(k, (height, width)) for k in range(3)])
+        brightest = cv2.max(cv2.max(channels[0], channels[1], dst=_SCRATCH.plane(3, (height, width))), channels[2],
+                            dst=_SCRATCH.plane(3, (height, width)))
+        chromas = _filled_chromas(channels, brightest, [_SCRATCH.plane(k, (height, width)) for k in (4, 5, 6)],
+                                  _SCRATCH.plane(7, (height, width)))
+    else:
+        channels = tuple(cv2.extractChannel(image_rgb, c) for c in range(3))
+        brightest = cv2.max(cv2.max(channels[0], channels[1]), channels[2])
+        chromas = _filled_chromas(channels, brightest)
     rejected = {"area": 0, "shape": 0, "split": 0}
     found: list[tuple[tuple[int, int, int, int], LedBlob]] = []
     if cfg.roi:
-        windows, owners = candidate_windows(chromas, _floor_dn(cfg, read_sigma), _context_px(cfg))
+        windows, owners = candidate_windows(chromas, _floor_dn(cfg, read_sigma), _context_px(cfg),
+                                            _SCRATCH.plane(7, (height, width)))
     else:
         windows, owners = [(0, height, 0, width)], None
     for index, (y0, y1, x0, x1) in enumerate(windows):
@@ -183,6 +192,23 @@ def detect_leds(image_rgb: np.ndarray, node_id: int = -1, config: DetectorConfig
         node_id, tuple(blob for _, blob in found), read_sigma,
         float(cfg.threshold_sigma * np.sqrt(2.0) * read_sigma), rejected, gain,
     )
+
+
+class _Planes(threading.local):
+    """Reusable uint8 planes, per thread: (H, W) arrays by slot, replaced when the frame
+    size changes. Only `detect_leds` writes them, and nothing it returns refers to them."""
+
+    def __init__(self) -> None:
+        self.planes: dict[int, np.ndarray] = {}
+
+    def plane(self, slot: int, shape: tuple[int, int]) -> np.ndarray:
+        plane = self.planes.get(slot)
+        if plane is None or plane.shape != shape:
+            plane = self.planes[slot] = np.empty(shape, np.uint8)
+        return plane
+
+
+_SCRATCH = _Planes()
 
 
 def _floor_dn(cfg: DetectorConfig, read_sigma: float) -> float:
@@ -205,19 +231,22 @@ def _noise_sigma(level: np.ndarray, noise: tuple[float, float]) -> np.ndarray:
     return np.sqrt(2.0 * (read_sigma**2 + gain * level.astype(np.float32)))
 
 
-def _filled_chromas(channels: tuple[np.ndarray, ...], brightest: np.ndarray) -> list[np.ndarray]:
+def _filled_chromas(channels: tuple[np.ndarray, ...], brightest: np.ndarray, out: list[np.ndarray] | None = None,
+                    work: np.ndarray | None = None) -> list[np.ndarray]:
     """The three chroma images, chroma_c = I_c − max(other channels) (≥ 0, uint8), with
-    clipped cores filled.
+    clipped cores filled; into ``out`` (three planes of the channels' shape, with one
+    more, ``work``, as scratch) when given.
 
     A clipped LED core is white (every channel at full scale), so its chroma is a ring
     round a hole. Fill each clipped pixel (brightest channel ≥ SATURATION_DN) from the
     strongest chroma ring around it, in that ring's colour only.
     """
-    chromas = [
-        cv2.subtract(channels[c], cv2.max(channels[(c + 1) % 3], channels[(c + 2) % 3]))
-        for c in range(3)
-    ]
-    _, clipped = cv2.threshold(brightest, SATURATION_DN - 1, 1, cv2.THRESH_BINARY)
+    if out is None:
+        chromas = [cv2.subtract(channels[c], cv2.max(channels[(c + 1) % 3], channels[(c + 2) % 3])) for c in range(3)]
+    else:
+        chromas = [cv2.subtract(channels[c], cv2.max(channels[(c + 1) % 3], channels[(c + 2) % 3], dst=work),
+                                dst=out[c]) for c in range(3)]
+    _, clipped = cv2.threshold(brightest, SATURATION_DN - 1, 1, cv2.THRESH_BINARY, dst=work)
     x, y, w, h = cv2.boundingRect(clipped)  # of the clipped pixels
     if w == 0:
         return chromas

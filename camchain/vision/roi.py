@@ -123,7 +123,7 @@ def _hist_median(sorted_values: np.ndarray, counts: np.ndarray) -> float:
 
 
 def candidate_windows(
-    chromas: list[np.ndarray], floor_dn: float, margin_px: int
+    chromas: list[np.ndarray], floor_dn: float, margin_px: int, work: np.ndarray | None = None
 ) -> tuple[list[tuple[int, int, int, int]], np.ndarray]:
     """Windows (y0, y1, x0, x1) round every pixel that could be an LED, and the coarse
     label map that says which window owns a pixel (``labels[v // CELL_PX, u // CELL_PX]``
@@ -132,15 +132,15 @@ def candidate_windows(
     A candidate's filled chroma (``chromas``: the three (H, W) uint8 chroma images,
     clipped cores filled) exceeds ``floor_dn`` in some channel. Cells of ``CELL_PX``
     holding candidates, grown by ``margin_px``, are grouped into 8-connected regions;
-    a window is a region's bounding box.
+    a window is a region's bounding box. ``work``: an (H, W) uint8 scratch plane, or None.
     """
     height, width = chromas[0].shape
+    work = cv2.max(cv2.max(chromas[0], chromas[1], dst=work), chromas[2], dst=work)
     # uint8 > floor(t) is uint8 > t: OpenCV floors the threshold of an 8-bit image.
-    _, candidates = cv2.threshold(cv2.max(cv2.max(chromas[0], chromas[1]), chromas[2]), floor_dn, 255,
-                                  cv2.THRESH_BINARY)
+    _, candidates = cv2.threshold(work, floor_dn, 255, cv2.THRESH_BINARY, dst=work)
     rows, cols = -(-height // CELL_PX), -(-width // CELL_PX)
-    padded = cv2.copyMakeBorder(candidates, 0, rows * CELL_PX - height, 0, cols * CELL_PX - width,
-                                cv2.BORDER_CONSTANT, value=0)
+    padded = candidates if (rows * CELL_PX, cols * CELL_PX) == (height, width) else cv2.copyMakeBorder(
+        candidates, 0, rows * CELL_PX - height, 0, cols * CELL_PX - width, cv2.BORDER_CONSTANT, value=0)
     # Block mean of 0/255 pixels: > 0 iff the cell holds a candidate (one is 255/64 ≈ 4).
     cells = cv2.resize(padded, (cols, rows), interpolation=cv2.INTER_AREA)
     grow = -(-margin_px // CELL_PX)
