@@ -228,19 +228,21 @@ def significant_peaks(
         v, u = np.argwhere(local_max)[0]
         return [(float(u), float(v))]
     n, _, _, centres = cv2.connectedComponentsWithStats(local_max.astype(np.uint8), connectivity=8)
-    cands = sorted(((float(smooth[int(round(v)), int(round(u))]), float(u), float(v)) for u, v in centres[1:n]),
-                   reverse=True)
-    value = np.array([c[0] for c in cands])
-    u, v = np.array([c[1] for c in cands]), np.array([c[2] for c in cands])
+    u, v = centres[1:n, 0], centres[1:n, 1]
+    at_v, at_u = np.round(v).astype(int), np.round(u).astype(int)  # half to even, as Python's round
+    value = smooth[at_v, at_u].astype(float)
+    # brightest first; ties by u, then v, larger first (the order of sorting (value, u, v) tuples, reversed)
+    order = np.lexsort((-v, -u, -value))
+    value, u, v, at_v, at_u = value[order], u[order], v[order], at_v[order], at_u[order]
     # 12 samples along the straight line from every peak i towards every peak j
     su = np.round(u[:, None, None] + _LINE * (u[None, :, None] - u[:, None, None])).astype(int)
     sv = np.round(v[:, None, None] + _LINE * (v[None, :, None] - v[:, None, None])).astype(int)
     dip = value[:, None] - smooth[sv, su].min(axis=2)
-    needed = min_dip_sigma * np.array([float(sigma[int(round(vk)), int(round(uk))]) for uk, vk in zip(u, v)])
-    separated = dip >= needed[:, None]
+    needed = min_dip_sigma * sigma[at_v, at_u].astype(float)
+    separated = (dip >= needed[:, None]).tolist()
     kept: list[int] = []
-    for i in range(len(cands)):
-        if separated[i, kept].all():
+    for i, row in enumerate(separated):
+        if all(row[k] for k in kept):
             kept.append(i)
     return [(float(u[i]), float(v[i])) for i in kept]
 
