@@ -261,7 +261,7 @@ def _filled_chromas(channels: tuple[np.ndarray, ...], brightest: np.ndarray, out
     wins[2] = cv2.bitwise_not(cv2.bitwise_or(wins[0], wins[1]))
     # chroma = (chroma outside the clipped pixels) | (the fill inside): bitwise on 0/255 masks,
     # the values of np.copyto(..., where=clipped) without its slow masked copy.
-    inside = cv2.multiply(clipped[box], 255)
+    _, inside = cv2.threshold(brightest[box], SATURATION_DN - 1, 255, cv2.THRESH_BINARY)
     outside = cv2.bitwise_not(inside)
     for c in range(3):
         fill = cv2.bitwise_and(dilated[c], cv2.bitwise_and(wins[c], inside))
