@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+import scipy.sparse
 
 #: Pixel differences are histogrammed within ±this many DN; wider noise falls back to
 #: the direct computation (its median absolute deviation would no longer be exact).
@@ -42,7 +43,7 @@ def fit_noise_model_histogram(image_rgb: np.ndarray, bins: int = 12) -> tuple[fl
         return 0.5, 0.0
     pairs = image_rgb[::4, : 2 * half_width].reshape(-1, half_width, 6)
     ab = sum(cv2.calcHist([pairs], [c, c + 3], None, [256, 256], [0, 256, 0, 256]) for c in range(3))
-    joint = np.bincount(_JOINT_INDEX, weights=ab.ravel(), minlength=511 * _DIFFS.size).reshape(511, _DIFFS.size)
+    joint = (_JOINT_MAP @ ab.ravel()).reshape(511, _DIFFS.size)  # = np.bincount(_JOINT_INDEX, weights=ab): counts
     level_hist = joint.sum(axis=1)
     cum_level = np.cumsum(level_hist)
     n = int(cum_level[-1])
@@ -88,6 +89,10 @@ _DIFFS = np.arange(-DIFF_RANGE_DN, DIFF_RANGE_DN + 1, dtype=float)
 _A, _B = np.meshgrid(np.arange(256), np.arange(256), indexing="ij")
 #: Where each (a, b) cell lands in the (a + b, clipped b − a) histogram.
 _JOINT_INDEX = ((_A + _B) * _DIFFS.size + np.clip(_B - _A, -DIFF_RANGE_DN, DIFF_RANGE_DN) + DIFF_RANGE_DN).ravel()
+#: The same map as a 0/1 matrix: one sparse product sums the (a, b) counts into it in half
+#: the time of the weighted bincount (float64 like it; whole counts: exact in any order).
+_JOINT_MAP = scipy.sparse.csr_matrix((np.ones(_JOINT_INDEX.size), (_JOINT_INDEX, np.arange(_JOINT_INDEX.size))),
+                                     shape=(511 * _DIFFS.size, _JOINT_INDEX.size))
 
 
 def _hist_medians(sorted_values: np.ndarray, counts: np.ndarray) -> np.ndarray:
