@@ -167,15 +167,14 @@ def triplet_candidates(
     crosses = edge1[:, 0] * edge2[:, 1] - edge1[:, 1] * edge2[:, 0]
     median_side = np.sort(sides, axis=1)[:, 1]  # the median of three
     own_flux = np.array([max(blobs[i].flux_rgb[blobs[i].colour.channel], 1e-3) for i in coloured])
-    spelled = _spelled([blobs[i].colour.letter for i in coloured], tris)
+    letters = [blobs[i].colour.letter for i in coloured]
     with np.errstate(divide="ignore", invalid="ignore"):
         side_ratio = sides.max(axis=1) / sides.min(axis=1)
     # Which node codes each triangle spells, then every match's order, range and score
     # as arrays.
-    entries = _code_matches(crosses, inside, spelled, wanted, sign_cache, covered)
-    if not entries:
+    t_of, node_of, shift_of, flip_of = code_matches(crosses, inside, letters, tris, wanted, sign_cache, covered)
+    if not len(t_of):
         return []
-    t_of, node_of, shift_of, flip_of = (np.array(column) for column in zip(*entries))
     range_guess = camera.fx * np.array([side_cache[n] for n in node_of.tolist()]) / median_side[t_of]
     reach = (node_of - camera_node_id) * chain.spacing_m * (1 + cfg.range_slack) + cfg.range_margin_m
     near = ~(range_guess > reach)
@@ -201,27 +200,41 @@ def triplet_candidates(
     ]
 
 
-def _code_matches(crosses, inside, spelled, wanted, sign_cache, covered):  # type: ignore[no-untyped-def]
-    """(triangle, node, shift, read flipped) for every node code a triangle spells
-    (`_match_codes`), in triangle order, but not a node whose body covers its triangle
-    when a blob lies inside it. Pure Python: a frame has few distinct colour triples."""
-    entries: list[tuple[int, int, int, bool]] = []
-    matches: dict[tuple[float, str, str], list] = {}
-    for t, (cross, inner) in enumerate(zip(crosses.tolist(), inside.tolist())):
-        code = (float((cross > 0) - (cross < 0)), spelled[0][t], spelled[1][t])  # np.sign, without numpy's call
-        if code not in matches:
-            matches[code] = _match_codes(*code, wanted, sign_cache)
-        for node_id, shift, sign in matches[code]:
-            if not (inner and covered[node_id]):
-                entries.append((t, node_id, shift, code[0] != sign))
-    return entries
+def code_matches(crosses, inside, letters, tris, wanted, sign_cache, covered):  # type: ignore[no-untyped-def]
+    """(triangle, node, shift, read flipped), as four (E,) arrays, for every node code a
+    triangle spells (`_match_codes`), in triangle order (each triangle's matches in
+    `_match_codes`' order), but not a node whose body covers its triangle when a blob
+    lies inside it. ``letters``: each blob's colour letter; ``tris``: (T, 3) blob
+    indices, ``crosses``/``inside``: (T,) per triangle.
 
-
-def _spelled(names: list[str], tris: np.ndarray) -> tuple[list[str], list[str]]:
-    """The colour letters read round each (T, 3) triangle, and with its last two corners
-    swapped."""
-    corners = tris.tolist()
-    return [names[a] + names[b] + names[c] for a, b, c in corners], [names[a] + names[c] + names[b] for a, b, c in corners]
+    A triangle's code is its cross product's sign and its corners' colours: a frame has
+    few distinct ones, so each is matched once in Python and its matches are spread over
+    its triangles as arrays.
+    """
+    alphabet = sorted(set(letters))
+    size = len(alphabet)
+    colour = np.array([alphabet.index(x) for x in letters], dtype=np.int64)[tris] if len(tris) else np.zeros((0, 3), int)
+    sign = (crosses > 0).astype(np.int64) - (crosses < 0)  # np.sign, NaN as 0
+    key = ((sign + 1) * size + colour[:, 0]) * size * size + colour[:, 1] * size + colour[:, 2]
+    codes, code_of = np.unique(key, return_inverse=True)
+    table: list[tuple[int, int, float]] = []
+    start, count = [], []
+    for code in codes.tolist():
+        s, a, b, c = code // size**3 - 1, alphabet[code // size**2 % size], alphabet[code // size % size], \
+            alphabet[code % size]
+        found = _match_codes(float(s), a + b + c, a + c + b, wanted, sign_cache)
+        start.append(len(table))
+        count.append(len(found))
+        table += found
+    per = np.array(count, dtype=np.int64)[code_of]
+    t_of = np.repeat(np.arange(len(tris)), per)
+    row = np.repeat(np.array(start, dtype=np.int64)[code_of], per) + (np.arange(len(t_of)) - np.repeat(np.cumsum(per) - per, per))
+    columns = np.array([m[:2] for m in table], dtype=np.int64).reshape(-1, 2)
+    node_of, shift_of = columns[row, 0], columns[row, 1]
+    match_sign = np.array([m[2] for m in table], dtype=float)[row]
+    covers = np.array([bool(covered[n]) for n in node_of.tolist()], dtype=bool)
+    keep = ~(inside[t_of] & covers)
+    return t_of[keep], node_of[keep], shift_of[keep], (sign[t_of] != match_sign)[keep]
 
 
 def _triangles(order: np.ndarray) -> np.ndarray:

@@ -1,5 +1,5 @@
 """The array forms of the per-frame front end against the per-item loops they replace:
-triplet identification's triples and inside test, P3P's poses from rotation vectors,
+triplet identification's triples, inside test and code matches, P3P's poses from rotation vectors,
 its same-solution test and its reprojection check. Random inputs, exact or 1e-12
 agreement."""
 
@@ -13,11 +13,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from camchain import ChainSpec
 from camchain.camera import rpi_v2_camera
 from camchain.geometry import transform_points
 from camchain.spec import default_led_positions
 from camchain.vision.pnp import MAX_P3P_RESIDUAL_PX, _poses, _reprojects, _same_solutions
-from camchain.vision.triplets import INSIDE_BLOB_RELATIVE_PEAK, _blobs_inside, _triangles
+from camchain.vision.triplets import (INSIDE_BLOB_RELATIVE_PEAK, _blobs_inside, _cached_node_tables, _match_codes,
+                                      _triangles, code_matches)
 
 FAST = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 CAM = rpi_v2_camera()
@@ -113,3 +115,36 @@ def test_reprojection_check_is_the_per_pose_check(seed):
         expected.append(bool(np.abs(CAM.project(points) - pixels).max() <= MAX_P3P_RESIDUAL_PX))
     assert _reprojects(poses, LEDS, pixels, CAM).tolist() == expected
     assert len(_reprojects(np.zeros((0, 4, 4)), LEDS, pixels, CAM)) == 0
+
+
+def _code_matches_loop(crosses, inside, letters, tris, wanted, sign_cache, covered):  # type: ignore[no-untyped-def]
+    """`code_matches` as first written: per triangle, its letters and its cached matches."""
+    entries, matches = [], {}
+    for t, (cross, inner) in enumerate(zip(crosses.tolist(), inside.tolist())):
+        a, b, c = tris[t]
+        code = (float((cross > 0) - (cross < 0)), letters[a] + letters[b] + letters[c], letters[a] + letters[c] + letters[b])
+        if code not in matches:
+            matches[code] = _match_codes(*code, wanted, sign_cache)
+        for node_id, shift, sign in matches[code]:
+            if not (inner and covered[node_id]):
+                entries.append((t, node_id, shift, code[0] != sign))
+    return entries
+
+
+@FAST
+@given(st.integers(0, 60), st.integers(3, 12), st.integers(0, 2**32 - 1), st.sampled_from(["ring28", "ring70-peek"]))
+def test_code_matches_are_the_per_triangle_loop(count, blobs, seed, design):
+    """Random triangles of random colours (face-on ones with a zero cross product among
+    them) against the tables of a real chain's nodes ahead, covered bodies or not."""
+    rng = np.random.default_rng(seed)
+    chain = ChainSpec(length_m=6.0, design=design)
+    wanted, sign_cache, _, covered = _cached_node_tables(chain, [1, 2, 3, 4])
+    covered = {n: bool(rng.integers(0, 2)) or c for n, c in covered.items()}
+    letters = [str(x) for x in rng.choice(list("RGB"), blobs)]
+    tris = np.sort(rng.integers(0, blobs, (count, 3)), axis=1)
+    crosses = rng.normal(0, 1, count) * rng.integers(0, 2, count)
+    inside = rng.integers(0, 2, count).astype(bool)
+    got = code_matches(crosses, inside, letters, tris, wanted, sign_cache, covered)
+    want = _code_matches_loop(crosses, inside, letters, tris, wanted, sign_cache, covered)
+    assert [tuple(x) for x in zip(*(g.tolist() for g in got))] == want
+    assert got[0].dtype == np.int64 and got[3].dtype == bool
