@@ -283,10 +283,10 @@ def _detect_window(chromas, brightest, image_rgb, origin, owner, noise, cfg, rej
     """
     kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (cfg.tophat_px, cfg.tophat_px))
     if tight:
-        tophats = [_tophat_near_candidates(chroma, kernel, noise[0], cfg) for chroma in chromas]
+        tophats, points = zip(*(_tophat_near_candidates(chroma, kernel, noise[0], cfg) for chroma in chromas))
     else:
         tophats = [cv2.morphologyEx(chroma, cv2.MORPH_TOPHAT, kernel) for chroma in chromas]
-    points = [_floor_points(tophat, cfg, noise[0]) for tophat in tophats]
+        points = [_floor_points(tophat, cfg, noise[0]) for tophat in tophats]
     present = [p for p in points if p is not None]
     if not present:
         return []
@@ -317,26 +317,33 @@ def _detect_window(chromas, brightest, image_rgb, origin, owner, noise, cfg, rej
             for key, (uv, sigma_px, flux, peak, area, sat) in measured]
 
 
-def _tophat_near_candidates(chroma: np.ndarray, kernel: np.ndarray, read_sigma: float,
-                            cfg: DetectorConfig) -> np.ndarray:
+def _tophat_near_candidates(chroma: np.ndarray, kernel: np.ndarray, read_sigma: float, cfg: DetectorConfig):  # type: ignore[no-untyped-def]
     """The window's top-hat of ``chroma`` over the bounding box of its candidate pixels
-    (chroma above `_floor_dn`) grown by `_context_px`, zero elsewhere.
+    (chroma above `_floor_dn`) grown by `_context_px`, zero elsewhere, and what
+    `_floor_points` finds in it: (tophat, (vv, uu) or None).
 
-    The top-hat never exceeds the chroma, so every pixel above the floor is inside the
-    box, and so is everything read round them (smoothing, peak search: within
-    `_context_px` less the opening's reach); there the box's top-hat is the window's,
-    the opening's reach (2·(tophat_px // 2)) being inside the margin."""
-    _, above = cv2.threshold(chroma, _floor_dn(cfg, read_sigma), 1, cv2.THRESH_BINARY)
-    x, y, w, h = cv2.boundingRect(above)
-    if w == 0:
-        return np.zeros_like(chroma)
+    The top-hat never exceeds the chroma, so every pixel above the floor is a
+    candidate: the floor points are the candidates (in raster order) whose top-hat
+    clears it, and everything read round them (smoothing, peak search: within
+    `_context_px` less the opening's reach) is inside the box, where the box's top-hat
+    is the window's, the opening's reach (2·(tophat_px // 2)) being inside the margin."""
+    floor = _floor_dn(cfg, read_sigma)
+    _, above = cv2.threshold(chroma, floor, 1, cv2.THRESH_BINARY)
+    found = cv2.findNonZero(above)
+    if found is None:
+        return np.zeros_like(chroma), None
+    found = found.reshape(-1, 2)  # (u, v) rows
+    uu, vv = found[:, 0], found[:, 1]
     margin = _context_px(cfg)
-    v0, u0, v1, u1 = max(y - margin, 0), max(x - margin, 0), y + h + margin, x + w + margin
+    v0, u0 = max(int(vv.min()) - margin, 0), max(int(uu.min()) - margin, 0)
+    v1, u1 = int(vv.max()) + 1 + margin, int(uu.max()) + 1 + margin
     if v0 == 0 and u0 == 0 and v1 >= chroma.shape[0] and u1 >= chroma.shape[1]:
-        return cv2.morphologyEx(chroma, cv2.MORPH_TOPHAT, kernel)
-    tophat = np.zeros_like(chroma)
-    tophat[v0:v1, u0:u1] = cv2.morphologyEx(chroma[v0:v1, u0:u1], cv2.MORPH_TOPHAT, kernel)
-    return tophat
+        tophat = cv2.morphologyEx(chroma, cv2.MORPH_TOPHAT, kernel)
+    else:
+        tophat = np.zeros_like(chroma)
+        tophat[v0:v1, u0:u1] = cv2.morphologyEx(chroma[v0:v1, u0:u1], cv2.MORPH_TOPHAT, kernel)
+    clear = tophat[vv, uu] > floor  # uint8 > t, as cv2.threshold's uint8 > ⌊t⌋
+    return tophat, ((vv[clear], uu[clear]) if clear.any() else None)
 
 
 def _floor_points(tophat: np.ndarray, cfg: DetectorConfig, read_sigma: float) -> tuple[np.ndarray, np.ndarray] | None:

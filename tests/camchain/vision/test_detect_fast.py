@@ -62,13 +62,18 @@ def test_fill_is_the_masked_copy(height, width, seed, specks):
 @given(st.integers(1, 160), st.integers(1, 160), st.integers(0, 2**32 - 1), st.integers(0, 15))
 def test_top_hat_round_candidates_is_the_window_top_hat_where_read(height, width, seed, specks):
     """Equal to the whole window's top-hat over the candidates' bounding box grown by
-    what the detector reads round them (smoothing and local-maximum reach), and no pixel
-    outside that box clears the floor."""
+    what the detector reads round them (smoothing and local-maximum reach), no pixel
+    outside that box clears the floor, and the floor points are the whole top-hat's."""
     chroma = _specks(height, width, seed, specks, clipped=False)[..., seed % 3].copy()
     kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (CFG.tophat_px, CFG.tophat_px))
     read_sigma = 2.0
     whole = cv2.morphologyEx(chroma, cv2.MORPH_TOPHAT, kernel)
-    near = detect._tophat_near_candidates(chroma, kernel, read_sigma, CFG)
+    near, points = detect._tophat_near_candidates(chroma, kernel, read_sigma, CFG)
+    expected = detect._floor_points(whole, CFG, read_sigma)
+    assert (points is None) == (expected is None)
+    if points is not None:
+        np.testing.assert_array_equal(points[0], expected[0])  # the same pixels, in raster order
+        np.testing.assert_array_equal(points[1], expected[1])
     floor = detect._floor_dn(CFG, read_sigma)
     above = chroma > np.floor(floor)
     np.testing.assert_array_equal(near > np.floor(floor), whole > np.floor(floor))
