@@ -42,7 +42,9 @@ def fit_noise_model_histogram(image_rgb: np.ndarray, bins: int = 12) -> tuple[fl
     if half_width == 0:  # an image one pixel wide has no neighbour pairs: the floor
         return 0.5, 0.0
     pairs = image_rgb[::4, : 2 * half_width].reshape(-1, half_width, 6)
-    ab = sum(cv2.calcHist([pairs], [c, c + 3], None, [256, 256], [0, 256, 0, 256]) for c in range(3))
+    ab = cv2.calcHist([pairs], [0, 3], None, [256, 256], [0, 256, 0, 256])
+    for c in (1, 2):  # summed in place: no fresh 256 KB arrays
+        ab += cv2.calcHist([pairs], [c, c + 3], None, [256, 256], [0, 256, 0, 256])
     joint = (_JOINT_MAP @ ab.ravel()).reshape(511, _DIFFS.size)  # = np.bincount(_JOINT_INDEX, weights=ab): counts
     level_hist = joint.sum(axis=1)
     cum_level = np.cumsum(level_hist)
