@@ -28,7 +28,7 @@ class WindowPixels:
     weights : (N,) chroma top-hat, DN (float64); starts, area : (S,) where each
     component starts in the list and its pixel count; label : (S,) its label in its
     colour's `connectedComponentsWithStats`; first_v, first_u : (S,) its raster-first
-    pixel; components : per colour, that call's (labels, stats, (v, u) of the labels'
+    pixel; components : per colour, that call's (labels, (v, u) of the labels'
     corner, pixels) or None.
     """
 
@@ -50,7 +50,7 @@ class WindowPixels:
         for c, comp in enumerate(components):
             if comp is None:
                 continue
-            labels, stats, (lv, lu), (pv, pu) = comp
+            labels, (lv, lu), (pv, pu) = comp
             vv.append(pv)
             uu.append(pu)
             colour.append(np.full(len(pv), c))
@@ -111,17 +111,17 @@ def measure_window(pixels: WindowPixels, keep, tophats, sigma, raw, clipped, lev
     (level_image, (lv0, lu0)), noise_sigma = level
     for k in np.flatnonzero(keep & ~whole):  # several local maxima: split at real dips
         c = int(colour[k])
-        labels, stats, (lv, lu), _ = pixels.components[c]
-        x0, y0, w, h, _ = stats[pixels.label[k]]
-        in_blob = labels[y0 : y0 + h, x0 : x0 + w] == pixels.label[k]
-        v0, u0 = y0 + lv, x0 + lu  # the component's box in the window
+        labels, (lv, lu), _ = pixels.components[c]
+        segment = np.arange(starts[k], starts[k] + area[k])
+        v0, u0 = int(vv[segment].min()), int(uu[segment].min())  # the component's box in the window
+        h, w = int(vv[segment].max()) - v0 + 1, int(uu[segment].max()) - u0 + 1
+        in_blob = labels[v0 - lv : v0 - lv + h, u0 - lu : u0 - lu + w] == pixels.label[k]
         smooth, local_max, box = smoothed_of[c]
         inner = (slice(v0 - box[0].start, v0 - box[0].start + h), slice(u0 - box[1].start, u0 - box[1].start + w))
         sigma_box = noise_sigma(level_image[v0 - lv0 : v0 - lv0 + h, u0 - lu0 : u0 - lu0 + w])
         peaks = significant_peaks(local_max[inner] & in_blob, smooth[inner], sigma_box, cfg.min_dip_sigma)
         if len(peaks) > 1:
             rejected["split"] += 1
-        segment = np.arange(starts[k], starts[k] + area[k])
         part_of = nearest_peak(vv[segment] - v0, uu[segment] - u0, peaks)
         order = np.argsort(part_of, kind="stable")  # each part's pixels stay in raster order
         mine, part_of = segment[order], part_of[order]
@@ -228,19 +228,21 @@ def significant_peaks(
         v, u = np.argwhere(local_max)[0]
         return [(float(u), float(v))]
     n, _, _, centres = cv2.connectedComponentsWithStats(local_max.astype(np.uint8), connectivity=8)
-    cands = sorted(((float(smooth[int(round(v)), int(round(u))]), float(u), float(v)) for u, v in centres[1:n]),
-                   reverse=True)
-    value = np.array([c[0] for c in cands])
-    u, v = np.array([c[1] for c in cands]), np.array([c[2] for c in cands])
+    u, v = centres[1:n, 0], centres[1:n, 1]
+    at_v, at_u = np.round(v).astype(int), np.round(u).astype(int)  # half to even, as Python's round
+    value = smooth[at_v, at_u].astype(float)
+    # brightest first; ties by u, then v, larger first (the order of sorting (value, u, v) tuples, reversed)
+    order = np.lexsort((-v, -u, -value))
+    value, u, v, at_v, at_u = value[order], u[order], v[order], at_v[order], at_u[order]
     # 12 samples along the straight line from every peak i towards every peak j
     su = np.round(u[:, None, None] + _LINE * (u[None, :, None] - u[:, None, None])).astype(int)
     sv = np.round(v[:, None, None] + _LINE * (v[None, :, None] - v[:, None, None])).astype(int)
     dip = value[:, None] - smooth[sv, su].min(axis=2)
-    needed = min_dip_sigma * np.array([float(sigma[int(round(vk)), int(round(uk))]) for uk, vk in zip(u, v)])
-    separated = dip >= needed[:, None]
+    needed = min_dip_sigma * sigma[at_v, at_u].astype(float)
+    separated = (dip >= needed[:, None]).tolist()
     kept: list[int] = []
-    for i in range(len(cands)):
-        if separated[i, kept].all():
+    for i, row in enumerate(separated):
+        if all(row[k] for k in kept):
             kept.append(i)
     return [(float(u[i]), float(v[i])) for i in kept]
 

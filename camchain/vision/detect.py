@@ -20,6 +20,7 @@ tests and benchmarks compare against) at a fraction of its cost.
 from __future__ import annotations
 
 import logging
+import threading
 from dataclasses import dataclass, field
 
 import cv2
@@ -164,25 +165,50 @@ def detect_leds(image_rgb: np.ndarray, node_id: int = -1, config: DetectorConfig
     noise = (fit_noise_model_histogram(image_rgb) if cfg.roi else None) or fit_noise_model(image_rgb)
     read_sigma, gain = noise
     height, width = image_rgb.shape[:2]
-    channels = tuple(cv2.extractChannel(image_rgb, c) for c in range(3))
-    brightest = cv2.max(cv2.max(channels[0], channels[1]), channels[2])
-    chromas = _filled_chromas(channels, brightest)
+    if cfg.roi:  # the frame's planes in this thread's buffers: a fresh 640×480 plane costs page faults
+        channels = cv2.split(image_rgb, [_SCRATCH.plane(k, (height, width)) for k in range(3)])
+        brightest = cv2.max(cv2.max(channels[0], channels[1], dst=_SCRATCH.plane(3, (height, width))), channels[2],
+                            dst=_SCRATCH.plane(3, (height, width)))
+        chromas = _filled_chromas(channels, brightest, [_SCRATCH.plane(k, (height, width)) for k in (4, 5, 6)],
+                                  _SCRATCH.plane(7, (height, width)))
+    else:
+        channels = tuple(cv2.extractChannel(image_rgb, c) for c in range(3))
+        brightest = cv2.max(cv2.max(channels[0], channels[1]), channels[2])
+        chromas = _filled_chromas(channels, brightest)
     rejected = {"area": 0, "shape": 0, "split": 0}
     found: list[tuple[tuple[int, int, int, int], LedBlob]] = []
     if cfg.roi:
-        windows, owners = candidate_windows(chromas, _floor_dn(cfg, read_sigma), _context_px(cfg))
+        windows, owners = candidate_windows(chromas, _floor_dn(cfg, read_sigma), _context_px(cfg),
+                                            _SCRATCH.plane(7, (height, width)))
     else:
         windows, owners = [(0, height, 0, width)], None
     for index, (y0, y1, x0, x1) in enumerate(windows):
         crop = (slice(y0, y1), slice(x0, x1))
         owner = None if owners is None else (owners, index + 1)
         found += _detect_window([ch[crop] for ch in chromas], brightest[crop], image_rgb[crop], (y0, x0), owner,
-                                noise, cfg, rejected)
+                                noise, cfg, rejected, tight=cfg.roi)
     found.sort(key=lambda item: item[0])
     return FrameDetections(
         node_id, tuple(blob for _, blob in found), read_sigma,
         float(cfg.threshold_sigma * np.sqrt(2.0) * read_sigma), rejected, gain,
     )
+
+
+class _Planes(threading.local):
+    """Reusable uint8 planes, per thread: (H, W) arrays by slot, replaced when the frame
+    size changes. Only `detect_leds` writes them, and nothing it returns refers to them."""
+
+    def __init__(self) -> None:
+        self.planes: dict[int, np.ndarray] = {}
+
+    def plane(self, slot: int, shape: tuple[int, int]) -> np.ndarray:
+        plane = self.planes.get(slot)
+        if plane is None or plane.shape != shape:
+            plane = self.planes[slot] = np.empty(shape, np.uint8)
+        return plane
+
+
+_SCRATCH = _Planes()
 
 
 def _floor_dn(cfg: DetectorConfig, read_sigma: float) -> float:
@@ -205,19 +231,22 @@ def _noise_sigma(level: np.ndarray, noise: tuple[float, float]) -> np.ndarray:
     return np.sqrt(2.0 * (read_sigma**2 + gain * level.astype(np.float32)))
 
 
-def _filled_chromas(channels: tuple[np.ndarray, ...], brightest: np.ndarray) -> list[np.ndarray]:
+def _filled_chromas(channels: tuple[np.ndarray, ...], brightest: np.ndarray, out: list[np.ndarray] | None = None,
+                    work: np.ndarray | None = None) -> list[np.ndarray]:
     """The three chroma images, chroma_c = I_c − max(other channels) (≥ 0, uint8), with
-    clipped cores filled.
+    clipped cores filled; into ``out`` (three planes of the channels' shape, with one
+    more, ``work``, as scratch) when given.
 
     A clipped LED core is white (every channel at full scale), so its chroma is a ring
     round a hole. Fill each clipped pixel (brightest channel ≥ SATURATION_DN) from the
     strongest chroma ring around it, in that ring's colour only.
     """
-    chromas = [
-        cv2.subtract(channels[c], cv2.max(channels[(c + 1) % 3], channels[(c + 2) % 3]))
-        for c in range(3)
-    ]
-    _, clipped = cv2.threshold(brightest, SATURATION_DN - 1, 1, cv2.THRESH_BINARY)
+    if out is None:
+        chromas = [cv2.subtract(channels[c], cv2.max(channels[(c + 1) % 3], channels[(c + 2) % 3])) for c in range(3)]
+    else:
+        chromas = [cv2.subtract(channels[c], cv2.max(channels[(c + 1) % 3], channels[(c + 2) % 3], dst=work),
+                                dst=out[c]) for c in range(3)]
+    _, clipped = cv2.threshold(brightest, SATURATION_DN - 1, 1, cv2.THRESH_BINARY, dst=work)
     x, y, w, h = cv2.boundingRect(clipped)  # of the clipped pixels
     if w == 0:
         return chromas
@@ -230,13 +259,17 @@ def _filled_chromas(channels: tuple[np.ndarray, ...], brightest: np.ndarray) -> 
     wins = [cv2.compare(d, strongest, cv2.CMP_EQ) for d in dilated]
     wins[1] = cv2.bitwise_and(wins[1], cv2.bitwise_not(wins[0]))
     wins[2] = cv2.bitwise_not(cv2.bitwise_or(wins[0], wins[1]))
-    inside = clipped[box].astype(bool)
+    # chroma = (chroma outside the clipped pixels) | (the fill inside): bitwise on 0/255 masks,
+    # the values of np.copyto(..., where=clipped) without its slow masked copy.
+    _, inside = cv2.threshold(brightest[box], SATURATION_DN - 1, 255, cv2.THRESH_BINARY)
+    outside = cv2.bitwise_not(inside)
     for c in range(3):
-        np.copyto(chromas[c][box], cv2.bitwise_and(dilated[c], wins[c]), where=inside)
+        fill = cv2.bitwise_and(dilated[c], cv2.bitwise_and(wins[c], inside))
+        chromas[c][box] = cv2.bitwise_or(cv2.bitwise_and(chromas[c][box], outside), fill)
     return chromas
 
 
-def _detect_window(chromas, brightest, image_rgb, origin, owner, noise, cfg, rejected):  # type: ignore[no-untyped-def]
+def _detect_window(chromas, brightest, image_rgb, origin, owner, noise, cfg, rejected, tight=True):  # type: ignore[no-untyped-def]
     """The blobs of one window of the frame (its filled chromas, brightest channel and
     pixels), each with its sort key (colour, first pixel's v and u, part), as
     (key, LedBlob); counts rejections into ``rejected``.
@@ -244,11 +277,16 @@ def _detect_window(chromas, brightest, image_rgb, origin, owner, noise, cfg, rej
     ``origin``: (v, u) of the window's corner in the frame. ``owner``: (coarse label
     map, label) — only components whose first pixel lies in a cell of that label are
     this window's (the rest belong to another window, or lie in its margin); None keeps
-    every component.
+    every component. ``tight``: each colour's top-hat only round that colour's candidate
+    pixels (`_tophat_near_candidates`, the same values where they are read); False takes
+    it of the whole window (the reference).
     """
     kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (cfg.tophat_px, cfg.tophat_px))
-    tophats = [cv2.morphologyEx(chroma, cv2.MORPH_TOPHAT, kernel) for chroma in chromas]
-    points = [_floor_points(tophat, cfg, noise[0]) for tophat in tophats]
+    if tight:
+        tophats, points = zip(*(_tophat_near_candidates(chroma, kernel, noise[0], cfg) for chroma in chromas))
+    else:
+        tophats = [cv2.morphologyEx(chroma, cv2.MORPH_TOPHAT, kernel) for chroma in chromas]
+        points = [_floor_points(tophat, cfg, noise[0]) for tophat in tophats]
     present = [p for p in points if p is not None]
     if not present:
         return []
@@ -279,6 +317,35 @@ def _detect_window(chromas, brightest, image_rgb, origin, owner, noise, cfg, rej
             for key, (uv, sigma_px, flux, peak, area, sat) in measured]
 
 
+def _tophat_near_candidates(chroma: np.ndarray, kernel: np.ndarray, read_sigma: float, cfg: DetectorConfig):  # type: ignore[no-untyped-def]
+    """The window's top-hat of ``chroma`` over the bounding box of its candidate pixels
+    (chroma above `_floor_dn`) grown by `_context_px`, zero elsewhere, and what
+    `_floor_points` finds in it: (tophat, (vv, uu) or None).
+
+    The top-hat never exceeds the chroma, so every pixel above the floor is a
+    candidate: the floor points are the candidates (in raster order) whose top-hat
+    clears it, and everything read round them (smoothing, peak search: within
+    `_context_px` less the opening's reach) is inside the box, where the box's top-hat
+    is the window's, the opening's reach (2·(tophat_px // 2)) being inside the margin."""
+    floor = _floor_dn(cfg, read_sigma)
+    _, above = cv2.threshold(chroma, floor, 1, cv2.THRESH_BINARY)
+    found = cv2.findNonZero(above)
+    if found is None:
+        return np.zeros_like(chroma), None
+    found = found.reshape(-1, 2)  # (u, v) rows
+    uu, vv = found[:, 0], found[:, 1]
+    margin = _context_px(cfg)
+    v0, u0 = max(int(vv.min()) - margin, 0), max(int(uu.min()) - margin, 0)
+    v1, u1 = int(vv.max()) + 1 + margin, int(uu.max()) + 1 + margin
+    if v0 == 0 and u0 == 0 and v1 >= chroma.shape[0] and u1 >= chroma.shape[1]:
+        tophat = cv2.morphologyEx(chroma, cv2.MORPH_TOPHAT, kernel)
+    else:
+        tophat = np.zeros_like(chroma)
+        tophat[v0:v1, u0:u1] = cv2.morphologyEx(chroma[v0:v1, u0:u1], cv2.MORPH_TOPHAT, kernel)
+    clear = tophat[vv, uu] > floor  # uint8 > t, as cv2.threshold's uint8 > ⌊t⌋
+    return tophat, ((vv[clear], uu[clear]) if clear.any() else None)
+
+
 def _floor_points(tophat: np.ndarray, cfg: DetectorConfig, read_sigma: float) -> tuple[np.ndarray, np.ndarray] | None:
     """(vv, uu), in raster order, of the pixels whose top-hat clears the threshold's
     floor (`_floor_dn`): the only ones the threshold map can pass. None: no pixel."""
@@ -292,7 +359,7 @@ def _floor_points(tophat: np.ndarray, cfg: DetectorConfig, read_sigma: float) ->
 
 def _components(tophat: np.ndarray, points, level, noise: tuple[float, float], cfg: DetectorConfig):  # type: ignore[no-untyped-def]
     """The ``points`` (`_floor_points`) above the threshold map, max(min_threshold_dn,
-    threshold_sigma·σ(level)), as 8-connected components: (labels, stats, (v, u) of the
+    threshold_sigma·σ(level)), as 8-connected components: (labels, (v, u) of the
     labels' corner, (vv, uu) of the pixels in raster order), or None when none passes.
     ``level``: (local level, (v, u) of its corner) over a box holding the points."""
     vv, uu = points
@@ -305,8 +372,9 @@ def _components(tophat: np.ndarray, points, level, noise: tuple[float, float], c
     v0, u0 = int(vv.min()), int(uu.min())
     mask = np.zeros((int(vv.max()) - v0 + 1, int(uu.max()) - u0 + 1), np.uint8)
     mask[vv - v0, uu - u0] = 1
-    _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-    return labels, stats, (v0, u0), (vv, uu)
+    # No stats: their pass costs several times the labelling; a split reads its box off its pixels.
+    _, labels = cv2.connectedComponents(mask, connectivity=8, ltype=cv2.CV_32S)
+    return labels, (v0, u0), (vv, uu)
 
 
 def _morph_on(image: np.ndarray, box: tuple[slice, slice], op: int, cfg: DetectorConfig):  # type: ignore[no-untyped-def]

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+import scipy.sparse
 
 #: Pixel differences are histogrammed within ±this many DN; wider noise falls back to
 #: the direct computation (its median absolute deviation would no longer be exact).
@@ -41,8 +42,10 @@ def fit_noise_model_histogram(image_rgb: np.ndarray, bins: int = 12) -> tuple[fl
     if half_width == 0:  # an image one pixel wide has no neighbour pairs: the floor
         return 0.5, 0.0
     pairs = image_rgb[::4, : 2 * half_width].reshape(-1, half_width, 6)
-    ab = sum(cv2.calcHist([pairs], [c, c + 3], None, [256, 256], [0, 256, 0, 256]) for c in range(3))
-    joint = np.bincount(_JOINT_INDEX, weights=ab.ravel(), minlength=511 * _DIFFS.size).reshape(511, _DIFFS.size)
+    ab = cv2.calcHist([pairs], [0, 3], None, [256, 256], [0, 256, 0, 256])
+    for c in (1, 2):  # summed in place: no fresh 256 KB arrays
+        ab += cv2.calcHist([pairs], [c, c + 3], None, [256, 256], [0, 256, 0, 256])
+    joint = (_JOINT_MAP @ ab.ravel()).reshape(511, _DIFFS.size)  # = np.bincount(_JOINT_INDEX, weights=ab): counts
     level_hist = joint.sum(axis=1)
     cum_level = np.cumsum(level_hist)
     n = int(cum_level[-1])
@@ -88,6 +91,10 @@ _DIFFS = np.arange(-DIFF_RANGE_DN, DIFF_RANGE_DN + 1, dtype=float)
 _A, _B = np.meshgrid(np.arange(256), np.arange(256), indexing="ij")
 #: Where each (a, b) cell lands in the (a + b, clipped b − a) histogram.
 _JOINT_INDEX = ((_A + _B) * _DIFFS.size + np.clip(_B - _A, -DIFF_RANGE_DN, DIFF_RANGE_DN) + DIFF_RANGE_DN).ravel()
+#: The same map as a 0/1 matrix: one sparse product sums the (a, b) counts into it in half
+#: the time of the weighted bincount (float64 like it; whole counts: exact in any order).
+_JOINT_MAP = scipy.sparse.csr_matrix((np.ones(_JOINT_INDEX.size), (_JOINT_INDEX, np.arange(_JOINT_INDEX.size))),
+                                     shape=(511 * _DIFFS.size, _JOINT_INDEX.size))
 
 
 def _hist_medians(sorted_values: np.ndarray, counts: np.ndarray) -> np.ndarray:
@@ -123,7 +130,7 @@ def _hist_median(sorted_values: np.ndarray, counts: np.ndarray) -> float:
 
 
 def candidate_windows(
-    chromas: list[np.ndarray], floor_dn: float, margin_px: int
+    chromas: list[np.ndarray], floor_dn: float, margin_px: int, work: np.ndarray | None = None
 ) -> tuple[list[tuple[int, int, int, int]], np.ndarray]:
     """Windows (y0, y1, x0, x1) round every pixel that could be an LED, and the coarse
     label map that says which window owns a pixel (``labels[v // CELL_PX, u // CELL_PX]``
@@ -132,15 +139,15 @@ def candidate_windows(
     A candidate's filled chroma (``chromas``: the three (H, W) uint8 chroma images,
     clipped cores filled) exceeds ``floor_dn`` in some channel. Cells of ``CELL_PX``
     holding candidates, grown by ``margin_px``, are grouped into 8-connected regions;
-    a window is a region's bounding box.
+    a window is a region's bounding box. ``work``: an (H, W) uint8 scratch plane, or None.
     """
     height, width = chromas[0].shape
+    work = cv2.max(cv2.max(chromas[0], chromas[1], dst=work), chromas[2], dst=work)
     # uint8 > floor(t) is uint8 > t: OpenCV floors the threshold of an 8-bit image.
-    _, candidates = cv2.threshold(cv2.max(cv2.max(chromas[0], chromas[1]), chromas[2]), floor_dn, 255,
-                                  cv2.THRESH_BINARY)
+    _, candidates = cv2.threshold(work, floor_dn, 255, cv2.THRESH_BINARY, dst=work)
     rows, cols = -(-height // CELL_PX), -(-width // CELL_PX)
-    padded = cv2.copyMakeBorder(candidates, 0, rows * CELL_PX - height, 0, cols * CELL_PX - width,
-                                cv2.BORDER_CONSTANT, value=0)
+    padded = candidates if (rows * CELL_PX, cols * CELL_PX) == (height, width) else cv2.copyMakeBorder(
+        candidates, 0, rows * CELL_PX - height, 0, cols * CELL_PX - width, cv2.BORDER_CONSTANT, value=0)
     # Block mean of 0/255 pixels: > 0 iff the cell holds a candidate (one is 255/64 ≈ 4).
     cells = cv2.resize(padded, (cols, rows), interpolation=cv2.INTER_AREA)
     grow = -(-margin_px // CELL_PX)
