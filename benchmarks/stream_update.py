@@ -12,14 +12,22 @@ marginal covariance), for each chain length and window, in the same run:
   moves 1e-3);
 - ``realtime``: the real-time loop (``relinearize_skip=10, marginalise_every=10,
   hold_calibration=True, smoothed_covariances=False``: relinearise in every 10th epoch,
-  the one that drops ten epochs at once, and no marginals for the epochs leaving).
+  the one that drops ten epochs at once, and no marginals for the epochs leaving);
+- ``split``: the real-time loop with the static calibration on its own loop
+  (``calibrate_every=10``: a block solve of the last ten epochs with the calibration,
+  held with its covariance by the per-epoch factors in between; `camchain.stream_calib`).
+
+Besides the times (and, for ``split``, the block solve's: its median over the updates
+that ran one, and the largest), each row gives the robot's position error (the estimate
+when its epoch arrived, against the true pose: RMS over the epochs after the window
+fills) and its mean NEES (3 for an honest σ).
 
 Note the sway is the same angle per span at every length, so the far end moves faster
 on a longer chain (0.8 m/s at 11 nodes, 5.6 m/s at 31) than the motion model's 0.2 m/s:
 a stress test of the cost, not of accuracy.
 
     python3 benchmarks/stream_update.py [--lengths 10,30,120] [--windows 3,10] [--epochs 25]
-        [--modes today,hold,realtime]
+        [--modes today,hold,realtime,split] [--today-max-nodes 40] [--realtime-max-nodes 40]
     python3 benchmarks/stream_update.py --motion [--length 10] [--seed 1]
 
 ``--motion`` instead prints how far the dynamic scenario's nodes really move between
@@ -112,9 +120,11 @@ def main() -> None:
     p.add_argument("--lengths", default="10,30")
     p.add_argument("--windows", default="3,10")
     p.add_argument("--epochs", type=int, default=25)
-    p.add_argument("--modes", default="today,hold,realtime", help="which schedules (see above)")
+    p.add_argument("--modes", default="today,hold,realtime,split", help="which schedules (see above)")
     p.add_argument("--today-max-nodes", type=int, default=40, help="skip today's and the default schedule on longer "
                    "chains (slow)")
+    p.add_argument("--realtime-max-nodes", type=int, default=40, help="skip the real-time schedule on longer chains "
+                   "(at 121 nodes one update took 47 s)")
     p.add_argument("--motion", action="store_true", help="the dynamic scenario's node motion instead")
     p.add_argument("--length", type=float, default=10.0, help="with --motion")
     p.add_argument("--seed", type=int, default=1, help="with --motion")
@@ -130,38 +140,53 @@ def main() -> None:
             for name, options in MODES:
                 if name not in args.modes.split(","):
                     continue
-                if name != "realtime" and chain.node_count > args.today_max_nodes:
-                    print(f"{chain.node_count:4d} nodes, window {window:2d}, {name:8s}: skipped (--today-max-nodes)")
+                limit = {"realtime": args.realtime_max_nodes, "split": None}.get(name, args.today_max_nodes)
+                if limit is not None and chain.node_count > limit:
+                    print(f"{chain.node_count:4d} nodes, window {window:2d}, {name:8s}: skipped (--{name}-max-nodes)")
                     continue
-                times = _updates(chain, window, args.epochs, options)
+                times, errors, nees = _updates(chain, window, args.epochs, options)
                 after = times[window + 2:] or times[-1:]  # once the window is full
+                tail = slice(window + 2, None) if len(times) > window + 2 else slice(-1, None)
+                blocks = [t for t in after if t.get("calibration", 0.0) > 0.0]
+                block = f", block solve {_ms(blocks, 'calibration')} in {len(blocks)}" if blocks else ""
                 print(f"{chain.node_count:4d} nodes, window {window:2d}, {name:8s}: update median / mean / max "
                       + ", ".join(f"{part} {_ms(after, part)}" for part in ("smoother", "isam2", "marginals"))
-                      + f" ms (first epoch, empty smoother: {times[0]['smoother'] * 1e3:5.1f} ms)", flush=True)
+                      + f" ms{block} (first epoch, empty smoother: {times[0]['smoother'] * 1e3:5.1f} ms); robot "
+                      f"RMS {np.sqrt(np.mean(np.square(errors[tail]))) * 1e3:.1f} mm, NEES "
+                      f"{np.nanmean(nees[tail]):.2f}", flush=True)
 
 
 #: Today's schedule (the default, the baseline), it with the calibration held, and the
 #: real-time loop's.
 MODES = (("today", {}), ("hold", {"hold_calibration": True}),
          ("realtime", {"relinearize_skip": 10, "marginalise_every": 10, "hold_calibration": True,
-                       "smoothed_covariances": False}))
+                       "smoothed_covariances": False}),
+         ("split", {"relinearize_skip": 10, "marginalise_every": 10, "smoothed_covariances": False,
+                    "calibrate_every": 10}))
 
 
-def _updates(chain: ChainSpec, window: int, epochs: int, options: dict) -> list[dict[str, float]]:  # type: ignore[type-arg]
-    """Each update's timings (s: smoother = all of it, isam2, marginals) over ``epochs``."""
+def _updates(chain: ChainSpec, window: int, epochs: int, options: dict):  # type: ignore[no-untyped-def, type-arg]
+    """Each update's timings (s: smoother = all of it, isam2, marginals, calibration)
+    over ``epochs``, and the robot's position error (m) and NEES at each."""
     rng = np.random.default_rng(0)
     stream = Localiser(chain, window=window, covariances="robot", **options)
-    times = []
+    times, errors, nees = [], [], []
+    robot = chain.node_count - 1
     for k in range(epochs):
         truth = poses_at(chain, 0.1 * k)
         start = {n: pose @ make_pose(rotation_from_rotvec(rng.normal(0, 0.002, 3)), rng.normal(0, 0.002, 3))
                  for n, pose in truth.items()}
-        times.append(stream.add_epoch(EpochInput(0.1 * k, start, pixels(chain, truth, rng))).timings_s)
-    return times
+        est = stream.add_epoch(EpochInput(0.1 * k, start, pixels(chain, truth, rng)))
+        times.append(est.timings_s)
+        err = est.world_from_node[robot][:3, 3] - truth[robot][:3, 3]
+        cov = est.position_cov_world(robot)
+        errors.append(float(np.linalg.norm(err)))
+        nees.append(float(err @ np.linalg.solve(cov, err)) if np.all(np.isfinite(cov)) else np.nan)
+    return times, np.array(errors), np.array(nees)
 
 
 def _ms(times: list[dict[str, float]], part: str) -> str:
-    values = np.array([t[part] for t in times]) * 1e3
+    values = np.array([t.get(part, np.nan) for t in times]) * 1e3
     return f"{np.median(values):.0f} / {np.mean(values):.0f} / {np.max(values):.0f}"
 
 if __name__ == "__main__":

@@ -35,14 +35,16 @@ import numpy as np
 
 from camchain.errors import ConfigError, SolveError
 from camchain.frames import Frame
-from camchain.geometry import transform_points
-from camchain.graph.bundle import LedObservation, gtsam_calibration
-from camchain.graph.solve import BASE_SIGMA, HUBER_K, pose3
+from camchain.graph.bundle import gtsam_calibration
+from camchain.graph.solve import BASE_SIGMA, pose3
 from camchain.graph.stream_factors import (
-    EPOCH_STRIDE, TIE_SIGMA, MotionModel, drift, intrinsics_key, moved_led_tie, seen_led_epoch, seen_led_key, bend_key, bend_offset_drift, bend_offset_prior, bend_tie, camera_key, led_key, led_tie, motion_factor, mount_key, mount_tie, offset_key, pose_key,
+    EPOCH_STRIDE, MotionModel, bend_key, bend_offset_drift, bend_offset_prior, bend_tie, intrinsics_key, motion_factor,
+    mount_key, pose_key, seen_led_epoch,
 )
 from camchain.pipeline import LocaliserConfig, localise
+from camchain.stream_calib import CalibrationLoop
 from camchain.stream_converge import converged
+from camchain.stream_observe import ObservationFactors
 from camchain.stream_late import GATE_CHI2, LateFrames  # noqa: F401 (GATE_CHI2: where it was)
 from camchain.stream_schedule import RELINEARIZE_THRESHOLD, UPDATE_STEPS, relinearise, smoother_params  # noqa: F401
 from camchain.stream_track import TrackState, track_epoch
@@ -73,7 +75,7 @@ WINDOW_EPOCHS = 10
 CHECK_EPOCHS = 5
 
 
-class Localiser(LateFrames):
+class Localiser(ObservationFactors, LateFrames):
     """Streaming localiser over a chain (see the module docstring).
 
     ``add_frame`` queues one camera's frame; ``update`` makes an epoch of everything
@@ -89,12 +91,16 @@ class Localiser(LateFrames):
     ``smoothed_covariances`` (False: an epoch leaving the window keeps its poses, its
     covariances NaN; None, the default: False with ``relinearize_skip`` > 1, where each
     takes minutes at 31 nodes), ``converge`` (`camchain.stream_converge`; None: with skip 1).
+    ``calibrate_every`` (None, the default: the static calibration is a variable of the
+    smoother): the calibration on its own loop, a block solve every that many epochs,
+    held with its covariance by the per-epoch factors in between (`camchain.stream_calib`).
     """
 
     def __init__(self, chain: ChainSpec, config: LocaliserConfig | None = None, motion: MotionModel | None = None,
                  *, window: int = WINDOW_EPOCHS, covariances: str = "all", tracking: bool = False,
                  check_epochs: int = CHECK_EPOCHS, relinearize_skip: int = 1, marginalise_every: int = 1,
-                 hold_calibration: bool = False, smoothed_covariances: bool | None = None, converge: bool | None = None):
+                 hold_calibration: bool = False, smoothed_covariances: bool | None = None, converge: bool | None = None,
+                 calibrate_every: int | None = None):
         if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
             raise ConfigError(f"the smoother's window must be a whole number of epochs >= 1, got {window!r}")
         if covariances not in ("all", "robot", "none"):
@@ -134,6 +140,10 @@ class Localiser(LateFrames):
         self._twists: list[dict[int, np.ndarray]] = []  # per epoch, each node's velocity before it
         self._first_live = 0  # the first epoch of the current smoother (`_restart`)
         self._cal = gtsam_calibration(chain.camera)
+        if calibrate_every is not None and (isinstance(calibrate_every, bool) or not isinstance(
+                calibrate_every, (int, np.integer)) or calibrate_every < 1):
+            raise ConfigError(f"calibrate_every must be None or a whole number of epochs >= 1, got {calibrate_every!r}")
+        self._held = None if calibrate_every is None else CalibrationLoop(chain, int(calibrate_every), self._cal)
         self._times: list[float] = []
         self._placed: list[set[int]] = []
         self._pending: list[Frame] = []
@@ -258,8 +268,13 @@ class Localiser(LateFrames):
         self._times.append(t)
         self._placed.append(set(start))
         obs = [o for o in epoch_input.led_observations if o.cam_id in start and o.node_id in start]
-        self._add_observations(epoch, obs, start, graph, values,
-                               {cam: tm - t for cam, tm in epoch_input.capture_times_s.items()})
+        delays, pose_level = {cam: tm - t for cam, tm in epoch_input.capture_times_s.items()}, graph.size()
+        full = None  # with the calibration on its own loop, this epoch's static-form pixel factors
+        if self._held is not None:
+            full_graph, full_values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+            self._add_observations(epoch, obs, start, full_graph, full_values, delays, full=True)
+            full = self._held.absorb(full_graph, full_values)
+        self._add_observations(epoch, obs, start, graph, values, delays)
         try:
             self._solve(graph, values)
         except RuntimeError as exc:  # gtsam's elimination failed: never lose the sequence for it
@@ -273,14 +288,33 @@ class Localiser(LateFrames):
                 kept.pop()
             self._restart(epoch)
             return self.add_epoch(epoch_input)
+        calibration_s = self._calibrate(graph, values, pose_level, full)
         t1 = time.perf_counter()
         est = self.estimate(epoch)
         est.snapshot = epoch_input.snapshot
         done = time.perf_counter()
         # smoother = all of it; isam2 = the updates; marginals = the covariances reported
         est.timings_s = {"smoother": done - t0, "isam2": self._solve_s[0],
-                         "marginals": self._solve_s[1] + done - t1, "graph": t1 - t0 - sum(self._solve_s)}
+                         "marginals": self._solve_s[1] + done - t1,
+                         "graph": t1 - t0 - sum(self._solve_s) - calibration_s}
+        if self._held is not None:
+            est.timings_s["calibration"] = calibration_s
         return est
+
+    def _calibrate(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, pose_level: int,
+                   full: tuple[gtsam.NonlinearFactorGraph, gtsam.Values] | None) -> float:
+        """With the calibration on its own loop: record the epoch (its first
+        ``pose_level`` factors, the static-form pixel factors ``full``) and run the block
+        solve when it is due; its time (s)."""
+        if self._held is None or full is None:
+            return 0.0
+        block = gtsam.NonlinearFactorGraph()
+        for i in range(pose_level):
+            block.push_back(graph.at(i))
+        block.push_back(full[0])
+        kept = gtsam.Values(values)
+        kept.insert_or_assign(full[1])
+        return self._held.solve(self._values) if self._held.record(block, kept) else 0.0
 
     # --- output ---------------------------------------------------------------------
     @property
@@ -316,22 +350,26 @@ class Localiser(LateFrames):
     def calibration(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
         """Camera node id -> (estimated node_from_cam (4, 4), its 6×6 covariance), for
         every camera that has contributed a pixel."""
-        out = {}
+        out, (values, marginal) = {}, self._static_source()
         for node in range(self.chain.node_count):
             key = mount_key(node)
-            if self._values.exists(key):
-                out[node] = (self._values.atPose3(key).matrix(), self._marginal(key))
+            if values.exists(key):
+                out[node] = (values.atPose3(key).matrix(), marginal(key))
         return out
+
+    def _static_source(self):  # type: ignore[no-untyped-def]
+        """Where the static calibration is: its values and marginal covariance."""
+        return (self._held.values, self._held.marginal) if self._held is not None else (self._values, self._marginal)
 
     def intrinsics(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
         """Camera node id -> (its estimated fx, fy, cx, cy in px, their 1-σ), for every
         camera whose intrinsics are self-calibrated (its spec states an intrinsics σ)."""
-        out = {}
+        out, (values, marginal) = {}, self._static_source()
         for node in range(self.chain.node_count):
             key = intrinsics_key(node)
-            if self._values.exists(key):
-                cal = self._values.atCal3DS2(key)
-                cov = self._marginal(key)
+            if values.exists(key):
+                cal = values.atCal3DS2(key)
+                cov = marginal(key)
                 sigma = np.sqrt(np.diag(cov)[[0, 1, 3, 4]]) if cov.shape == (9, 9) else np.full(4, np.nan)
                 out[node] = (np.array([cal.fx(), cal.fy(), cal.px(), cal.py()]), sigma)
         return out
@@ -396,117 +434,6 @@ class Localiser(LateFrames):
             graph.add(drift if drift is not None else bend_offset_prior(epoch, a, span_sigma))
             self._spans[-1][a] = b
 
-    def _exists(self, key: int, values: gtsam.Values) -> bool:
-        return values.exists(key) or self._values.exists(key)
-
-    def _add_observations(self, epoch: int, obs: list[LedObservation], poses: dict[int, np.ndarray],
-                          graph: gtsam.NonlinearFactorGraph, values: gtsam.Values,
-                          delays: dict[int, float] | None = None) -> None:
-        """Projection factors C(k, cam) → L(k, led) for ``obs``, with the camera and LED
-        variables (tied to their nodes through the static mount and offset) they need.
-        A camera that captured ``delays[cam]`` s off the epoch's time saw every node moved
-        on by its constant-velocity step (`stream_factors.drift`, the velocity of the
-        last two epochs): its camera pose and the LEDs it saw (copies Q of its own) are
-        tied there."""
-        twists = self._twists[epoch]
-        moved: dict[tuple[int, int], gtsam.Pose3] = {}  # (camera, node) -> that node's drift
-        for o in obs:
-            step = drift(twists.get(o.node_id), (delays or {}).get(o.cam_id, 0.0))
-            if step is not None and twists.get(o.cam_id) is not None:
-                moved[(o.cam_id, o.node_id)] = step
-        for cam in sorted({o.cam_id for o in obs}):
-            own = drift(twists.get(cam), (delays or {}).get(cam, 0.0))
-            self._add_camera(epoch, cam, poses, graph, values, own if any(c == cam for c, _ in moved) else None)
-        for node, k in sorted({(o.node_id, o.led_index) for o in obs if (o.cam_id, o.node_id) not in moved}):
-            self._add_led(epoch, node, k, poses, graph, values)
-        for (cam, node), step in moved.items():
-            for k in sorted({o.led_index for o in obs if (o.cam_id, o.node_id) == (cam, node)}):
-                self._add_led(epoch, node, k, poses, graph, values, (cam, step))
-        huber = gtsam.noiseModel.mEstimator.Huber.Create(HUBER_K)
-        for o in obs:
-            noise = gtsam.noiseModel.Isotropic.Sigma(2, float(o.sigma_px))
-            if self.config.robust:
-                noise = gtsam.noiseModel.Robust.Create(huber, noise)
-            uv, cam_key = np.asarray(o.uv_px, dtype=float), camera_key(epoch, o.cam_id)
-            led = (seen_led_key(epoch, o.cam_id, o.node_id, o.led_index) if (o.cam_id, o.node_id) in moved
-                   else led_key(epoch, o.node_id, o.led_index))
-            if self._exists(intrinsics_key(o.cam_id), values):
-                graph.add(gtsam.GeneralSFMFactor2Cal3DS2(uv, noise, cam_key, led, intrinsics_key(o.cam_id)))
-            else:
-                graph.add(gtsam.GenericProjectionFactorCal3DS2(uv, noise, cam_key, led, self._cal))
-
-    def _add_camera(self, epoch: int, cam: int, poses: dict[int, np.ndarray], graph: gtsam.NonlinearFactorGraph,
-                    values: gtsam.Values, step: gtsam.Pose3 | None = None) -> None:
-        """C(k, cam), tied to its node through the static mount M(cam) (prior: the stated
-        σ, floored at `TIE_SIGMA`), or through the nominal mount when the spec states it
-        exact (σ 0: a variable would only make the system ill-conditioned)."""
-        if self._exists(camera_key(epoch, cam), values):
-            return
-        spec = self.chain.nodes[cam]
-        # The intrinsics a variable of their own (`_add_intrinsics`) or folded into the
-        # mount's rotation σ, as a single frame's solve does.
-        own_intrinsics = self._add_intrinsics(cam, graph, values)
-        rotation_sigma = spec.mount_sigma_rad if own_intrinsics else spec.mount_rotation_sigma_rad(self.chain.camera)
-        moved = np.eye(4) if step is None else step.matrix()  # the node's drift to the capture time
-        if rotation_sigma <= 0 and spec.mount_sigma_m <= 0:
-            values.insert(camera_key(epoch, cam), pose3(poses[cam] @ moved @ spec.node_from_cam))
-            graph.add(gtsam.BetweenFactorPose3(pose_key(epoch, cam), camera_key(epoch, cam),
-                                               pose3(moved @ spec.node_from_cam),
-                                               gtsam.noiseModel.Isotropic.Sigma(6, TIE_SIGMA)))
-            return
-        if not self._exists(mount_key(cam), values):
-            sigmas = np.array([max(rotation_sigma, TIE_SIGMA)] * 3 + [max(spec.mount_sigma_m, TIE_SIGMA)] * 3)
-            values.insert(mount_key(cam), pose3(spec.node_from_cam))
-            graph.add(gtsam.PriorFactorPose3(mount_key(cam), pose3(spec.node_from_cam),
-                                             gtsam.noiseModel.Diagonal.Sigmas(sigmas)))
-        values.insert(camera_key(epoch, cam), pose3(poses[cam] @ moved @ self._static_pose(mount_key(cam), values)))
-        graph.add(mount_tie(epoch, cam, step))
-
-    def _add_intrinsics(self, cam: int, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> bool:
-        """K(cam): the camera's own calibration (fx, fy, s, u0, v0, k1, k2, p1, p2), a
-        static variable about the chain's model with the spec's focal and principal
-        point σ (skew and distortion held: 1e-6), when it states either; True if so. A
-        focal error moves an off-axis LED by σ_f·r, which no mount turn can explain:
-        repeated every frame, only a variable of its own keeps it from biasing the mount."""
-        spec = self.chain.nodes[cam]
-        if spec.focal_sigma_frac <= 0 and spec.principal_sigma_px <= 0:
-            return False
-        if not self._exists(intrinsics_key(cam), values):
-            cam_model = self.chain.camera
-            sigma_f = max(spec.focal_sigma_frac, 1e-9)
-            sigma_c = max(spec.principal_sigma_px, 1e-6)
-            sigmas = np.array([sigma_f * cam_model.fx, sigma_f * cam_model.fy, 1e-6, sigma_c, sigma_c] + [1e-6] * 4)
-            values.insert(intrinsics_key(cam), self._cal)
-            graph.add(gtsam.PriorFactorCal3DS2(intrinsics_key(cam), self._cal, gtsam.noiseModel.Diagonal.Sigmas(sigmas)))
-        return True
-
-    def _add_led(self, epoch: int, node: int, k: int, poses: dict[int, np.ndarray], graph: gtsam.NonlinearFactorGraph,
-                 values: gtsam.Values, seen: tuple[int, gtsam.Pose3] | None = None) -> None:
-        """L(k, ·), tied to its node through the static offset P (prior: the stated σ,
-        floored at `TIE_SIGMA`), or at its nominal place when the spec states it exact;
-        ``seen`` (camera, drift): the copy Q where that camera saw it, its node moved on."""
-        key = led_key(epoch, node, k) if seen is None else seen_led_key(epoch, seen[0], node, k)
-        if self._exists(key, values):
-            return
-        spec = self.chain.nodes[node]
-        moved = np.eye(4) if seen is None else seen[1].matrix()
-        nominal = np.asarray(spec.led_positions_in_node[k], dtype=float)
-        if spec.led_sigma_m <= 0:
-            in_node = transform_points(moved, nominal[None])[0]
-            values.insertPoint3(key, transform_points(poses[node], in_node[None])[0])
-            rng = float(np.linalg.norm(in_node))
-            graph.add(gtsam.BearingRangeFactor3D(pose_key(epoch, node), key, gtsam.Unit3(gtsam.Point3(*in_node)), rng,
-                                                 gtsam.noiseModel.Diagonal.Sigmas(
-                                                     np.array([TIE_SIGMA / rng] * 2 + [TIE_SIGMA]))))
-            return
-        if not self._exists(offset_key(node, k), values):
-            values.insertPoint3(offset_key(node, k), nominal)
-            graph.add(gtsam.PriorFactorPoint3(offset_key(node, k), nominal,
-                                              gtsam.noiseModel.Isotropic.Sigma(3, max(spec.led_sigma_m, TIE_SIGMA))))
-        offset = (values if values.exists(offset_key(node, k)) else self._values).atPoint3(offset_key(node, k))
-        values.insertPoint3(key, transform_points(poses[node] @ moved, np.asarray(offset)[None])[0])
-        graph.add(led_tie(epoch, node, k) if seen is None else moved_led_tie(epoch, seen[0], node, k, seen[1]))
-
     def _twist_estimate(self, epoch: int) -> dict[int, np.ndarray]:
         """Node id -> its velocity (body frame, gtsam order ω, v; per s) over the last
         `VELOCITY_EPOCHS` epochs: Log(X(k−1−n)⁻¹·X(k−1))/Δt (a longer baseline averages
@@ -518,9 +445,6 @@ class Localiser(LateFrames):
         older, newer = self._epoch_poses(epoch - 1 - back), self._epoch_poses(epoch - 1)
         return {n: np.asarray(gtsam.Pose3.Logmap(pose3(older[n]).between(pose3(newer[n]))), dtype=float) / dt
                 for n in newer if n in older}
-
-    def _static_pose(self, key: int, values: gtsam.Values) -> np.ndarray:
-        return (values if values.exists(key) else self._values).atPose3(key).matrix()
 
     def _solve(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> None:
         """One smoother update: each new key stamped with its epoch, the static keys
