@@ -8,7 +8,9 @@ path replays the same frames through
 ``Localiser(tracking=True, relinearize_skip=10, marginalise_every=10, covariances="robot",
 hold_calibration=True, smoothed_covariances=False)``:
 each camera's LEDs tracked from the last epoch (a snapshot only at the start, every
-``--check-epochs``, or when a track is lost or ambiguous). Prints per seed and over
+``--check-epochs``, or when a track is lost or ambiguous); ``split`` replays them through
+the same real-time path with the static calibration on its own loop
+(``calibrate_every=10``, `camchain.stream_calib`). Prints per seed and over
 the seeds: the robot's RMS error frame by frame (each snapshot on its own), filtered
 (the estimate when the set arrived) and smoothed (after the sequence), their mean
 robot NEES, and per update the front end (snapshot or tracking), iSAM2 and marginals,
@@ -16,6 +18,7 @@ median / mean / max.
 
     python3 benchmarks/stream_track.py [--seeds 3] [--first-seed 1] [--length 10] [--frames 20]
         [--capture-period 0.1] [--capture-jitter 0.02] [--hardware-error default] [--check-epochs 5]
+        [--calibrate-every 10] [--no-split]
 
 Public API only (`render.run_closed_loop`, `camchain.Localiser`).
 """
@@ -42,8 +45,10 @@ def main() -> None:
     p.add_argument("--capture-jitter", type=float, default=0.02)
     p.add_argument("--hardware-error", default="default")
     p.add_argument("--check-epochs", type=int, default=5)
+    p.add_argument("--calibrate-every", type=int, default=10, help="the split row's block of epochs")
+    p.add_argument("--no-split", action="store_true", help="leave the split row out")
     args = p.parse_args()
-    rows = {"today": [], "realtime": []}  # type: ignore[var-annotated]
+    rows = {"today": [], "realtime": [], **({} if args.no_split else {"split": []})}  # type: ignore[var-annotated]
     for seed in range(args.first_seed, args.first_seed + args.seeds):
         sets = []
         out = run_closed_loop(scenario="dynamic", length_m=args.length, frames=args.frames, seed=seed,
@@ -55,10 +60,13 @@ def main() -> None:
         today = {"errors": {name: [e[name]["error_m"] for e in stream["epochs"]] for name in NAMES},
                  "nees": {name: [e[name]["nees"] for e in stream["epochs"]] for name in NAMES},
                  "timings": [e["timings_s"] for e in stream["epochs"]], "snapshots": len(sets)}
-        realtime = replay(out.chain, sets, args.check_epochs)
-        realtime["errors"]["snapshot"] = today["errors"]["snapshot"]  # frame by frame is frame by frame
-        realtime["nees"]["snapshot"] = today["nees"]["snapshot"]
-        for name, row in (("today", today), ("realtime", realtime)):
+        replays = {"realtime": replay(out.chain, sets, args.check_epochs)}
+        if not args.no_split:
+            replays["split"] = replay(out.chain, sets, args.check_epochs, calibrate_every=args.calibrate_every)
+        for row in replays.values():
+            row["errors"]["snapshot"] = today["errors"]["snapshot"]  # frame by frame is frame by frame
+            row["nees"]["snapshot"] = today["nees"]["snapshot"]
+        for name, row in (("today", today), *replays.items()):
             rows[name].append(row)
             print(f"seed {seed}, {name:8s}: {summary(row)}", flush=True)
     print(f"\n{args.seeds} seeds from {args.first_seed}, {args.length:g} m, {args.frames} frame sets at "
@@ -67,12 +75,13 @@ def main() -> None:
         print(f"  {name:8s}: {summary(merge(rows[name]))}")
 
 
-def replay(chain, sets, check_epochs: int) -> dict:  # type: ignore[no-untyped-def, type-arg]
-    """The frame sets through the real-time path; its robot errors, NEES and timings."""
+def replay(chain, sets, check_epochs: int, calibrate_every: int | None = None) -> dict:  # type: ignore[no-untyped-def, type-arg]
+    """The frame sets through the real-time path (``calibrate_every``: with the static
+    calibration on its own loop); its robot errors, NEES and timings."""
     robot = chain.node_count - 1
     stream = Localiser(chain, LocaliserConfig(bend_sigma_rad="physics"), tracking=True, check_epochs=check_epochs,
                        relinearize_skip=10, marginalise_every=10, covariances="robot", hold_calibration=True,
-                       smoothed_covariances=False)
+                       smoothed_covariances=False, calibrate_every=calibrate_every)
     filtered, timings = [], []
     for time_s, frames, _ in sets:
         for frame in frames:
@@ -109,7 +118,7 @@ def summary(row: dict) -> str:  # type: ignore[type-arg]
     nees = {n: np.mean([v for v in row["nees"][n] if v is not None]) for n in NAMES}
     times = row["timings"]
     parts = []
-    for part in ("front end", "isam2", "marginals", "total"):
+    for part in ("front end", "isam2", "marginals", "calibration", "total"):
         values = np.array([_part(t, part) for t in times]) * 1e3
         parts.append(f"{part} {np.median(values):.0f} / {np.mean(values):.0f} / {np.max(values):.0f}")
     return (f"robot RMS frame by frame {rms['snapshot']:.3f}, filtered {rms['filtered']:.3f}, smoothed "

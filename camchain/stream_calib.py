@@ -25,6 +25,7 @@ import gtsam
 import numpy as np
 
 from camchain.graph.optimizers import dogleg_optimize
+from camchain.stream_observe import static_priors
 
 log = logging.getLogger(__name__)
 
@@ -61,14 +62,18 @@ def _copy(target: gtsam.Values, source: gtsam.Values, key: int) -> None:
 
 
 class CalibrationLoop:
-    """The held calibration (``values``: M̂, P̂, K̂; ``covariance``: key -> its marginal)
-    and the epochs recorded since the last block solve. ``every``: epochs per block."""
+    """The held calibration (``values``: M̂, P̂, K̂, from the spec's nominal values;
+    ``covariance``: key -> its marginal, from the spec's σ) and the epochs recorded since
+    the last block solve. ``every``: epochs per block."""
 
     def __init__(self, chain, every: int, cal: gtsam.Cal3DS2):  # type: ignore[no-untyped-def]
         self.chain, self.every, self._cal = chain, int(every), cal
         self.values = gtsam.Values()
         self.covariance: dict[int, np.ndarray] = {}
-        self._blocks: list[tuple[gtsam.NonlinearFactorGraph, gtsam.Values]] = []
+        for key, value, covariance in static_priors(chain, cal):
+            getattr(self.values, "insertPoint3" if _char(key) == ord("p") else "insert")(key, value)
+            self.covariance[key] = covariance
+        self._blocks: list[object] = []
         self.solves = 0
         half_fov = float(np.arctan(0.5 * np.hypot(chain.camera.width, chain.camera.height) / chain.camera.fx))
         self._half_fov = half_fov
@@ -111,39 +116,20 @@ class CalibrationLoop:
         return np.full((9, 9) if _char(key) == ord("k") else (6, 6), np.nan)
 
     # --- the loop -------------------------------------------------------------------
-    def absorb(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> tuple[gtsam.NonlinearFactorGraph,
-                                                                                       gtsam.Values]:
-        """An epoch's static-form pixel factors without what belongs to the loop: a
-        static variable's first value and stated prior go into ``values`` and
-        ``covariance``; the rest is returned."""
-        rest, kept = gtsam.NonlinearFactorGraph(), gtsam.Values()
-        for key in values.keys():
-            if _char(key) in STATIC_CHARS and not self.values.exists(key):
-                _copy(self.values, values, key)
-            elif _char(key) not in STATIC_CHARS:
-                _copy(kept, values, key)
-        for i in range(graph.size()):
-            factor = graph.at(i)
-            keys = list(factor.keys())
-            if len(keys) == 1 and _char(keys[0]) in STATIC_CHARS:
-                self.covariance.setdefault(keys[0], np.asarray(factor.noiseModel().covariance(), dtype=float))
-            else:
-                rest.push_back(factor)
-        return rest, kept
-
-    def record(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> bool:
-        """Keep an epoch's factors (its pose-level ones and the static-form pixel
-        factors) for the next block; True when the block is full (`solve` is due)."""
-        self._blocks.append((graph, values))
+    def record(self, epoch: object) -> bool:
+        """Keep what an epoch adds (whatever `solve`'s ``build`` makes its static-form
+        factors from) for the next block; True when the block is full (`solve` is due)."""
+        self._blocks.append(epoch)
         return len(self._blocks) >= self.every
 
-    def solve(self, current: gtsam.Values) -> float:
-        """The block solve (see the module docstring), its poses started at ``current``
-        (the smoother's estimate) where it has them; the held calibration and its
-        covariances replaced by the result. Returns its time (s); on a failed solve
-        (an indeterminate system) the calibration stays as it was."""
+    def solve(self, current: gtsam.Values, build) -> float:  # type: ignore[no-untyped-def]
+        """The block solve (see the module docstring): ``build(recorded)`` gives each
+        recorded epoch's factors and values in the static form, its poses started at
+        ``current`` (the smoother's estimate) where it has them; the held calibration
+        and its covariances are replaced by the result. Returns its time (s); on a
+        failed solve (an indeterminate system) the calibration stays as it was."""
         t0 = time.perf_counter()
-        blocks, self._blocks = self._blocks, []
+        blocks, self._blocks = [build(recorded) for recorded in self._blocks], []
         graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
         for _, block_values in blocks:
             for key in block_values.keys():

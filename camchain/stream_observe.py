@@ -36,9 +36,13 @@ class ObservationFactors:
     def _held_now(self, full: bool) -> bool:
         return self._held is not None and not full  # type: ignore[attr-defined]
 
-    def _exists(self, key: int, values: gtsam.Values) -> bool:
+    def _exists(self, key: int, values: gtsam.Values, full: bool = False) -> bool:
+        """Whether ``key`` is already a variable: of this build, of the smoother (not
+        for a ``full`` build of a past epoch, which makes its own), or of the held
+        calibration."""
         held = self._held  # type: ignore[attr-defined]
-        return values.exists(key) or self._values.exists(key) or (held is not None and held.values.exists(key))  # type: ignore[attr-defined]
+        return (values.exists(key) or (not full and self._values.exists(key))  # type: ignore[attr-defined]
+                or (held is not None and held.values.exists(key)))
 
     def _static_values(self, key: int, values: gtsam.Values) -> gtsam.Values:
         if values.exists(key):
@@ -90,7 +94,7 @@ class ObservationFactors:
         σ, floored at `TIE_SIGMA`), or through the nominal mount when the spec states it
         exact (σ 0: a variable would only make the system ill-conditioned); held, through
         M̂(cam) to its covariance."""
-        if self._exists(camera_key(epoch, cam), values):
+        if self._exists(camera_key(epoch, cam), values, full):
             return
         spec = self.chain.nodes[cam]  # type: ignore[attr-defined]
         # The intrinsics a variable of their own (`_add_intrinsics`) or folded into the
@@ -112,10 +116,9 @@ class ObservationFactors:
                                                gtsam.noiseModel.Gaussian.Covariance(cov + TIE_SIGMA**2 * np.eye(6))))
             return
         if not self._exists(mount_key(cam), values):
-            sigmas = np.array([max(rotation_sigma, TIE_SIGMA)] * 3 + [max(spec.mount_sigma_m, TIE_SIGMA)] * 3)
             values.insert(mount_key(cam), pose3(spec.node_from_cam))
             graph.add(gtsam.PriorFactorPose3(mount_key(cam), pose3(spec.node_from_cam),
-                                             gtsam.noiseModel.Diagonal.Sigmas(sigmas)))
+                                             gtsam.noiseModel.Diagonal.Sigmas(mount_sigmas(spec, rotation_sigma))))
         values.insert(camera_key(epoch, cam), pose3(poses[cam] @ moved @ self._static_pose(mount_key(cam), values)))
         graph.add(mount_tie(epoch, cam, step))
 
@@ -141,7 +144,7 @@ class ObservationFactors:
         or (held) at P̂ to its σ; ``seen`` (camera, drift): the copy Q where that camera
         saw it, its node moved on."""
         key = led_key(epoch, node, k) if seen is None else seen_led_key(epoch, seen[0], node, k)
-        if self._exists(key, values):
+        if self._exists(key, values, full):
             return
         spec = self.chain.nodes[node]  # type: ignore[attr-defined]
         moved = np.eye(4) if seen is None else seen[1].matrix()
@@ -158,13 +161,41 @@ class ObservationFactors:
         if not self._exists(offset_key(node, k), values):
             values.insertPoint3(offset_key(node, k), nominal)
             graph.add(gtsam.PriorFactorPoint3(offset_key(node, k), nominal,
-                                              gtsam.noiseModel.Isotropic.Sigma(3, max(spec.led_sigma_m, TIE_SIGMA))))
+                                              gtsam.noiseModel.Isotropic.Sigma(3, led_sigma(spec))))
         offset = self._static_values(offset_key(node, k), values).atPoint3(offset_key(node, k))
         values.insertPoint3(key, transform_points(poses[node] @ moved, np.asarray(offset)[None])[0])
         graph.add(led_tie(epoch, node, k) if seen is None else moved_led_tie(epoch, seen[0], node, k, seen[1]))
 
     def _static_pose(self, key: int, values: gtsam.Values) -> np.ndarray:
         return self._static_values(key, values).atPose3(key).matrix()
+
+
+def mount_sigmas(spec, rotation_sigma_rad: float) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """M(i)'s prior σ (ω rad, v m): the stated σ, floored at `TIE_SIGMA`."""
+    return np.array([max(rotation_sigma_rad, TIE_SIGMA)] * 3 + [max(spec.mount_sigma_m, TIE_SIGMA)] * 3)
+
+
+def led_sigma(spec) -> float:  # type: ignore[no-untyped-def]
+    """P's prior σ (m, per axis): the stated σ, floored at `TIE_SIGMA`."""
+    return max(spec.led_sigma_m, TIE_SIGMA)
+
+
+def static_priors(chain, cal: gtsam.Cal3DS2) -> list[tuple[int, object, np.ndarray]]:  # type: ignore[no-untyped-def]
+    """Every static variable the chain's spec makes (as the static-form factors make
+    them, `ObservationFactors`): (key, its nominal value, its prior covariance)."""
+    out: list[tuple[int, object, np.ndarray]] = []
+    for node, spec in enumerate(chain.nodes):
+        if spec.has_camera:
+            own = spec.focal_sigma_frac > 0 or spec.principal_sigma_px > 0
+            rotation = spec.mount_sigma_rad if own else spec.mount_rotation_sigma_rad(chain.camera)
+            if own:
+                out.append((intrinsics_key(node), cal, np.diag(intrinsics_sigmas(chain, node) ** 2)))
+            if rotation > 0 or spec.mount_sigma_m > 0:
+                out.append((mount_key(node), pose3(spec.node_from_cam), np.diag(mount_sigmas(spec, rotation) ** 2)))
+        if spec.led_sigma_m > 0:
+            for k, nominal in enumerate(np.asarray(spec.led_positions_in_node, dtype=float)):
+                out.append((offset_key(node, k), nominal, led_sigma(spec) ** 2 * np.eye(3)))
+    return out
 
 
 def intrinsics_sigmas(chain, cam: int) -> np.ndarray:  # type: ignore[no-untyped-def]

@@ -269,11 +269,6 @@ class Localiser(ObservationFactors, LateFrames):
         self._placed.append(set(start))
         obs = [o for o in epoch_input.led_observations if o.cam_id in start and o.node_id in start]
         delays, pose_level = {cam: tm - t for cam, tm in epoch_input.capture_times_s.items()}, graph.size()
-        full = None  # with the calibration on its own loop, this epoch's static-form pixel factors
-        if self._held is not None:
-            full_graph, full_values = gtsam.NonlinearFactorGraph(), gtsam.Values()
-            self._add_observations(epoch, obs, start, full_graph, full_values, delays, full=True)
-            full = self._held.absorb(full_graph, full_values)
         self._add_observations(epoch, obs, start, graph, values, delays)
         try:
             self._solve(graph, values)
@@ -288,7 +283,7 @@ class Localiser(ObservationFactors, LateFrames):
                 kept.pop()
             self._restart(epoch)
             return self.add_epoch(epoch_input)
-        calibration_s = self._calibrate(graph, values, pose_level, full)
+        calibration_s = self._calibrate(epoch, graph, values, pose_level, (obs, start, delays))
         t1 = time.perf_counter()
         est = self.estimate(epoch)
         est.snapshot = epoch_input.snapshot
@@ -301,20 +296,29 @@ class Localiser(ObservationFactors, LateFrames):
             est.timings_s["calibration"] = calibration_s
         return est
 
-    def _calibrate(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, pose_level: int,
-                   full: tuple[gtsam.NonlinearFactorGraph, gtsam.Values] | None) -> float:
+    def _calibrate(self, epoch: int, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, pose_level: int,
+                   pixels: tuple) -> float:  # type: ignore[type-arg]
         """With the calibration on its own loop: record the epoch (its first
-        ``pose_level`` factors, the static-form pixel factors ``full``) and run the block
-        solve when it is due; its time (s)."""
-        if self._held is None or full is None:
+        ``pose_level`` factors and values, its ``pixels``: observations, starts,
+        capture delays) and run the block solve when it is due; its time (s)."""
+        if self._held is None:
             return 0.0
         block = gtsam.NonlinearFactorGraph()
         for i in range(pose_level):
             block.push_back(graph.at(i))
-        block.push_back(full[0])
+        if not self._held.record((epoch, block, values, pixels)):
+            return 0.0
+        return self._held.solve(self._values, self._static_form)
+
+    def _static_form(self, recorded: tuple) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:  # type: ignore[type-arg]
+        """A recorded epoch's factors with its pixels in the static form (the
+        calibration as variables, `ObservationFactors` with ``full``)."""
+        epoch, block, values, (obs, start, delays) = recorded
+        graph, pixel_values = gtsam.NonlinearFactorGraph(block), gtsam.Values()
+        self._add_observations(epoch, obs, start, graph, pixel_values, delays, full=True)
         kept = gtsam.Values(values)
-        kept.insert_or_assign(full[1])
-        return self._held.solve(self._values) if self._held.record(block, kept) else 0.0
+        kept.insert_or_assign(pixel_values)
+        return graph, kept
 
     # --- output ---------------------------------------------------------------------
     @property
