@@ -64,9 +64,9 @@ def start_near(poses, rng, sigma=0.01):
             for n, p in poses.items()}
 
 
-def run(spec, epochs, seed=0, mount_error=None, cameras_at=None, lenses=None):
+def run(spec, epochs, seed=0, mount_error=None, cameras_at=None, lenses=None, options=None):
     rng = np.random.default_rng(seed)
-    loc = Localiser(spec)
+    loc = Localiser(spec, **(options or {}))
     for k in range(epochs):
         poses = true_poses(spec, k * PERIOD_S)
         cameras = cameras_at(k) if cameras_at else None
@@ -199,10 +199,19 @@ def test_a_missing_frame_and_a_late_one():
         loc.add_epoch(EpochInput(0.15, {}, []))
 
 
-def test_self_calibration_recovers_a_known_mount_error():
+#: The static calibration in the smoother (today's), on its own loop (a block solve every
+#: 4 epochs, `camchain.stream_calib`), and that with the real-time schedule.
+CALIBRATION_PATHS = pytest.mark.parametrize("options", [
+    {}, {"calibrate_every": 4},
+    {"calibrate_every": 4, "relinearize_skip": 10, "marginalise_every": 10, "smoothed_covariances": False}],
+    ids=["in the smoother", "own loop", "own loop, real time"])
+
+
+@CALIBRATION_PATHS
+def test_self_calibration_recovers_a_known_mount_error(options):
     spec = chain(MOUNT_SIGMA)
     error = make_pose(rotation_from_rotvec([0.0, 0.006, -0.008]), [0.0, 0.0, 0.0])  # 0.57°, within 1.2 σ
-    loc = run(spec, epochs=12, seed=11, mount_error={2: error})
+    loc = run(spec, epochs=12, seed=11, mount_error={2: error}, options=options)
     mount, cov = loc.calibration()[2]
     nominal = spec.nodes[2].node_from_cam
     found = invert_pose(nominal) @ mount
@@ -218,11 +227,12 @@ def _rotvec(rotation):
     return np.asarray(gtsam.Rot3.Logmap(gtsam.Rot3(rotation)), dtype=float)
 
 
-def test_self_calibration_estimates_a_cameras_focal_length():
+@CALIBRATION_PATHS
+def test_self_calibration_estimates_a_cameras_focal_length(options):
     spec = chain(MOUNT_SIGMA)
     spec = replace(spec, nodes=tuple(replace(n, focal_sigma_frac=0.01, principal_sigma_px=1.0) for n in spec.nodes))
     lens = replace(spec.camera, fx=spec.camera.fx * 1.012, fy=spec.camera.fy * 1.012)  # 1.2 σ long
-    loc = run(spec, epochs=12, seed=13, lenses={1: lens})
+    loc = run(spec, epochs=12, seed=13, lenses={1: lens}, options=options)
     found, sigma = loc.intrinsics()[1]
     assert sigma[0] < 0.01 * spec.camera.fx  # the data say more than the prior
     assert abs(found[0] - lens.fx) < 3 * sigma[0] and abs(found[0] - lens.fx) < 0.5 * abs(lens.fx - spec.camera.fx)
@@ -350,3 +360,43 @@ def test_the_estimate_is_the_windows_optimum_when_gauss_newton_diverges():
         est = loc.estimate(k)
         sigma = np.sqrt(np.diag(est.position_cov_world(5)))
         assert np.all(np.abs(est.world_from_node[5][:3, 3] - optimum.atPose3(pose_key(k, 5)).translation()) < 0.1 * sigma)
+
+
+def test_with_the_calibration_on_its_own_loop_the_smoother_holds_none_and_is_as_accurate():
+    """`calibrate_every`: the smoother has no static variable (the block solve holds
+    them), and after the first block solve its robot is as good as today's, honestly:
+    on a 0.57° mount error, RMS over epochs 4–15 within 1.5× today's + 1 mm (seen: 4.0
+    against 3.3 mm), mean NEES of the robot's position ≤ 3.5 (3 degrees of freedom; seen
+    2.4, today's 0.3), and the mount within 3σ of the truth after each block."""
+    spec = chain(MOUNT_SIGMA)
+    error = make_pose(rotation_from_rotvec([0.0, 0.006, -0.008]), [0.0, 0.0, 0.0])
+    found = {}
+    for name, options in (("today", {}), ("own loop", {"calibrate_every": 4})):
+        rng = np.random.default_rng(11)
+        loc = Localiser(spec, **options)
+        errors, nees = [], []
+        for k in range(16):
+            poses = true_poses(spec, k * PERIOD_S)
+            est = loc.add_epoch(EpochInput(k * PERIOD_S, start_near(poses, rng),
+                                           pixels(spec, poses, rng, None, {2: error})))
+            err = est.world_from_node[5][:3, 3] - poses[5][:3, 3]
+            errors.append(np.linalg.norm(err))
+            nees.append(err @ np.linalg.solve(est.position_cov_world(5), err))
+            if options and k % 4 == 3:
+                assert est.timings_s["calibration"] > 0.0  # a block solve ran in this update
+                mount, cov = loc.calibration()[2]
+                off = _rotvec((invert_pose(spec.nodes[2].node_from_cam @ error) @ mount)[:3, :3])
+                assert np.all(np.abs(off) < 3 * np.sqrt(np.diag(cov)[:3])), (k, off)
+        found[name] = (np.sqrt(np.mean(np.square(errors[4:]))), np.mean(nees[4:]))
+        static = [key for key in loc._isam.calculateEstimate().keys() if gtsam.Symbol(key).chr() in b"mpk"]
+        assert bool(static) == (not options), name
+    assert found["own loop"][0] < 1.5 * found["today"][0] + 1e-3, found
+    assert found["own loop"][1] <= 3.5, found
+
+
+def test_the_calibration_loop_takes_a_whole_number_of_epochs():
+    spec = chain(MOUNT_SIGMA)
+    for bad in (0, -1, 2.5, True):
+        with pytest.raises(ConfigError, match="calibrate_every"):
+            Localiser(spec, calibrate_every=bad)
+    assert Localiser(spec)._held is None  # the default: the calibration in the smoother
