@@ -15,7 +15,9 @@ marginal covariance), for each chain length and window, in the same run:
   the one that drops ten epochs at once, and no marginals for the epochs leaving);
 - ``split``: the real-time loop with the static calibration on its own loop
   (``calibrate_every=10``: a block solve of the last ten epochs with the calibration,
-  held with its covariance by the per-epoch factors in between; `camchain.stream_calib`).
+  held with its covariance by the per-epoch factors in between; `camchain.stream_calib`);
+- ``split1``: the same, relinearising at every update (what moved past 1e-4: without the
+  static calibration that is no batch step) and without the convergence guard.
 
 Besides the times (and, for ``split``, the block solve's: its median over the updates
 that ran one, and the largest), each row gives the robot's position error (the estimate
@@ -27,7 +29,7 @@ on a longer chain (0.8 m/s at 11 nodes, 5.6 m/s at 31) than the motion model's 0
 a stress test of the cost, not of accuracy.
 
     python3 benchmarks/stream_update.py [--lengths 10,30,120] [--windows 3,10] [--epochs 25]
-        [--modes today,hold,realtime,split] [--today-max-nodes 40] [--realtime-max-nodes 40]
+        [--modes today,hold,realtime,split[,split1]] [--today-max-nodes 40] [--realtime-max-nodes 40]
     python3 benchmarks/stream_update.py --motion [--length 10] [--seed 1]
 
 ``--motion`` instead prints how far the dynamic scenario's nodes really move between
@@ -140,7 +142,7 @@ def main() -> None:
             for name, options in MODES:
                 if name not in args.modes.split(","):
                     continue
-                limit = {"realtime": args.realtime_max_nodes, "split": None}.get(name, args.today_max_nodes)
+                limit = {"realtime": args.realtime_max_nodes, "split": None, "split1": None}.get(name, args.today_max_nodes)
                 if limit is not None and chain.node_count > limit:
                     print(f"{chain.node_count:4d} nodes, window {window:2d}, {name:8s}: skipped (--{name}-max-nodes)")
                     continue
@@ -162,7 +164,9 @@ MODES = (("today", {}), ("hold", {"hold_calibration": True}),
          ("realtime", {"relinearize_skip": 10, "marginalise_every": 10, "hold_calibration": True,
                        "smoothed_covariances": False}),
          ("split", {"relinearize_skip": 10, "marginalise_every": 10, "smoothed_covariances": False,
-                    "calibrate_every": 10}))
+                    "calibrate_every": 10}),
+         ("split1", {"marginalise_every": 10, "smoothed_covariances": False, "converge": False,
+                     "calibrate_every": 10}))
 
 
 def _updates(chain: ChainSpec, window: int, epochs: int, options: dict):  # type: ignore[no-untyped-def, type-arg]

@@ -35,8 +35,8 @@ STATIC_CHARS = {ord("m"): "Pose3", ord("p"): "Point3", ord("k"): "Cal3DS2"}
 POSE_CHARS = {ord("x"), ord("c")}
 #: The block solve's dogleg stops when an iteration lowers the error by less than this
 #: fraction (its start is the smoother's estimate, a few iterations from the optimum).
-RELATIVE_TOL = 1e-5
-MAX_ITERATIONS = 30
+RELATIVE_TOL = 1e-4
+MAX_ITERATIONS = 10
 #: Once a block solve has estimated it, the per-epoch ties hold the calibration to this
 #: fraction of its marginal σ (before, to the stated σ, as a single frame's solve). Each
 #: epoch's tie lets the calibration differ in that epoch alone, re-estimated from one
@@ -147,11 +147,9 @@ class CalibrationLoop:
             _copy(values, self.values, key)
             graph.push_back(_prior(key, self.values, self.covariance[key]))
         try:
-            result = dogleg_optimize(graph, values, max_iterations=MAX_ITERATIONS, relative_tol=RELATIVE_TOL,
-                                     absolute_tol=1e-12)[1]
-            marginals = gtsam.Marginals(graph, result)
-            covariance = {key: np.asarray(marginals.marginalCovariance(key), dtype=float) for key in static}
-        except RuntimeError as exc:
+            result = _optimise(graph, values)
+            covariance = static_marginals(graph, result, sorted(static))
+        except (RuntimeError, np.linalg.LinAlgError) as exc:
             log.warning("the calibration block solve failed (%s): the calibration is held as it was",
                         str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__)
             return time.perf_counter() - t0
@@ -163,7 +161,50 @@ class CalibrationLoop:
         return time.perf_counter() - t0
 
 
+def _optimise(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> gtsam.Values:
+    """Powell's dogleg (Cholesky, `camchain.graph.optimizers`), then gtsam's with QR
+    where Cholesky finds the system indeterminate (as `camchain.stream_converge`)."""
+    try:
+        return dogleg_optimize(graph, values, max_iterations=MAX_ITERATIONS, relative_tol=RELATIVE_TOL,
+                               absolute_tol=1e-12)[1]
+    except RuntimeError:
+        log.debug("the calibration block's dogleg with Cholesky failed: QR")
+    params = gtsam.DoglegParams()
+    params.setLinearSolverType("MULTIFRONTAL_QR")
+    params.setMaxIterations(MAX_ITERATIONS)
+    params.setRelativeErrorTol(RELATIVE_TOL)
+    return gtsam.DoglegOptimizer(graph, values, params).optimize()
+
+
 def _prior(key: int, values: gtsam.Values, covariance: np.ndarray) -> gtsam.NonlinearFactor:
     kind = STATIC_CHARS[_char(key)]
     noise = gtsam.noiseModel.Gaussian.Covariance(covariance)
     return getattr(gtsam, f"PriorFactor{kind}")(key, getattr(values, f"at{kind}")(key), noise)
+
+
+def static_marginals(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, static: list[int]) -> dict[int, np.ndarray]:
+    """Each static key's marginal covariance at ``values`` (Laplace): the per-epoch
+    variables eliminated out of the linearised graph (multifrontal, COLAMD), the
+    information left on the static keys (their Schur complement) inverted once —
+    the static keys' joint marginal, of which each key's block is kept."""
+    linear = graph.linearize(values)
+    full = gtsam.Ordering.ColamdConstrainedLastGaussianFactorGraph(linear, static)
+    per_epoch = gtsam.Ordering()
+    for i in range(full.size() - len(static)):
+        per_epoch.push_back(full.at(i))
+    _, remaining = linear.eliminatePartialMultifrontal(per_epoch)
+    ordering = gtsam.Ordering()
+    for key in static:
+        ordering.push_back(key)
+    information, _ = remaining.hessian(ordering)
+    covariance = np.linalg.inv(information)
+    out, start = {}, 0
+    for key in static:
+        dim = _dim(key)
+        out[key] = covariance[start:start + dim, start:start + dim].copy()
+        start += dim
+    return out
+
+
+def _dim(key: int) -> int:
+    return {"Pose3": 6, "Point3": 3, "Cal3DS2": 9}[STATIC_CHARS[_char(key)]]
