@@ -101,16 +101,29 @@ def observe_detections(
     """Identify and solve every triplet in camera ``cam_id``'s detections (from its
     frame, or from its bus message: `camchain.vision.bus`)."""
     t0 = time.perf_counter()
-    candidates = triplet_candidates(det, camera, chain, cam_id, triplets)
+    refused: dict[int, tuple[float, float]] = {}
+    candidates = triplet_candidates(det, camera, chain, cam_id, triplets, refused=refused)
     t1 = time.perf_counter()
     found, solutions, notes = solve_candidates(
         candidates, chain, cam_id, camera, reach_slack=reach_slack, max_curvature_per_m=max_curvature_per_m
     )
+    for j, (guess, limit) in refused.items():
+        if j not in solutions:  # the size pre-gate, not P3P, refused its likeliest triplet
+            notes[j] = size_refusal_note(guess, limit, notes.get(j))
     timings = {"detect": t1 - t0, "pnp": time.perf_counter() - t1}
     counts: dict[int, int] = {}
     for trip in candidates:
         counts[trip.node_id] = counts.get(trip.node_id, 0) + 1
     return CameraObservation(det, found, solutions, notes, timings, counts)
+
+
+def size_refusal_note(range_guess_m: float, reach_m: float, other: str | None) -> str:
+    """Why a node none of whose triplets was solved is unused when the size pre-gate
+    refused one: its triangle looked too small (the range it implies beyond reach);
+    ``other``, what the triplets that passed the gate came to."""
+    note = (f"rejected: its triplet looks too small to be within reach (range guess {range_guess_m:.1f} m, "
+            f"reach {reach_m:.1f} m)")
+    return note if not other else f"{note}; {other.removeprefix('rejected: ')}"
 
 
 #: A frame whose pixels are this uniform, or this saturated, is not a picture of the

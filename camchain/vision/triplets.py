@@ -134,11 +134,15 @@ def triplet_candidates(
     chain: ChainSpec,
     camera_node_id: int,
     config: TripletConfig | None = None,
+    refused: dict[int, tuple[float, float]] | None = None,
 ) -> list[Triplet]:
     """Every blob triple that could be a triplet of one of the next four nodes.
 
     A camera id not in the chain raises `ConfigError`; blobs that no detector makes
-    (non-finite centroid, σ or peak) raise `DetectionError`.
+    (non-finite centroid, σ or peak) raise `DetectionError`. ``refused``, if given, is
+    filled with node -> (nearest range guess, reach), m, for the nodes whose code a
+    triangle spelled but that the size pre-gate refused as too small to be within reach,
+    so a link's report can say so.
     """
     cfg = config or TripletConfig()
     if isinstance(camera_node_id, bool) or not isinstance(camera_node_id, (int, np.integer)) \
@@ -187,6 +191,7 @@ def triplet_candidates(
     range_guess = camera.fx * np.array([side_cache[n] for n in node_of.tolist()]) / median_side[t_of]
     reach = (node_of - camera_node_id) * chain.spacing_m * (1 + cfg.range_slack) + cfg.range_margin_m
     near = ~(range_guess > reach)
+    _note_refused(refused, node_of[~near], range_guess[~near], reach[~near])
     t_of, node_of, shift_of, flip_of, range_guess = t_of[near], node_of[near], shift_of[near], flip_of[near], \
         range_guess[near]
     # Each match's blobs in the node's LED order: corners in image order (the last two
@@ -207,6 +212,16 @@ def triplet_candidates(
         for n, idx, u, g, r, q in zip(node_of.tolist(), map(tuple, index.tolist()), uv, sigma, range_guess.tolist(),
                                       shape_score.tolist())
     ]
+
+
+def _note_refused(refused: dict[int, tuple[float, float]] | None, nodes: np.ndarray, guesses: np.ndarray,
+                  reach: np.ndarray) -> None:
+    """Into ``refused``: each node's nearest range guess the size pre-gate refused, and its reach."""
+    if refused is None:
+        return
+    for n, guess, limit in zip(nodes.tolist(), guesses.tolist(), reach.tolist()):
+        if n not in refused or guess < refused[n][0]:
+            refused[n] = (guess, limit)
 
 
 def code_matches(crosses, inside, letters, tris, wanted, sign_cache, covered):  # type: ignore[no-untyped-def]
