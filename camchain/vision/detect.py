@@ -56,6 +56,11 @@ class DetectorConfig:
         frames: ≈ 0.2 px rms per axis for 50–70 px blobs, 0.04 px for 5–15 px ones
     roi : work only in windows round candidate pixels (same blobs); False runs every
         step on the whole frame, the reference
+    min_purity : an unclipped blob's colour purity — its chroma over the brightest
+        channel, each the largest in the 3×3 round its centroid — must reach this. An
+        LED is narrowband (0.7–0.95 on rendered frames); a bright broadband surface (the
+        lit yellow sheath at 1640×1232) leaves chroma noise bumps of purity 0.06–0.3
+        that pass the top-hat threshold. 0 turns the test off
     """
 
     tophat_px: int = 31
@@ -69,6 +74,7 @@ class DetectorConfig:
     size_sigma_px: float = 0.0035
     peak_separation_px: int = 2
     roi: bool = True
+    min_purity: float = 0.4
 
     def __post_init__(self) -> None:
         if not isinstance(self.roi, bool):
@@ -80,6 +86,8 @@ class DetectorConfig:
         if self.tophat_px < 1 or self.min_area_px > self.max_area_px:
             raise ConfigError(f"DetectorConfig: need tophat_px >= 1 and min_area_px <= max_area_px, got "
                               f"{self.tophat_px}, {self.min_area_px}..{self.max_area_px}")
+        if not isinstance(self.min_purity, (int, float, np.number)) or not 0 <= self.min_purity < 1:
+            raise ConfigError(f"DetectorConfig.min_purity must be in [0, 1), got {self.min_purity!r}")
         for name in ("threshold_sigma", "min_threshold_dn", "max_elongation", "min_dip_sigma",
                      "model_sigma_px", "size_sigma_px"):
             value = getattr(self, name)
@@ -175,7 +183,7 @@ def detect_leds(image_rgb: np.ndarray, node_id: int = -1, config: DetectorConfig
         channels = tuple(cv2.extractChannel(image_rgb, c) for c in range(3))
         brightest = cv2.max(cv2.max(channels[0], channels[1]), channels[2])
         chromas = _filled_chromas(channels, brightest)
-    rejected = {"area": 0, "shape": 0, "split": 0}
+    rejected = {"area": 0, "shape": 0, "split": 0, "purity": 0}
     found: list[tuple[tuple[int, int, int, int], LedBlob]] = []
     if cfg.roi:
         windows, owners = candidate_windows(chromas, _floor_dn(cfg, read_sigma), _context_px(cfg),
@@ -313,8 +321,20 @@ def _detect_window(chromas, brightest, image_rgb, origin, owner, noise, cfg, rej
     raw[kept] = raw_tophat[vv[kept] - rv, uu[kept] - ru]
     measured = blobs.measure_window(pixels, keep, tophats, sigma, raw, brightest[vv, uu] >= SATURATION_DN,
                                     (level, lambda lv: _noise_sigma(lv, noise)), origin, cfg, rejected)
-    return [(key, LedBlob(uv, sigma_px, COLOURS[key[0]], flux, peak, area, sat))
-            for key, (uv, sigma_px, flux, peak, area, sat) in measured]
+    found = [(key, LedBlob(uv, sigma_px, COLOURS[key[0]], flux, peak, area, sat))
+             for key, (uv, sigma_px, flux, peak, area, sat) in measured]
+    pure = [item for item in found if item[1].saturated or _purity(chromas, brightest, origin, item[1]) >= cfg.min_purity]
+    rejected["purity"] += len(found) - len(pure)
+    return pure
+
+
+def _purity(chromas, brightest: np.ndarray, origin: tuple[int, int], blob: LedBlob) -> float:  # type: ignore[no-untyped-def]
+    """The blob's colour purity in its window: its chroma over the brightest channel,
+    each the largest in the 3×3 round its centroid."""
+    u, v = int(round(blob.uv_px[0])) - origin[1], int(round(blob.uv_px[1])) - origin[0]
+    box = (slice(max(v - 1, 0), v + 2), slice(max(u - 1, 0), u + 2))
+    top = int(brightest[box].max(initial=0))
+    return float(chromas[blob.colour.channel][box].max(initial=0)) / top if top else 0.0
 
 
 def _tophat_near_candidates(chroma: np.ndarray, kernel: np.ndarray, read_sigma: float, cfg: DetectorConfig):  # type: ignore[no-untyped-def]
