@@ -253,7 +253,7 @@ def detect_in_windows(image_rgb: np.ndarray, node_id: int, windows: list[tuple[i
     (σ_read, gain; DN) given, not fitted. A blob at least the detector's context from a
     window's border is the one whole-frame detection finds."""
     cfg = config or DetectorConfig()
-    rejected = {"area": 0, "shape": 0, "split": 0}
+    rejected = dict.fromkeys(detect.REJECTIONS, 0)
     found = []
     for y0, y1, x0, x1 in windows:
         crop = image_rgb[y0:y1, x0:x1]

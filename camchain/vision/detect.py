@@ -36,6 +36,8 @@ log = logging.getLogger(__name__)
 SATURATION_DN = 250  # a pixel at or above this is treated as clipped
 SATURATION_FILL_PX = 9  # clipped LED cores up to ~4 px in radius are filled (see detect_leds)
 COLOURS = (LedColour.RED, LedColour.GREEN, LedColour.BLUE)  # chroma channel order
+#: Why a component is not a blob (`FrameDetections.rejected`): too large, a line, a failed split, impure colour.
+REJECTIONS = ("area", "shape", "split", "purity")
 
 
 @dataclass(frozen=True)
@@ -183,7 +185,7 @@ def detect_leds(image_rgb: np.ndarray, node_id: int = -1, config: DetectorConfig
         channels = tuple(cv2.extractChannel(image_rgb, c) for c in range(3))
         brightest = cv2.max(cv2.max(channels[0], channels[1]), channels[2])
         chromas = _filled_chromas(channels, brightest)
-    rejected = {"area": 0, "shape": 0, "split": 0, "purity": 0}
+    rejected = dict.fromkeys(REJECTIONS, 0)
     found: list[tuple[tuple[int, int, int, int], LedBlob]] = []
     if cfg.roi:
         windows, owners = candidate_windows(chromas, _floor_dn(cfg, read_sigma), _context_px(cfg),
